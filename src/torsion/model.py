@@ -1,0 +1,210 @@
+"""The m-inertia coupled drive (SPEC 2.1-2.3), written once for m >= 2.
+
+    J th'' + C th' + K th = e_1 T                      (mechanics)
+    L di/dt = V - K_e th_1' - R i,   T = K_t i          (optional motor)
+    v_d' = p (V_cmd - v_d)                              (optional drive lag pole p)
+
+State x = [th_1..th_m, w_1..w_m, (i), (v_d)]. Input u is the torque T
+(``input="torque"``), the terminal voltage V (``"voltage"``) or the PWM duty
+(``"duty"``, V = duty * supply). Outputs y = [positions (m), velocities (m),
+accelerations (m), current, torque], named in ``output_names``.
+"""
+from __future__ import annotations
+
+import dataclasses
+import functools
+
+import control
+import numpy as np
+import scipy.linalg
+import scipy.optimize
+
+from torsion.errors import ModelError
+from torsion.params import DriveParams
+
+INPUTS = ("torque", "voltage", "duty")
+
+
+def chain_matrices(p: DriveParams) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Diagonal inertia J, symmetric damping C and stiffness K of a series chain."""
+    m = p.m
+    J = np.diag(p.inertias)
+    K = np.zeros((m, m))
+    C = np.diag(np.asarray(p.damping, float))
+    for i, (k, c) in enumerate(zip(p.stiffness, p.coupler_damping)):
+        K[i:i + 2, i:i + 2] += k * np.array([[1.0, -1.0], [-1.0, 1.0]])
+        C[i:i + 2, i:i + 2] += c * np.array([[1.0, -1.0], [-1.0, 1.0]])
+    return J, C, K
+
+
+@dataclasses.dataclass(frozen=True)
+class Discrete:
+    """Exact zero-order-hold discretization x[k+1] = Ad x[k] + Bd u[k]."""
+
+    Ad: np.ndarray
+    Bd: np.ndarray
+    dt_s: float
+
+
+class ChainModel:
+    """Linear model of the chain for one input kind; see the module docstring."""
+
+    def __init__(self, params: DriveParams, input: str = "torque") -> None:
+        if input not in INPUTS:
+            raise ModelError(f"input must be one of {INPUTS}, got {input!r}")
+        if input != "torque" and params.motor is None:
+            raise ModelError(f"input {input!r} needs motor electrics: the parameter set has no 'motor' key")
+        self.params, self.input, m = params, input, params.m
+        J, C, K = chain_matrices(params)
+        Ji = np.linalg.inv(J)
+        mot = params.motor if input != "torque" else None
+        n_el = 0 if mot is None else (1 + (mot.drive_pole_rad_s is not None))
+        n = 2 * m + n_el
+        A = np.zeros((n, n))
+        B = np.zeros((n, 1))
+        A[:m, m:2 * m] = np.eye(m)
+        A[m:2 * m, :m] = -Ji @ K
+        A[m:2 * m, m:2 * m] = -Ji @ C
+        torque_row = np.zeros(n)  # T = torque_row @ x + torque_d * u
+        torque_d = 0.0
+        if mot is None:
+            B[m, 0] = 1.0 / J[0, 0]
+            torque_d = 1.0
+        else:
+            ii = 2 * m
+            gain = mot.supply_voltage if input == "duty" else 1.0
+            A[m, ii] = mot.torque_constant / J[0, 0]
+            A[ii, m] = -mot.back_emf / mot.inductance
+            A[ii, ii] = -mot.resistance / mot.inductance
+            torque_row[ii] = mot.torque_constant
+            if mot.drive_pole_rad_s is None:
+                B[ii, 0] = gain / mot.inductance
+            else:
+                vd, pole = ii + 1, mot.drive_pole_rad_s
+                A[ii, vd] = 1.0 / mot.inductance
+                A[vd, vd] = -pole
+                B[vd, 0] = gain * pole
+        # Outputs: positions, velocities, accelerations, current, torque.
+        Cy = np.zeros((3 * m + 2, n))
+        Dy = np.zeros((3 * m + 2, 1))
+        Cy[:2 * m, :2 * m] = np.eye(2 * m)
+        Cy[2 * m:3 * m] = A[m:2 * m]
+        Dy[2 * m:3 * m] = B[m:2 * m]
+        if mot is not None:
+            Cy[3 * m, 2 * m] = 1.0
+        Cy[3 * m + 1] = torque_row
+        Dy[3 * m + 1, 0] = torque_d
+        self.A, self.B, self.C, self.D = A, B, Cy, Dy
+        self.J, self.Cmat, self.K = J, C, K
+        self.has_current = mot is not None
+        self.output_names = (
+            [f"position[{i}]" for i in range(m)] + [f"velocity[{i}]" for i in range(m)]
+            + [f"acceleration[{i}]" for i in range(m)] + ["current", "torque"]
+        )
+
+    @property
+    def n_states(self) -> int:
+        return self.A.shape[0]
+
+    def output_index(self, output: str | int) -> int:
+        if isinstance(output, (int, np.integer)):
+            output = f"position[{int(output)}]"
+        try:
+            return self.output_names.index(output)
+        except ValueError:
+            raise ModelError(f"unknown output {output!r}; outputs: {self.output_names}") from None
+
+    def ss(self, output: str | int | None = None) -> control.StateSpace:
+        """Continuous state space; all outputs, or the one named."""
+        if output is None:
+            return control.ss(self.A, self.B, self.C, self.D)
+        i = self.output_index(output)
+        return control.ss(self.A, self.B, self.C[i:i + 1], self.D[i:i + 1])
+
+    def tf(self, output: str | int = 0) -> control.TransferFunction:
+        """Transfer function from the input to one output, denominator monic.
+
+        Coefficients below 1e-10 of their polynomial's largest are rounding
+        noise of the double integrator and are set to exactly zero.
+        """
+        i = self.output_index(output)
+        num, den = _ss2tf(self.A, self.B[:, 0], self.C[i], float(self.D[i, 0]))
+        return control.tf(num, den)
+
+    def frequency_response(self, w_rad_s: np.ndarray, output: str | int = 0) -> np.ndarray:
+        """Complex response at s = j w (continuous time)."""
+        i = self.output_index(output)
+        w = np.atleast_1d(np.asarray(w_rad_s, float))
+        n = self.n_states
+        out = np.empty(w.shape, complex)
+        for k, wk in enumerate(w):
+            x = np.linalg.solve(1j * wk * np.eye(n) - self.A, self.B[:, 0])
+            out[k] = self.C[i] @ x + self.D[i, 0]
+        return out
+
+    @functools.lru_cache(maxsize=32)
+    def discretize(self, dt_s: float) -> Discrete:
+        """Exact ZOH discretization at period dt_s (matrix exponential)."""
+        if not (dt_s > 0 and np.isfinite(dt_s)):
+            raise ModelError(f"dt_s must be > 0 and finite, got {dt_s!r}")
+        n = self.n_states
+        M = np.zeros((n + 1, n + 1))
+        M[:n, :n], M[:n, n:] = self.A, self.B
+        E = scipy.linalg.expm(M * dt_s)
+        return Discrete(E[:n, :n].copy(), E[:n, n].copy(), float(dt_s))
+
+    def modal_frequencies_rad_s(self) -> np.ndarray:
+        """Undamped natural frequencies sqrt(eig(J^-1 K)), ascending (0 = rigid-body mode)."""
+        lam = np.linalg.eigvals(np.linalg.solve(self.J, self.K)).real
+        return np.sqrt(np.clip(np.sort(lam), 0.0, None))
+
+    # --- two-inertia figures (SPEC 2.1) ----------------------------------
+    def _two(self) -> tuple[float, float, float]:
+        if self.params.m != 2:
+            raise ModelError("w_ar, w_r, peak and dip are defined for m = 2")
+        Ja, Jl = self.params.inertias
+        return Ja, Jl, self.params.stiffness[0]
+
+    @property
+    def w_ar_rad_s(self) -> float:
+        Ja, Jl, Kc = self._two()
+        return float(np.sqrt(Kc / Jl))
+
+    @property
+    def w_r_rad_s(self) -> float:
+        Ja, Jl, Kc = self._two()
+        return float(np.sqrt(Kc * (Ja + Jl) / (Ja * Jl)))
+
+    @property
+    def gain_separation_db(self) -> float:
+        return float(40.0 * np.log10(self.w_r_rad_s / self.w_ar_rad_s))
+
+    def gain_db(self, w_rad_s, output: str | int = 0) -> np.ndarray:
+        return 20.0 * np.log10(np.abs(self.frequency_response(w_rad_s, output)))
+
+    def peak_dip(self, output: str | int = 0) -> dict[str, float]:
+        """Actuator-response peak near w_r and dip near w_ar (local extrema, dB)."""
+        wr, war = self.w_r_rad_s, self.w_ar_rad_s
+        g = lambda w: float(self.gain_db(w, output)[0])  # noqa: E731
+        pk = scipy.optimize.minimize_scalar(lambda w: -g(w), bounds=(0.9 * wr, 1.1 * wr), method="bounded",
+                                            options={"xatol": 1e-9 * wr})
+        dp = scipy.optimize.minimize_scalar(g, bounds=(0.9 * war, 1.1 * war), method="bounded",
+                                            options={"xatol": 1e-9 * war})
+        return {"peak_db": -pk.fun, "peak_w_rad_s": float(pk.x), "dip_db": dp.fun, "dip_w_rad_s": float(dp.x),
+                "peak_to_dip_db": -pk.fun - dp.fun}
+
+
+def _clean(c: np.ndarray) -> np.ndarray:
+    c = np.real_if_close(np.asarray(c, float))
+    scale = np.max(np.abs(c)) if c.size else 0.0
+    c = np.where(np.abs(c) < 1e-10 * scale, 0.0, c)
+    nz = np.flatnonzero(c)
+    return c[nz[0]:] if nz.size else np.zeros(1)
+
+
+def _ss2tf(A: np.ndarray, b: np.ndarray, c: np.ndarray, d: float) -> tuple[np.ndarray, np.ndarray]:
+    """SISO transfer function by the determinant identity
+    num(s) = det(sI - A + b c) - det(sI - A) + d det(sI - A), den = det(sI - A)."""
+    den = np.poly(A).real
+    num = np.poly(A - np.outer(b, c)).real - den + d * den
+    return _clean(num), _clean(den)
