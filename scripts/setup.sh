@@ -15,6 +15,9 @@
 set -euo pipefail
 TORSION_ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 cd "$TORSION_ROOT"
+# One setup at a time (parallel shells, test sessions): wait for the lock.
+exec 9>"$TORSION_ROOT/.setup.lock"
+flock 9
 log() { printf '[setup] %s\n' "$*" >&2; }
 
 PY=${TORSION_PYTHON:-python3}
