@@ -1,0 +1,420 @@
+"""Write rosbag2 bags (metadata version 9, MCAP storage) from raw CDR, ROS-free.
+
+Usage (a node's callback, a script with arrays, a test)::
+
+    from torsion.bag import BagWriter
+
+    with BagWriter("bags/run1") as bag:              # creates bags/run1/ (must not exist)
+        bag.add_topic("state", "torsion_msgs/msg/State", qos=CONTROL_QOS)
+        bag.write("state", log_time_ns, cdr_bytes)   # publish time: header stamp, else log time
+        bag.write("state", log_time_ns, cdr_bytes, publish_time_ns=t_ns)
+    # on close: summary + statistics in each .mcap, metadata.yaml written
+
+``add_topic(name, msgtype, qos=None)``: ``msgtype`` is ``pkg/msg/Type`` (or
+``pkg/Type``); ``qos`` one profile or a list (an rclpy ``QoSProfile``, a
+rosbag2-style mapping, or a rosbags ``Qos``; default reliable, volatile,
+keep-last 100). The full message definition and the RIHS01 type hash come from
+:class:`torsion.bag.msgdefs.MessageTypes` (installed ``.msg``/``.json`` files).
+Topics may be added at any time, also after messages were written.
+
+``write(topic, log_time_ns, cdr, publish_time_ns=None)``: ``cdr`` is the
+serialized message exactly as it went over DDS (encapsulation header first).
+``log_time_ns`` is the receive time (ns since the epoch, or simulated time);
+``publish_time_ns`` defaults to the header stamp of messages that start with a
+``std_msgs/Header``, else to ``log_time_ns``.
+
+Options: ``chunk_size`` (bytes of uncompressed messages per MCAP chunk),
+``chunk_interval_s`` (a chunk is closed at least this often, so a killed
+writer loses at most that much), ``compression`` ('' or 'zstd': zstd chunks),
+``max_file_size`` (bytes) and ``max_file_duration_s`` (split into
+``<name>_1.mcap``, ...; 0 = never), ``custom_data`` (metadata.yaml's map).
+
+Layout (what ``ros2 bag info/play`` and Foxglove expect, SPEC section 7):
+folder ``<name>/`` with ``metadata.yaml`` and ``<name>_0.mcap`` (profile
+``ros2``); schemas ``pkg/msg/Type`` / ``ros2msg`` with full definitions;
+channels ``cdr`` with metadata ``offered_qos_profiles`` and
+``topic_type_hash``; a ``rosbag2`` metadata record (``serialized_metadata``);
+chunk indexes, message indexes, statistics and summary offsets. Connections
+are managed by ``rosbags.rosbag2.Writer`` (path checks, QoS serialization,
+duplicate detection); the MCAP records are written by the ``mcap`` library's
+``Writer`` plugged in as rosbags' storage backend, since rosbags' own MCAP
+backend omits ``topic_type_hash``, stores log time as publish time, has a
+fixed 1 MiB chunk, buffers in user space and cannot split.
+
+Crash safety: the file is written with unbuffered ``os.write`` calls, one per
+record group, so what the kernel has is exactly the closed chunks plus at most
+a partial last one; ``torsion.bag.repair`` rebuilds the summary and
+metadata.yaml from the chunks. A failed write (disk full, file size limit)
+raises :class:`BagWriteError` after truncating the partial chunk and closing
+the file with a summary and metadata.yaml: every message of every closed chunk
+is kept, and the error says how many were lost.
+"""
+from __future__ import annotations
+
+import errno
+import os
+import signal
+import time
+from dataclasses import dataclass
+from functools import partial
+from importlib.metadata import version as _pkg_version
+from pathlib import Path
+from types import TracebackType
+from typing import Any
+
+from mcap.writer import CompressionType
+from mcap.writer import Writer as McapWriter
+from rosbags.interfaces import Connection
+from rosbags.rosbag2 import StoragePlugin
+from rosbags.rosbag2 import Writer as Rosbag2Writer
+from rosbags.rosbag2.enums import CompressionFormat, CompressionMode
+from rosbags.rosbag2.errors import WriterError
+
+from . import metadata as md
+from .errors import BagError, BagTypeError, BagWriteError
+from .msgdefs import MessageTypes, header_stamp_ns
+
+LIBRARY = f"torsion-bag (mcap {_pkg_version('mcap')}, rosbags {_pkg_version('rosbags')})"
+
+
+class _FdStream:
+    """Unbuffered binary sink for mcap.Writer: every write goes to the kernel at once."""
+
+    def __init__(self, path: Path) -> None:
+        self.path = path
+        self.fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o644)
+        self.pos = 0
+        #: file offset after the last complete write call
+        self.good = 0
+
+    def write(self, data) -> int:
+        view = memoryview(data)
+        while view.nbytes:
+            n = os.write(self.fd, view)
+            self.pos += n
+            view = view[n:]
+        self.good = self.pos
+        return len(data)
+
+    def tell(self) -> int:
+        return self.pos
+
+    def flush(self) -> None:
+        pass
+
+    def close(self) -> None:
+        if self.fd >= 0:
+            os.close(self.fd)
+            self.fd = -1
+
+
+@dataclass
+class _Options:
+    chunk_size: int
+    chunk_interval_s: float
+    compression: str
+    max_file_size: int
+    max_file_duration_ns: int
+
+
+class _McapFile:
+    """One ``<name>_<i>.mcap`` being written through mcap.Writer."""
+
+    def __init__(self, path: Path, opts: _Options) -> None:
+        self.path = path
+        self.stream = _FdStream(path)
+        self.writer = McapWriter(self.stream, chunk_size=opts.chunk_size,
+                                 compression=CompressionType.ZSTD if opts.compression == "zstd"
+                                 else CompressionType.NONE)
+        self.writer.start(profile="ros2", library=LIBRARY)
+        self.info = md.FileInfo(path.name)
+        self.counts: dict[int, int] = {}
+        self.chunk_started = time.monotonic()
+
+
+class McapStorage:
+    """rosbags storage plugin (its ``StorageWriter`` protocol) on top of the mcap library."""
+
+    def __init__(self, path: Path, compression: CompressionMode, *, options: _Options) -> None:
+        self.folder = Path(path)
+        self.opts = options
+        if compression == CompressionMode.STORAGE:
+            self.opts.compression = "zstd"
+        self.schemas: dict[str, tuple[str, str]] = {}  # msgtype -> (encoding, text)
+        self.channels: list[tuple[Connection, dict[str, str]]] = []
+        self.files: list[_McapFile] = []
+        self.file: _McapFile | None = None
+        self._schema_ids: dict[str, int] = {}
+        self._channel_ids: dict[int, int] = {}  # connection id -> channel id in the current file
+        self._open_next()
+
+    # -- rosbags protocol ----------------------------------------------------------
+    def add_msgtype(self, connection: Connection) -> None:
+        enc = "ros2msg" if connection.msgdef.format.name == "MSG" else "ros2idl"
+        self.schemas[connection.msgtype] = (enc, connection.msgdef.data)
+        self._register_schema(connection.msgtype)
+
+    def add_connection(self, connection: Connection, offered_qos_profiles: str) -> None:
+        meta = {"offered_qos_profiles": offered_qos_profiles, "topic_type_hash": connection.digest}
+        self.channels.append((connection, meta))
+        self._register_channel(connection, meta)
+
+    def write(self, connection: Connection, timestamp: int, data: bytes | memoryview) -> None:
+        self.write_message(connection.id, timestamp, timestamp, data)
+
+    def close(self, version: int, metadata: str) -> None:  # pragma: no cover - BagWriter closes
+        raise NotImplementedError("BagWriter closes the storage with finish_file()")
+
+    def abort(self) -> None:
+        if self.file is not None:
+            self.file.stream.close()
+
+    # -- files -------------------------------------------------------------------
+    def _open_next(self) -> None:
+        path = self.folder / f"{self.folder.name}_{len(self.files)}.mcap"
+        self.file = _McapFile(path, self.opts)
+        self.files.append(self.file)
+        self._schema_ids.clear()
+        self._channel_ids.clear()
+        for msgtype in self.schemas:
+            self._register_schema(msgtype)
+        for conn, meta in self.channels:
+            self._register_channel(conn, meta)
+
+    def _register_schema(self, msgtype: str) -> None:
+        enc, text = self.schemas[msgtype]
+        self._schema_ids[msgtype] = self.file.writer.register_schema(msgtype, enc, text.encode())
+
+    def _register_channel(self, conn: Connection, meta: dict[str, str]) -> None:
+        cid = self.file.writer.register_channel(conn.topic, "cdr", self._schema_ids[conn.msgtype], meta)
+        self._channel_ids[conn.id] = cid
+        self.file.counts.setdefault(cid, 0)
+
+    def write_message(self, conn_id: int, log_time_ns: int, publish_time_ns: int, data) -> None:
+        f = self.file
+        cid = self._channel_ids[conn_id]
+        f.writer.add_message(cid, log_time_ns, data, publish_time_ns)
+        info = f.info
+        if info.count == 0:
+            info.start_ns = info.end_ns = log_time_ns
+        elif log_time_ns < info.start_ns:
+            info.start_ns = log_time_ns
+        elif log_time_ns > info.end_ns:
+            info.end_ns = log_time_ns
+        info.count += 1
+        f.counts[cid] += 1
+        now = time.monotonic()
+        if now - f.chunk_started >= self.opts.chunk_interval_s:
+            f.writer.flush()
+            f.chunk_started = now
+
+    def should_split(self) -> bool:
+        f = self.file
+        if f is None or f.info.count == 0:
+            return False
+        if self.opts.max_file_size and f.stream.pos >= self.opts.max_file_size:
+            return True
+        return bool(self.opts.max_file_duration_ns and
+                    f.info.end_ns - f.info.start_ns >= self.opts.max_file_duration_ns)
+
+    def finish_file(self, serialized_metadata: str) -> None:
+        f = self.file
+        f.writer.add_metadata("rosbag2", {"serialized_metadata": serialized_metadata})
+        f.writer.finish()
+        f.stream.close()
+        self.file = None
+
+    def split(self, serialized_metadata: str) -> None:
+        self.finish_file(serialized_metadata)
+        self._open_next()
+
+
+class _Rosbag2Writer(Rosbag2Writer):
+    """rosbags' rosbag2 writer with the mcap-library storage (see module docstring)."""
+
+
+class BagWriter:
+    """A rosbag2 bag being written (see the module docstring for the API and the layout)."""
+
+    def __init__(self, path: str | os.PathLike, *, chunk_size: int = 256 * 1024,
+                 chunk_interval_s: float = 1.0, compression: str = "",
+                 max_file_size: int = 0, max_file_duration_s: float = 0.0,
+                 custom_data: dict[str, str] | None = None,
+                 types: MessageTypes | None = None) -> None:
+        if compression not in ("", "zstd"):
+            raise BagError(f"compression {compression!r} is not one of '', 'zstd'")
+        if chunk_size <= 0 or chunk_interval_s <= 0:
+            raise BagError(f"chunk_size ({chunk_size}) and chunk_interval_s ({chunk_interval_s}) must be > 0")
+        self.path = Path(path)
+        self.types = types or MessageTypes()
+        self._opts = _Options(int(chunk_size), float(chunk_interval_s), compression, int(max_file_size),
+                              int(max_file_duration_s * 1e9))
+        try:
+            self._rb = _Rosbag2Writer(self.path, version=md.VERSION, storage_plugin=StoragePlugin.MCAP)
+        except WriterError as err:
+            raise BagError(str(err)) from err
+        self._rb.STORAGE_PLUGINS = {StoragePlugin.MCAP: partial(McapStorage, options=self._opts)}
+        if compression == "zstd":
+            self._rb.set_compression(CompressionMode.STORAGE, CompressionFormat.ZSTD)
+        for k, v in (custom_data or {}).items():
+            self._rb.set_custom_data(str(k), str(v))
+        self._topics: dict[str, tuple[int, md.TopicInfo, bool]] = {}
+        self._storage: McapStorage | None = None
+        self._closed = False
+        self.error: BagWriteError | None = None
+        self._open()
+
+    # -- API ---------------------------------------------------------------------
+    def add_topic(self, name: str, msgtype: str, qos: Any = None) -> None:
+        """Register a topic (see module docstring). Raises BagTypeError for an unknown type."""
+        self._check_open()
+        if name in self._topics:
+            if self._topics[name][1].msgtype != self.types.ensure(msgtype):
+                raise BagTypeError(f"topic {name!r} already added with type {self._topics[name][1].msgtype}")
+            return
+        msgtype = self.types.ensure(msgtype)
+        profiles = md.to_qos_list(qos)
+        rihs01 = self.types.rihs01(msgtype)
+        try:
+            conn = self._rb.add_connection(name, msgtype, msgdef=self.types.definition(msgtype), rihs01=rihs01,
+                                           offered_qos_profiles=profiles)
+        except OSError as err:
+            self._fail(err)
+        self._topics[name] = (conn.id, md.TopicInfo(name, msgtype, rihs01, profiles),
+                              self.types.has_header(msgtype))
+
+    def has_topic(self, name: str) -> bool:
+        return name in self._topics
+
+    def write(self, topic: str, log_time_ns: int, cdr: bytes | memoryview,
+              publish_time_ns: int | None = None) -> None:
+        """Append one message (see module docstring). Raises BagWriteError when the disk is full."""
+        try:
+            conn_id, tinfo, has_header = self._topics[topic]
+        except KeyError:
+            self._check_open()
+            raise BagTypeError(f"topic {topic!r} was not added (add_topic first)") from None
+        if publish_time_ns is None:
+            publish_time_ns = header_stamp_ns(cdr) if has_header else log_time_ns
+        st = self._storage
+        try:
+            st.write_message(conn_id, int(log_time_ns), int(publish_time_ns), cdr)
+            tinfo.count += 1
+            if st.should_split():
+                st.split(self._serialized())
+                md.write(self.path, self.info())
+        except OSError as err:
+            self._fail(err)
+        except AttributeError:
+            self._check_open()
+            raise
+
+    def flush(self) -> None:
+        """Close the open chunk now (its messages are then safe from a kill)."""
+        self._check_open()
+        try:
+            self._storage.file.writer.flush()
+        except OSError as err:
+            self._fail(err)
+
+    def info(self) -> md.BagInfo:
+        """What the bag holds so far (counts per topic and per file)."""
+        files = [f.info for f in (self._storage.files if self._storage else [])]
+        return md.BagInfo(topics=[t for _, t, _ in self._topics.values()], files=files,
+                          custom_data=dict(self._rb.custom_data))
+
+    @property
+    def message_count(self) -> int:
+        return sum(t.count for _, t, _ in self._topics.values())
+
+    @property
+    def files(self) -> list[Path]:
+        return [f.path for f in self._storage.files] if self._storage else []
+
+    def close(self) -> None:
+        """Finish the open file (summary, statistics) and write metadata.yaml. Idempotent."""
+        if self._closed:
+            return
+        self._closed = True
+        st = self._storage
+        if st is None or st.file is None:
+            return
+        try:
+            st.finish_file(self._serialized())
+            md.write(self.path, self.info())
+        except OSError as err:
+            self._closed = False
+            self._fail(err)
+
+    def __enter__(self) -> "BagWriter":
+        return self
+
+    def __exit__(self, exc_type: type[BaseException] | None, exc: BaseException | None,
+                 tb: TracebackType | None) -> None:
+        if self.error is None:
+            self.close()
+
+    # -- internals -------------------------------------------------------------------
+    def _open(self) -> None:
+        try:
+            self._rb.open()
+        except WriterError as err:
+            raise BagError(str(err)) from err
+        except OSError as err:
+            raise BagWriteError(err.errno, f"cannot create bag {self.path}: {err.strerror}") from err
+        self._storage = self._rb.storage
+
+    def _recount(self) -> None:
+        st = self._storage
+        for conn_id, t, _ in self._topics.values():
+            cid = st._channel_ids.get(conn_id, conn_id)
+            t.count = sum(f.counts.get(cid, 0) for f in st.files)
+
+    def _serialized(self) -> str:
+        return md.dumps(self.info(), top_key=False)
+
+    def _check_open(self) -> None:
+        if self.error is not None:
+            raise self.error
+        if self._closed or self._storage is None:
+            raise BagError(f"bag {self.path} is closed")
+
+    def _fail(self, err: OSError) -> None:
+        """A write failed: keep every closed chunk, close the file with a summary, raise BagWriteError."""
+        from .repair import repair_file  # late: repair imports the reader
+
+        st = self._storage
+        f = st.file
+        written = self.message_count
+        kept = 0
+        note = ""
+        if f is not None:
+            f.stream.close()
+            st.file = None
+            try:
+                result = repair_file(f.path, in_place=True)
+                f.info.count, f.info.start_ns, f.info.end_ns = result.message_count, result.start_ns, result.end_ns
+                f.counts = {cid: result.counts.get(cid, 0) for cid in f.counts}
+                self._recount()
+            except Exception as rerr:  # noqa: BLE001 - reported in the error below
+                note = f"; closing the file failed too ({rerr}): run 'torsion bag repair {self.path}' when there is space"
+        kept = self.message_count
+        try:
+            md.write(self.path, self.info())
+        except OSError as merr:
+            note += f"; metadata.yaml not written ({merr.strerror})"
+        self._closed = True
+        reason = "disk full" if err.errno in (errno.ENOSPC, errno.EDQUOT) else \
+            "file size limit reached" if err.errno == errno.EFBIG else (err.strerror or str(err))
+        self.error = BagWriteError(
+            err.errno, f"writing bag {self.path} failed: {reason}; the bag is closed and keeps "
+                       f"{kept} of {written} messages (the {written - kept} of the unfinished chunk are lost){note}")
+        raise self.error from err
+
+
+def ignore_sigxfsz() -> None:
+    """Make a file-size limit (RLIMIT_FSIZE) an EFBIG error instead of killing the process."""
+    signal.signal(signal.SIGXFSZ, signal.SIG_IGN)
+
+
+__all__ = ["BagWriter", "McapStorage", "LIBRARY", "ignore_sigxfsz"]
