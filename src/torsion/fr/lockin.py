@@ -1,0 +1,157 @@
+"""Lock-in (single-bin DFT) estimate of one stepped-sine point.
+
+Over a window of N samples holding exactly P periods (``N dt w = 2 pi P``)
+the complex fundamental of a signal x is
+
+    X = (2 / N) sum_n x[n] exp(-j w n dt)
+
+and a constant offset or a harmonic k w (k integer) contributes exactly
+nothing. The response is G = Y / U of the output fundamental over the input
+fundamental, both taken over the same samples, so it does not matter how the
+input was produced (an open-loop excitation, or a command that a stabilizing
+loop shaped): for an LTI plant in periodic steady state Y = G U holds bin by
+bin.
+
+Quality figures, all from the same window:
+
+* ``quality_db``: fundamental-to-residual ratio of the output, the residual
+  being what is left after removing its mean and its fundamental (harmonics,
+  transients, noise), 20 log10(rms fundamental / rms residual);
+* ``thd``: total harmonic distortion of the output, harmonics 2..5 (those
+  below Nyquist) over the fundamental;
+* ``coherence``: the window is split in P one-period segments; each segment's
+  input and output are fitted by least squares with offset + cos + sin (exact
+  for a sinusoid whatever the segment length), and
+  |sum Y_i U_i*|^2 / (sum |U_i|^2 sum |Y_i|^2) is 1 when the ratio is the same
+  in every period and drops with transients, drift, noise or nonlinearity.
+"""
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+
+from torsion.fr.errors import EstimateError
+
+#: Ratio cap for noise-free data (a residual of exactly zero).
+QUALITY_CAP_DB = 300.0
+
+
+@dataclasses.dataclass(frozen=True)
+class PointEstimate:
+    """Frequency-response estimate of one point."""
+
+    w_rad_s: float
+    response: complex         # G = Y / U
+    gain_db: float
+    phase_deg: float          # principal value, (-180, 180]
+    input_amplitude: float    # |U|, input fundamental amplitude
+    output_amplitude: float   # |Y|
+    quality_db: float
+    coherence: float
+    thd: float
+    periods: int
+    samples: int
+
+
+def fundamental(x: np.ndarray, w_rad_s: float, dt_s: float, harmonic: int = 1) -> complex:
+    """Complex amplitude (2/N) sum x[n] e^{-j h w n dt} over the given samples."""
+    x = np.asarray(x, float)
+    n = np.arange(x.size)
+    return complex(2.0 / x.size * np.dot(x, np.exp(-1j * harmonic * w_rad_s * dt_s * n)))
+
+
+def _segment_fits(x: np.ndarray, w_rad_s: float, dt_s: float, periods: int) -> np.ndarray:
+    """Per-period complex amplitude by least squares on [1, cos, sin]."""
+    n = np.arange(x.size)
+    edges = np.round(np.linspace(0, x.size, periods + 1)).astype(int)
+    out = np.empty(periods, complex)
+    ph = w_rad_s * dt_s * n
+    c, s = np.cos(ph), np.sin(ph)
+    for i in range(periods):
+        a, b = edges[i], edges[i + 1]
+        M = np.column_stack([np.ones(b - a), c[a:b], s[a:b]])
+        coef, *_ = np.linalg.lstsq(M, x[a:b], rcond=None)
+        out[i] = coef[1] - 1j * coef[2]   # x ~ Re(X e^{j w t}) = Xr cos - Xi sin
+    return out
+
+
+def estimate_point(u: np.ndarray, y: np.ndarray, w_rad_s: float, dt_s: float, periods: int) -> PointEstimate:
+    """Lock-in estimate of G = Y/U from input u and output y over P whole periods.
+
+    Raises:
+        EstimateError: on mismatched lengths, non-finite samples, too few
+            samples, or an input with no fundamental.
+    """
+    u = np.asarray(u, float)
+    y = np.asarray(y, float)
+    if u.shape != y.shape or u.ndim != 1:
+        raise EstimateError(f"input and output must be 1-D of equal length, got {u.shape} and {y.shape}")
+    if u.size < 3:
+        raise EstimateError(f"need at least 3 samples, got {u.size}")
+    if not (np.all(np.isfinite(u)) and np.all(np.isfinite(y))):
+        raise EstimateError("non-finite samples in the measurement window")
+    if not (w_rad_s > 0 and periods >= 1):
+        raise EstimateError(f"need w_rad_s > 0 and periods >= 1, got {w_rad_s!r}, {periods!r}")
+    # Lock-in on de-meaned signals (the mean is orthogonal anyway; de-meaning
+    # keeps a large position offset from costing floating-point digits).
+    uc, yc = u - u.mean(), y - y.mean()
+    U = fundamental(uc, w_rad_s, dt_s)
+    Y = fundamental(yc, w_rad_s, dt_s)
+    if abs(U) == 0 or not math.isfinite(abs(U)):
+        raise EstimateError(f"input has no fundamental at {w_rad_s:g} rad/s (|U| = {abs(U)!r})")
+    G = Y / U
+    n = np.arange(y.size)
+    fit = np.real(Y * np.exp(1j * w_rad_s * dt_s * n))
+    resid = yc - fit
+    rms_fund = abs(Y) / math.sqrt(2.0)
+    rms_res = float(np.sqrt(np.mean(resid ** 2)))
+    if rms_res == 0.0:
+        quality = QUALITY_CAP_DB
+    elif rms_fund == 0.0:
+        quality = -QUALITY_CAP_DB
+    else:
+        quality = min(QUALITY_CAP_DB, 20.0 * math.log10(rms_fund / rms_res))
+    nyq = math.pi / dt_s
+    harm = [abs(fundamental(yc, w_rad_s, dt_s, h)) for h in range(2, 6) if h * w_rad_s < nyq]
+    thd = float(np.sqrt(np.sum(np.square(harm))) / abs(Y)) if harm and abs(Y) > 0 else 0.0
+    if periods >= 2:
+        Us = _segment_fits(uc, w_rad_s, dt_s, periods)
+        Ys = _segment_fits(yc, w_rad_s, dt_s, periods)
+        den = float(np.sum(np.abs(Us) ** 2) * np.sum(np.abs(Ys) ** 2))
+        coh = float(abs(np.sum(Ys * np.conj(Us))) ** 2 / den) if den > 0 else 0.0
+    else:
+        coh = float("nan")
+    return PointEstimate(
+        w_rad_s=float(w_rad_s), response=complex(G), gain_db=20.0 * math.log10(abs(G)) if abs(G) > 0 else -math.inf,
+        phase_deg=math.degrees(math.atan2(G.imag, G.real)), input_amplitude=abs(U), output_amplitude=abs(Y),
+        quality_db=quality, coherence=min(1.0, coh) if math.isfinite(coh) else coh, thd=thd,
+        periods=int(periods), samples=int(y.size))
+
+
+def unwrap_deg(phases_deg: np.ndarray, start_branch_deg: float | None = None) -> np.ndarray:
+    """Unwrap a phase sequence (deg) along the sweep.
+
+    The first value is put on the branch nearest ``start_branch_deg`` when
+    given (e.g. the model's phase), else on (-180, 180] with a value within
+    1 deg of +-180 put at -180 side (a double integrator reads -180).
+    """
+    p = np.asarray(phases_deg, float).copy()
+    if p.size == 0:
+        return p
+    if start_branch_deg is not None:
+        p[0] = start_branch_deg + ((p[0] - start_branch_deg + 180.0) % 360.0 - 180.0)
+    elif p[0] > 179.0:
+        p[0] -= 360.0
+    for i in range(1, p.size):
+        p[i] = p[i - 1] + ((p[i] - p[i - 1] + 180.0) % 360.0 - 180.0)
+    return p
+
+
+def wrap_deg(d: np.ndarray | float) -> np.ndarray | float:
+    """Wrap a phase difference to [-180, 180)."""
+    return (np.asarray(d, float) + 180.0) % 360.0 - 180.0
+
+
+__all__ = ["PointEstimate", "estimate_point", "fundamental", "unwrap_deg", "wrap_deg", "QUALITY_CAP_DB"]

@@ -1,0 +1,68 @@
+"""The analyzer's weak stabilizing loop for open-loop sweeps of a free plant.
+
+The chain has a double pole at the origin (rigid-body mode). A sine torque
+applied to it from rest leaves a velocity offset, so the position ramps, and
+a ramp correlated with sin/cos over whole periods is *not* zero
+(integral of t sin(w t) over P periods = -2 pi P / w^2): a plain open-loop
+lock-in is biased. The analyzer therefore closes a weak PD loop on the
+actuator,
+
+    u = r - kp th_a - kd th_a'
+
+with r the excitation, and estimates the plant from the command actually
+applied, G = Y/U = (Y/R)/(U/R): both fundamentals are taken over the same
+window, and for an LTI plant in periodic steady state Y = G U holds exactly,
+whatever the loop, so the estimate is unbiased; the loop only makes every
+signal bounded and periodic (it puts the rigid-body poles in the left half
+plane, and its actuator velocity feedback also damps the resonance, so
+transients die within the settling time). ``gains_for`` puts the rigid-body
+closed-loop poles at about ``w_rad_s`` with damping ``zeta`` (rigid-body
+approximation, inertia J_total).
+"""
+from __future__ import annotations
+
+import dataclasses
+import math
+
+from torsion.fr.errors import PlanError
+from torsion.params import DriveParams
+
+
+@dataclasses.dataclass(frozen=True)
+class StabilizingLoop:
+    """u = r - kp * position - kd * velocity (command units per rad, per rad/s)."""
+
+    kp: float = 0.0
+    kd: float = 0.0
+
+    def __post_init__(self) -> None:
+        for name in ("kp", "kd"):
+            v = getattr(self, name)
+            if not (isinstance(v, (int, float)) and math.isfinite(v) and v >= 0):
+                raise PlanError(f"stabilizing loop gain '{name}' must be finite and >= 0, got {v!r}")
+
+    def command(self, r: float, position_rad: float, velocity_rad_s: float) -> float:
+        return r - self.kp * position_rad - self.kd * velocity_rad_s
+
+
+def gains_for(params: DriveParams, w_rad_s: float, zeta: float = 1.0, input: str = "torque") -> StabilizingLoop:
+    """Weak PD gains placing the rigid-body poles near w_rad_s (damping zeta).
+
+    Torque input: kp = J w^2, kd = 2 zeta w J with J the total inertia. Voltage
+    or duty input: the same torque gains through the motor's static torque per
+    volt K_t / R (and per duty K_t V_s / R); back EMF only adds damping.
+    """
+    if not (w_rad_s > 0 and math.isfinite(w_rad_s)):
+        raise PlanError(f"stabilizing loop frequency must be > 0 rad/s, got {w_rad_s!r}")
+    J = sum(params.inertias)
+    kp, kd = J * w_rad_s ** 2, 2.0 * zeta * w_rad_s * J
+    if input != "torque":
+        mot = params.motor
+        if mot is None:
+            raise PlanError(f"input {input!r} needs motor parameters")
+        per = mot.torque_constant / mot.resistance * (mot.supply_voltage if input == "duty" else 1.0)
+        kp, kd = kp / per, kd / per
+    return StabilizingLoop(kp=kp, kd=kd)
+
+
+__all__ = ["StabilizingLoop", "gains_for"]
