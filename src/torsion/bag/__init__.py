@@ -11,8 +11,10 @@ from .errors import BagError, BagFormatError, BagMetadataError, BagTruncatedErro
 from .msgdefs import MessageTypes, header_stamp_ns
 from .reader import Bag, BagMessage, field_arrays, info, open_bag, read_messages
 from .repair import repair, scan
+from .play import Player, PlayEvent
+from .record import Recorder
 from .writer import BagWriter
 
-__all__ = ["BagWriter", "Bag", "BagMessage", "read_messages", "info", "field_arrays", "open_bag", "repair", "scan",
+__all__ = ["BagWriter", "Recorder", "Player", "PlayEvent", "Bag", "BagMessage", "read_messages", "info", "field_arrays", "open_bag", "repair", "scan",
            "MessageTypes", "header_stamp_ns", "BagError", "BagFormatError", "BagMetadataError",
            "BagTruncatedError", "BagTypeError", "BagWriteError"]

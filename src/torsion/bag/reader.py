@@ -125,6 +125,14 @@ class Bag:
                 t["count"] += counts.get(cid, 0)
         return out
 
+    def resolve(self, topic: str) -> str:
+        """``topic`` as named in the bag: 'state' finds '/state' and vice versa."""
+        names = self.topics()
+        if topic in names:
+            return topic
+        alt = topic[1:] if topic.startswith("/") else "/" + topic
+        return alt if alt in names else topic
+
     def time_range_ns(self) -> tuple[int, int]:
         stats = [s.statistics for s in self._summaries if s.statistics and s.statistics.message_count]
         if not stats:
@@ -136,7 +144,7 @@ class Bag:
         """Messages in log-time order (per file, files in order)."""
         if isinstance(topics, str):
             topics = [topics]
-        topics = list(topics) if topics is not None else None
+        topics = [self.resolve(t) for t in topics] if topics is not None else None
         store = self.typestore
         for f in self.files:
             with open(f, "rb") as fh:
@@ -216,6 +224,7 @@ def field_arrays(bag: str | os.PathLike | Bag, topic: str, fields: Sequence[str]
         BagError: a field path that does not exist in the message type, or a topic not in the bag.
     """
     b = bag if isinstance(bag, Bag) else Bag(bag)
+    topic = b.resolve(topic)
     if topic not in b.topics():
         raise BagError(f"topic {topic!r} is not in {b.path}; it has {sorted(b.topics())}")
     getters = []

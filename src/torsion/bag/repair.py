@@ -88,7 +88,7 @@ def _parse_chunk(res: ScanResult, chunk: Chunk) -> dict[int, MessageIndex]:
         elif opcode == Opcode.MESSAGE:
             m = Message.read(stream, rec_len)
             msgs.append(m)
-            indexes.setdefault(m.channel_id, MessageIndex(m.channel_id, [])).records.append((m.log_time, offset))
+            indexes.setdefault(m.channel_id, MessageIndex(channel_id=m.channel_id, records=[])).records.append((m.log_time, offset))
         else:
             stream.read(rec_len)
     for m in msgs:
@@ -156,8 +156,11 @@ def scan(path: str | os.PathLike) -> ScanResult:
                      res.end_ns) = snapshot
                     res.problem = f"chunk at byte {pos} is corrupt ({err})"
                     break
-                last_chunk = ChunkIndex(chunk.message_start_time, chunk.message_end_time, pos, 9 + length,
-                                        {}, 0, chunk.compression, len(chunk.data), chunk.uncompressed_size)
+                last_chunk = ChunkIndex(
+                    message_start_time=chunk.message_start_time, message_end_time=chunk.message_end_time,
+                    chunk_start_offset=pos, chunk_length=9 + length, message_index_offsets={},
+                    message_index_length=0, compression=chunk.compression, compressed_size=len(chunk.data),
+                    uncompressed_size=chunk.uncompressed_size)
                 res.chunk_indexes.append(last_chunk)
                 res.missing_indexes = list(expected_idx.values())
             elif opcode == Opcode.MESSAGE_INDEX:
@@ -168,7 +171,7 @@ def scan(path: str | os.PathLike) -> ScanResult:
                     res.missing_indexes = [m for m in res.missing_indexes if m.channel_id != mi.channel_id]
             elif opcode == Opcode.METADATA:
                 meta = Metadata.read(stream)
-                res.metadata.append((MetadataIndex(pos, 9 + length, meta.name), meta))
+                res.metadata.append((MetadataIndex(offset=pos, length=9 + length, name=meta.name), meta))
             elif opcode == Opcode.DATA_END:
                 in_summary = True
                 res.good_end = pos
@@ -207,7 +210,8 @@ def repair_file(path: str | os.PathLike, *, in_place: bool = True,
     if not any(meta.name == "rosbag2" for _, meta in res.metadata):
         text = serialized_metadata if serialized_metadata is not None else \
             md.dumps(bag_info_from_scans([res], Path(path).parent), top_key=False)
-        res.metadata.append((MetadataIndex(0, 0, "rosbag2"), Metadata("rosbag2", {"serialized_metadata": text})))
+        res.metadata.append((MetadataIndex(offset=0, length=0, name="rosbag2"),
+                             Metadata(name="rosbag2", metadata={"serialized_metadata": text})))
     with open(path, "r+b") as fh:
         fh.truncate(res.good_end)
         fh.seek(res.good_end)
@@ -225,7 +229,7 @@ def repair_file(path: str | os.PathLike, *, in_place: bool = True,
                 before = data.count
                 meta.write(data)
                 idx.length = data.count - before
-        DataEnd(0).write(data)
+        DataEnd(data_section_crc=0).write(data)
         summary_start = res.good_end + data.count
         summary = RecordBuilder()
         offsets: list[SummaryOffset] = []
@@ -236,7 +240,8 @@ def repair_file(path: str | os.PathLike, *, in_place: bool = True,
             start = summary.count
             for r in records:
                 r.write(summary)
-            offsets.append(SummaryOffset(opcode, summary_start + start, summary.count - start))
+            offsets.append(SummaryOffset(group_opcode=opcode, group_start=summary_start + start,
+                                         group_length=summary.count - start))
 
         group(Opcode.SCHEMA, list(res.schemas.values()))
         group(Opcode.CHANNEL, list(res.channels.values()))
@@ -255,7 +260,7 @@ def repair_file(path: str | os.PathLike, *, in_place: bool = True,
         crc = zlib.crc32(bytes([Opcode.FOOTER]) + (20).to_bytes(8, "little") + summary_start.to_bytes(8, "little")
                          + summary_offset_start.to_bytes(8, "little"), crc)
         footer = RecordBuilder()
-        Footer(summary_start, summary_offset_start, crc).write(footer)
+        Footer(summary_start=summary_start, summary_offset_start=summary_offset_start, summary_crc=crc).write(footer)
         fh.write(data.end() + summary_bytes + footer.end() + MAGIC)
         fh.flush()
     res.complete = True

@@ -1,0 +1,127 @@
+"""What the recorder node does, without ROS: choose topics and QoS, write raw CDR.
+
+The node (``torsion_control/recorder.py``) discovers topics, asks
+:meth:`Recorder.wants` whether to record one and :meth:`Recorder.subscription_qos`
+how to subscribe (rosbag2's adaptation: reliable only if every publisher is
+reliable, transient-local only if every one is), then hands each taken
+message to :meth:`Recorder.record` with its receive time (the log time) and
+the DDS source timestamp (the publish time of messages without a header).
+"""
+from __future__ import annotations
+
+import re
+import time
+from dataclasses import dataclass, field
+from typing import Any, Sequence
+
+from . import metadata as md
+from .errors import BagError, BagTypeError, BagWriteError
+from .msgdefs import MessageTypes, header_stamp_ns, normalize
+from .writer import BagWriter
+
+
+@dataclass
+class SubscriptionQos:
+    """How to subscribe (plain values; the node builds an rclpy QoSProfile from them)."""
+    reliable: bool
+    transient_local: bool
+    depth: int
+
+
+@dataclass
+class RecorderStats:
+    messages: int = 0
+    bytes: int = 0
+    per_topic: dict[str, int] = field(default_factory=dict)
+    skipped_types: dict[str, str] = field(default_factory=dict)  # topic -> why
+
+
+class Recorder:
+    """Decides what to record and writes it through a :class:`BagWriter`.
+
+    Args:
+        path: the bag folder to create.
+        topics: topic names to record (absolute or relative: compared after a leading '/'
+            is added); empty = all discovered topics.
+        exclude: regular expression of topic names never recorded ('' = none).
+        depth: subscription history depth (keep-last); large, so bursts are not dropped.
+        writer_options: passed to :class:`BagWriter` (chunk_size, compression, max_file_size, ...).
+    """
+
+    def __init__(self, path: str, topics: Sequence[str] = (), exclude: str = "", depth: int = 10000,
+                 types: MessageTypes | None = None, **writer_options: Any) -> None:
+        if depth <= 0:
+            raise BagError(f"depth must be > 0, got {depth}")
+        self.topics = {self.absolute(t) for t in topics if t}
+        try:
+            self.exclude = re.compile(exclude) if exclude else None
+        except re.error as err:
+            raise BagError(f"exclude {exclude!r} is not a regular expression: {err}") from err
+        self.depth = int(depth)
+        self.types = types or MessageTypes()
+        self.writer = BagWriter(path, types=self.types, **writer_options)
+        self.stats = RecorderStats()
+        self._header: dict[str, bool] = {}
+        self.error: BagWriteError | None = None
+
+    @staticmethod
+    def absolute(name: str) -> str:
+        return name if name.startswith("/") else "/" + name
+
+    def wants(self, name: str, msgtypes: Sequence[str]) -> str | None:
+        """The type to record ``name`` as, or None (not selected, excluded, already recording, unknown type)."""
+        name = self.absolute(name)
+        if self.writer.has_topic(name) or name in self.stats.skipped_types:
+            return None
+        if self.topics and name not in self.topics:
+            return None
+        if self.exclude is not None and self.exclude.search(name):
+            return None
+        if len(msgtypes) != 1:
+            self.stats.skipped_types[name] = f"topic has {len(msgtypes)} types {list(msgtypes)}"
+            return None
+        try:
+            return self.types.ensure(msgtypes[0])
+        except BagTypeError as err:
+            self.stats.skipped_types[name] = str(err)
+            return None
+
+    def subscription_qos(self, offered: Sequence[Any]) -> SubscriptionQos:
+        """rosbag2's QoS adaptation from the publishers' offered profiles."""
+        profiles = [md.to_qos(p) for p in offered]
+        reliable = bool(profiles) and all(p.reliability.name == "RELIABLE" for p in profiles)
+        transient = bool(profiles) and all(p.durability.name == "TRANSIENT_LOCAL" for p in profiles)
+        return SubscriptionQos(reliable if profiles else True, transient, self.depth)
+
+    def add_topic(self, name: str, msgtype: str, offered: Sequence[Any]) -> None:
+        """Start recording ``name``; ``offered`` are the publishers' QoS profiles (stored in the bag)."""
+        name = self.absolute(name)
+        msgtype = normalize(msgtype)
+        self.writer.add_topic(name, msgtype, qos=list(offered) if offered else None)
+        self._header[name] = self.types.has_header(msgtype)
+        self.stats.per_topic.setdefault(name, 0)
+
+    def record(self, name: str, cdr: bytes, receive_time_ns: int, source_time_ns: int = 0) -> None:
+        """Write one message: log time = receive time; publish time = header stamp, else source time.
+
+        Raises:
+            BagWriteError: the disk is full (the bag is then closed; what was written is kept).
+        """
+        if not receive_time_ns:
+            receive_time_ns = time.time_ns()
+        pub = header_stamp_ns(cdr) if self._header[name] else (source_time_ns or receive_time_ns)
+        try:
+            self.writer.write(name, receive_time_ns, cdr, pub)
+        except BagWriteError as err:
+            self.error = err
+            raise
+        self.stats.messages += 1
+        self.stats.bytes += len(cdr)
+        self.stats.per_topic[name] += 1
+
+    def close(self) -> None:
+        if self.error is None:
+            self.writer.close()
+
+
+__all__ = ["Recorder", "RecorderStats", "SubscriptionQos"]
