@@ -73,6 +73,8 @@ class SweepPlan:
             G = Y/U of the last two periods is compared; while they differ by more
             than this (relative), settling goes on one period at a time, up to
             ``max_settle_s`` (0 = off).
+        snap_tol: relative tolerance of the frequency snap of grid points
+            (0 = the best of a few period counts; > 0 = the fewest periods that snap within it).
         output_target: amplitude scheduling from the previous point's gain so
             the output amplitude is about this (0 = off); clipped to
             [amplitude_min, amplitude_max].
@@ -100,6 +102,7 @@ class SweepPlan:
     amplitude_max: float = math.inf
     settle_tol: float = 1e-3
     max_settle_s: float = 5.0
+    snap_tol: float = 0.0
 
     def __post_init__(self) -> None:
         def num(name: str, *, pos: bool = False, nonneg: bool = False, allow_inf: bool = False) -> float:
@@ -135,6 +138,7 @@ class SweepPlan:
         num("refine_min_prominence_db", nonneg=True)
         num("settle_tol", nonneg=True)
         num("max_settle_s", nonneg=True)
+        num("snap_tol", nonneg=True)
         amp = num("amplitude")
         if not self.amplitude_schedule and amp == 0:
             raise PlanError("plan field 'amplitude' is zero: a zero excitation measures nothing")
@@ -198,7 +202,7 @@ class SweepPlan:
         dt = self.dt_s
         best = None
         p0 = int(self.measure_periods)
-        stop = p0 + max(3, p0 // 2 + 1) if rel_tol is None else 16 * p0 + 16
+        stop = p0 + max(3, p0 // 2 + 1) if rel_tol is None else max(16 * p0 + 16, 400)
         for p in range(p0, stop):
             n = max(1, int(round(2 * math.pi * p / (w_rad_s * dt))))
             ws = 2 * math.pi * p / (n * dt)
@@ -216,6 +220,8 @@ class SweepPlan:
     def point(self, index: int, w_rad_s: float, amplitude: float | None = None,
               snap_tol: float | None = None) -> PointSpec:
         """Schedule one point at (about) ``w_rad_s``."""
+        if snap_tol is None and self.snap_tol > 0:
+            snap_tol = self.snap_tol
         ws, p, n = self.snap(float(w_rad_s), snap_tol)
         settle = max(self.settle_periods * 2 * math.pi / ws, self.settle_s)
         amp = self.amplitude_at(ws) if amplitude is None else float(amplitude)

@@ -88,17 +88,36 @@ def golden_search(kind: str, a: tuple[float, float], b: tuple[float, float], c: 
                 xc, fc = x, fx
             else:
                 xa, fa = x, fx
-    # Parabola vertex through (xa, xb, xc).
+    return vertex(kind, (math.exp(xa), sign * fa), (math.exp(xb), sign * fb), (math.exp(xc), sign * fc), n)
+
+
+def vertex(kind: str, a: tuple[float, float], b: tuple[float, float], c: tuple[float, float],
+           evaluations: int = 0) -> Extremum:
+    """Extremum of the parabola (gain dB against log w) through a < b < c, clipped to [a, c]."""
+    sign = -1.0 if kind == "peak" else 1.0
+    (xa, fa), (xb, fb), (xc, fc) = [(math.log(w), sign * g) for w, g in (a, b, c)]
     den = (xb - xa) * (fb - fc) - (xb - xc) * (fb - fa)
     num = (xb - xa) ** 2 * (fb - fc) - (xb - xc) ** 2 * (fb - fa)
     xv = xb - 0.5 * num / den if den != 0 else xb
     xv = min(max(xv, xa), xc)
-    # Value at the vertex from the same parabola.
     coef = np.polyfit([xa, xb, xc], [fa, fb, fc], 2)
-    fv = float(np.polyval(coef, xv))
-    fv = min(fv, fb)
+    fv = min(float(np.polyval(coef, xv)), fb)
     return Extremum(kind=kind, w_rad_s=math.exp(xv), gain_db=sign * fv,
-                    bracket_rad_s=(math.exp(xa), math.exp(xc)), evaluations=n)
+                    bracket_rad_s=(math.exp(xa), math.exp(xc)), evaluations=evaluations)
 
 
-__all__ = ["Extremum", "candidates", "golden_search"]
+def locate(w_rad_s, gain_db, min_prominence_db: float) -> dict[str, Extremum]:
+    """Peak and dip from a set of measured points (e.g. recomputed offline): the
+    most prominent local extrema and the parabola through each and its two
+    neighbours (what the online refinement's final bracket is)."""
+    w = np.asarray(w_rad_s, float)
+    g = np.asarray(gain_db, float)
+    order = np.argsort(w)
+    w, g = w[order], g[order]
+    out = {}
+    for kind, i in candidates(w, g, min_prominence_db).items():
+        out[kind] = vertex(kind, (w[i - 1], g[i - 1]), (w[i], g[i]), (w[i + 1], g[i + 1]))
+    return out
+
+
+__all__ = ["Extremum", "candidates", "golden_search", "vertex", "locate"]

@@ -1,0 +1,167 @@
+"""Recompute a stepped-sine sweep from recorded raw signals (a bag), ROS-free.
+
+Inputs are the per-sample signals the analyzer and the plant publish:
+``excitation`` (torsion_msgs/Excitation: sample_index, injection, point_index,
+w_rad_s, amplitude, value, measuring), ``command`` (torsion_msgs/Command:
+state_index, value) and ``state`` (torsion_msgs/State: sample_index, dt_s,
+and the output). For every point the samples flagged ``measuring`` form the
+window (a whole number of periods by construction) and the same
+:func:`torsion.fr.lockin.estimate_point` as the analyzer runs on
+
+    plant_input         u = command,        y = output       (G = Y/U)
+    reference           u = excitation,     y = output       (closed loop Y/R)
+    controller_output   u = command,        y = excitation - command (= -controller output; loop gain)
+"""
+from __future__ import annotations
+
+import math
+import os
+from typing import Any
+
+import numpy as np
+
+from torsion.fr.errors import EstimateError
+from torsion.fr.lockin import estimate_point, unwrap_deg
+from torsion.fr.refine import locate
+
+#: Excitation.injection constants -> plan injection names.
+INJECTION_NAMES = {0: "plant_input", 1: "reference", 2: "controller_output"}
+#: plant-model output name -> State field path.
+STATE_FIELDS = {"current": "motor_current", "torque": "torque"}
+
+
+def state_field(output: str) -> str:
+    return STATE_FIELDS.get(output, output)
+
+
+def recompute(excitation: dict[str, np.ndarray], command: dict[str, np.ndarray], state: dict[str, np.ndarray],
+              *, output: str = "position[0]", min_prominence_db: float = 3.0) -> dict[str, Any]:
+    """Points (sorted by w) and located extrema from raw per-sample arrays."""
+    ek = np.asarray(excitation["sample_index"], np.int64)
+    if ek.size == 0:
+        raise EstimateError("no excitation samples recorded")
+    inj = INJECTION_NAMES.get(int(np.asarray(excitation["injection"])[0]), "plant_input")
+    sk = np.asarray(state["sample_index"], np.int64)
+    yv = np.asarray(state[state_field(output)], float)
+    dts = np.asarray(state.get("dt_s", []), float)
+    dts = dts[np.isfinite(dts) & (dts > 0)]
+    if dts.size == 0:
+        raise EstimateError("no State dt_s recorded: cannot tell the sample period")
+    dt = float(np.median(dts))
+    y_of = dict(zip(sk.tolist(), yv.tolist()))
+    cmd_of = dict(zip(np.asarray(command["state_index"], np.int64).tolist(),
+                      np.asarray(command["value"], float).tolist())) if command else {}
+    meas = np.asarray(excitation["measuring"], bool)
+    pidx = np.asarray(excitation["point_index"], np.int64)
+    w_all = np.asarray(excitation["w_rad_s"], float)
+    val = np.asarray(excitation["value"], float)
+    amp = np.asarray(excitation["amplitude"], float)
+    points = []
+    for p in np.unique(pidx[meas]):
+        sel = np.flatnonzero(meas & (pidx == p))
+        ks = ek[sel]
+        order = np.argsort(ks)
+        sel, ks = sel[order], ks[order]
+        if np.any(np.diff(ks) != 1):
+            raise EstimateError(f"point {int(p)}: measurement window samples are not consecutive")
+        missing = [int(k) for k in ks if k not in y_of or (inj != "reference" and k not in cmd_of)]
+        if missing:
+            raise EstimateError(f"point {int(p)}: {len(missing)} samples lack a State or Command "
+                                f"(first sample {missing[0]})")
+        w = float(w_all[sel[0]])
+        y = np.array([y_of[int(k)] for k in ks])
+        e = val[sel]
+        if inj == "reference":
+            u = e
+        else:
+            u = np.array([cmd_of[int(k)] for k in ks])
+            if inj == "controller_output":
+                y = e - u
+        periods_f = ks.size * w * dt / (2 * math.pi)
+        periods = int(round(periods_f))
+        if periods < 1 or abs(periods_f - periods) > 1e-6 * max(1.0, periods):
+            raise EstimateError(f"point {int(p)}: window of {ks.size} samples holds {periods_f:.6f} periods, "
+                                f"not a whole number")
+        est = estimate_point(u, y, w, dt, periods)
+        points.append({"point_index": int(p), "w_rad_s": w, "gain_db": est.gain_db, "phase_deg": est.phase_deg,
+                       "amplitude": float(amp[sel[0]]), "periods": periods, "quality_db": est.quality_db,
+                       "coherence": est.coherence, "thd": est.thd, "response": est.response})
+    points.sort(key=lambda d: d["w_rad_s"])
+    ph = unwrap_deg(np.array([d["phase_deg"] for d in points]))
+    for d, v in zip(points, ph):
+        d["phase_deg"] = float(v)
+    ext = locate([d["w_rad_s"] for d in points], [d["gain_db"] for d in points], min_prominence_db) \
+        if len(points) >= 3 else {}
+    pk, dp = ext.get("peak"), ext.get("dip")
+    return {"injection": inj, "dt_s": dt, "output": output, "points": points,
+            "w_r_rad_s": pk.w_rad_s if pk else math.nan, "w_ar_rad_s": dp.w_rad_s if dp else math.nan,
+            "peak_db": pk.gain_db if pk else math.nan, "dip_db": dp.gain_db if dp else math.nan,
+            "peak_to_dip_db": (pk.gain_db - dp.gain_db) if (pk and dp) else math.nan}
+
+
+def read_bag_signals(bag: str | os.PathLike, *, output: str = "position[0]", prefix: str = "") -> tuple[dict, dict, dict]:
+    """Excitation, Command and State arrays of a bag (topics ``excitation``, ``command``, ``state``)."""
+    from torsion.bag import Bag, field_arrays
+    b = Bag(bag)
+    topics = b.topics()
+
+    def find(name: str) -> str:
+        for t in (f"{prefix}{name}", f"/{prefix}{name}", name, f"/{name}"):
+            if t in topics:
+                return t
+        raise EstimateError(f"bag {bag} has no {name!r} topic; it has {sorted(topics)}")
+    exc = field_arrays(b, find("excitation"), ["sample_index", "injection", "point_index", "w_rad_s", "amplitude",
+                                               "value", "measuring"])
+    st = field_arrays(b, find("state"), ["sample_index", "dt_s", state_field(output)])
+    inj = INJECTION_NAMES.get(int(exc["injection"][0]), "plant_input") if exc["injection"].size else "plant_input"
+    cmd = {}
+    if inj != "reference":
+        cmd = field_arrays(b, find("command"), ["state_index", "value"])
+    return exc, cmd, st
+
+
+def recompute_bag(bag: str | os.PathLike, *, output: str = "position[0]", prefix: str = "",
+                  min_prominence_db: float = 3.0) -> dict[str, Any]:
+    exc, cmd, st = read_bag_signals(bag, output=output, prefix=prefix)
+    return recompute(exc, cmd, st, output=output, min_prominence_db=min_prominence_db)
+
+
+def write_recording_bag(rec, path: str | os.PathLike, *, dt_s: float, injection: str = "plant_input",
+                        units: str = "oz-in", m: int = 2) -> None:
+    """Write a simulated sweep's raw signals (:class:`torsion.fr.simulate.Recording`)
+    as a bag with the analyzer's and the plant's topics (excitation, command,
+    state), serialized with the torsion_msgs definitions; no ROS needed.
+    Only position[0] of the State is filled (the recorded output)."""
+    from torsion.bag import BagWriter, MessageTypes
+    from torsion.fr.plan import INJECTIONS
+    mt = MessageTypes()
+    store = mt.typestore
+    names = {t: mt.ensure(f"torsion_msgs/msg/{t}") for t in ("Excitation", "Command", "State")}
+    T = store.types
+    Header, Time = T["std_msgs/msg/Header"], T["builtin_interfaces/msg/Time"]
+    inj = INJECTIONS[injection]
+    with BagWriter(path) as bag:
+        for topic, t in (("excitation", "Excitation"), ("command", "Command"), ("state", "State")):
+            bag.add_topic(topic, names[t])
+        for i in range(rec.k.size):
+            k = int(rec.k[i])
+            t_ns = int(round(k * dt_s * 1e9))
+            hdr = Header(stamp=Time(sec=t_ns // 1_000_000_000, nanosec=t_ns % 1_000_000_000), frame_id="")
+            pos = np.zeros(m)
+            pos[0] = rec.output[i]
+            st = T[names["State"]](header=hdr, sample_index=k, dt_s=float(dt_s), units=units, position=pos,
+                                   velocity=np.zeros(m), acceleration=np.zeros(m), torque=float(rec.command[i]),
+                                   motor_current=math.nan, motor_voltage=math.nan, current_measured=False,
+                                   rejected_commands=0, saturated_commands=0)
+            ex = T[names["Excitation"]](header=hdr, sample_index=k, injection=inj,
+                                        point_index=max(0, int(rec.point_index[i])),
+                                        w_rad_s=float(rec.w_rad_s[i]) if math.isfinite(rec.w_rad_s[i]) else 0.0,
+                                        amplitude=0.0, value=float(rec.excitation[i]),
+                                        measuring=bool(rec.measuring[i]))
+            cm = T[names["Command"]](header=hdr, state_index=k, mode=0, value=float(rec.command[i]))
+            bag.write("state", t_ns, store.serialize_cdr(st, names["State"]))
+            bag.write("excitation", t_ns, store.serialize_cdr(ex, names["Excitation"]))
+            bag.write("command", t_ns, store.serialize_cdr(cm, names["Command"]))
+
+
+__all__ = ["recompute", "recompute_bag", "read_bag_signals", "write_recording_bag", "INJECTION_NAMES", "state_field"]

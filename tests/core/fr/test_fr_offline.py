@@ -1,0 +1,32 @@
+"""Offline recomputation from a recorded bag reproduces the online points."""
+import numpy as np
+import pytest
+
+from torsion.fr.offline import recompute_bag, write_recording_bag
+
+
+@pytest.fixture(scope="module")
+def recorded(open_loop_sweep, tmp_path_factory):
+    plan, result, rec = open_loop_sweep
+    bag = tmp_path_factory.mktemp("bags") / "open_loop"
+    write_recording_bag(rec, bag, dt_s=plan.dt_s)
+    return result, bag
+
+
+def test_bag_layout(recorded):
+    _, bag = recorded
+    assert (bag / "metadata.yaml").is_file() and (bag / "open_loop_0.mcap").is_file()
+
+
+def test_offline_matches_online_within_0p05_db(recorded):
+    result, bag = recorded
+    off = recompute_bag(bag)
+    a = result.arrays()
+    og = np.array([p["gain_db"] for p in off["points"]])
+    op = np.array([p["phase_deg"] for p in off["points"]])
+    ow = np.array([p["w_rad_s"] for p in off["points"]])
+    np.testing.assert_allclose(ow, a["w_rad_s"], rtol=1e-12)
+    assert np.max(np.abs(og - a["gain_db"])) < 0.05
+    assert np.max(np.abs((op - a["phase_deg"] + 180) % 360 - 180)) < 0.5
+    assert off["w_r_rad_s"] == pytest.approx(result.w_r_rad_s, rel=1e-6)
+    assert off["w_ar_rad_s"] == pytest.approx(result.w_ar_rad_s, rel=1e-6)
