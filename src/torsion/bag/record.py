@@ -42,7 +42,9 @@ class Recorder:
     Args:
         path: the bag folder to create.
         topics: topic names to record (absolute or relative: compared after a leading '/'
-            is added); empty = all discovered topics.
+            is added); empty = all discovered topics. ``name:pkg/msg/Type`` also gives the
+            type, so the node subscribes at once instead of waiting to discover a publisher
+            (nothing published before discovery is then missed).
         exclude: regular expression of topic names never recorded ('' = none).
         depth: subscription history depth (keep-last); large, so bursts are not dropped.
         writer_options: passed to :class:`BagWriter` (chunk_size, compression, max_file_size, ...).
@@ -52,13 +54,24 @@ class Recorder:
                  types: MessageTypes | None = None, **writer_options: Any) -> None:
         if depth <= 0:
             raise BagError(f"depth must be > 0, got {depth}")
-        self.topics = {self.absolute(t) for t in topics if t}
+        self.topics: set[str] = set()
+        #: topics given with their type: subscribe at once
+        self.typed: dict[str, str] = {}
+        for t in topics:
+            if not t:
+                continue
+            name, _, msgtype = t.partition(":")
+            self.topics.add(self.absolute(name))
+            if msgtype:
+                self.typed[self.absolute(name)] = normalize(msgtype)
         try:
             self.exclude = re.compile(exclude) if exclude else None
         except re.error as err:
             raise BagError(f"exclude {exclude!r} is not a regular expression: {err}") from err
         self.depth = int(depth)
         self.types = types or MessageTypes()
+        for name, msgtype in self.typed.items():
+            self.types.ensure(msgtype)
         self.writer = BagWriter(path, types=self.types, **writer_options)
         self.stats = RecorderStats()
         self._header: dict[str, bool] = {}

@@ -1,0 +1,111 @@
+"""Bag player node: publishes a bag's raw CDR messages on their topics (torsion.bag.Player).
+
+    ros2 run torsion_control player --ros-args -p bag:=bags/run1 -p rate:=2.0 -p loop:=true
+
+Original timing scaled by ``rate`` (``rate: 0`` = as fast as possible), ``loop``,
+``start_offset_s``, ``topics`` (comma-separated selection), ``remap``
+(``from:to,...``), ``/clock`` from the bag's log times for ``use_sim_time``
+nodes (``publish_clock``). Publishers use the QoS recorded in the bag. With
+``wait_for_subscribers_s`` > 0 it waits (at most that long) until every
+topic has a subscriber before starting. Exits 0 when done (prints
+``played_messages=N``).
+"""
+from __future__ import annotations
+
+import importlib
+import time
+
+from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rosgraph_msgs.msg import Clock
+
+from torsion.bag import BagError, Player
+from torsion_plant.ros_io import CLOCK_QOS, ParamSchema, run, time_msg
+
+SCHEMA = ParamSchema({
+    "bag": ("", "bag folder or lone .mcap to play"),
+    "topics": ("", "comma-separated bag topics to play ('' = all)"),
+    "remap": ("", "comma-separated from:to topic renames, e.g. /state:/replay/state"),
+    "rate": (1.0, "playback speed factor (1 = original timing; 0 = as fast as possible)"),
+    "loop": (False, "play again from the start when done"),
+    "start_offset_s": (0.0, "skip this much bag time at the start, s"),
+    "publish_clock": (True, "publish /clock with the bag time (log time)"),
+    "clock_period_s": (0.01, "bag-time period of /clock messages, s"),
+    "wait_for_subscribers_s": (0.0, "wait up to this long for a subscriber on every topic before playing, s"),
+})
+
+
+def message_class(msgtype: str):
+    pkg, _, name = msgtype.split("/")
+    return getattr(importlib.import_module(f"{pkg}.msg"), name)
+
+
+class PlayerNode(Node):
+    def __init__(self) -> None:
+        super().__init__("player", automatically_declare_parameters_from_overrides=False)
+        p = SCHEMA.declare(self)
+        if not p["bag"]:
+            raise ValueError("parameter 'bag' must name a bag folder or .mcap file")
+        remap = {}
+        for pair in filter(None, (x.strip() for x in p["remap"].split(","))):
+            src, sep, dst = pair.partition(":")
+            if not sep or not src or not dst:
+                raise ValueError(f"parameter 'remap': {pair!r} is not from:to")
+            remap[src] = dst
+        try:
+            self.player = Player(p["bag"], [t.strip() for t in p["topics"].split(",") if t.strip()], remap,
+                                 rate=p["rate"], loop=p["loop"], start_offset_s=p["start_offset_s"],
+                                 clock=p["publish_clock"], clock_period_s=p["clock_period_s"])
+        except BagError as err:
+            raise ValueError(str(err)) from err
+        self.p, self.done, self.exit_code = p, False, 0
+        self.pubs = {}
+        for t in self.player.topics:
+            q = t.qos[0]
+            qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=max(q.depth, 100),
+                             reliability=ReliabilityPolicy.BEST_EFFORT if q.reliability.name == "BEST_EFFORT"
+                             else ReliabilityPolicy.RELIABLE,
+                             durability=DurabilityPolicy.TRANSIENT_LOCAL if q.durability.name == "TRANSIENT_LOCAL"
+                             else DurabilityPolicy.VOLATILE)
+            try:
+                self.pubs[t.out_name] = self.create_publisher(message_class(t.msgtype), t.out_name, qos)
+            except (ImportError, AttributeError, ValueError) as err:
+                raise ValueError(f"cannot publish {t.bag_name} [{t.msgtype}]: {err}") from err
+        self.clock_pub = self.create_publisher(Clock, "/clock", CLOCK_QOS) if p["publish_clock"] else None
+        self.get_logger().info(f"playing {p['bag']}: {[(t.bag_name, t.out_name) for t in self.player.topics]} "
+                               f"at rate {p['rate']:g}{' (as fast as possible)' if p['rate'] <= 0 else ''}")
+        self.create_timer(0.01, self.play)
+
+    def play(self) -> None:
+        """Runs once: the whole playback (publishing needs no executor)."""
+        if self.done:
+            return
+        end = time.monotonic() + self.p["wait_for_subscribers_s"]
+        while time.monotonic() < end and not all(pub.get_subscription_count() for pub in self.pubs.values()):
+            time.sleep(0.02)
+        clock = Clock()
+        n = 0
+        t0 = time.monotonic()
+        for ev in self.player.events():
+            if not self.context.ok():
+                break
+            due = t0 + ev.wall_s
+            while (delay := due - time.monotonic()) > 0 and self.context.ok():
+                time.sleep(min(delay, 0.1))
+            if ev.kind == "clock":
+                clock.clock = time_msg(ev.bag_time_ns)
+                self.clock_pub.publish(clock)
+            else:
+                self.pubs[ev.topic].publish(ev.cdr)
+                n += 1
+        wall = time.monotonic() - t0
+        print(f"played_messages={n} wall_s={wall:.3f}", flush=True)
+        self.done = True
+
+
+def main(args=None) -> int:
+    return run(PlayerNode, args)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
