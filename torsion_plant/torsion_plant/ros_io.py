@@ -12,7 +12,9 @@ Topics (relative names, so a namespace or remapping moves a whole bench):
 from __future__ import annotations
 
 import math
+import os
 import sys
+import time
 from typing import Any, Callable, Mapping
 
 import rclpy
@@ -84,12 +86,66 @@ def finite(*values: float) -> bool:
     return all(math.isfinite(v) for v in values)
 
 
+def spin_hot(node: Node, executor, subscriptions, slow_period_s: float = 0.02, periodic=None) -> None:
+    """Serve ``subscriptions`` from a dedicated wait set, everything else from the executor.
+
+    The lockstep round trip (State out, Command back) is dominated by the
+    executor's per-wake-up bookkeeping, not by DDS: a wait set holding only
+    the hot subscriptions, taking every ready message and calling its
+    callback directly, cuts that cost several-fold. Timers, services and
+    other subscriptions are still served by ``executor.spin_once(0)`` every
+    ``slow_period_s``. Single-threaded: callbacks never run concurrently.
+
+    ``periodic = (period_s, fn)`` calls ``fn()`` on absolute monotonic
+    deadlines t0 + n * period_s (no drift; a late tick is not repeated to
+    catch up), waiting on the subscriptions in between: the free-running
+    plant's wall-clock timer, with less jitter than an rclpy timer.
+    """
+    from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
+    ws = _rclpy.WaitSet(len(subscriptions), 0, 0, 0, 0, 0, node.context.handle)
+    timeout_ns = int(slow_period_s * 1e9)
+    next_slow = time.monotonic()
+    subs = [(s, s.handle, s.msg_type, s.raw, s.callback) for s in subscriptions]
+    period, tick = periodic if periodic else (None, None)
+    next_tick = time.monotonic() + (period or 0.0)
+    while node.context.ok() and not getattr(node, "done", False):
+        ws.clear_entities()
+        for _, h, _, _, _ in subs:
+            ws.add_subscription(h)
+        wait_ns = timeout_ns
+        if period is not None:
+            now = time.monotonic()
+            if now >= next_tick:
+                tick()
+                next_tick += period
+                if next_tick < now:          # overran by more than a period: skip, do not burst
+                    next_tick = now + period
+                continue
+            wait_ns = min(timeout_ns, int((next_tick - now) * 1e9))
+        ws.wait(wait_ns)
+        for i, (_, h, mtype, raw, cb) in enumerate(subs):
+            if ws.is_ready("subscription", i):
+                while True:
+                    with h:
+                        r = h.take_message(mtype, raw)
+                    if r is None:
+                        break
+                    cb(r[0])
+        now = time.monotonic()
+        if now >= next_slow:
+            executor.spin_once(timeout_sec=0)
+            next_slow = now + slow_period_s
+
+
 def run(node_factory: Callable[[], Node], args: list[str] | None = None, *,
         executor: str = "single") -> int:
     """Standard node main: init, build, spin, clean shutdown, non-zero exit on a fault.
 
     A node's constructor raising ``ValueError`` (bad parameter) prints the
     reason and returns 2; a node may set ``exit_code`` to ask for a given code.
+    An exception escaping a callback is printed with ``[FATAL]``, the node's
+    ``on_fatal(err)`` (if any: command zero, disable the drive) is called and
+    the process exits 1.
     """
     rclpy.init(args=args if args is not None else sys.argv)
     node = None
@@ -100,6 +156,7 @@ def run(node_factory: Callable[[], Node], args: list[str] | None = None, *,
         except ValueError as err:
             print(f"[FATAL] {err}", file=sys.stderr, flush=True)
             return 2
+        executor = getattr(node, "executor_kind", None) or os.environ.get("TORSION_EXECUTOR") or executor
         if executor == "events":
             from rclpy.experimental import EventsExecutor
             ex = EventsExecutor()
@@ -108,10 +165,23 @@ def run(node_factory: Callable[[], Node], args: list[str] | None = None, *,
             ex = SingleThreadedExecutor()
         ex.add_node(node)
         try:
-            while rclpy.ok() and not getattr(node, "done", False):
-                ex.spin_once(timeout_sec=0.1)
+            hot = getattr(node, "hot_subscriptions", None)
+            periodic = getattr(node, "hot_periodic", None)
+            if (hot or periodic) and os.environ.get("TORSION_HOT_LOOP", "1") != "0":
+                spin_hot(node, ex, hot or [], periodic=periodic)
+            else:
+                while rclpy.ok() and not getattr(node, "done", False):
+                    ex.spin_once(timeout_sec=0.1)
         except (KeyboardInterrupt, ExternalShutdownException):
             pass
+        except Exception as err:  # a node never dies silently: say why, go safe, exit non-zero
+            import traceback
+            traceback.print_exc()
+            print(f"[FATAL] {node.get_name()}: {type(err).__name__}: {err}", file=sys.stderr, flush=True)
+            safe = getattr(node, "on_fatal", None)
+            if safe is not None:
+                safe(err)
+            return 1
         code = int(getattr(node, "exit_code", 0) or 0)
     finally:
         if node is not None:

@@ -1,0 +1,104 @@
+"""Start and stop installed node executables for benchmarks."""
+from __future__ import annotations
+
+import os
+import re
+import signal
+import subprocess
+import tempfile
+import time
+from pathlib import Path
+
+from torsion.errors import TorsionError
+
+
+def executable(package: str, name: str) -> Path:
+    """``<prefix>/lib/<package>/<name>``, found like ``ros2 run`` does."""
+    try:
+        from ament_index_python.packages import get_package_prefix
+        prefix = Path(get_package_prefix(package))
+    except Exception as err:  # noqa: BLE001 - PackageNotFoundError or no ament index at all
+        raise TorsionError(f"package {package!r} not found: source the workspace (. scripts/env.sh)") from err
+    exe = prefix / "lib" / package / name
+    if not exe.exists():
+        raise TorsionError(f"{exe} does not exist: is the workspace built (bash scripts/setup.sh)?")
+    return exe
+
+
+class Proc:
+    """One node process in its own session, output to a temp log file."""
+
+    def __init__(self, package: str, name: str, params: dict | None = None, args: list[str] | None = None,
+                 env: dict | None = None, remap: dict | None = None, cpu: int | None = None) -> None:
+        cmd = [str(executable(package, name)), *(args or [])]
+        ros = []
+        for k, v in (params or {}).items():
+            ros += ["-p", f"{k}:={_ros_value(v)}"]
+        for k, v in (remap or {}).items():
+            ros += ["-r", f"{k}:={v}"]
+        if ros:
+            cmd += ["--ros-args", *ros]
+        self.log_path = Path(tempfile.mkstemp(prefix=f"torsion-{name}-", suffix=".log")[1])
+        self._fh = open(self.log_path, "w")
+        pin = None if cpu is None or len(os.sched_getaffinity(0)) < 2 else (lambda: os.sched_setaffinity(0, {cpu}))
+        self.popen = subprocess.Popen(cmd, stdout=self._fh, stderr=subprocess.STDOUT, start_new_session=True,
+                                      env={**os.environ, **(env or {})}, preexec_fn=pin)
+        self.name = name
+
+    @property
+    def pid(self) -> int:
+        return self.popen.pid
+
+    def log(self) -> str:
+        self._fh.flush()
+        return self.log_path.read_text(errors="replace")
+
+    def wait(self, timeout: float) -> int:
+        try:
+            return self.popen.wait(timeout)
+        except subprocess.TimeoutExpired:
+            self.stop()
+            raise TorsionError(f"{self.name} did not finish within {timeout:g} s; log:\n{self.log()[-2000:]}") from None
+
+    def stop(self) -> int | None:
+        if self.popen.poll() is None:
+            for sig, wait in ((signal.SIGINT, 5.0), (signal.SIGKILL, 5.0)):
+                try:
+                    os.killpg(self.popen.pid, sig)
+                except ProcessLookupError:
+                    break
+                try:
+                    self.popen.wait(wait)
+                    break
+                except subprocess.TimeoutExpired:
+                    continue
+        self._fh.close()
+        return self.popen.returncode
+
+    def __enter__(self) -> "Proc":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.stop()
+
+
+def _ros_value(v) -> str:
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, (list, tuple)):
+        return "[" + ",".join(_ros_value(x) for x in v) + "]"
+    return str(v)
+
+
+def figure(log: str, key: str) -> float:
+    """The last ``key=<number>`` in a node's log."""
+    found = re.findall(rf"{re.escape(key)}=([-+0-9.eE]+|nan|inf)", log)
+    if not found:
+        raise TorsionError(f"no {key}= figure in the log:\n{log[-2000:]}")
+    return float(found[-1])
+
+
+def wait_all(procs, timeout: float) -> None:
+    end = time.monotonic() + timeout
+    for p in procs:
+        p.wait(max(0.1, end - time.monotonic()))

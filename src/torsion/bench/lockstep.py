@@ -1,0 +1,64 @@
+"""``torsion bench lockstep``: plant node + trivial feedback node, two processes, lockstep.
+
+Prints steps per second of the closed lockstep loop (one State out, one
+Command back, one exact ZOH step per round trip), and in the same run the
+round-trip rate of a naive rclpy ping-pong (std_msgs/Float64, rclpy.spin,
+two processes) as the baseline, and their ratio. Variants (``--variants``)
+show what limits the rate: the loop unpinned (by default the plant runs on
+CPU 0 and the controller on CPU 1, which avoids scheduler migrations on this
+2-core machine), the same loop on the plain rclpy executor
+(``executor_loop``), the transport's floor (``hot_pingpong``: Float64 ping-pong
+through the same hot wait-set loop), and the plant without /clock and JointState.
+"""
+from __future__ import annotations
+
+from torsion.bench._proc import Proc, figure
+
+VARIANTS = {
+    # name: plant params (trivial controller gets executor too)
+    "default": {},
+    "no_joint_states_clock": {"joint_states_every": 0, "publish_clock": False},
+}
+
+
+def add_arguments(p) -> None:
+    p.add_argument("--steps", type=int, default=10000, help="lockstep samples per run (default 10000)")
+    p.add_argument("--baseline-count", type=int, default=5000, help="ping-pong round trips (default 5000)")
+    p.add_argument("--no-pin", action="store_true",
+                   help="do not pin plant and controller to separate CPUs (pinned by default when 2+ CPUs)")
+    p.add_argument("--variants", action="store_true", help="also run the variants that show what limits the rate")
+
+
+def lockstep_rate(steps: int, plant_params: dict | None = None, ctl_params: dict | None = None,
+                  controller: tuple[str, str] = ("torsion_plant", "trivial_controller"), timeout: float = 300,
+                  env: dict | None = None, pin: bool = False) -> float:
+    pp = {"duration_s": steps * 1e-3, "control_period_s": 1e-3, **(plant_params or {})}
+    if "control_period_s" in (plant_params or {}):
+        pp["duration_s"] = steps * plant_params["control_period_s"]
+    with Proc(*controller, params={"kp": 1.0, "kd": 0.01, **(ctl_params or {})} if controller[1] == "trivial_controller" else ctl_params, env=env,
+              cpu=1 if pin else None) as ctl, \
+            Proc("torsion_plant", "plant", params=pp, env=env, cpu=0 if pin else None) as plant:
+        plant.wait(timeout)
+        return figure(plant.log(), "steps_per_s")
+
+
+def baseline_rate(count: int, timeout: float = 120, hot: bool = False) -> float:
+    with Proc("torsion_plant", "pingpong", params={"role": "pong", "hot": hot}) as pong, \
+            Proc("torsion_plant", "pingpong", params={"role": "ping", "count": count, "hot": hot}) as ping:
+        ping.wait(timeout)
+        return figure(ping.log(), "round_trips_per_s")
+
+
+def run(args) -> dict:
+    base = baseline_rate(args.baseline_count)
+    rate = lockstep_rate(args.steps, pin=not args.no_pin)
+    out = {"steps": args.steps, "steps_per_s": rate, "baseline_steps_per_s": base, "ratio": rate / base,
+           "cpu_pinned": not args.no_pin, "floor_steps_per_s": 3000.0, "goal_steps_per_s": 10000.0}
+    if args.variants:
+        out["unpinned_steps_per_s"] = lockstep_rate(args.steps)
+        out["hot_pingpong_round_trips_per_s"] = baseline_rate(args.baseline_count, hot=True)
+        out["executor_loop_steps_per_s"] = lockstep_rate(args.steps, env={"TORSION_HOT_LOOP": "0"})
+        for name, pp in VARIANTS.items():
+            if name != "default":
+                out[f"{name}_steps_per_s"] = lockstep_rate(args.steps, pp)
+    return out

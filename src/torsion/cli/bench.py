@@ -1,0 +1,38 @@
+"""``torsion bench NAME [--json]``: run a benchmark of ``torsion.bench.NAME`` and print its figures.
+
+Benchmarks: lockstep, realtime (foundation), controllers, sweep, record, rig.
+Each prints one JSON object with ``--json``; keys end in their unit.
+"""
+from __future__ import annotations
+
+import importlib
+import pkgutil
+
+import torsion.bench
+from torsion.cli._common import dump_json
+
+
+def _names() -> list[str]:
+    return sorted(m.name for m in pkgutil.iter_modules(torsion.bench.__path__) if not m.name.startswith("_"))
+
+
+def add_parser(sub) -> None:
+    p = sub.add_parser("bench", help="benchmarks (print their figures; --json for one JSON object)")
+    bs = p.add_subparsers(dest="bench", metavar="NAME")
+    bs.required = True
+    for name in _names():
+        mod = importlib.import_module(f"torsion.bench.{name}")
+        bp = bs.add_parser(name, help=(mod.__doc__ or "").strip().splitlines()[0])
+        bp.add_argument("--json", action="store_true", help="print one JSON object")
+        mod.add_arguments(bp)
+        bp.set_defaults(func=run, bench_module=mod)
+
+
+def run(args) -> int:
+    res = args.bench_module.run(args)
+    if args.json:
+        print(dump_json(res))
+    else:
+        for k, v in res.items():
+            print(f"{k:>32}: {v:.6g}" if isinstance(v, float) else f"{k:>32}: {v}")
+    return 0

@@ -1,0 +1,191 @@
+"""What every control law shares: the measurement and reference it is given,
+the period check, and the linear-law machinery (a discrete LTI realization
+per period, cached, stepped with explicit state).
+
+Error policy (as control_toolbox's Pid): dt <= 0 or non-finite raises
+:class:`LawError`; a non-finite measurement or reference that the law needs
+returns NaN and leaves the law's state untouched, so the caller (the node)
+can fault to a zero command and later ``reset()``.
+
+Signal names used by ``needs`` and by :class:`LawLTI.inputs` are the plant
+model's output names (``position[i]``, ``velocity[i]``, ``acceleration[i]``,
+``current``) plus ``voltage`` and ``reference.position``,
+``reference.velocity``, ``reference.acceleration``.
+"""
+from __future__ import annotations
+
+import dataclasses
+import math
+from typing import Sequence
+
+import numpy as np
+
+from torsion.errors import LawError
+
+MODES = ("torque", "voltage")
+
+
+@dataclasses.dataclass(frozen=True)
+class Measurement:
+    """One sample of the drive: arrays index 0 = actuator; rad, rad/s, rad/s^2, A, V."""
+
+    position: np.ndarray
+    velocity: np.ndarray
+    acceleration: np.ndarray
+    current: float = math.nan
+    voltage: float = math.nan
+
+    @classmethod
+    def of(cls, position: Sequence[float], velocity: Sequence[float] | None = None,
+           acceleration: Sequence[float] | None = None, current: float = math.nan,
+           voltage: float = math.nan) -> "Measurement":
+        pos = np.asarray(position, float)
+        z = np.zeros_like(pos)
+        return cls(pos, z if velocity is None else np.asarray(velocity, float),
+                   z if acceleration is None else np.asarray(acceleration, float), float(current), float(voltage))
+
+
+@dataclasses.dataclass(frozen=True)
+class Reference:
+    """Set point (rad) with its first and second derivatives (rad/s, rad/s^2)."""
+
+    position: float = 0.0
+    velocity: float = 0.0
+    acceleration: float = 0.0
+
+
+def signal(meas: Measurement, ref: Reference, name: str) -> float:
+    """The value of one named signal (see the module docstring)."""
+    if name.startswith("reference."):
+        return float(getattr(ref, name.split(".", 1)[1]))
+    if name in ("current", "voltage"):
+        return float(getattr(meas, name))
+    base, _, idx = name.partition("[")
+    if base not in ("position", "velocity", "acceleration") or not idx.endswith("]"):
+        raise LawError(f"unknown signal {name!r}")
+    arr = getattr(meas, base)
+    i = int(idx[:-1])
+    if i >= len(arr):
+        raise LawError(f"signal {name!r} needs {i + 1} inertias, the measurement has {len(arr)}")
+    return float(arr[i])
+
+
+def check_dt(dt_s: float) -> float:
+    try:
+        dt = float(dt_s)
+    except (TypeError, ValueError):
+        raise LawError(f"dt_s must be a number, got {dt_s!r}") from None
+    if not (dt > 0 and math.isfinite(dt)):
+        raise LawError(f"dt_s must be > 0 and finite, got {dt_s!r}")
+    return dt
+
+
+def check_gain(value: float, name: str, *, positive: bool = False, nonneg: bool = False) -> float:
+    try:
+        v = float(value)
+    except (TypeError, ValueError):
+        raise LawError(f"gain '{name}' must be a number, got {value!r}") from None
+    if not math.isfinite(v):
+        raise LawError(f"gain '{name}' must be finite, got {value!r}")
+    if positive and v <= 0:
+        raise LawError(f"gain '{name}' must be > 0, got {v!r}")
+    if nonneg and v < 0:
+        raise LawError(f"gain '{name}' must be >= 0, got {v!r}")
+    return v
+
+
+def check_mode(mode: str, allowed: Sequence[str] = MODES) -> str:
+    if mode not in allowed:
+        raise LawError(f"mode must be one of {tuple(allowed)}, got {mode!r}")
+    return mode
+
+
+class Law:
+    """Base of every law: ``step(measurement, reference, dt_s) -> command``."""
+
+    name = "law"
+    #: what the command is: torque (plant torque units) or voltage (V)
+    mode = "torque"
+    #: signals the law reads (see the module docstring)
+    needs: tuple[str, ...] = ()
+
+    def reset(self) -> None:
+        """Forget all internal state."""
+
+    def step(self, measurement: Measurement, reference: Reference, dt_s: float) -> float:
+        dt = check_dt(dt_s)
+        v = np.array([signal(measurement, reference, n) for n in self.needs], float)
+        if not np.all(np.isfinite(v)):
+            return math.nan
+        return self._step(v, dt)
+
+    def _step(self, v: np.ndarray, dt_s: float) -> float:
+        raise NotImplementedError
+
+    def error(self, measurement: Measurement, reference: Reference) -> float:
+        """Reference minus actuator angle, rad (for status)."""
+        return float(reference.position - measurement.position[0])
+
+
+@dataclasses.dataclass(frozen=True)
+class LawLTI:
+    """A linear law at one period: x+ = A x + B v, u = C x + D v, v = the named inputs."""
+
+    A: np.ndarray
+    B: np.ndarray
+    C: np.ndarray
+    D: np.ndarray
+    inputs: tuple[str, ...]
+    dt_s: float
+
+    @property
+    def n_states(self) -> int:
+        return self.A.shape[0]
+
+
+def static_lti(gains: dict[str, float], dt_s: float) -> LawLTI:
+    """u = sum gain * signal, no state."""
+    names = tuple(gains)
+    return LawLTI(np.zeros((0, 0)), np.zeros((0, len(names))), np.zeros((1, 0)),
+                  np.array([[gains[n] for n in names]], float), names, dt_s)
+
+
+def series(first: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray],
+           gains_in: np.ndarray, names: tuple[str, ...], dt_s: float) -> LawLTI:
+    """u = F(z) [gains_in . v] for a SISO discrete filter F = (a, b, c, d)."""
+    a, b, c, d = (np.atleast_2d(np.asarray(m, float)) for m in first)
+    g = np.atleast_2d(np.asarray(gains_in, float))
+    return LawLTI(a, b @ g, c, d @ g, names, dt_s)
+
+
+class LinearLaw(Law):
+    """A law that is a discrete LTI system at each period; ``lti(dt_s)`` is cached per dt."""
+
+    def __init__(self) -> None:
+        self._cache: dict[float, LawLTI] = {}
+        self._x: np.ndarray | None = None
+
+    def lti(self, dt_s: float) -> LawLTI:
+        """The law as a discrete LTI system at period dt_s (for the closed-loop analysis)."""
+        dt = check_dt(dt_s)
+        sys = self._cache.get(dt)
+        if sys is None:
+            sys = self._cache[dt] = self._design(dt)
+            if sys.inputs != self.needs:
+                raise LawError(f"{self.name}: LTI inputs {sys.inputs} differ from needs {self.needs}")
+        return sys
+
+    def _design(self, dt_s: float) -> LawLTI:
+        raise NotImplementedError
+
+    def reset(self) -> None:
+        self._x = None
+
+    def _step(self, v: np.ndarray, dt_s: float) -> float:
+        sys = self.lti(dt_s)
+        x = np.zeros(sys.n_states) if self._x is None or self._x.shape[0] != sys.n_states else self._x
+        u = float((sys.C @ x + sys.D @ v)[0])
+        if not math.isfinite(u):
+            return math.nan
+        self._x = sys.A @ x + sys.B @ v
+        return u

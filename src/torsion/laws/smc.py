@@ -1,0 +1,119 @@
+"""Sliding-mode control (Slotine; thesis Eq. 38-56, SPEC 3) with a boundary layer.
+
+Model th'' = b T - R th', b = 1/J, R = B/J, J in [j_min, j_max]:
+
+    b_hat = sqrt(b_min b_max)      beta = sqrt(b_max / b_min)
+    R_ave = (R_max + R_min)/2      R_x = |R_max - R_min|
+    f_hat = -R_ave th'             F = R_x |th'|
+    s     = x~' + lambda x~        (x~ = th_a - x_d)
+    u_hat = b_hat^-1 (x_d'' - f_hat - lambda x~')
+    Q     = b_hat^-1 beta (eta + F) + (beta - 1) |u_hat|
+    u     = u_hat - Q sat(s / phi)
+
+eta + F, not the thesis' printed eta - F: the sliding condition
+s s' <= -eta |s| must hold for the worst model error |f - f_hat| <= F, so
+the switching gain has to grow with F (Slotine & Li, Eq. 7.19-7.21). With
+B = 0 (lofaro2008) F = 0 and the two coincide.
+
+Sampled-data form (the law is given dt each step; exact in the limit
+dt -> 0, where it is the law above):
+
+* lambda_d = (2/dt) tanh(lambda dt / 2) replaces lambda: with a held torque
+  the sampled surface s_k = 0 then makes x~ decay by exactly e^(-lambda dt)
+  per sample, as the continuous surface does. (lambda = 30000 at 10 kHz has
+  lambda dt = 3; the bare continuous law is then unstable: its velocity
+  gain alone moves the actuator by 4.7x its velocity error per sample.)
+* the lambda and switching terms are divided by 1 + lambda_d dt / 2, the
+  one-step ZOH prediction of s under the nominal model;
+* the boundary layer is at least what the switching term moves s in one
+  sample divided by ``reach_fraction`` (phi_eff = max(phi, dt b_hat Q / g)),
+  where g is chosen per dt to minimize the worst-case spectral radius of the
+  sampled loop over b in [b_min, b_max]; phi_eff is reported in ``diagnostics``.
+
+Inside the boundary layer the tracking error is bounded by phi_eff / lambda_d.
+"""
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+
+from torsion.errors import LawError
+from torsion.laws.base import Law, check_dt, check_gain, check_mode
+
+
+@dataclasses.dataclass(frozen=True)
+class SampledSMC:
+    dt_s: float
+    lambda_d: float
+    predict: float            # 1 + lambda_d dt / 2
+    reach_fraction: float     # g
+    worst_radius: float       # of the sampled linear loop over b in [b_min, b_max]
+
+
+def _radius(g: float, rho: float, L: float) -> float:
+    den = 1 + L / 2
+    A = np.array([[1 - rho * 0.5 * g * L / den, 1 - rho * 0.5 * (L + g) / den],
+                  [-rho * g * L / den, 1 - rho * (L + g) / den]])
+    return float(max(abs(np.linalg.eigvals(A))))
+
+
+class SMCLaw(Law):
+    name = "smc"
+
+    def __init__(self, j_min: float, j_max: float, eta: float = 0.3, lam: float = 30000.0, phi: float = 1.0,
+                 damping: float = 0.0, mode: str = "torque") -> None:
+        self.j_min = check_gain(j_min, "j_min", positive=True)
+        self.j_max = check_gain(j_max, "j_max", positive=True)
+        if self.j_max < self.j_min:
+            raise LawError(f"j_max ({j_max}) must be >= j_min ({j_min})")
+        self.eta = check_gain(eta, "eta", nonneg=True)
+        self.lam = check_gain(lam, "lambda", positive=True)
+        self.phi = check_gain(phi, "phi", positive=True)
+        self.damping = check_gain(damping, "damping", nonneg=True)
+        self.mode = check_mode(mode, ("torque",))
+        self.needs = ("reference.position", "reference.velocity", "reference.acceleration",
+                      "position[0]", "velocity[0]")
+        self.j_hat = math.sqrt(self.j_min * self.j_max)          # b_hat^-1
+        self.beta = math.sqrt(self.j_max / self.j_min)
+        r_min, r_max = self.damping / self.j_max, self.damping / self.j_min
+        self.r_ave, self.r_x = 0.5 * (r_max + r_min), abs(r_max - r_min)
+        self._cache: dict[float, SampledSMC] = {}
+        self.reset()
+
+    def reset(self) -> None:
+        self.diagnostics = {"s": 0.0, "phi_eff": self.phi, "u_hat": 0.0, "Q": 0.0, "error_rad": 0.0}
+
+    def sampled(self, dt_s: float) -> SampledSMC:
+        dt = check_dt(dt_s)
+        got = self._cache.get(dt)
+        if got is None:
+            L = 2.0 * math.tanh(self.lam * dt / 2.0)
+            rhos = np.linspace(1.0 / self.beta, self.beta, 25)
+            best = (math.inf, 0.0)
+            for g in np.linspace(0.01, 1.0, 100):
+                worst = max(_radius(g, r, L) for r in rhos)
+                best = min(best, (worst, float(g)))
+            if best[0] >= 1.0:
+                raise LawError(f"SMC cannot be sampled stably at dt {dt:g} s: lambda {self.lam:g} with J in "
+                               f"[{self.j_min:g}, {self.j_max:g}] (beta {self.beta:.3g}) has worst-case spectral "
+                               f"radius {best[0]:.3g} >= 1; shorten dt or narrow the J bounds")
+            got = self._cache[dt] = SampledSMC(dt, L / dt, 1.0 + L / 2.0, best[1], best[0])
+        return got
+
+    def _step(self, v: np.ndarray, dt_s: float) -> float:
+        xd, vd, ad, th, om = (float(x) for x in v)
+        sd = self.sampled(dt_s)
+        e, ev = th - xd, om - vd
+        s = ev + sd.lambda_d * e
+        f_hat = -self.r_ave * om
+        F = self.r_x * abs(om)
+        u_hat = self.j_hat * (ad - f_hat - sd.lambda_d * ev)
+        Q = self.j_hat * self.beta * (self.eta + F) + (self.beta - 1.0) * abs(u_hat)
+        phi_eff = max(self.phi, dt_s * Q / self.j_hat / sd.reach_fraction)
+        sat = max(-1.0, min(1.0, s / phi_eff))
+        ff = self.j_hat * (ad - f_hat)
+        u = ff + ((u_hat - ff) - Q * sat) / sd.predict
+        self.diagnostics = {"s": s, "phi_eff": phi_eff, "u_hat": u_hat, "Q": Q, "error_rad": -e}
+        return u

@@ -1,0 +1,142 @@
+"""The plant node over DDS: a separate plant process, the test as the controller node."""
+from __future__ import annotations
+
+import math
+import time
+
+import numpy as np
+import pytest
+import scipy.optimize
+
+from conftest import executable
+
+pytestmark = pytest.mark.ros
+
+EXECUTABLES = [("torsion_plant", "plant"), ("torsion_plant", "trivial_controller"), ("torsion_plant", "pingpong")]
+
+
+@pytest.mark.parametrize("pkg, exe", EXECUTABLES)
+def test_get_package_prefix_finds_executable(pkg, exe):
+    path = executable(pkg, exe)
+    assert path.is_file() and path.stat().st_mode & 0o111, path
+
+
+class Driver:
+    """In-process controller: answers State k with command_for(k, state)."""
+
+    def __init__(self, ctx, command_for, mode=0):
+        import rclpy
+        from rclpy.executors import SingleThreadedExecutor
+        from torsion_msgs.msg import Command, State
+
+        from torsion_plant.ros_io import CONTROL_QOS
+        self.node = rclpy.create_node("test_driver", context=ctx)
+        self.pub = self.node.create_publisher(Command, "command", CONTROL_QOS)
+        self.states: list = []
+        self.command_for, self.mode, self.Command = command_for, mode, Command
+        self.answer = True
+        self.node.create_subscription(State, "state", self.on_state, CONTROL_QOS)
+        self.ex = SingleThreadedExecutor(context=ctx)
+        self.ex.add_node(self.node)
+
+    def on_state(self, s):
+        self.states.append(s)
+        if self.answer:
+            mode, value, index = self.command_for(s)
+            self.pub.publish(self.Command(state_index=index, mode=mode, value=value))
+
+    def spin_until(self, pred, timeout):
+        end = time.monotonic() + timeout
+        while time.monotonic() < end and not pred():
+            self.ex.spin_once(timeout_sec=0.05)
+        return pred()
+
+    def close(self):
+        self.ex.shutdown()
+        self.node.destroy_node()
+
+
+def run_plant(spawn, ros_context, command_for, n, params=None, timeout=60.0):
+    pp = {"duration_s": 0.0, **(params or {})}
+    ros = []
+    for k, v in pp.items():
+        ros += ["-p", f"{k}:={v}"]
+    proc = spawn("torsion_plant", "plant", ros_args=ros)
+    d = Driver(ros_context, command_for)
+    ok = d.spin_until(lambda: len(d.states) >= n, timeout)
+    d.close()
+    assert ok, f"got {len(d.states)} of {n} states; plant log:\n{spawn.log(proc)}"
+    return d.states[:n], proc
+
+
+def test_torque_step_rings_at_w_r_and_decays_at_modal_rate(spawn, ros_context):
+    """Step torque: actuator velocity = rigid-body ramp + ripple at w_r decaying at -Re(pole)."""
+    T, n, tau = 1e-3, 2500, 0.01
+    states, _ = run_plant(spawn, ros_context, lambda s: (0, tau, s.sample_index), n, {"control_period_s": T})
+    idx = np.array([s.sample_index for s in states])
+    assert np.array_equal(idx, np.arange(n)), "lockstep: every sample once, in order"
+    t = idx * T
+    v = np.array([s.velocity[0] for s in states])
+    model = lambda t, a, b, A, sig, w, ph: a * t + b + A * np.exp(-sig * t) * np.sin(w * t + ph)  # noqa: E731
+    Ja, Jl = 0.0023, 0.0033
+    p0 = [tau / (Ja + Jl), 0.0, np.ptp(v[:50]) / 2, 1.0, 200.0, 0.0]
+    popt, _ = scipy.optimize.curve_fit(model, t, v, p0=p0, maxfev=20000)
+    a, _, _, sig, w, _ = popt
+    w_r, sigma = 201.444, 1.8445           # SPEC 2.5: w_r and -Re of the resonant pole pair
+    assert abs(abs(w) - w_r) / w_r < 0.01, w
+    assert abs(sig - sigma) / sigma < 0.05, sig
+    assert abs(a - tau / (Ja + Jl)) / (tau / (Ja + Jl)) < 0.01  # rigid-body acceleration T/(J_a+J_L)
+
+
+def test_lockstep_runs_are_identical(spawn, ros_context):
+    rng_cmd = lambda s: (0, 0.01 * math.sin(0.37 * s.sample_index) - 0.5 * s.position[0] - 0.01 * s.velocity[0],  # noqa: E731
+                         s.sample_index)
+    runs = []
+    for _ in range(2):
+        states, proc = run_plant(spawn, ros_context, rng_cmd, 800)
+        spawn.stop(proc)
+        runs.append(np.array([[*s.position, *s.velocity, *s.acceleration, s.torque] for s in states]))
+    assert np.array_equal(runs[0], runs[1]), "two lockstep runs must be bit-identical"
+    assert np.max(np.abs(runs[0][:, 0])) > 1e-4  # and the run did move
+
+
+def test_bad_commands_are_rejected_saturated_and_counted(spawn, ros_context):
+    plan = {5: (0, math.nan), 6: (0, math.inf), 7: (0, 5.0), 8: (1, 0.1)}   # 8: wrong mode
+
+    def cmd(s):
+        k = s.sample_index
+        if k == 9:
+            return (0, 0.0, k + 3)       # future index: rejected, plant waits for the right one
+        mode, value = plan.get(k, (0, 0.01))
+        return (mode, value, k)
+
+    proc = spawn("torsion_plant", "plant", ros_args=["-p", "command_limit:=1.0", "-p", "command_timeout_s:=0.5"])
+    d = Driver(ros_context, cmd)
+    d.spin_until(lambda: any(s.sample_index == 9 for s in d.states), 30)
+    # sample 8 got a wrong-mode command and sample 9 a future index: the plant stays at 8/9 and says so
+    time.sleep(1.2)
+    d.spin_until(lambda: False, 0.5)
+    log = spawn.log(proc)
+    by_k = {}
+    for s in d.states:
+        by_k.setdefault(s.sample_index, s)
+    d.close()
+    assert max(by_k) == 8, sorted(by_k)[-3:]
+    assert by_k[6].rejected_commands == 1 and by_k[7].rejected_commands == 2   # NaN at 5, inf at 6
+    assert by_k[8].saturated_commands == 1 and by_k[8].torque == 1.0          # 5.0 clipped to the limit
+    assert by_k[6].torque == 0.0 and by_k[7].torque == 0.0                    # safe state applied for NaN/inf
+    assert "non-finite command nan" in log and "saturated to 1" in log
+    assert "plant input is torque" in log
+    assert "paused at sample 8" in log
+
+
+def test_unknown_parameter_is_a_clear_error(spawn):
+    proc = spawn("torsion_plant", "plant", ros_args=["-p", "integration_stepp_s:=1e-4"])
+    assert proc.wait(30) == 2
+    assert "unknown parameter(s) ['integration_stepp_s']" in spawn.log(proc)
+
+
+def test_bad_parameter_set_is_a_clear_error(spawn):
+    proc = spawn("torsion_plant", "plant", ros_args=["-p", "params:=no_such_set"])
+    assert proc.wait(30) == 2
+    assert "no parameter set named 'no_such_set'" in spawn.log(proc)

@@ -1,0 +1,73 @@
+"""Naive rclpy ping-pong, the baseline of `torsion bench lockstep`.
+
+With ``hot:=true`` both sides use ``ros_io.spin_hot`` instead: the same
+messages without the executor's overhead, i.e. the transport's own floor.
+
+Two processes: ``pingpong --ros-args -p role:=ping -p count:=N`` publishes
+std_msgs/Float64 on ``ping`` and waits for the answer on ``pong`` before the
+next; ``role:=pong`` answers each. Plain ``rclpy.spin``, default QoS: the
+"naive code" figure of ROS_ENV.md. Ping prints ``round_trips_per_s=...``.
+"""
+from __future__ import annotations
+
+import sys
+import time
+
+import rclpy
+from rclpy.node import Node
+from std_msgs.msg import Float64
+
+
+class PingPong(Node):
+    def __init__(self) -> None:
+        super().__init__("pingpong")
+        self.role = self.declare_parameter("role", "pong").value
+        self.count = self.declare_parameter("count", 5000).value
+        self.hot = self.declare_parameter("hot", False).value  # serve ping/pong from ros_io.spin_hot
+        self.n = 0
+        if self.role == "ping":
+            self.pub = self.create_publisher(Float64, "ping", 10)
+            self.sub = self.create_subscription(Float64, "pong", self.on_pong, 10)
+            self.timer = self.create_timer(0.05, self.kick)
+        else:
+            self.pub = self.create_publisher(Float64, "pong", 10)
+            self.sub = self.create_subscription(Float64, "ping", self.pub.publish, 10)
+
+    def kick(self) -> None:
+        if self.pub.get_subscription_count() and self.count_publishers("pong"):
+            self.timer.cancel()
+            self.t0 = time.monotonic()
+            self.pub.publish(Float64(data=0.0))
+
+    def on_pong(self, msg: Float64) -> None:
+        self.n += 1
+        if self.n >= self.count:
+            dt = time.monotonic() - self.t0
+            print(f"round_trips_per_s={self.n / dt:.1f}", flush=True)
+            raise SystemExit(0)
+        self.pub.publish(Float64(data=float(self.n)))
+
+
+def main(args=None) -> int:
+    rclpy.init(args=args if args is not None else sys.argv)
+    node = PingPong()
+    try:
+        if node.hot:
+            from rclpy.executors import SingleThreadedExecutor
+
+            from torsion_plant.ros_io import spin_hot
+            ex = SingleThreadedExecutor()
+            ex.add_node(node)
+            spin_hot(node, ex, [node.sub])
+        else:
+            rclpy.spin(node)
+    except (SystemExit, KeyboardInterrupt):
+        pass
+    finally:
+        node.destroy_node()
+        rclpy.try_shutdown()
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

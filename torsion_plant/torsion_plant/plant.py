@@ -1,0 +1,190 @@
+"""Plant simulation node: the m-inertia chain (optional motor electrics) as a ROS 2 node.
+
+Lockstep (default): publishes State k (stamp and /clock = k * control_period_s)
+and advances to k + 1 only when the Command answering k arrives, so a run is
+deterministic however slow the machine. Realtime: advances on a wall-clock
+timer with the last command held, as a real drive does; after
+``command_timeout_s`` without a valid command it holds zero (safe state).
+
+    ros2 run torsion_plant plant --ros-args -p params:=lofaro2008 -p mode:=lockstep
+"""
+from __future__ import annotations
+
+import math
+import os
+import time
+
+import numpy as np
+
+from rclpy.node import Node
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import JointState
+from torsion_msgs.msg import Command, State
+
+from torsion import params as params_mod
+from torsion.model import ChainModel
+from torsion.sim import CommandGate, PlantSim
+from torsion_plant.ros_io import (CLOCK_QOS, COMMAND_TOPIC, CONTROL_QOS, JOINT_STATES_TOPIC, STATE_TOPIC,
+                                  ParamSchema, joint_names, run)
+
+SCHEMA = ParamSchema({
+    "params": ("lofaro2008", "parameter set: built-in name or YAML file (see `torsion model --help`)"),
+    "input": ("torque", "plant input: torque (torque units) | voltage (V) | duty (-1..1)"),
+    "mode": ("lockstep", "lockstep | realtime"),
+    "control_period_s": (1e-3, "command update and State period, s"),
+    "integration_step_s": (0.0, "ZOH sub-step, s; must divide control_period_s (0 = the period; exact either way)"),
+    "command_timeout_s": (2.0, "wall-clock s without a valid command: lockstep pauses and says so, realtime holds 0"),
+    "command_limit": (0.0, "saturation of |command| in the input's unit (0 = none; duty is always limited to 1)"),
+    "joint_states_every": (1, "publish sensor_msgs/JointState every N samples (0 = never)"),
+    "duration_s": (0.0, "stop (exit 0) after this much simulated time, s (0 = run forever)"),
+    "publish_clock": (True, "publish /clock (simulated time) for use_sim_time nodes"),
+})
+
+
+class PlantNode(Node):
+    def __init__(self) -> None:
+        super().__init__("plant", automatically_declare_parameters_from_overrides=False)
+        p = SCHEMA.declare(self)
+        if p["mode"] not in ("lockstep", "realtime"):
+            raise ValueError(f"parameter 'mode' must be lockstep or realtime, got {p['mode']!r}")
+        model = ChainModel(params_mod.load(p["params"]), p["input"])
+        self.sim = PlantSim(model, p["control_period_s"], p["integration_step_s"] or None)
+        self.gate = CommandGate(p["input"], p["command_limit"])
+        self.p, self.done, self.exit_code = p, False, 0
+        self.k_end = math.inf if p["duration_s"] <= 0 else int(round(p["duration_s"] / self.sim.T))
+        self.names = joint_names(model.params.m)
+        self.units = model.params.units
+        self.state_pub = self.create_publisher(State, STATE_TOPIC, CONTROL_QOS)
+        self.js_pub = self.create_publisher(JointState, JOINT_STATES_TOPIC, 10) if p["joint_states_every"] > 0 else None
+        self.clock_pub = self.create_publisher(Clock, "/clock", CLOCK_QOS) if p["publish_clock"] else None
+        self.hot_subscriptions = [self.create_subscription(Command, COMMAND_TOPIC, self.on_command, CONTROL_QOS)]
+        self.m = model.params.m
+        self.msg = State(units=self.units, dt_s=self.sim.T, current_measured=model.has_current,
+                         motor_current=math.nan, motor_voltage=math.nan)
+        self.msg.header.frame_id = ""
+        self.volts_per_unit = model.params.motor.supply_voltage if p["input"] == "duty" else 1.0
+        self.clock = Clock()
+        self.js = JointState(name=self.names, effort=[0.0] * self.m)
+        self.last_valid_wall = self.wall_start = time.monotonic()
+        self.started = p["mode"] == "realtime"
+        self.paused_said = False
+        self.held = 0.0
+        if p["mode"] == "lockstep":
+            self.create_timer(0.05, self.watch_lockstep)
+        else:
+            # Absolute-deadline ticks from ros_io.spin_hot (TORSION_HOT_LOOP=0: a plain rclpy timer).
+            self.hot_periodic = (self.sim.T, self.tick_realtime)
+            if os.environ.get("TORSION_HOT_LOOP", "1") == "0":
+                self.create_timer(self.sim.T, self.tick_realtime)
+            n = max(1, min(int(self.k_end if math.isfinite(self.k_end) else 600_000), 600_000))
+            self.tick_wall = np.full(n + 1, np.nan)  # tick times for the jitter figures
+        self.get_logger().info(
+            f"plant {model.params.name} ({self.units}), input {p['input']}, {p['mode']}, "
+            f"T = {self.sim.T:g} s, {model.params.m} inertias {self.names}, w_r = "
+            + (f"{model.w_r_rad_s:.2f} rad/s" if model.params.m == 2 else "n/a"))
+
+    # --- publishing ------------------------------------------------------
+    def publish_state(self) -> None:
+        """State k (+ /clock, JointState); message objects are reused, only fields change."""
+        sim, msg = self.sim, self.msg
+        y = sim.outputs()
+        m = self.m
+        t_ns = sim.t_ns
+        st = msg.header.stamp
+        st.sec, st.nanosec = t_ns // 1_000_000_000, t_ns % 1_000_000_000
+        msg.sample_index = sim.k
+        msg.position = y[:m].tolist()
+        msg.velocity = y[m:2 * m].tolist()
+        msg.acceleration = y[2 * m:3 * m].tolist()
+        msg.torque = float(y[3 * m + 1])
+        if self.gate.input != "torque":
+            msg.motor_current = float(y[3 * m])
+            msg.motor_voltage = sim.u * self.volts_per_unit
+        c = self.gate.counters
+        msg.rejected_commands, msg.saturated_commands = c.rejected, c.saturated
+        self.state_pub.publish(msg)  # first: the controller's critical path starts here
+        if self.clock_pub is not None:
+            self.clock.clock = st
+            self.clock_pub.publish(self.clock)
+        every = self.p["joint_states_every"]
+        if self.js_pub is not None and sim.k % every == 0:
+            js = self.js
+            js.header.stamp = st
+            js.position, js.velocity = msg.position, msg.velocity
+            js.effort[0] = msg.torque
+            self.js_pub.publish(js)
+
+    def finish_if_done(self) -> bool:
+        if self.sim.k >= self.k_end:
+            wall = time.monotonic() - self.wall_start
+            self.get_logger().info(
+                f"duration reached: {self.sim.k} samples, t = {self.sim.t_s:.6g} s in {wall:.3f} s wall "
+                f"(steps_per_s={self.sim.k / wall:.1f}); rejected {self.gate.counters.rejected}, "
+                f"saturated {self.gate.counters.saturated}, stale {self.gate.counters.stale}")
+            if self.p["mode"] == "realtime":
+                jit = np.abs(np.diff(self.tick_wall[np.isfinite(self.tick_wall)]) - self.sim.T) * 1e6
+                if jit.size:
+                    self.get_logger().info(
+                        f"period jitter over {jit.size} ticks: p50_jitter_us={np.percentile(jit, 50):.1f} "
+                        f"p99_jitter_us={np.percentile(jit, 99):.1f} max_jitter_us={jit.max():.1f}")
+            self.done = True
+        return self.done
+
+    # --- commands ----------------------------------------------------------
+    def on_command(self, cmd: Command) -> None:
+        lock = self.p["mode"] == "lockstep"
+        if lock and not self.started:
+            return
+        v = self.gate.check(cmd.mode, cmd.value, cmd.state_index, self.sim.k if lock else None)
+        if v.reason and (not v.accepted or self.gate.counters.saturated < 10 or self.gate.counters.saturated % 1000 == 0):
+            if v.accepted:
+                self.get_logger().warning(v.reason)
+            else:
+                self.get_logger().error(v.reason)
+        if not lock:
+            if v.advance:
+                self.held = v.value
+                self.last_valid_wall = time.monotonic() if v.accepted else self.last_valid_wall
+            return
+        if not v.advance or self.done:
+            return
+        self.last_valid_wall = time.monotonic()
+        self.paused_said = False
+        self.sim.step(v.value)
+        if not self.finish_if_done():
+            self.publish_state()
+
+    # --- timers ------------------------------------------------------------
+    def watch_lockstep(self) -> None:
+        now = time.monotonic()
+        if not self.started:
+            if self.state_pub.get_subscription_count() > 0 and self.count_publishers(COMMAND_TOPIC) > 0:
+                self.started = True
+                self.last_valid_wall = self.wall_start = now
+                self.publish_state()
+            return
+        if not self.paused_said and now - self.last_valid_wall > self.p["command_timeout_s"]:
+            self.paused_said = True
+            self.get_logger().warn(f"paused at sample {self.sim.k} (t = {self.sim.t_s:.6g} s): no command answering it "
+                                   f"within {self.p['command_timeout_s']:g} s; republishing it and waiting")
+            self.publish_state()
+
+    def tick_realtime(self) -> None:
+        if self.done:
+            return
+        if self.sim.k < self.tick_wall.size:
+            self.tick_wall[self.sim.k] = time.monotonic()
+        if time.monotonic() - self.last_valid_wall > self.p["command_timeout_s"] and self.held != 0.0:
+            self.get_logger().error(f"no valid command for {self.p['command_timeout_s']:g} s: holding 0 (safe state)")
+            self.held = 0.0
+        self.sim.step(self.held)
+        if not self.finish_if_done():
+            self.publish_state()
+
+
+def main(args=None) -> int:
+    return run(PlantNode, args)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
