@@ -140,3 +140,23 @@ def test_bad_parameter_set_is_a_clear_error(spawn):
     proc = spawn("torsion_plant", "plant", ros_args=["-p", "params:=no_such_set"])
     assert proc.wait(30) == 2
     assert "no parameter set named 'no_such_set'" in spawn.log(proc)
+
+
+def test_realtime_holds_last_command_then_goes_safe(spawn, ros_context):
+    """Free-running: wall-clock ticks with the last command held; silence -> zero torque, logged."""
+    proc = spawn("torsion_plant", "plant", ros_args=["-p", "mode:=realtime", "-p", "control_period_s:=0.002",
+                                                     "-p", "command_timeout_s:=0.3"])
+    d = Driver(ros_context, lambda s: (0, 0.02, s.sample_index))
+    assert d.spin_until(lambda: len(d.states) >= 200, 30), spawn.log(proc)
+    t0 = time.monotonic()
+    n0 = len(d.states)
+    d.spin_until(lambda: False, 1.0)
+    rate = (len(d.states) - n0) / (time.monotonic() - t0)
+    assert 300 < rate < 560, f"{rate:.0f} states/s at a 500 Hz plant"
+    assert all(s.dt_s == 0.002 for s in d.states)
+    assert d.states[-1].torque == pytest.approx(0.02)       # held
+    d.answer = False
+    d.spin_until(lambda: False, 1.2)
+    d.close()
+    assert d.states[-1].torque == 0.0, "after command_timeout_s the plant holds zero"
+    assert "holding 0 (safe state)" in spawn.log(proc)

@@ -4,9 +4,8 @@ Prints steps per second of the closed lockstep loop (one State out, one
 Command back, one exact ZOH step per round trip), and in the same run the
 round-trip rate of a naive rclpy ping-pong (std_msgs/Float64, rclpy.spin,
 two processes) as the baseline, and their ratio. Variants (``--variants``)
-show what limits the rate: the loop unpinned (by default the plant runs on
-CPU 0 and the controller on CPU 1, which avoids scheduler migrations on this
-2-core machine), the same loop on the plain rclpy executor
+show what limits the rate: the loop with plant and controller pinned to
+separate CPUs (``pinned``), the same loop on the plain rclpy executor
 (``executor_loop``), the transport's floor (``hot_pingpong``: Float64 ping-pong
 through the same hot wait-set loop), and the plant without /clock and JointState.
 """
@@ -24,8 +23,8 @@ VARIANTS = {
 def add_arguments(p) -> None:
     p.add_argument("--steps", type=int, default=10000, help="lockstep samples per run (default 10000)")
     p.add_argument("--baseline-count", type=int, default=5000, help="ping-pong round trips (default 5000)")
-    p.add_argument("--no-pin", action="store_true",
-                   help="do not pin plant and controller to separate CPUs (pinned by default when 2+ CPUs)")
+    p.add_argument("--pin", action="store_true",
+                   help="pin the plant to CPU 0 and the controller to CPU 1 (when 2+ CPUs)")
     p.add_argument("--variants", action="store_true", help="also run the variants that show what limits the rate")
 
 
@@ -51,11 +50,11 @@ def baseline_rate(count: int, timeout: float = 120, hot: bool = False) -> float:
 
 def run(args) -> dict:
     base = baseline_rate(args.baseline_count)
-    rate = lockstep_rate(args.steps, pin=not args.no_pin)
+    rate = lockstep_rate(args.steps, pin=args.pin)
     out = {"steps": args.steps, "steps_per_s": rate, "baseline_steps_per_s": base, "ratio": rate / base,
-           "cpu_pinned": not args.no_pin, "floor_steps_per_s": 3000.0, "goal_steps_per_s": 10000.0}
+           "cpu_pinned": args.pin, "floor_steps_per_s": 3000.0, "goal_steps_per_s": 10000.0}
     if args.variants:
-        out["unpinned_steps_per_s"] = lockstep_rate(args.steps)
+        out["pinned_steps_per_s"] = lockstep_rate(args.steps, pin=True)
         out["hot_pingpong_round_trips_per_s"] = baseline_rate(args.baseline_count, hot=True)
         out["executor_loop_steps_per_s"] = lockstep_rate(args.steps, env={"TORSION_HOT_LOOP": "0"})
         for name, pp in VARIANTS.items():
