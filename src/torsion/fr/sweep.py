@@ -139,7 +139,9 @@ class SweepMachine:
         self._period_samples = 1
         self._period_peak = 0.0
         self._first_peak: float | None = None
-        self.value = 0.0
+        self.value = 0.0      # excitation at the last sample, its rate (/s) and acceleration (/s^2)
+        self.rate = 0.0
+        self.accel = 0.0
 
     # ------------------------------------------------------------------
     @property
@@ -187,19 +189,22 @@ class SweepMachine:
         if self._k0 is None:
             self._k0 = k
         if self.finished:
-            self.value = 0.0
+            self.value = self.rate = self.accel = 0.0
             return 0.0
         if self._cur is None:
             self._start_next(k)
             if self.finished:
-                self.value = 0.0
+                self.value = self.rate = self.accel = 0.0
                 return 0.0
         p = self._cur
         j = k - self._k_start
         if j == p.settle_samples:
             self._phase = "measuring"
             self._progress(k)
-        self.value = p.amplitude * math.sin(p.w_rad_s * j * p.dt_s)
+        ph = p.w_rad_s * j * p.dt_s
+        self.value = p.amplitude * math.sin(ph)
+        self.rate = p.amplitude * p.w_rad_s * math.cos(ph)
+        self.accel = -p.w_rad_s * p.w_rad_s * self.value
         return self.value
 
     def feed(self, k: int, input_value: float, output_value: float, command: float | None = None) -> None:
@@ -256,7 +261,7 @@ class SweepMachine:
         where = f"point {p.index} (w = {p.w_rad_s:.6g} rad/s)" if p else "between points"
         self.result = self._build_result("aborted", f"{where}: {why}", p.index if p else 0)
         self._cur = None
-        self.value = 0.0
+        self.value = self.rate = self.accel = 0.0
         self._progress(k if k is not None else (self._next_k or 1) - 1, phase="aborted")
         self.events.append(("done", self.result))
 

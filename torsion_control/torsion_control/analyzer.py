@@ -1,0 +1,252 @@
+"""Frequency-response analyzer node: a stepped-sine sweep (torsion.fr.SweepMachine) wired to topics.
+
+Injection points (parameter ``injection``):
+  plant_input        open loop: answers every State k with Command(k) = excitation - weak PD loop
+                     (torsion.fr.loop: keeps the free plant's double integrator from drifting; G = Y/U)
+  reference          closed loop: publishes Reference(sample_index = k) for every State k; a controller
+                     with reference_lockstep answers; response = output / reference
+  controller_output  loop gain: takes the controller's Command on ``command_raw`` (remap it there), adds
+                     the excitation, publishes ``command``; response L = -controller / command
+
+Publishes ``excitation`` (torsion_msgs/Excitation, every sample, the raw input for offline Bode),
+``sweep_progress`` (SweepProgress, also logged), ``frequency_point`` (one per point) and
+``frequency_response`` (final). A guard trip stops the excitation, commands zero (plant_input,
+controller_output) or a zero reference, and the final result says which point and why. Exits when
+done (after ``linger_s``), so scripts can chain.
+
+    ros2 run torsion_control analyzer --ros-args --params-file share/torsion_control/config/analyzer.yaml
+"""
+from __future__ import annotations
+
+import math
+import time
+
+from rclpy.node import Node
+from torsion_msgs.msg import (Command, Excitation, FrequencyPoint, FrequencyResponse, Reference, State,
+                              SweepProgress)
+
+from torsion import params as params_mod
+from torsion.cli._common import dump_json
+from torsion.fr import INJECTIONS, StabilizingLoop, SweepMachine, gains_for, plan_from_mapping
+from torsion_plant.ros_io import (COMMAND_TOPIC, CONTROL_QOS, LATCHED_QOS, REFERENCE_TOPIC, STATE_TOPIC,
+                                  ParamSchema, run)
+
+MODES = {"torque": Command.MODE_TORQUE, "voltage": Command.MODE_VOLTAGE, "duty": Command.MODE_DUTY}
+
+SCHEMA = ParamSchema({
+    "injection": ("plant_input", "plant_input | reference | controller_output"),
+    "input": ("torque", "command kind the plant takes: torque | voltage | duty (plant_input, controller_output)"),
+    "control_period_s": (1e-3, "loop period, s; must equal State.dt_s"),
+    "output": ("position[0]", "measured output: position[i] | velocity[i] | current"),
+    "w_min_rad_s": (20.0, "grid start, rad/s"),
+    "w_max_rad_s": (1000.0, "grid end, rad/s (below pi / control_period_s)"),
+    "points_per_decade": (20.0, "log grid density, points per decade"),
+    "frequencies_rad_s": ("", "explicit comma-separated frequencies, rad/s (overrides the grid)"),
+    "amplitude": (0.05, "excitation amplitude, in the injection point's unit (torque units, V, duty, rad)"),
+    "amplitude_schedule": ("", "w_rad_s:amplitude pairs, comma-separated, interpolated log-log ('' = constant)"),
+    "settle_periods": (4.0, "settling before each measurement, periods (the longer of this and settle_s)"),
+    "settle_s": (0.5, "settling before each measurement, s"),
+    "settle_tol": (1e-3, "adaptive settling: relative change of the response between the last two periods (0 = off)"),
+    "max_settle_s": (5.0, "upper bound of adaptive settling, s"),
+    "measure_periods": (4, "minimum whole periods integrated per point"),
+    "refine": (True, "locate resonance and anti-resonance after the grid"),
+    "refine_tol": (1e-3, "relative bracket width where refinement stops (1e-3 = 0.1 %)"),
+    "output_limit": (0.0, "guard: |output| limit in its unit (0 = off)"),
+    "command_limit": (0.0, "guard: |command| limit in the command's unit (0 = off)"),
+    "divergence_growth": (1e3, "guard: abort when an excitation period's output peak exceeds this x the first"),
+    "output_target": (0.0, "amplitude scheduling: aim for this output amplitude from the last point's gain (0 = off)"),
+    "amplitude_max": (0.0, "upper bound of scheduled amplitude (0 = none)"),
+    "params": ("lofaro2008", "parameter set for the weak loop's gains (loop_w_rad_s > 0)"),
+    "loop_w_rad_s": (20.0, "plant_input: weak PD loop rigid-body pole frequency, rad/s (0 = use loop_kp/loop_kd)"),
+    "loop_zeta": (1.0, "plant_input: weak PD loop damping ratio"),
+    "loop_kp": (0.0, "plant_input: weak loop position gain, command units per rad (when loop_w_rad_s = 0)"),
+    "loop_kd": (0.0, "plant_input: weak loop velocity gain, command units per rad/s (when loop_w_rad_s = 0)"),
+    "result_file": ("", "also write the final result as JSON here ('' = no)"),
+    "linger_s": (0.5, "wall-clock s to keep answering (zero) after the sweep, so results are delivered"),
+})
+
+
+def _pairs(text: str) -> tuple:
+    return tuple(tuple(float(v) for v in item.split(":")) for item in text.split(",") if item.strip())
+
+
+class Analyzer(Node):
+    def __init__(self) -> None:
+        super().__init__("analyzer", automatically_declare_parameters_from_overrides=False)
+        p = self.p = SCHEMA.declare(self)
+        if p["injection"] not in INJECTIONS or p["input"] not in MODES:
+            raise ValueError(f"injection must be one of {sorted(INJECTIONS)} and input one of {sorted(MODES)}; "
+                             f"got {p['injection']!r}, {p['input']!r}")
+        plan = plan_from_mapping({
+            k: p[k] for k in ("w_min_rad_s", "w_max_rad_s", "points_per_decade", "amplitude", "settle_periods",
+                              "settle_s", "settle_tol", "max_settle_s", "measure_periods", "refine", "refine_tol",
+                              "output_limit", "command_limit", "divergence_growth", "output_target", "injection")},
+            dt_s=p["control_period_s"], amplitude_schedule=_pairs(p["amplitude_schedule"]),
+            frequencies_rad_s=tuple(float(w) for w in p["frequencies_rad_s"].split(",") if w.strip()),
+            amplitude_max=p["amplitude_max"] or math.inf)
+        self.inj = p["injection"]
+        self.sweep = SweepMachine(plan, output_name=p["output"],
+                                  input_name="reference" if self.inj == "reference" else "command")
+        if self.inj == "plant_input":
+            self.loop = (gains_for(params_mod.load(p["params"]), p["loop_w_rad_s"], p["loop_zeta"], p["input"])
+                         if p["loop_w_rad_s"] > 0 else StabilizingLoop(p["loop_kp"], p["loop_kd"]))
+        self.out_get = _output_getter(p["output"])
+        self.done, self.exit_code, self.finished_wall = False, 0, None
+        self.y_of: dict[int, float] = {}
+        self.cmd = Command(mode=MODES[p["input"]])
+        self.exc = Excitation(injection=INJECTIONS[self.inj])
+        self.ref = Reference()
+        self.cmd_pub = self.create_publisher(Command, COMMAND_TOPIC, CONTROL_QOS)
+        self.exc_pub = self.create_publisher(Excitation, "excitation", CONTROL_QOS)
+        self.prog_pub = self.create_publisher(SweepProgress, "sweep_progress", LATCHED_QOS)
+        self.point_pub = self.create_publisher(FrequencyPoint, "frequency_point", CONTROL_QOS)
+        self.result_pub = self.create_publisher(FrequencyResponse, "frequency_response", LATCHED_QOS)
+        self.ref_pub = self.create_publisher(Reference, REFERENCE_TOPIC, CONTROL_QOS) if self.inj == "reference" else None
+        subs = [self.create_subscription(State, STATE_TOPIC, self.on_state, CONTROL_QOS)]
+        if self.inj == "controller_output":
+            subs.append(self.create_subscription(Command, "command_raw", self.on_command_raw, CONTROL_QOS))
+        self.hot_subscriptions = subs
+        self.wall0 = time.monotonic()
+        self.seen_state = False
+        self.create_timer(0.1, self.on_timer)
+        self.get_logger().info(
+            f"sweep {self.inj}: {self.sweep.base_count} points {plan.grid()[0]:.4g}..{plan.grid()[-1]:.4g} rad/s, "
+            f"base grid {plan.duration_s():.1f} s simulated, output {p['output']}, dt {plan.dt_s:g} s")
+
+    # --- per sample -----------------------------------------------------------
+    def on_state(self, s: State) -> None:
+        k = s.sample_index
+        if not self.seen_state:
+            self.seen_state = True
+            if abs(s.dt_s - self.sweep.plan.dt_s) > 1e-9 * self.sweep.plan.dt_s:
+                self.sweep.abort(f"State.dt_s = {s.dt_s:g} s but control_period_s = {self.sweep.plan.dt_s:g} s")
+        y = self.out_get(s)
+        r = self.sweep.excitation(k)
+        if self.inj == "plant_input":
+            u = self.loop.command(r, s.position[0], s.velocity[0]) if not self.sweep.finished else 0.0
+            self.sweep.feed(k, u, y, command=u)
+            self.publish_command(s, 0.0 if self.sweep.aborted else u)
+        elif self.inj == "reference":
+            self.sweep.feed(k, r, y)
+            ref = self.ref
+            ref.header.stamp = s.header.stamp
+            ref.sample_index = k
+            ref.position, ref.velocity, ref.acceleration = r, self.sweep.rate, self.sweep.accel
+            self.ref_pub.publish(ref)
+        else:
+            self.y_of[k] = y
+        self.publish_excitation(s, k, r)
+        self.drain()
+
+    def on_command_raw(self, c: Command) -> None:
+        k = c.state_index
+        y = self.y_of.pop(k, None)
+        if y is None:
+            self.sweep.abort(f"command_raw for sample {k} arrived before its State")
+            y = 0.0
+        e = self.sweep.value
+        u = c.value + e
+        self.sweep.feed(k, u, -c.value, command=u)
+        st = self.cmd.header.stamp
+        st.sec, st.nanosec = c.header.stamp.sec, c.header.stamp.nanosec
+        self.cmd.state_index = k
+        self.cmd.value = 0.0 if self.sweep.aborted else u
+        self.cmd_pub.publish(self.cmd)
+        self.drain()
+
+    def publish_command(self, s: State, u: float) -> None:
+        c = self.cmd
+        c.header.stamp = s.header.stamp
+        c.state_index = s.sample_index
+        c.value = float(u)
+        self.cmd_pub.publish(c)
+
+    def publish_excitation(self, s: State, k: int, r: float) -> None:
+        e, sw = self.exc, self.sweep
+        e.header.stamp = s.header.stamp
+        e.sample_index = k
+        cur = sw.current
+        e.point_index = cur.index if cur else 0
+        e.w_rad_s = cur.w_rad_s if cur else 0.0
+        e.amplitude = cur.amplitude if cur else 0.0
+        e.value = float(r)
+        e.measuring = sw.measuring
+        self.exc_pub.publish(e)
+
+    # --- events ----------------------------------------------------------------
+    def drain(self) -> None:
+        if not self.sweep.events:
+            return
+        for kind, ev in self.sweep.pop_events():
+            getattr(self, f"on_{kind}")(ev)
+
+    def on_progress(self, pr) -> None:
+        self.prog_pub.publish(SweepProgress(point_index=pr.point_index, point_count=pr.point_count,
+                                            w_rad_s=float(pr.w_rad_s), phase=pr.phase, eta_s=float(pr.eta_s),
+                                            elapsed_s=float(pr.elapsed_s)))
+        if pr.phase in ("settling", "refining"):
+            self.get_logger().info(f"point {pr.point_index + 1}/{pr.point_count} {pr.phase} w = {pr.w_rad_s:.5g} rad/s, "
+                                   f"elapsed {pr.elapsed_s:.1f} s sim, ETA {pr.eta_s:.1f} s sim, "
+                                   f"{time.monotonic() - self.wall0:.1f} s wall")
+
+    def on_point(self, pt) -> None:
+        e, sp = pt.estimate, pt.spec
+        self.point_pub.publish(FrequencyPoint(
+            point_index=sp.index, w_rad_s=sp.w_rad_s, gain_db=e.gain_db, phase_deg=pt.phase_deg,
+            amplitude=sp.amplitude, periods=e.periods, settle_s=sp.settle_s, quality_db=e.quality_db,
+            coherence=e.coherence, thd=e.thd, input_signal=self.sweep.input_name, output_signal=self.sweep.output_name))
+        self.get_logger().info(f"point {sp.index}: w = {sp.w_rad_s:.5g} rad/s gain = {e.gain_db:.3f} dB "
+                               f"phase = {pt.phase_deg:.2f} deg quality = {e.quality_db:.1f} dB coherence = {e.coherence:.5f}")
+
+    def on_done(self, res) -> None:
+        a = res.arrays()
+        msg = FrequencyResponse(
+            status=FrequencyResponse.STATUS_COMPLETE if res.status == "complete" else FrequencyResponse.STATUS_ABORTED,
+            reason=res.reason, failed_point_index=res.failed_point_index, w_rad_s=a["w_rad_s"].tolist(),
+            gain_db=a["gain_db"].tolist(), phase_deg=a["phase_deg"].tolist(), quality_db=a["quality_db"].tolist(),
+            w_r_rad_s=res.w_r_rad_s, w_ar_rad_s=res.w_ar_rad_s, peak_to_dip_db=res.peak_to_dip_db)
+        self.result_pub.publish(msg)
+        log = self.get_logger().info if res.status == "complete" else self.get_logger().error
+        log(f"sweep {res.status}{': ' + res.reason if res.reason else ''}; {len(res.points)} points, "
+            f"w_r = {res.w_r_rad_s:.5g} rad/s, w_ar = {res.w_ar_rad_s:.5g} rad/s, "
+            f"peak-to-dip = {res.peak_to_dip_db:.3f} dB, {res.elapsed_s:.2f} s simulated in "
+            f"{time.monotonic() - self.wall0:.1f} s wall")
+        if self.p["result_file"]:
+            with open(self.p["result_file"], "w") as fh:
+                fh.write(dump_json({**res.as_dict(), "injection": self.inj, "output": self.p["output"],
+                                    "wall_s": time.monotonic() - self.wall0}))
+        if res.status != "complete":
+            self.exit_code = 3
+        self.finished_wall = time.monotonic()
+
+    def on_timer(self) -> None:
+        if self.finished_wall is not None and time.monotonic() - self.finished_wall >= self.p["linger_s"]:
+            self.done = True
+        elif not self.seen_state and self.ref_pub is not None and time.monotonic() - self.wall0 > 1.0 \
+                and self.ref_pub.get_subscription_count() > 0:
+            # Discovery race: the controller may hold State 0 waiting for a reference we never saw.
+            self.ref_pub.publish(Reference(sample_index=0))
+
+    def on_fatal(self, err) -> None:
+        if self.inj != "reference":
+            self.cmd.value = 0.0
+            self.cmd_pub.publish(self.cmd)
+
+
+def _output_getter(name: str):
+    base, _, idx = name.partition("[")
+    if name == "current":
+        return lambda s: s.motor_current
+    if base in ("position", "velocity", "acceleration") and idx.endswith("]"):
+        i = int(idx[:-1])
+        return lambda s: getattr(s, base)[i]
+    raise ValueError(f"parameter 'output' must be position[i], velocity[i], acceleration[i] or current, got {name!r}")
+
+
+def main(args=None) -> int:
+    return run(Analyzer, args)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
+
