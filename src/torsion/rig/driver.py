@@ -2,16 +2,16 @@
 
 Threads (none of them the ROS executor's):
 
-- one worker per encoder port (AD4-B): on each cycle it discards stray
-  input, sends ``01``, reads the 4-byte count; both encoders are asked at the
-  same instant, so the cycle lasts one encoder transaction (5 bytes on the
-  wire, 5.2 ms at 9600 baud, plus the adapter's turnaround), not two;
+- the cycle thread polls both encoder ports (AD4-B) with non-blocking I/O:
+  it discards stray input on each, sends ``01`` to both at the same instant
+  and reads both 4-byte counts as they arrive (select), so a cycle lasts one
+  encoder transaction (5 bytes on the wire, 5.2 ms at 9600 baud, plus the
+  adapter's turnaround), not two, and neither encoder waits for the other;
+  it then turns the counts into a :class:`RigSample` for ``on_sample``;
 - one worker for the drive port (MVP 2001): it sends each new duty as soon as
   a command arrives (``W`` is silent, no reply to wait for), polls ``ST``
   every ``status_every_s``, and runs the safety sequence; it never waits for
-  an encoder and no encoder waits for it;
-- the cycle thread: starts both encoder transactions, waits for both, turns
-  the counts into a :class:`RigSample` and hands it to ``on_sample``.
+  an encoder and no encoder waits for it.
 
 Sample time: the AD4-B latches when the command byte has arrived, so a
 read's latch time is estimated as the write time plus one byte time; the
@@ -36,7 +36,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
-import queue
+import select
 import threading
 import time
 from typing import Callable
@@ -46,9 +46,11 @@ import numpy as np
 from torsion.rig import ad4, mvp
 from torsion.rig.encoder import EncoderGeometry, PolyEstimator, Unwrapper
 from torsion.rig.errors import LinkError, ReplyTimeout, RigConfigError
+from torsion.rig.frames import Junk
 from torsion.rig.link import SerialPort
 
 MODE_DUTY = 2  # torsion_msgs/Command.MODE_DUTY
+ENCODERS = ("motor_encoder", "load_encoder")
 
 
 @dataclasses.dataclass
@@ -242,8 +244,6 @@ class RigDriver:
         self.geometry = (EncoderGeometry(cfg.motor_cpr, 4, cfg.gear_ratio), EncoderGeometry(cfg.load_cpr, 4, 1.0))
         self.unwrap = tuple(Unwrapper(ad4.COUNTER_MODULUS) for _ in range(2))
         self.estimators = tuple(PolyEstimator(cfg.velocity_window) for _ in range(2))
-        self._jobs = {n: queue.SimpleQueue() for n in ("motor_encoder", "load_encoder")}
-        self._results: queue.SimpleQueue = queue.SimpleQueue()
         self._running = False
         self._threads: list[threading.Thread] = []
         self._timeouts_in_row = {n: 0 for n in self.ports}
@@ -258,9 +258,6 @@ class RigDriver:
     # --- public -------------------------------------------------------------------
     def start(self) -> None:
         self._running = True
-        for name in self._jobs:
-            self._threads.append(threading.Thread(target=self._encoder_worker, args=(name,), daemon=True,
-                                                  name=f"rig-{name}"))
         self._threads.append(threading.Thread(target=self._drive_worker, daemon=True, name="rig-drive"))
         self._threads.append(threading.Thread(target=self._cycle_loop, daemon=True, name="rig-cycle"))
         for t in self._threads:
@@ -277,8 +274,6 @@ class RigDriver:
         self._running = False
         with self._lock:
             self._lock.notify_all()
-        for q in self._jobs.values():
-            q.put(None)
         for t in self._threads:
             t.join(timeout_s)
         for p in self.ports.values():
@@ -319,46 +314,75 @@ class RigDriver:
         return out
 
     # --- encoders -------------------------------------------------------------------
-    def _encoder_worker(self, name: str) -> None:
-        port = self.ports[name]
-        while True:
-            job = self._jobs[name].get()
-            if job is None:
-                return
-            self._results.put((job, name, self._encoder_transaction(name, port)))
-
-    def _encoder_transaction(self, name: str, port: SerialPort):
-        cfg = self.cfg
-        if not port.is_open:
-            if not port.try_open():
-                return None
-            try:  # an AD4-B answers a ping: proves the device and the baud
-                port.discard_input()
-                port.write(ad4.encode_ping())
-                port.read_frame(lambda b: ad4.decode_reply(b, "ping"), cfg.encoder_timeout_s())
-            except LinkError as err:
-                if port.is_open and not isinstance(err, ReplyTimeout):
-                    port.lose(str(err))
-                elif port.is_open:
-                    port.lose(f"{name}: no answer to ping at {port.baud} baud")
-                return None
-            self._link_up(name)
-        try:
+    def _encoder_connect(self, name: str, port: SerialPort) -> bool:
+        """Open (with backoff) and ping; True when the AD4-B answered."""
+        if not port.try_open():
+            return False
+        try:  # an AD4-B answers a ping: proves the device and the baud
             port.discard_input()
-            t_write = port.write(ad4.encode_read_position())
-            reply = port.read_frame(lambda b: ad4.decode_reply(b, "read_position", byte3=cfg.byte3),
-                                    cfg.encoder_timeout_s())
+            port.write(ad4.encode_ping())
+            port.read_frame(lambda b: ad4.decode_reply(b, "ping"), self.cfg.encoder_timeout_s())
         except ReplyTimeout:
+            port.lose(f"{name}: no answer to ping at {port.baud} baud")
+            return False
+        except LinkError:
+            return False
+        self._link_up(name)
+        return True
+
+    def _poll_encoders(self) -> dict[str, tuple[int, float] | None]:
+        """Ask both AD4-B at once and read both replies as they come (non-blocking I/O)."""
+        cfg = self.cfg
+        out: dict[str, tuple[int, float] | None] = {n: None for n in ENCODERS}
+        pending: dict[int, tuple[str, SerialPort, float]] = {}
+        bufs: dict[str, bytes] = {}
+        for name in ENCODERS:
+            port = self.ports[name]
+            if not port.is_open and not self._encoder_connect(name, port):
+                continue
+            try:
+                port.discard_input()
+                t_write = port.write(ad4.encode_read_position())
+            except LinkError as err:
+                self._link_down(name, str(err))
+                continue
+            pending[port.fileno()] = (name, port, t_write)
+            bufs[name] = b""
+        deadline = self.clock() + cfg.encoder_timeout_s()
+        decode = lambda b: ad4.decode_reply(b, "read_position", byte3=cfg.byte3)  # noqa: E731
+        while pending:
+            left = deadline - self.clock()
+            ready = select.select(list(pending), [], [], max(left, 0.0))[0] if left > 0 else []
+            if not ready:
+                break
+            for fd in ready:
+                name, port, t_write = pending[fd]
+                try:
+                    bufs[name] += port.read_available()
+                except LinkError as err:
+                    del pending[fd]
+                    self._link_down(name, str(err))
+                    continue
+                while bufs[name]:
+                    used, frame = decode(bufs[name])
+                    if used == 0:
+                        break
+                    bufs[name] = bufs[name][used:]
+                    if isinstance(frame, Junk):
+                        port.count_junk(frame)
+                    elif frame is not None:
+                        port.counters.replies += 1
+                        out[name] = (frame.count, t_write + port.byte_s)
+                        self._timeouts_in_row[name] = 0
+                        del pending[fd]
+                        break
+        for fd, (name, port, _) in pending.items():
+            port.counters.timeouts += 1
             self._timeouts_in_row[name] += 1
             if self._timeouts_in_row[name] >= cfg.lost_after_timeouts:
                 port.lose(f"{name}: {self._timeouts_in_row[name]} replies in a row timed out")
                 self._link_down(name, port.last_error)
-            return None
-        except LinkError as err:
-            self._link_down(name, str(err))
-            return None
-        self._timeouts_in_row[name] = 0
-        return reply.count, t_write + port.byte_s
+        return out
 
     def _link_up(self, name: str) -> None:
         self._timeouts_in_row[name] = 0
@@ -391,29 +415,14 @@ class RigDriver:
     # --- cycle --------------------------------------------------------------------
     def _cycle_loop(self) -> None:
         cfg = self.cfg
-        cycle = 0
-        wait_s = cfg.encoder_timeout_s() + 0.05
         while self._running:
             t0 = self.clock()
-            cycle += 1
-            for q in self._jobs.values():
-                q.put(cycle)
-            got: dict[str, object] = {}
-            deadline = t0 + wait_s
-            while len(got) < 2 and self._running:
-                try:
-                    job, name, res = self._results.get(timeout=max(0.0, deadline - self.clock()))
-                except queue.Empty:
-                    break
-                if job == cycle:
-                    got[name] = res
-            if len(got) < 2:  # a worker is stuck beyond its own timeout: drain next cycle
-                continue
+            got = self._poll_encoders()
             self.counters.cycles += 1
             m, l = got["motor_encoder"], got["load_encoder"]
             if m is None or l is None or not self._publish(m, l):
                 self.counters.missed_cycles += 1
-                if not (self.ports["motor_encoder"].is_open and self.ports["load_encoder"].is_open):
+                if not all(self.ports[n].is_open for n in ENCODERS):
                     time.sleep(0.005)  # reconnecting: do not spin
             if cfg.period_s:
                 rest = t0 + cfg.period_s - self.clock()

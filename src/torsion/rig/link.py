@@ -122,6 +122,24 @@ class SerialPort:
         self.counters.requests += 1
         return t
 
+    def fileno(self) -> int:
+        return self._require().fileno()
+
+    def read_available(self) -> bytes:
+        """Whatever has arrived (non-blocking); LinkError (port closed) if the port failed."""
+        ser = self._require()
+        try:
+            return ser.read(4096)
+        except (serial.SerialException, OSError, ValueError) as err:
+            self.lose(f"{self.name}: lost ({err})")
+            raise LinkError(f"{self.name}: port lost: {err}") from err
+
+    def count_junk(self, junk: Junk) -> None:
+        if junk.reason == "garbage":
+            self.counters.garbage_bytes += len(junk.raw)
+        else:
+            self.counters.bad_frames += 1
+
     def read_frame(self, decode: Callable[[bytes], tuple[int, object]], timeout_s: float) -> object:
         """Read until ``decode`` yields a frame; junk is counted and skipped.
 
@@ -138,10 +156,7 @@ class SerialPort:
                     break
                 buf = buf[used:]
                 if isinstance(frame, Junk):
-                    if frame.reason == "garbage":
-                        self.counters.garbage_bytes += len(frame.raw)
-                    else:
-                        self.counters.bad_frames += 1
+                    self.count_junk(frame)
                 elif frame is not None:
                     self.counters.replies += 1
                     if buf:

@@ -1,0 +1,17 @@
+"""Executable ``emulator``: the rig's three serial devices on pseudo-terminals.
+
+A thin entry point; the emulator lives in the ROS-free core
+(:mod:`torsion.rig.emulator`, options: ``emulator --help``). It prints the
+device paths and, with ``--ports-json FILE``, writes them to FILE.
+"""
+import sys
+
+from torsion.rig.emulator import main as _main
+
+
+def main(argv=None) -> int:
+    return _main(sys.argv[1:] if argv is None else argv)
+
+
+if __name__ == "__main__":
+    sys.exit(main())
