@@ -1,0 +1,196 @@
+"""``torsion bode BAG [--model NAME|FILE] --out DIR``: offline Bode from a recorded sweep.
+
+Recomputes every point from the raw recorded signals (Excitation, Command and
+State topics) with the analyzer's own estimator (torsion.fr.offline), not by
+re-plotting the analyzer's points, and writes ``bode.png``, ``bode.svg``,
+``bode.csv``, ``bode.json`` (``points``: ``w_rad_s``, ``gain_db``,
+``phase_deg``, ``quality``, and with ``--model`` ``model_gain_db``,
+``model_phase_deg``) and a short ``report.md``. With ``--model`` the analytic
+response of that parameter set's plant (input from the bag's Command mode,
+output as swept) is evaluated through the zero-order hold at the bag's sample
+period (python-control ``c2d``), plus ``--delay-samples`` of loop delay. For a
+closed-loop bag (reference injection) the model curve is the open-loop plant,
+drawn for reference. Needs no ROS.
+"""
+from __future__ import annotations
+
+import csv
+import math
+from pathlib import Path
+
+import numpy as np
+
+from torsion.cli._common import dump_json
+
+INPUT_OF_MODE = {0: "torque", 1: "voltage", 2: "duty"}
+
+
+def add_parser(sub) -> None:
+    p = sub.add_parser("bode", help="recompute a Bode plot from a recorded sweep bag (no ROS needed)",
+                       description=__doc__.split("\n\n")[1])
+    p.add_argument("bag", help="bag folder (metadata.yaml + .mcap) or a lone .mcap")
+    p.add_argument("--model", help="parameter set name or YAML file to compare against")
+    p.add_argument("--input", choices=sorted(INPUT_OF_MODE.values()),
+                   help="plant input of the model (default: from the bag's Command mode)")
+    p.add_argument("--output", default="position[0]", help="swept output (default position[0], th_a)")
+    p.add_argument("--delay-samples", type=int, default=0, help="extra loop delay in samples for the model")
+    p.add_argument("--out", default=None, help="output folder (default: the bag folder)")
+    p.add_argument("--title", default="", help="plot title")
+    p.add_argument("--online", help="analyzer result JSON to compare the recomputed points with")
+    p.add_argument("--json", action="store_true", help="print the summary as JSON")
+    p.set_defaults(func=run)
+
+
+def analyse(bag: str, *, model_name: str | None = None, input: str | None = None, output: str = "position[0]",
+            delay_samples: int = 0, online: str | None = None) -> dict:
+    """The recomputed sweep, with model columns when ``model_name`` is given."""
+    from torsion.fr.offline import read_bag_signals, recompute
+    exc, cmd, st = read_bag_signals(bag, output=output)
+    res = recompute(exc, cmd, st, output=output)
+    pts = res["points"]
+    if model_name:
+        from torsion.fr.compare import compare, model_response
+        from torsion.model import ChainModel
+        from torsion.params import load
+        if input is None:
+            from torsion.bag import field_arrays
+            modes = field_arrays(bag, _topic(bag, "command"), ["mode"])["mode"] if _has(bag, "command") else []
+            input = INPUT_OF_MODE.get(int(modes[0]), "torque") if len(modes) else "torque"
+        params = load(model_name)
+        model = ChainModel(params, input)
+        w = np.array([p["w_rad_s"] for p in pts])
+        mr = model_response(model, w, output=output, dt_s=res["dt_s"], delay_samples=delay_samples)
+        c = compare(w, [p["gain_db"] for p in pts], [p["phase_deg"] for p in pts], mr)
+        mp = np.array([p["phase_deg"] for p in pts]) - c["phase_error_deg"]   # model phase on the measured branch
+        for p, g, ph, ge, pe in zip(pts, c["model_gain_db"], mp, c["gain_error_db"], c["phase_error_deg"]):
+            p.update(model_gain_db=float(g), model_phase_deg=float(ph), gain_error_db=float(ge),
+                     phase_error_deg=float(pe))
+        res["model"] = {"name": params.name, "input": input, "output": output, "dt_s": res["dt_s"],
+                        "delay_samples": delay_samples, "zoh": True}
+        if params.m == 2:
+            res["model"].update(w_ar_rad_s=model.w_ar_rad_s, w_r_rad_s=model.w_r_rad_s,
+                                peak_dip=model.peak_dip(output) if output == "position[0]" else None)
+        res["model_dense"] = _dense(model, w, output, res["dt_s"], delay_samples, pts) if pts else None
+    if online:
+        import json
+        on = json.loads(Path(online).read_text())
+        ow = np.array([p["w_rad_s"] for p in on["points"]])
+        og = np.array([p["gain_db"] for p in on["points"]])
+        rw = np.array([p["w_rad_s"] for p in pts])
+        rg = np.array([p["gain_db"] for p in pts])
+        same = ow.size == rw.size and np.allclose(ow, rw, rtol=1e-9)
+        res["online_comparison"] = {"points_online": int(ow.size), "points_offline": int(rw.size),
+                                    "same_frequencies": bool(same),
+                                    "max_gain_difference_db": float(np.max(np.abs(og - rg))) if same else math.nan}
+    return res
+
+
+def _has(bag, name) -> bool:
+    from torsion.bag import Bag
+    return any(t.lstrip("/") == name for t in Bag(bag).topics())
+
+
+def _topic(bag, name) -> str:
+    from torsion.bag import Bag
+    for t in Bag(bag).topics():
+        if t.lstrip("/") == name:
+            return t
+    return name
+
+
+def _dense(model, w, output, dt_s, delay, pts):
+    from torsion.fr.compare import model_response
+    if w.size == 0:
+        return None
+    wd = np.logspace(math.log10(w.min()), math.log10(w.max()), 600)
+    wd = np.union1d(wd, w)
+    mr = model_response(model, wd, output=output, dt_s=dt_s, delay_samples=delay)
+    ph = np.degrees(np.unwrap(np.angle(mr)))
+    # put the dense phase on the measured branch at the lowest point
+    ph += 360.0 * round((pts[0]["model_phase_deg"] - ph[0]) / 360.0)
+    return {"w_rad_s": wd, "gain_db": 20 * np.log10(np.abs(mr)), "phase_deg": ph}
+
+
+def write_outputs(res: dict, out: Path, title: str = "") -> list[Path]:
+    from torsion.plots import Curve, save_bode
+    out.mkdir(parents=True, exist_ok=True)
+    pts = res["points"]
+    curves = [Curve(np.array([p["w_rad_s"] for p in pts]), np.array([p["gain_db"] for p in pts]),
+                    np.array([p["phase_deg"] for p in pts]), "measured (recomputed from bag)", marker="o", line="")]
+    dense = res.get("model_dense")
+    if dense is not None:
+        curves.append(Curve(dense["w_rad_s"], dense["gain_db"], dense["phase_deg"],
+                            f"model {res['model']['name']} ({res['model']['input']}), ZOH dt = {res['dt_s']:g} s"))
+    marks = {"w_ar": res["w_ar_rad_s"], "w_r": res["w_r_rad_s"]}
+    if not any(math.isfinite(v) for v in marks.values()) and res.get("model", {}).get("w_r_rad_s"):
+        marks = {"model w_ar": res["model"]["w_ar_rad_s"], "model w_r": res["model"]["w_r_rad_s"]}
+    files = save_bode(out / "bode", curves, title=title or f"{res['injection']}: {res['output']}", marks=marks)
+    cols = ["w_rad_s", "gain_db", "phase_deg", "quality_db", "coherence", "thd", "periods", "amplitude"]
+    if pts and "model_gain_db" in pts[0]:
+        cols += ["model_gain_db", "model_phase_deg", "gain_error_db", "phase_error_deg"]
+    with open(out / "bode.csv", "w", newline="") as fh:
+        wr = csv.writer(fh)
+        wr.writerow(cols)
+        for p in pts:
+            wr.writerow([p[c] for c in cols])
+    doc = {k: v for k, v in res.items() if k not in ("points", "model_dense")}
+    doc["points"] = [{**{k: p[k] for k in cols}, "quality": p["quality_db"]} for p in pts]
+    (out / "bode.json").write_text(dump_json(doc))
+    files += [out / "bode.csv", out / "bode.json"]
+    return files
+
+
+def summary_markdown(res: dict, title: str, bag: str) -> str:
+    pts = res["points"]
+    lines = [f"# {title or 'Frequency response'}", "",
+             f"Bag: `{bag}`; injection `{res['injection']}`, output `{res['output']}`, sample period "
+             f"{res['dt_s']:g} s; {len(pts)} points recomputed offline from the raw Excitation/Command/State "
+             "signals with the analyzer's lock-in estimator.", "",
+             "| quantity | measured | model |", "|---|---|---|"]
+    m = res.get("model") or {}
+    pd = m.get("peak_dip") or {}
+
+    def f(v, fmt="{:.3f}"):
+        return fmt.format(v) if isinstance(v, (int, float)) and math.isfinite(v) else "n/a"
+    lines.append(f"| w_ar (rad/s) | {f(res['w_ar_rad_s'], '{:.2f}')} | {f(m.get('w_ar_rad_s', math.nan), '{:.2f}')} |")
+    lines.append(f"| w_r (rad/s) | {f(res['w_r_rad_s'], '{:.2f}')} | {f(m.get('w_r_rad_s', math.nan), '{:.2f}')} |")
+    lines.append(f"| peak-to-dip (dB) | {f(res['peak_to_dip_db'])} | {f(pd.get('peak_to_dip_db', math.nan))} (continuous) |")
+    if pts:
+        g = np.array([p["gain_db"] for p in pts])
+        lines.append(f"| gain range (dB) | {g.min():.2f} .. {g.max():.2f} | |")
+        lines.append(f"| min quality (dB) / min coherence | {min(p['quality_db'] for p in pts):.1f} / "
+                     f"{min(p['coherence'] for p in pts):.6f} | |")
+        lines.append(f"| max THD | {max(p['thd'] for p in pts):.2e} | |")
+    if pts and "gain_error_db" in pts[0]:
+        ge = np.array([abs(p["gain_error_db"]) for p in pts])
+        pe = np.array([abs(p["phase_error_deg"]) for p in pts])
+        lines += ["", f"Against the ZOH model (`{m['name']}`, {m['input']} input, delay {m['delay_samples']} samples): "
+                  f"max |gain error| {ge.max():.4f} dB, max |phase error| {pe.max():.3f} deg"
+                  + (" (a closed-loop bag: the model is the open-loop plant, drawn for reference)"
+                     if res["injection"] != "plant_input" else "") + "."]
+    oc = res.get("online_comparison")
+    if oc:
+        lines += ["", f"Online analyzer points vs this offline recomputation: {oc['points_online']} vs "
+                  f"{oc['points_offline']} points, max gain difference {f(oc['max_gain_difference_db'], '{:.2e}')} dB."]
+    lines += ["", "Files: `bode.png`, `bode.svg` (plot), `bode.csv`, `bode.json` (table).", ""]
+    return "\n".join(lines)
+
+
+def run(args) -> int:
+    out = Path(args.out or (args.bag if Path(args.bag).is_dir() else Path(args.bag).parent))
+    res = analyse(args.bag, model_name=args.model, input=args.input, output=args.output,
+                  delay_samples=args.delay_samples, online=args.online)
+    files = write_outputs(res, out, args.title)
+    (out / "report.md").write_text(summary_markdown(res, args.title, args.bag))
+    files.append(out / "report.md")
+    summary = {k: v for k, v in res.items() if k not in ("points", "model_dense")}
+    summary["points"] = len(res["points"])
+    summary["files"] = [str(f) for f in files]
+    if args.json:
+        print(dump_json(summary))
+    else:
+        print(f"{len(res['points'])} points; w_ar = {res['w_ar_rad_s']:.3f} rad/s, w_r = {res['w_r_rad_s']:.3f} "
+              f"rad/s, peak-to-dip = {res['peak_to_dip_db']:.3f} dB")
+        for f in files:
+            print(f"wrote {f}")
+    return 0
