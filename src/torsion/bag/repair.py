@@ -96,8 +96,10 @@ def _parse_chunk(res: ScanResult, chunk: Chunk) -> dict[int, MessageIndex]:
     return indexes
 
 
-def scan(path: str | os.PathLike) -> ScanResult:
+def scan(path: str | os.PathLike, limit: int | None = None) -> ScanResult:
     """Read an MCAP file sequentially and describe what of it is intact.
+
+    ``limit``: treat the file as if it ended at this byte offset.
 
     Raises:
         BagFormatError: not an MCAP file (bad magic).
@@ -105,7 +107,7 @@ def scan(path: str | os.PathLike) -> ScanResult:
     path = Path(path)
     res = ScanResult(path)
     with open(path, "rb") as fh:
-        data = fh.read()
+        data = fh.read() if limit is None else fh.read(limit)
     res.size = len(data)
     if data[:8] != MAGIC:
         raise BagFormatError(f"{path} is not an MCAP file (it does not start with the MCAP magic)")
@@ -187,11 +189,12 @@ def scan(path: str | os.PathLike) -> ScanResult:
     return res
 
 
-def repair_file(path: str | os.PathLike, *, in_place: bool = True,
+def repair_file(path: str | os.PathLike, *, limit: int | None = None,
                 serialized_metadata: str | None = None) -> ScanResult:
     """Close an MCAP file whose writer died: truncate the partial tail, append summary and footer.
 
-    A complete file is left as it is. ``serialized_metadata`` (the rosbag2
+    A complete file is left as it is. ``limit`` cuts the file at that offset
+    first (to drop chunks when even the summary does not fit). ``serialized_metadata`` (the rosbag2
     metadata YAML) is embedded as the ``rosbag2`` metadata record if the file
     has none; by default it is built from the file itself.
 
@@ -201,8 +204,7 @@ def repair_file(path: str | os.PathLike, *, in_place: bool = True,
         BagFormatError: not an MCAP file, or not even its header is intact.
         OSError: the file cannot be written.
     """
-    del in_place  # the repair is always in place (it must work on a full disk)
-    res = scan(path)
+    res = scan(path, limit)
     if res.complete:
         return res
     if res.header is None:

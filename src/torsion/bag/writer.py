@@ -27,7 +27,9 @@ Options: ``chunk_size`` (bytes of uncompressed messages per MCAP chunk),
 ``chunk_interval_s`` (a chunk is closed at least this often, so a killed
 writer loses at most that much), ``compression`` ('' or 'zstd': zstd chunks),
 ``max_file_size`` (bytes) and ``max_file_duration_s`` (split into
-``<name>_1.mcap``, ...; 0 = never), ``custom_data`` (metadata.yaml's map).
+``<name>_1.mcap``, ...; 0 = never), ``custom_data`` (metadata.yaml's map), ``reserve_bytes`` (a file
+``.reserve`` of this size is held in the bag folder while writing and deleted
+on a full disk, so that the summary and metadata.yaml still fit).
 
 Layout (what ``ros2 bag info/play`` and Foxglove expect, SPEC section 7):
 folder ``<name>/`` with ``metadata.yaml`` and ``<name>_0.mcap`` (profile
@@ -240,7 +242,7 @@ class BagWriter:
                  chunk_interval_s: float = 1.0, compression: str = "",
                  max_file_size: int = 0, max_file_duration_s: float = 0.0,
                  custom_data: dict[str, str] | None = None,
-                 types: MessageTypes | None = None) -> None:
+                 types: MessageTypes | None = None, reserve_bytes: int = 64 * 1024) -> None:
         if compression not in ("", "zstd"):
             raise BagError(f"compression {compression!r} is not one of '', 'zstd'")
         if chunk_size <= 0 or chunk_interval_s <= 0:
@@ -262,7 +264,8 @@ class BagWriter:
         self._storage: McapStorage | None = None
         self._closed = False
         self.error: BagWriteError | None = None
-        self._open()
+        self._reserve: Path | None = None
+        self._open(int(reserve_bytes))
 
     # -- API ---------------------------------------------------------------------
     def add_topic(self, name: str, msgtype: str, qos: Any = None) -> None:
@@ -297,14 +300,16 @@ class BagWriter:
         if publish_time_ns is None:
             publish_time_ns = header_stamp_ns(cdr) if has_header else log_time_ns
         st = self._storage
+        pending = 1  # until counted, a failure loses this message with its chunk
         try:
             st.write_message(conn_id, int(log_time_ns), int(publish_time_ns), cdr)
             tinfo.count += 1
+            pending = 0
             if st.should_split():
                 st.split(self._serialized())
                 md.write(self.path, self.info())
         except OSError as err:
-            self._fail(err)
+            self._fail(err, pending)
         except AttributeError:
             self._check_open()
             raise
@@ -342,6 +347,7 @@ class BagWriter:
         try:
             st.finish_file(self._serialized())
             md.write(self.path, self.info())
+            self._drop_reserve()
         except OSError as err:
             self._closed = False
             self._fail(err)
@@ -355,9 +361,10 @@ class BagWriter:
             self.close()
 
     # -- internals -------------------------------------------------------------------
-    def _open(self) -> None:
+    def _open(self, reserve_bytes: int) -> None:
         try:
             self._rb.open()
+            self._make_reserve(reserve_bytes)
         except WriterError as err:
             raise BagError(str(err)) from err
         except OSError as err:
@@ -379,37 +386,73 @@ class BagWriter:
         if self._closed or self._storage is None:
             raise BagError(f"bag {self.path} is closed")
 
-    def _fail(self, err: OSError) -> None:
-        """A write failed: keep every closed chunk, close the file with a summary, raise BagWriteError."""
-        from .repair import repair_file  # late: repair imports the reader
+    def _fail(self, err: OSError, pending: int = 0) -> None:
+        """A write failed: keep every closed chunk, close the file with a summary, raise BagWriteError.
+
+        The reserve file is deleted first, to make room for the summary and
+        metadata.yaml. If they still do not fit (a per-file size limit), the
+        last chunk is dropped, then the one before, until they fit; the error
+        says how many messages were lost in all.
+        """
+        from .repair import repair_file, scan  # late: repair imports metadata only, but keep writer light
 
         st = self._storage
         f = st.file
-        written = self.message_count
-        kept = 0
+        written = self.message_count + pending  # pending: the message whose write failed
+        self._drop_reserve()
         note = ""
         if f is not None:
             f.stream.close()
             st.file = None
-            try:
-                result = repair_file(f.path, in_place=True)
-                f.info.count, f.info.start_ns, f.info.end_ns = result.message_count, result.start_ns, result.end_ns
-                f.counts = {cid: result.counts.get(cid, 0) for cid in f.counts}
-                self._recount()
-            except Exception as rerr:  # noqa: BLE001 - reported in the error below
-                note = f"; closing the file failed too ({rerr}): run 'torsion bag repair {self.path}' when there is space"
+            limit = None
+            while True:
+                try:
+                    result = repair_file(f.path, limit=limit)
+                    f.info.count, f.info.start_ns, f.info.end_ns = result.message_count, result.start_ns, result.end_ns
+                    f.counts = {cid: result.counts.get(cid, 0) for cid in f.counts}
+                    self._recount()
+                    md.write(self.path, self.info())
+                    break
+                except OSError as rerr:
+                    again = scan(f.path, limit)
+                    if not again.chunk_indexes:
+                        note = (f"; closing the file failed too ({rerr.strerror}): "
+                                f"run 'torsion bag repair {self.path}' when there is space")
+                        break
+                    limit = again.chunk_indexes[-1].chunk_start_offset
         kept = self.message_count
-        try:
-            md.write(self.path, self.info())
-        except OSError as merr:
-            note += f"; metadata.yaml not written ({merr.strerror})"
         self._closed = True
         reason = "disk full" if err.errno in (errno.ENOSPC, errno.EDQUOT) else \
             "file size limit reached" if err.errno == errno.EFBIG else (err.strerror or str(err))
         self.error = BagWriteError(
             err.errno, f"writing bag {self.path} failed: {reason}; the bag is closed and keeps "
-                       f"{kept} of {written} messages (the {written - kept} of the unfinished chunk are lost){note}")
+                       f"{kept} of {written} messages ({written - kept} lost: the unfinished chunk"
+                       f"{' and chunks dropped to fit the summary' if limit is not None else ''}){note}")
         raise self.error from err
+
+    def _make_reserve(self, size: int) -> None:
+        if size <= 0:
+            return
+        path = self.path / ".reserve"
+        fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o644)
+        try:
+            try:
+                os.posix_fallocate(fd, 0, size)
+            except OSError as err:
+                if err.errno in (errno.ENOSPC, errno.EFBIG, errno.EDQUOT):
+                    raise
+                os.write(fd, b"\0" * size)
+        finally:
+            os.close(fd)
+        self._reserve = path
+
+    def _drop_reserve(self) -> None:
+        if self._reserve is not None:
+            try:
+                self._reserve.unlink()
+            except OSError:
+                pass
+            self._reserve = None
 
 
 def ignore_sigxfsz() -> None:
