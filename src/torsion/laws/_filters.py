@@ -31,7 +31,9 @@ def notch(w0_rad_s: float, width: float, depth: float, dt_s: float) -> Filter:
     w0 (sqrt(1 + width^2) -+ width), i.e. w0 (1 -+ width) to first order, so
     width = 0.04 is the thesis' "w_r +- 4 %". ``depth`` = 0 puts the zeros on
     the unit circle at exactly w0 (infinite attenuation there); depth > 0
-    gives a finite notch of 20 log10(depth / width) dB. Tustin, prewarped at w0.
+    gives a finite notch of 20 log10(depth / width) dB. Tustin, prewarped at w0:
+    the centre is exact at any period; the band edges are those of the
+    continuous prototype while w0 dt is small and narrow towards Nyquist.
     """
     _check_below_nyquist(w0_rad_s, dt_s, "notch frequency")
     if not (0 < width < 1):
