@@ -141,7 +141,7 @@ class Bag:
 
     def messages(self, topics: Iterable[str] | str | None = None, start_ns: int | None = None,
                  end_ns: int | None = None) -> Iterator[BagMessage]:
-        """Messages in log-time order (per file, files in order)."""
+        """Messages in log-time order (per file, files in order), log time in [start_ns, end_ns)."""
         if isinstance(topics, str):
             topics = [topics]
         topics = [self.resolve(t) for t in topics] if topics is not None else None
@@ -149,8 +149,8 @@ class Bag:
         for f in self.files:
             with open(f, "rb") as fh:
                 reader = SeekingReader(fh)
-                for schema, channel, msg in reader.iter_messages(topics=topics, start_time=start_ns,
-                                                                 end_time=end_ns, log_time_order=True):
+                for schema, channel, msg in reader.iter_messages(topics=topics, starting_at=start_ns,
+                                                                 ending_before=end_ns, log_time_order=True):
                     yield BagMessage(channel.topic, schema.name if schema else "", msg.log_time,
                                      msg.publish_time, msg.data, store)
 
