@@ -1,0 +1,169 @@
+"""Fast exact sweeps of *linear* sampled loops (the thesis report's RE tables).
+
+A lockstep loop of a linear plant and a linear law is the discrete system
+x_{k+1} = A x_k + B r_k driven by the excitation r. For one stepped-sine
+point r_j = a sin(w j dt) its samples are known in closed form,
+
+    x_j = A^j (x_0 - Im X) + Im(X z^j),   z = e^{j w dt},   X = (z I - A)^{-1} B a,
+
+(A^j through the eigendecomposition), which is the same sequence the
+sample-by-sample loop would produce, transients included, at any dt and at
+O(window) cost instead of O(point). RE is only stable sampled at
+dt ~ 2e-6 s (its 7.9 krad/s electromechanical mode), where a per-sample loop
+would need millions of samples per point.
+
+:func:`sweep_linear` then runs the *same* plan, adaptive settling, lock-in
+estimator (:func:`torsion.fr.lockin.estimate_point`) and refinement
+(:func:`torsion.fr.refine.golden_search`) as :class:`torsion.fr.sweep.SweepMachine`;
+the divergence guard is not evaluated (the loop's poles say it directly:
+an unstable loop is refused).
+"""
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+
+from torsion.fr.errors import EstimateError
+from torsion.fr.lockin import estimate_point, unwrap_deg
+from torsion.fr.plan import PointSpec, SweepPlan
+from torsion.fr.refine import candidates, golden_search
+from torsion.fr.sweep import PointResult, SweepResult
+
+_CHUNK = 400_000
+
+
+class LinearLoop:
+    """x+ = A x + B r; input signal u = cu x + du r, output y = cy x (+ dy r)."""
+
+    def __init__(self, A: np.ndarray, B: np.ndarray, cy: np.ndarray, *, cu: np.ndarray | None = None,
+                 du: float = 1.0, dy: float = 0.0) -> None:
+        self.A = np.asarray(A, float)
+        self.B = np.asarray(B, float).reshape(-1)
+        n = self.A.shape[0]
+        self.cy, self.dy = np.asarray(cy, float).reshape(n), float(dy)
+        self.cu = np.zeros(n) if cu is None else np.asarray(cu, float).reshape(n)
+        self.du = float(du)
+        lam, V = np.linalg.eig(self.A)
+        if np.max(np.abs(lam)) > 1.0 + 1e-9:
+            raise EstimateError(f"the loop is unstable (largest |pole| {np.max(np.abs(lam)):.9g} > 1): a sweep "
+                                "would be stopped by the guards at its first point")
+        cond = np.linalg.cond(V)
+        if not math.isfinite(cond) or cond > 1e12:
+            raise EstimateError(f"loop matrix is (nearly) defective (eigenvector condition {cond:.3g})")
+        self.lam, self.V, self.Vi = lam, V, np.linalg.inv(V)
+        self.x = np.zeros(n)
+
+    def run_point(self, w_rad_s: float, amp: float, dt_s: float, start: int, stop: int,
+                  total: int) -> tuple[np.ndarray, np.ndarray]:
+        """(u, y) at samples start..stop-1 of a point of ``total`` samples; the state then
+        advances to the point's end."""
+        n = self.A.shape[0]
+        z = np.exp(1j * w_rad_s * dt_s)
+        X = np.linalg.solve(z * np.eye(n) - self.A, self.B * amp)
+        d0 = self.Vi @ (self.x - X.imag)
+        ay, au = (self.cy @ self.V) * d0, (self.cu @ self.V) * d0
+        py, pu = self.cy @ X, self.cu @ X
+        u = np.empty(stop - start)
+        y = np.empty(stop - start)
+        for a in range(start, stop, _CHUNK):
+            j = np.arange(a, min(stop, a + _CHUNK))
+            P = np.power(self.lam[None, :], j[:, None])
+            zj = np.exp(1j * w_rad_s * dt_s * j)
+            r = amp * np.sin(w_rad_s * dt_s * j)
+            y[a - start:a - start + j.size] = (P @ ay).real + (py * zj).imag + self.dy * r
+            u[a - start:a - start + j.size] = (P @ au).real + (pu * zj).imag + self.du * r
+        self.x = (self.V @ (np.power(self.lam, total) * d0)).real + (X * z ** total).imag
+        return u, y
+
+
+def open_loop_with_weak_loop(model, dt_s: float, loop) -> LinearLoop:
+    """Plant driven by u = r - kp th_a - kd th_a' (the analyzer's weak loop); ratio y/u."""
+    d = model.discretize(dt_s)
+    m = model.params.m
+    K = np.zeros(model.n_states)
+    K[0], K[m] = loop.kp, loop.kd
+    return LinearLoop(d.Ad - np.outer(d.Bd, K), d.Bd, model.C[0], cu=-K, du=1.0)
+
+
+def reference_loop(model, law, dt_s: float, output: str = "position[0]") -> LinearLoop:
+    """Closed loop of a linear law (torsion.laws) from reference.position r to the output; ratio y/r."""
+    from torsion.laws.closed_loop import sampled_loop
+    sl = sampled_loop(model, law, dt_s)
+    c = np.concatenate([model.C[model.output_index(output)], np.zeros(sl.A.shape[0] - model.n_states)])
+    return LinearLoop(sl.A, sl.B, c, cu=None, du=1.0)
+
+
+def _settle_samples(loop: LinearLoop, spec: PointSpec, plan: SweepPlan) -> int:
+    """Adaptive settling as SweepMachine: extend by periods while the last two disagree."""
+    period = max(1, int(round(2 * math.pi / (spec.w_rad_s * spec.dt_s))))
+    settle = spec.settle_samples
+    if plan.settle_tol <= 0 or settle < 2 * period:
+        return settle
+    x0 = loop.x.copy()
+    while True:
+        loop.x = x0.copy()
+        u, y = loop.run_point(spec.w_rad_s, spec.amplitude, spec.dt_s, settle - 2 * period, settle, settle)
+        t = (np.arange(2 * period) + settle - 2 * period) * spec.dt_s
+        g = []
+        for seg in (slice(0, period), slice(period, 2 * period)):
+            M = np.column_stack([np.ones(period), np.cos(spec.w_rad_s * t[seg]), np.sin(spec.w_rad_s * t[seg])])
+            cu = np.linalg.lstsq(M, u[seg], rcond=None)[0]
+            cy = np.linalg.lstsq(M, y[seg], rcond=None)[0]
+            U, Y = complex(cu[1], -cu[2]), complex(cy[1], -cy[2])
+            g.append(Y / U if U != 0 else complex("nan"))
+        change = abs(g[1] - g[0]) / abs(g[1]) if abs(g[1]) > 0 else math.inf
+        if change <= plan.settle_tol or (settle + period) * spec.dt_s > plan.max_settle_s:
+            loop.x = x0
+            return settle
+        settle += period
+
+
+def sweep_linear(loop: LinearLoop, plan: SweepPlan, *, output_name: str = "position[0]") -> SweepResult:
+    """The plan's stepped-sine sweep of a linear loop (see the module docstring)."""
+    results: list[PointResult] = []
+    elapsed = 0
+
+    def measure(spec: PointSpec, refined: bool) -> PointResult:
+        nonlocal elapsed
+        settle = _settle_samples(loop, spec, plan)
+        spec = dataclasses.replace(spec, settle_samples=settle)
+        u, y = loop.run_point(spec.w_rad_s, spec.amplitude, spec.dt_s, settle, spec.total_samples,
+                              spec.total_samples)
+        elapsed += spec.total_samples
+        est = estimate_point(u, y, spec.w_rad_s, spec.dt_s, spec.periods)
+        ref = (min(results, key=lambda r: abs(math.log(r.w_rad_s / spec.w_rad_s))).phase_deg if refined
+               else (results[-1].phase_deg if results else None))
+        ph = float(unwrap_deg(np.array([est.phase_deg]), start_branch_deg=ref)[0]) if ref is not None \
+            else float(unwrap_deg(np.array([est.phase_deg]))[0])
+        res = PointResult(spec=spec, estimate=est, phase_deg=ph, refined=refined)
+        results.append(res)
+        return res
+
+    for spec in plan.points():
+        measure(spec, False)
+    base_n = len(results)
+    extrema = {}
+    if plan.refine:
+        base = sorted(results, key=lambda r: r.w_rad_s)
+        w = np.array([r.w_rad_s for r in base])
+        g = np.array([r.gain_db for r in base])
+        for kind, i in sorted(candidates(w, g, plan.refine_min_prominence_db).items()):
+            gen = golden_search(kind, (w[i - 1], g[i - 1]), (w[i], g[i]), (w[i + 1], g[i + 1]), plan.refine_tol)
+            try:
+                wn = next(gen)
+                while True:
+                    r = measure(plan.point(len(results), wn, snap_tol=plan.refine_tol / 8), True)
+                    wn = gen.send((r.w_rad_s, r.gain_db))
+            except StopIteration as stop:
+                extrema[kind] = stop.value
+    pts = sorted(results, key=lambda r: r.w_rad_s)
+    ph = unwrap_deg(np.array([r.estimate.phase_deg for r in pts]), start_branch_deg=pts[0].phase_deg)
+    pts = [dataclasses.replace(r, phase_deg=float(v)) for r, v in zip(pts, ph)]
+    _ = base_n
+    return SweepResult(status="complete", reason="", failed_point_index=0, points=pts, peak=extrema.get("peak"),
+                       dip=extrema.get("dip"), elapsed_s=elapsed * plan.dt_s)
+
+
+__all__ = ["LinearLoop", "open_loop_with_weak_loop", "reference_loop", "sweep_linear"]
