@@ -1,0 +1,143 @@
+"""What a controller node does around its law, ROS-free: enable switch, output
+limit, fault state, divergence detection and the lockstep reference hold.
+The node only converts messages to these calls and publishes what they return.
+
+Fault policy: a non-finite state or reference, a law error (bad dt, a law
+that cannot run at this period) or divergence (|position| or |command|
+beyond its bound) latches FAULT: every later command is exactly 0 and the
+reason is kept. ``enable(True)`` after ``enable(False)`` resets the law and
+clears the fault.
+"""
+from __future__ import annotations
+
+import dataclasses
+import math
+from typing import Any, Mapping, Sequence
+
+import numpy as np
+
+from torsion.errors import TorsionError
+from torsion.laws.base import Measurement, Reference
+from torsion.laws.config import build_law
+
+DISABLED, RUNNING, FAULT = 0, 1, 2     # torsion_msgs/ControllerStatus.STATE_*
+STATE_NAMES = {DISABLED: "disabled", RUNNING: "running", FAULT: "fault"}
+
+
+@dataclasses.dataclass(frozen=True)
+class Decision:
+    """The command answering one state sample."""
+
+    sample_index: int
+    value: float            # always finite; 0 when disabled or faulted
+    saturated: bool
+    changed: bool           # the controller state or reason changed with this sample
+    log: str = ""           # error text to log (fault entry)
+
+
+class Supervisor:
+    def __init__(self, law_name: str, config: Mapping[str, Any]) -> None:
+        self.law = build_law(config, law_name)
+        self.mode = self.law.mode
+        self.limit = float(config.get("command_limit", 0.0))
+        self.pos_bound = float(config.get("divergence_position_rad", 1000.0))
+        self.cmd_bound = float(config.get("divergence_command", 0.0))
+        for name, v in (("command_limit", self.limit), ("divergence_position_rad", self.pos_bound),
+                        ("divergence_command", self.cmd_bound)):
+            if not (math.isfinite(v) and v >= 0):
+                raise TorsionError(f"parameter '{name}' must be >= 0 and finite, got {v!r}")
+        self.reference_lockstep = bool(config.get("reference_lockstep", False))
+        self.state = RUNNING if config.get("enabled", True) else DISABLED
+        self.reason = ""
+        self.ref = Reference()
+        self.ref_index = -1
+        self.pending: tuple | None = None
+        self.steps = self.saturated = 0
+        self.last_command = 0.0
+        self.error = 0.0
+
+    # --- inputs -------------------------------------------------------------
+    def enable(self, on: bool) -> bool:
+        """Switch; returns whether the state changed. Re-enabling resets the law and clears a fault."""
+        new = RUNNING if on else DISABLED
+        if new == self.state:
+            return False
+        if on:
+            self.law.reset()
+            self.reason = ""
+        self.state = new
+        return True
+
+    def _fault(self, reason: str) -> bool:
+        if self.state == FAULT:
+            return False
+        self.state, self.reason = FAULT, reason
+        return True
+
+    def on_reference(self, sample_index: int, position: float, velocity: float, acceleration: float) -> Decision | None:
+        """Store the reference; returns the decision for a state that was waiting for it."""
+        self.ref = Reference(float(position), float(velocity), float(acceleration))
+        self.ref_index = max(self.ref_index, int(sample_index))
+        if self.pending is not None and self.ref_index >= self.pending[0]:
+            args, self.pending = self.pending, None
+            return self._decide(*args)
+        return None
+
+    def on_state(self, sample_index: int, dt_s: float, position: Sequence[float], velocity: Sequence[float],
+                 acceleration: Sequence[float], current: float = math.nan, voltage: float = math.nan,
+                 current_measured: bool = True) -> Decision | None:
+        """The command for state sample_index, or None while waiting for its reference (reference_lockstep).
+
+        ``current_measured`` false (State.current_measured: no sensor, or a torque-driven plant) makes the
+        current NaN, so a law that needs it faults instead of running on a fake value."""
+        cur = float(current) if current_measured else math.nan
+        args = (int(sample_index), float(dt_s), position, velocity, acceleration, cur, float(voltage))
+        if self.reference_lockstep and self.state == RUNNING and self.ref_index < sample_index:
+            self.pending = args
+            return None
+        return self._decide(*args)
+
+    # --- the decision -----------------------------------------------------------
+    def _decide(self, k, dt_s, position, velocity, acceleration, current, voltage) -> Decision:
+        self.steps += 1
+        if self.state != RUNNING:
+            return self._out(k, 0.0, False, False)
+        pos = np.asarray(position, float)
+        meas = Measurement(pos, np.asarray(velocity, float), np.asarray(acceleration, float), current, voltage)
+        ref = self.ref
+        bad_ref = [n for n in ("position", "velocity", "acceleration") if not math.isfinite(getattr(ref, n))]
+        if bad_ref:
+            return self._out(k, 0.0, False, self._fault(f"non-finite reference {bad_ref} at sample {k}"), True)
+        if pos.size and self.pos_bound > 0 and np.all(np.isfinite(pos)) and np.max(np.abs(pos)) > self.pos_bound:
+            i = int(np.argmax(np.abs(pos)))
+            return self._out(k, 0.0, False, self._fault(
+                f"divergence: |position[{i}]| = {abs(pos[i]):.6g} rad > {self.pos_bound:g} rad at sample {k}"), True)
+        try:
+            u = self.law.step(meas, ref, dt_s)
+        except TorsionError as err:
+            return self._out(k, 0.0, False, self._fault(f"law error at sample {k}: {err}"), True)
+        if not math.isfinite(u):
+            bad = [n for n in self.law.needs if not n.startswith("reference.") and not _finite(meas, n)]
+            return self._out(k, 0.0, False, self._fault(f"non-finite measurement {bad} at sample {k}"), True)
+        self.error = self.law.error(meas, ref)
+        if self.cmd_bound > 0 and abs(u) > self.cmd_bound:
+            return self._out(k, 0.0, False, self._fault(
+                f"divergence: |command| = {abs(u):.6g} > {self.cmd_bound:g} at sample {k}"), True)
+        sat = self.limit > 0 and abs(u) > self.limit
+        if sat:
+            u = math.copysign(self.limit, u)
+            self.saturated += 1
+        return self._out(k, u, sat, False)
+
+    def _out(self, k: int, u: float, sat: bool, changed: bool, log: bool = False) -> Decision:
+        self.last_command = u
+        return Decision(k, u, sat, changed, self.reason if (log and changed) else "")
+
+    @property
+    def state_name(self) -> str:
+        return STATE_NAMES[self.state]
+
+
+def _finite(meas: Measurement, name: str) -> bool:
+    from torsion.laws.base import signal
+    return math.isfinite(signal(meas, Reference(), name))

@@ -1,0 +1,10 @@
+"""P / PD position control on th_a (torsion.laws.p): the shared controller node (controller_node.py); parameters in config/p.yaml."""
+from torsion_control.controller_node import main_for
+
+
+def main(args=None) -> int:
+    return main_for("p", args)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

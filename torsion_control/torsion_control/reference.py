@@ -1,0 +1,69 @@
+"""Reference publisher: a step or a sine (with exact first and second derivatives) on ``reference``.
+
+    lockstep: true   answer every State k with Reference(sample_index = k, trajectory at t_k = stamp),
+                     for controllers with reference_lockstep: true (deterministic closed loop)
+    lockstep: false  publish at rate_hz on the node's clock (sim time with use_sim_time), sample_index 0
+"""
+from __future__ import annotations
+
+from rclpy.node import Node
+from torsion_msgs.msg import Reference, State
+
+from torsion.errors import TorsionError
+from torsion.laws.trajectory import Trajectory
+from torsion_plant.ros_io import CONTROL_QOS, REFERENCE_TOPIC, STATE_TOPIC, ParamSchema, run, stamp_ns
+
+SCHEMA = ParamSchema({
+    "kind": ("step", "step | sine"),
+    "amplitude": (0.1, "step height or sine amplitude, rad"),
+    "w_rad_s": (10.0, "sine frequency, rad/s"),
+    "offset": (0.0, "constant added, rad"),
+    "start_s": (0.0, "trajectory start time, s (before it: offset)"),
+    "lockstep": (True, "answer each State with the reference for its sample (else free-running at rate_hz)"),
+    "rate_hz": (100.0, "free-running publish rate, Hz"),
+})
+
+
+class ReferenceNode(Node):
+    def __init__(self) -> None:
+        super().__init__("reference")
+        p = SCHEMA.declare(self)
+        try:
+            self.traj = Trajectory(p["kind"], p["amplitude"], p["w_rad_s"], p["offset"], p["start_s"])
+        except TorsionError as err:
+            raise ValueError(f"reference: {err}") from err
+        self.msg = Reference()
+        self.pub = self.create_publisher(Reference, REFERENCE_TOPIC, CONTROL_QOS)
+        if p["lockstep"]:
+            self.hot_subscriptions = [self.create_subscription(State, STATE_TOPIC, self.on_state, CONTROL_QOS)]
+        else:
+            if p["rate_hz"] <= 0:
+                raise ValueError(f"parameter 'rate_hz' must be > 0, got {p['rate_hz']!r}")
+            self.t0 = None
+            self.create_timer(1.0 / p["rate_hz"], self.on_timer)
+        self.get_logger().info(f"{self.traj} ({'lockstep' if p['lockstep'] else 'free-running'})")
+
+    def publish(self, k: int, t_s: float, stamp) -> None:
+        r = self.traj.at(t_s)
+        m = self.msg
+        m.header.stamp = stamp
+        m.sample_index, m.position, m.velocity, m.acceleration = k, r.position, r.velocity, r.acceleration
+        self.pub.publish(m)
+
+    def on_state(self, s: State) -> None:
+        self.publish(s.sample_index, stamp_ns(s.header.stamp) * 1e-9, s.header.stamp)
+
+    def on_timer(self) -> None:
+        now = self.get_clock().now()
+        sim = self.get_parameter("use_sim_time").value
+        if self.t0 is None:
+            self.t0 = 0 if sim else now.nanoseconds
+        self.publish(0, (now.nanoseconds - self.t0) * 1e-9, now.to_msg())
+
+
+def main(args=None) -> int:
+    return run(ReferenceNode, args)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

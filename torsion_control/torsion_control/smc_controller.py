@@ -1,0 +1,10 @@
+"""Sliding-mode control with boundary layer (torsion.laws.smc): the shared controller node (controller_node.py); parameters in config/smc.yaml."""
+from torsion_control.controller_node import main_for
+
+
+def main(args=None) -> int:
+    return main_for("smc", args)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
