@@ -105,12 +105,19 @@ class PolyEstimator:
     """Velocity and acceleration by a least-squares quadratic over the last N samples.
 
     The fit uses the measured sample times (non-uniform periods are fine) and
-    is evaluated at the newest sample, so it is exact (no lag, no bias) for
-    any motion of constant acceleration; for a sinusoid of frequency w and
-    period T the error grows like (w N T)^3. With fewer than 3 samples the
-    acceleration is 0 and the velocity a backward difference; with 1 sample,
-    both are 0. ``window`` = 2 gives the plain backward difference (velocity
-    delay T/2) and acceleration 0.
+    is evaluated at the newest sample, so it is exact for any motion of
+    constant acceleration. Its frequency response at a uniform period T
+    (computed from the fit's weights, N = 5, the default):
+
+    - velocity: no group delay at low frequency; gain +0.4 %, +1.4 %, +5.4 %
+      and phase -0.02, -0.13, -0.96 deg at w T = 0.05, 0.1, 0.2; quantization
+      noise gain 1.11 (std = 1.11 q / (T sqrt 12) for a count step q);
+    - acceleration: a delay of (N - 1) T / 2 = 2 T (phase -5.7 deg at
+      w T = 0.05), gain within 1.5 % up to w T = 0.2; noise gain 0.53 q / T^2.
+
+    With fewer than 3 samples the acceleration is 0 and the velocity a
+    backward difference; with 1 sample both are 0. ``window = 2`` gives the
+    plain backward difference (velocity delay T/2) and acceleration 0.
     """
 
     def __init__(self, window: int = 5) -> None:

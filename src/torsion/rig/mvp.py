@@ -94,6 +94,7 @@ class MvpRequest:
     node: int
     command: str            # upper case
     arg: int | None = None
+    checksummed: bool = dataclasses.field(default=False, compare=False)  # carried a (valid) checksum
 
 
 @dataclasses.dataclass(frozen=True)
@@ -224,7 +225,7 @@ def decode_request(buffer: bytes, *, checksum_mode: bool = False) -> tuple[int, 
     if (checksum_mode and ck is None) or (ck is not None and ck != checksum(text.rstrip(b" "))):
         return used, Junk(BAD_CHECKSUM, line)
     arg = None if m.group(3) is None else int(m.group(3))
-    return used, MvpRequest(int(m.group(1)), m.group(2).decode("ascii").upper(), arg)
+    return used, MvpRequest(int(m.group(1)), m.group(2).decode("ascii").upper(), arg, checksummed=ck is not None)
 
 
 def encode_value_reply(node: int, value: int, width: int, *, checksum_mode: bool = False) -> bytes:

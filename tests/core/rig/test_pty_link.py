@@ -1,0 +1,119 @@
+"""Real serial I/O (pyserial) against the emulator on pseudo-terminals, no ROS.
+
+The emulator runs in its own process. Byte timing is the point of the first
+tests (real bauds); elsewhere the bauds are raised where they are not the point.
+"""
+import math
+import time
+
+import numpy as np
+import pytest
+import serial
+
+from torsion.rig import ad4, mvp
+from torsion.rig.driver import DriverConfig, RigDriver
+from torsion.rig.emulator import EmulatorProcess
+from torsion.rig.errors import ReplyTimeout
+from torsion.rig.link import SerialPort
+
+
+def roundtrips_ms(port: SerialPort, request: bytes, decode, n: int) -> np.ndarray:
+    out = []
+    for _ in range(n):
+        port.discard_input()
+        t = port.write(request)
+        port.read_frame(decode, 0.1)
+        out.append((time.monotonic() - t) * 1e3)
+    return np.array(out)
+
+
+def test_byte_time_and_turnaround_at_the_real_bauds(tmp_path):
+    with EmulatorProcess("--encoder-turnaround-s", "0.0005", folder=tmp_path) as emu:
+        enc = SerialPort("m", emu.info["motor_encoder"], 9600)
+        drv = SerialPort("d", emu.info["drive"], 38400)
+        assert enc.try_open() and drv.try_open()
+        rt = roundtrips_ms(enc, ad4.encode_read_position(), lambda b: ad4.decode_reply(b, "read_position"), 20)
+        # 1 + 4 bytes x 10 bits at 9600 baud = 5.208 ms, + 0.5 ms turnaround
+        assert rt.min() >= 5.70
+        assert np.median(rt) < 5.71 + 2.0, rt
+        rt = roundtrips_ms(drv, mvp.encode_request(1, "ST"), mvp.decode_reply, 20)
+        # "1 ST\r" (5) + "\r\n0001 0100\r\n" (13) = 18 bytes at 38400 = 4.688 ms, + 0.2 ms turnaround
+        assert rt.min() >= 4.88
+        assert np.median(rt) < 4.89 + 2.0, rt
+        enc.close(), drv.close()
+
+
+def test_wrong_host_baud_gets_no_valid_reply(tmp_path):
+    with EmulatorProcess(folder=tmp_path) as emu:
+        enc = SerialPort("m", emu.info["motor_encoder"], 19200)
+        assert enc.try_open()
+        enc.write(ad4.encode_ping())
+        with pytest.raises(ReplyTimeout):
+            enc.read_frame(lambda b: ad4.decode_reply(b, "ping"), 0.05)
+        enc.close()
+
+
+def test_banner_node_filter_garbage_and_checksum_over_the_wire(tmp_path):
+    with EmulatorProcess("--drive-baud", "115200", "--node", "7", folder=tmp_path) as emu:
+        ser = serial.Serial(emu.info["drive"], 115200, timeout=0.2)  # opened before the drive "powers up" again
+        port = SerialPort("d", emu.info["drive"], 115200)
+        port.ser = ser
+        port.write(b"3 ST\r")   # another node: silent
+        with pytest.raises(ReplyTimeout):
+            port.read_frame(mvp.decode_reply, 0.05)
+        emu.fault(fault="garbage", port="drive", count=1)
+        time.sleep(0.05)
+        port.write(mvp.encode_request(7, "ST"))
+        r = port.read_frame(mvp.decode_reply, 0.2)
+        assert r.kind == "value" and r.node == 7 and r.value & mvp.ST_DISABLED
+        assert port.counters.garbage_bytes >= 1
+        port.write(b"7 CK 1\r")
+        port.write(mvp.encode_request(7, "ST"))           # no checksum in CK 1 mode: rejected, silent
+        with pytest.raises(ReplyTimeout):
+            port.read_frame(lambda b: mvp.decode_reply(b, checksum_mode=True), 0.05)
+        port.write(mvp.encode_request(7, "ST", checksum_mode=True))
+        r = port.read_frame(lambda b: mvp.decode_reply(b, checksum_mode=True), 0.2)
+        assert r.kind == "value" and r.node == 7
+        ser.close()
+
+
+def test_24_bit_wrap_over_a_long_constant_speed_run_gives_no_jump(tmp_path):
+    # Full duty: the actuator settles at V/K_e = 562 rad/s, i.e. 562 * 27648 / (2 pi) = 2.47e6 motor
+    # counts/s (the 24-bit counter wraps every 6.8 s) and 0.89e6 load counts/s. Both counters start
+    # below their wrap (motor 2e6 counts, load 1e6) so that a 3.5 s run crosses it on both, and the
+    # motor travels more than half the counter range (2**23) in the run.
+    with EmulatorProcess("--initial-motor-count", str((1 << 24) - 2_000_000),
+                         "--initial-load-count", str((1 << 24) - 1_000_000), "--encoder-baud", "38400",
+                         "--drive-baud", "115200", folder=tmp_path) as emu:
+        cfg = DriverConfig(motor_port=emu.info["motor_encoder"], load_port=emu.info["load_encoder"],
+                           drive_port=emu.info["drive"], encoder_baud=38400, drive_baud=115200,
+                           command_timeout_s=0.5)
+        samples = []
+        drv = RigDriver(cfg, samples.append)
+        drv.start()
+        t0 = time.monotonic()
+        while time.monotonic() - t0 < 3.5:
+            if samples:
+                drv.command(2, 1.0, samples[-1].index)
+            time.sleep(0.01)
+        drv.stop()
+    counts = np.array([s.counts for s in samples], float)
+    pos = np.array([s.position_rad for s in samples])
+    t = np.array([s.t_s for s in samples])
+    assert counts[-1, 0] - counts[0, 0] > (1 << 23), "the run must cover more than half the counter range"
+    assert counts[0, 0] < 0 < counts[-1, 0], "the motor counter must have wrapped"
+    assert counts[0, 1] < 0 < counts[-1, 1], "the load counter must have wrapped"
+    steady = (t > t[0] + 0.5) & (t < t[-1] - 0.1)   # settled, and before the stop sequence
+    ts, ps = t[steady], pos[steady]
+    w_ss = 24.0 / 0.042685
+    # the mean speed over the steady part is exact however the sample times jitter
+    for j in range(2):
+        assert (ps[-1, j] - ps[0, j]) / (ts[-1] - ts[0]) == pytest.approx(w_ss, rel=0.01)
+    # no jump: each step within 2 rad of w_ss * dt (the sample-time estimate is off by at most a
+    # few ms under load); a wrap error is a 2**24-count step: 3813 rad (motor), 10541 rad (load)
+    err = np.abs(np.diff(ps, axis=0) - w_ss * np.diff(ts)[:, None])
+    assert err.max() < 2.0, err.max()
+    # the coupler twist (less the constant offset of the two initial counts) stays small
+    twist = pos[:, 0] - pos[:, 1]
+    assert np.ptp(twist) < 2.0
+    assert drv.counters.implausible_reads == 0
