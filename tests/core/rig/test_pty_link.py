@@ -113,7 +113,9 @@ def test_24_bit_wrap_over_a_long_constant_speed_run_gives_no_jump(tmp_path):
     # few ms under load); a wrap error is a 2**24-count step: 3813 rad (motor), 10541 rad (load)
     err = np.abs(np.diff(ps, axis=0) - w_ss * np.diff(ts)[:, None])
     assert err.max() < 2.0, err.max()
-    # the coupler twist (less the constant offset of the two initial counts) stays small
+    # the coupler twist (less the constant offset of the two initial counts) stays bounded: the
+    # full-duty step (stall torque K_t V / R = 382 oz-in) rings the soft coupler by about
+    # 382 * J_L / (J_a + J_L) / K_c = 4 rad, far below a wrap error of 3813 rad
     twist = pos[:, 0] - pos[:, 1]
-    assert np.ptp(twist) < 2.0
+    assert np.ptp(twist) < 20.0
     assert drv.counters.implausible_reads == 0
