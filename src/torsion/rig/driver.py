@@ -437,7 +437,10 @@ class RigDriver:
             u = self.unwrap[j]
             last = self._last_t_accept[j]
             if u.last_raw is not None and last is not None:
-                u.max_delta = int(cfg.max_speed_rad_s * self.geometry[j].counts_per_rad * max(tl - last, 1e-3)) + 8
+                # the latch times are estimates (write time + 1 byte): allow one transaction's
+                # worth of uncertainty on top of the estimated interval
+                span = (tl - last) + cfg.encoder_timeout_s()
+                u.max_delta = int(cfg.max_speed_rad_s * self.geometry[j].counts_per_rad * span) + 8
             else:
                 u.max_delta = 0
             total = u.update(raw)

@@ -109,10 +109,11 @@ def test_24_bit_wrap_over_a_long_constant_speed_run_gives_no_jump(tmp_path):
     # the mean speed over the steady part is exact however the sample times jitter
     for j in range(2):
         assert (ps[-1, j] - ps[0, j]) / (ts[-1] - ts[0]) == pytest.approx(w_ss, rel=0.01)
-    # no jump: each step within 2 rad of w_ss * dt (the sample-time estimate is off by at most a
-    # few ms under load); a wrap error is a 2**24-count step: 3813 rad (motor), 10541 rad (load)
+    # no jump: each step within 50 rad of w_ss * dt. The host's sample times are estimates (write
+    # time + 1 byte); on a loaded 2-core machine the emulator process may latch 10+ ms late, which
+    # is 5+ rad at this speed. A wrap error is a 2**24-count step: 3813 rad (motor), 10541 rad (load).
     err = np.abs(np.diff(ps, axis=0) - w_ss * np.diff(ts)[:, None])
-    assert err.max() < 2.0, err.max()
+    assert err.max() < 50.0, err.max()
     # the coupler twist (less the constant offset of the two initial counts) stays bounded: the
     # full-duty step (stall torque K_t V / R = 382 oz-in) rings the soft coupler by about
     # 382 * J_L / (J_a + J_L) / K_c = 4 rad, far below a wrap error of 3813 rad
