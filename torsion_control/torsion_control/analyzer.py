@@ -62,6 +62,10 @@ SCHEMA = ParamSchema({
     "loop_kp": (0.0, "plant_input: weak loop position gain, command units per rad (when loop_w_rad_s = 0)"),
     "loop_kd": (0.0, "plant_input: weak loop velocity gain, command units per rad/s (when loop_w_rad_s = 0)"),
     "result_file": ("", "also write the final result as JSON here ('' = no)"),
+    "wait_subscribers": (0, "before starting, wait (up to 20 s) until excitation, and command or reference when "
+                            "this node publishes them, have this many subscribers (1 = a recorder is listening)"),
+    "start_delay_s": (0.0, "hold the answer to the first State this long (wall s) and until `state` has "
+                           "1 + wait_subscribers subscribers, so a recorder matches the plant first (lockstep: nothing is lost)"),
     "linger_s": (0.5, "wall-clock s to keep answering (zero) after the sweep, so results are delivered"),
 })
 
@@ -102,19 +106,35 @@ class Analyzer(Node):
         self.point_pub = self.create_publisher(FrequencyPoint, "frequency_point", CONTROL_QOS)
         self.result_pub = self.create_publisher(FrequencyResponse, "frequency_response", LATCHED_QOS)
         self.ref_pub = self.create_publisher(Reference, REFERENCE_TOPIC, CONTROL_QOS) if self.inj == "reference" else None
+        self.wait_for_subscribers([self.exc_pub, self.ref_pub if self.ref_pub else self.cmd_pub], p["wait_subscribers"])
         subs = [self.create_subscription(State, STATE_TOPIC, self.on_state, CONTROL_QOS)]
         if self.inj == "controller_output":
             subs.append(self.create_subscription(Command, "command_raw", self.on_command_raw, CONTROL_QOS))
         self.hot_subscriptions = subs
         self.wall0 = time.monotonic()
         self.seen_state = False
+        self.kicks = 0
+        self.held, self.held_wall = None, None
         self.create_timer(0.1, self.on_timer)
         self.get_logger().info(
             f"sweep {self.inj}: {self.sweep.base_count} points {plan.grid()[0]:.4g}..{plan.grid()[-1]:.4g} rad/s, "
             f"base grid {plan.duration_s():.1f} s simulated, output {p['output']}, dt {plan.dt_s:g} s")
 
+    def wait_for_subscribers(self, pubs, n: int) -> None:
+        """Block until every publisher has n subscribers (graph updates need no spinning)."""
+        end = time.monotonic() + 20.0
+        while n > 0 and any(pb.get_subscription_count() < n for pb in pubs):
+            if time.monotonic() > end:
+                raise ValueError(f"wait_subscribers: fewer than {n} subscriber(s) on "
+                                 f"{[pb.topic_name for pb in pubs]} after 20 s")
+            time.sleep(0.05)
+
     # --- per sample -----------------------------------------------------------
     def on_state(self, s: State) -> None:
+        if self.held is not None or (not self.seen_state and not self.ready_to_start()):
+            self.held = self.held or s
+            self.held_wall = self.held_wall or time.monotonic()
+            return
         k = s.sample_index
         if not self.seen_state:
             self.seen_state = True
@@ -122,6 +142,7 @@ class Analyzer(Node):
                 self.sweep.abort(f"State.dt_s = {s.dt_s:g} s but control_period_s = {self.sweep.plan.dt_s:g} s")
         y = self.out_get(s)
         r = self.sweep.excitation(k)
+        self.publish_excitation(s, k, r)      # before feed: feed may close the point
         if self.inj == "plant_input":
             u = self.loop.command(r, s.position[0], s.velocity[0]) if not self.sweep.finished else 0.0
             self.sweep.feed(k, u, y, command=u)
@@ -135,7 +156,6 @@ class Analyzer(Node):
             self.ref_pub.publish(ref)
         else:
             self.y_of[k] = y
-        self.publish_excitation(s, k, r)
         self.drain()
 
     def on_command_raw(self, c: Command) -> None:
@@ -219,13 +239,30 @@ class Analyzer(Node):
             self.exit_code = 3
         self.finished_wall = time.monotonic()
 
+    def ready_to_start(self) -> bool:
+        p = self.p
+        if p["start_delay_s"] <= 0 and p["wait_subscribers"] <= 0:
+            return True
+        waited = time.monotonic() - self.held_wall if self.held_wall else 0.0
+        return waited >= p["start_delay_s"] and self.count_subscribers(STATE_TOPIC) >= 1 + p["wait_subscribers"]
+
     def on_timer(self) -> None:
+        if self.held is not None and self.ready_to_start():
+            s, self.held = self.held, None
+            self.on_state(s)
+            return
         if self.finished_wall is not None and time.monotonic() - self.finished_wall >= self.p["linger_s"]:
             self.done = True
-        elif not self.seen_state and self.ref_pub is not None and time.monotonic() - self.wall0 > 1.0 \
-                and self.ref_pub.get_subscription_count() > 0:
-            # Discovery race: the controller may hold State 0 waiting for a reference we never saw.
-            self.ref_pub.publish(Reference(sample_index=0))
+        elif not self.seen_state and self.held is None and time.monotonic() - self.wall0 > 1.0 + self.kicks:
+            # Discovery race: the plant published State 0 before our subscription matched, and now
+            # waits (lockstep) for its answer: the controller for our reference (reference
+            # injection) or the plant for our command (plant_input). Answer sample 0 with zero.
+            self.kicks += 1
+            if self.ref_pub is not None and self.ref_pub.get_subscription_count() > 0:
+                self.ref_pub.publish(Reference(sample_index=0))
+            elif self.inj == "plant_input" and self.cmd_pub.get_subscription_count() > 0:
+                self.cmd.state_index, self.cmd.value = 0, 0.0
+                self.cmd_pub.publish(self.cmd)
 
     def on_fatal(self, err) -> None:
         if self.inj != "reference":

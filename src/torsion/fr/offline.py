@@ -92,6 +92,8 @@ def recompute(excitation: dict[str, np.ndarray], command: dict[str, np.ndarray],
         d["phase_deg"] = float(v)
     ext = locate([d["w_rad_s"] for d in points], [d["gain_db"] for d in points], min_prominence_db) \
         if len(points) >= 3 else {}
+    # Only extrema the points resolve (neighbours within 1 %: a refined sweep) are reported.
+    ext = {k: e for k, e in ext.items() if e.bracket_rad_s[1] / e.bracket_rad_s[0] - 1 <= 0.01}
     pk, dp = ext.get("peak"), ext.get("dip")
     return {"injection": inj, "dt_s": dt, "output": output, "points": points,
             "w_r_rad_s": pk.w_rad_s if pk else math.nan, "w_ar_rad_s": dp.w_rad_s if dp else math.nan,

@@ -1,0 +1,145 @@
+#!/usr/bin/env bash
+# README command 1, the bench's main job: set the workspace up (idempotent), then sweep the
+# lofaro2008 plant in lockstep as separate node processes, record each run as a bag and
+# write its Bode plot and report beside it:
+#
+#   bags/open_loop/   plant (torque) + analyzer answering each State (th_a/T, thesis Figure 6)
+#   bags/re/          plant (voltage, dt 2e-6 s) + re_controller + analyzer on the reference
+#   bags/smc/         plant (torque, dt 1e-4 s) + smc_controller + analyzer on the reference
+#
+# each with the recorder node; every run folder holds metadata.yaml + <run>_0.mcap (the bag),
+# bode.png/.svg/.csv/.json and report.md (torsion bode: recomputed offline from the raw signals,
+# compared with the ZOH model and with the analyzer's online points), analyzer.json (online result)
+# and the nodes' logs. Options: --quick (fewer points), --runs "open_loop smc" (a subset),
+# --out DIR (default bags). Progress (point i of n, frequency, ETA) is printed as it runs.
+set -euo pipefail
+ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
+OUT="$ROOT/bags"
+RUNS="open_loop re smc"
+QUICK=0
+while [ $# -gt 0 ]; do
+  case "$1" in
+    --quick) QUICK=1 ;;
+    --runs) RUNS="$2"; shift ;;
+    --out) OUT="$(mkdir -p "$2" && cd "$2" && pwd)"; shift ;;
+    -h|--help) sed -n '2,17p' "$0"; exit 0 ;;
+    *) echo "bench.sh: unknown option $1" >&2; exit 2 ;;
+  esac
+  shift
+done
+T0=$(date +%s)
+echo "[bench] setting up the workspace (scripts/setup.sh; a no-op when nothing changed)"
+bash "$ROOT/scripts/setup.sh"
+# shellcheck disable=SC1091
+. "$ROOT/scripts/_activate.sh"
+cd "$ROOT"
+mkdir -p "$OUT"
+
+# A ROS domain of our own (as tests/conftest.py claims one): flock'ed file per id.
+if [ -z "${TORSION_BENCH_DOMAIN:-}" ]; then
+  for i in $(shuf -i 1-100); do
+    exec {DOMFD}>"/tmp/torsion-ros-domain-$i.lock"
+    if flock -n "$DOMFD"; then export ROS_DOMAIN_ID=$i; break; fi
+    exec {DOMFD}>&-
+  done
+else
+  export ROS_DOMAIN_ID=$TORSION_BENCH_DOMAIN
+fi
+export ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST
+echo "[bench] ROS_DOMAIN_ID=$ROS_DOMAIN_ID, runs: $RUNS, output under $OUT"
+
+PLANT="$ROOT/install/torsion_plant/lib/torsion_plant/plant"
+CTRL="$ROOT/install/torsion_control/lib/torsion_control"
+TOPICS="state:torsion_msgs/msg/State,command:torsion_msgs/msg/Command,excitation:torsion_msgs/msg/Excitation"
+TOPICS="$TOPICS,reference:torsion_msgs/msg/Reference,frequency_point:torsion_msgs/msg/FrequencyPoint"
+TOPICS="$TOPICS,frequency_response:torsion_msgs/msg/FrequencyResponse,sweep_progress:torsion_msgs/msg/SweepProgress"
+TOPICS="$TOPICS,controller_status:torsion_msgs/msg/ControllerStatus"
+
+PIDS=()
+stop_all() {
+  for p in "${PIDS[@]}"; do kill -INT "$p" 2>/dev/null || true; done
+  for p in "${PIDS[@]}"; do
+    for _ in $(seq 50); do kill -0 "$p" 2>/dev/null || break; sleep 0.1; done
+    kill -KILL "$p" 2>/dev/null || true
+    wait "$p" 2>/dev/null || true
+  done
+  PIDS=()
+}
+trap 'stop_all' EXIT
+
+# run_sweep NAME TITLE MODEL_INPUT "PLANT ARGS" "CONTROLLER EXE|-" "CONTROLLER ARGS" "ANALYZER ARGS"
+run_sweep() {
+  local name=$1 title=$2 plant_args=$3 ctrl=$4 ctrl_args=$5 an_args=$6
+  local dir="$OUT/$name" logs="$OUT/.logs-$name"
+  rm -rf "$dir" "$logs"; mkdir -p "$logs"
+  local t0; t0=$(date +%s)
+  echo "[bench] === $name: $title"
+  "$CTRL/recorder" --ros-args -p bag:="$dir" -p topics:="$TOPICS" >"$logs/recorder.log" 2>&1 &
+  PIDS+=($!)
+  sleep 1.5
+  # analyzer first: it starts only once the recorder listens to its topics (wait_subscribers)
+  # shellcheck disable=SC2086
+  ( "$CTRL/analyzer" --ros-args -p result_file:="$logs/analyzer.json" -p wait_subscribers:=1 -p start_delay_s:=1.0 $an_args 2>&1 \
+      | tee "$logs/analyzer.log" \
+      | grep --line-buffered -E "settling|refining|sweep (complete|aborted)|FATAL|ERROR" \
+      | sed -u -E 's/^\[[A-Z]+\] \[[0-9.]+\] \[analyzer\]: /  /'; exit "${PIPESTATUS[0]}" ) &
+  local apid=$!
+  for _ in $(seq 200); do grep -q "base grid" "$logs/analyzer.log" 2>/dev/null && break; sleep 0.1; done
+  if [ "$ctrl" != "-" ]; then
+    # shellcheck disable=SC2086
+    "$CTRL/$ctrl" --ros-args $ctrl_args >"$logs/controller.log" 2>&1 &
+    PIDS+=($!)
+  fi
+  # shellcheck disable=SC2086
+  "$PLANT" --ros-args -p joint_states_every:=0 $plant_args >"$logs/plant.log" 2>&1 &
+  PIDS+=($!)
+  set +e
+  wait "$apid"
+  local rc=$?
+  set -e
+  stop_all
+  if [ "$rc" != 0 ] || [ ! -f "$dir/metadata.yaml" ]; then
+    echo "[bench] $name FAILED (analyzer exit $rc); logs in $logs" >&2
+    tail -5 "$logs"/*.log >&2 || true
+    return 1
+  fi
+  mv "$logs"/*.log "$logs/analyzer.json" "$dir/" && rmdir "$logs"
+  echo "[bench] $name: swept in $(( $(date +%s) - t0 )) s; recomputing offline from the bag"
+  torsion bode "$dir" --model lofaro2008 --online "$dir/analyzer.json" --title "$title" --out "$dir" | sed 's/^/  /'
+}
+
+if [ $QUICK = 1 ]; then PPD=6; REFINE=false; else PPD=20; REFINE=true; fi
+FAILED=0
+for run in $RUNS; do
+  case $run in
+    open_loop)
+      run_sweep open_loop "lofaro2008 open loop th_a/T (thesis Figure 6), lockstep, dt 1 ms" \
+        "-p params:=lofaro2008 -p input:=torque -p control_period_s:=0.001" - "" \
+        "-p injection:=plant_input -p input:=torque -p control_period_s:=0.001 -p w_min_rad_s:=20.0 \
+         -p w_max_rad_s:=1000.0 -p points_per_decade:=$PPD.0 -p amplitude:=0.05 -p settle_s:=0.4 \
+         -p refine:=$REFINE -p loop_w_rad_s:=20.0" || FAILED=1 ;;
+    re)
+      # RE is stable sampled only at dt <~ 2e-6 s (its 7.9 krad/s mode, torsion closed-loop): a
+      # lockstep node sweep there costs ~500k samples per low-frequency point, so the node run
+      # measures a few points around TR; `torsion report thesis` sweeps the full band in the core.
+      run_sweep re "lofaro2008 + resonance equalization (thesis Figure 30 band), lockstep, dt 2 us" \
+        "-p params:=lofaro2008 -p input:=voltage -p control_period_s:=0.000002" re_controller \
+        "--params-file $ROOT/install/torsion_control/share/torsion_control/config/re.yaml -p reference_lockstep:=true" \
+        "-p injection:=reference -p control_period_s:=0.000002 -p frequencies_rad_s:=129.1,165.0,201.4 \
+         -p amplitude:=0.01 -p settle_periods:=1.0 -p settle_s:=0.0 -p measure_periods:=2 -p refine:=false \
+         -p settle_tol:=0.0 -p output_limit:=100.0" || FAILED=1 ;;
+    smc)
+      run_sweep smc "lofaro2008 + sliding-mode control eta 0.3 lambda 30000 (thesis Figure 35), lockstep, dt 0.1 ms" \
+        "-p params:=lofaro2008 -p input:=torque -p control_period_s:=0.0001" smc_controller \
+        "--params-file $ROOT/install/torsion_control/share/torsion_control/config/smc.yaml -p reference_lockstep:=true" \
+        "-p injection:=reference -p control_period_s:=0.0001 -p w_min_rad_s:=20.0 -p w_max_rad_s:=1000.0 \
+         -p points_per_decade:=$(( PPD / 2 )).0 -p amplitude:=0.01 -p settle_periods:=2.0 -p settle_s:=0.02 \
+         -p measure_periods:=3 -p refine:=false -p output_limit:=100.0" || FAILED=1 ;;
+    *) echo "[bench] unknown run $run" >&2; FAILED=1 ;;
+  esac
+done
+echo "[bench] done in $(( $(date +%s) - T0 )) s. Results:"
+for run in $RUNS; do
+  [ -f "$OUT/$run/report.md" ] && echo "  $OUT/$run/  (bag metadata.yaml + ${run}_0.mcap, bode.png, bode.json, report.md)"
+done
+exit $FAILED
