@@ -91,7 +91,8 @@ def simulate_sweep(model: ChainModel, plan: SweepPlan, *, output: str = "positio
                 u = lp.command(r, float(x[0]), float(x[m]))
             sweep.feed(k, u, y, command=u)
         elif inj == "reference":
-            u = float(step(_measurement(x, m, model.has_current), Reference(position=r), dt))
+            ref = Reference(position=r, velocity=sweep.rate, acceleration=sweep.accel)
+            u = float(step(_measurement(x, m, model.has_current), ref, dt))
             sweep.feed(k, r, y, command=u)
         else:
             c = float(step(_measurement(x, m, model.has_current), zero_ref, dt))

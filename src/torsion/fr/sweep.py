@@ -174,8 +174,9 @@ class SweepMachine:
             return 0.0
         rest = self._cur.total_samples - (k - self._k_start)
         rest += sum(p.total_samples for p in self._queue)
-        if self.plan.refine and not self._refine_started:
-            rest += 2 * _REFINE_ETA_POINTS * (self._cur.settle_samples + self._cur.measure_samples)
+        if self.plan.refine:
+            left = 2 * _REFINE_ETA_POINTS - (self._refine_points if self._refine_started else 0)
+            rest += max(0, left) * (self._cur.settle_samples + self._cur.measure_samples)
         return rest * self.plan.dt_s
 
     # ------------------------------------------------------------------

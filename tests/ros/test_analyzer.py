@@ -1,0 +1,105 @@
+"""The analyzer node over DDS with the plant (and the recorder / a controller) as separate processes:
+a short open-loop sweep against the ZOH model, offline recomputation from the recorded bag, a guard
+trip on an unstable loop, and bad plans rejected at start-up."""
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from conftest import wait_for
+
+pytestmark = pytest.mark.ros
+
+TOPICS = ("state:torsion_msgs/msg/State,command:torsion_msgs/msg/Command,"
+          "excitation:torsion_msgs/msg/Excitation,frequency_response:torsion_msgs/msg/FrequencyResponse")
+
+
+def _ros(**params) -> list[str]:
+    out = []
+    for k, v in params.items():
+        out += ["-p", f"{k}:={v}"]
+    return out
+
+
+def _finish(spawn, proc, timeout):
+    ok = wait_for(lambda: proc.poll() is not None, timeout)
+    assert ok, f"analyzer did not finish in {timeout} s:\n{spawn.log(proc)[-3000:]}"
+    return proc.returncode
+
+
+def test_open_loop_sweep_matches_zoh_model_and_bag_recomputation(spawn, tmp_path):
+    from torsion.fr.compare import compare, model_response
+    from torsion.fr.offline import recompute_bag
+    from torsion.model import ChainModel
+    from torsion.params import load
+
+    bag, res_file = tmp_path / "sweep", tmp_path / "online.json"
+    rec = spawn("torsion_control", "recorder", ros_args=_ros(bag=str(bag), topics=TOPICS))
+    an = spawn("torsion_control", "analyzer", ros_args=_ros(
+        injection="plant_input", input="torque", control_period_s=0.001, frequencies_rad_s="40.0,150.0,201.4,500.0",
+        amplitude=0.05, settle_s=0.4, refine="false", loop_w_rad_s=20.0, result_file=str(res_file),
+        wait_subscribers=1, start_delay_s=0.5))
+    plant = spawn("torsion_plant", "plant", ros_args=_ros(params="lofaro2008", input="torque",
+                                                          control_period_s=0.001, joint_states_every=0))
+    assert _finish(spawn, an, 120) == 0, spawn.log(an)[-3000:]
+    spawn.stop(plant)
+    spawn.stop(rec)
+    online = json.loads(res_file.read_text())
+    assert online["status"] == "complete"
+    w = np.array([p["w_rad_s"] for p in online["points"]])
+    g = np.array([p["gain_db"] for p in online["points"]])
+    ph = np.array([p["phase_deg"] for p in online["points"]])
+    assert w.size == 4
+    c = compare(w, g, ph, model_response(ChainModel(load("lofaro2008")), w, dt_s=0.001))
+    assert np.max(np.abs(c["gain_error_db"])) < 0.1 and np.max(np.abs(c["phase_error_deg"])) < 1.0
+    # progress and points were logged
+    log = spawn.log(an)
+    assert "point 4/4" in log and "ETA" in log and "sweep complete" in log
+    # offline, from the raw signals in the bag: the same points within 0.05 dB
+    off = recompute_bag(bag)
+    og = np.array([p["gain_db"] for p in off["points"]])
+    np.testing.assert_allclose([p["w_rad_s"] for p in off["points"]], w, rtol=1e-12)
+    assert np.max(np.abs(og - g)) < 0.05
+
+
+def test_guard_trips_on_unstable_loop_and_commands_zero(spawn, tmp_path):
+    """Controller-output injection around a P loop with a gain that the 1 ms sampling makes unstable:
+    the output limit trips, the analyzer commands zero from then on and the result names the point."""
+    from torsion.bag import field_arrays
+
+    bag, res_file = tmp_path / "guard", tmp_path / "guard.json"
+    rec = spawn("torsion_control", "recorder", ros_args=_ros(bag=str(bag), topics=TOPICS))
+    an = spawn("torsion_control", "analyzer", ros_args=_ros(
+        injection="controller_output", input="torque", control_period_s=0.001, frequencies_rad_s="50.0,100.0",
+        amplitude=0.01, settle_s=0.3, refine="false", output_limit=50.0, result_file=str(res_file),
+        wait_subscribers=1, start_delay_s=0.5, linger_s=0.5))
+    ctl = spawn("torsion_plant", "trivial_controller", ros_args=_ros(kp=400.0) + ["-r", "command:=command_raw"])
+    plant = spawn("torsion_plant", "plant", ros_args=_ros(params="lofaro2008", input="torque",
+                                                          control_period_s=0.001, joint_states_every=0))
+    assert _finish(spawn, an, 120) == 3, spawn.log(an)[-3000:]
+    for p in (plant, ctl, rec):
+        spawn.stop(p)
+    res = json.loads(res_file.read_text())
+    assert res["status"] == "aborted"
+    assert "point 0" in res["reason"] and "output_limit" in res["reason"] and "rad/s" in res["reason"]
+    assert "sweep aborted" in spawn.log(an)
+    cmd = field_arrays(bag, "/command", ["state_index", "value"])
+    exc = field_arrays(bag, "/excitation", ["sample_index", "value"])
+    # after the trip the excitation is 0 and every command the analyzer sends is 0
+    k_last = int(exc["sample_index"][np.nonzero(exc["value"])[0][-1]])
+    after = cmd["value"][cmd["state_index"] > k_last + 1]
+    assert after.size > 10 and np.all(after == 0.0)
+
+
+@pytest.mark.parametrize("params, match", [
+    (dict(w_min_rad_s=500.0, w_max_rad_s=100.0), "w_min_rad_s < w_max_rad_s"),
+    (dict(w_max_rad_s=5000.0), "Nyquist"),
+    (dict(amplitude=0.0), "zero"),
+    (dict(injection="torque"), "injection must be one of"),
+])
+def test_bad_plans_rejected_at_start(spawn, params, match):
+    an = spawn("torsion_control", "analyzer", ros_args=_ros(control_period_s=0.001, **params))
+    assert _finish(spawn, an, 30) == 2
+    assert match in spawn.log(an)
