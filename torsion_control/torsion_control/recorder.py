@@ -62,6 +62,7 @@ class RecorderNode(Node):
             raise ValueError(f"parameter 'topics': {err}") from err
         self.p, self.done, self.exit_code = p, False, 0
         self.subs: list[tuple[str, object, object]] = []  # (topic, handle, msg class)
+        self.matched: dict[str, tuple[object, int]] = {}  # topic -> (subscription, publishers matched)
         self.get_logger().info(f"recording {p['topics'] or 'all topics'} into {path}")
 
     def discover(self) -> None:
@@ -91,8 +92,17 @@ class RecorderNode(Node):
             self.rec.add_topic(name, msgtype, offered)
             sub = self.create_subscription(cls, name, lambda _m: None, qos, raw=True)
             self.subs.append((name, sub.handle, cls))
+            self.matched[name] = (sub, 0)
             self.get_logger().info(f"recording {name} [{msgtype}] ({'reliable' if q.reliable else 'best effort'}, "
                                    f"{'transient local' if q.transient_local else 'volatile'}, depth {q.depth})")
+
+    def report_matches(self) -> None:
+        """Log when a subscription's number of matched publishers changes (tests wait for it)."""
+        for name, (sub, before) in self.matched.items():
+            now = sub.get_publisher_count()
+            if now != before:
+                self.matched[name] = (sub, now)
+                self.get_logger().info(f"matched {name}: {now} publisher(s)")
 
     def spin(self) -> None:
         """Dedicated wait set over the subscriptions; every ready one is drained."""
@@ -104,6 +114,7 @@ class RecorderNode(Node):
             now = time.monotonic()
             if now >= next_discovery:
                 self.discover()
+                self.report_matches()
                 next_discovery = now + self.p["discovery_period_s"]
                 ws = _rclpy.WaitSet(len(self.subs), 0, 0, 0, 0, 0, self.context.handle) if self.subs else None
             if self.p["stats_period_s"] > 0 and now >= next_stats:
