@@ -67,9 +67,9 @@ stop_all() {
 }
 trap 'stop_all' EXIT
 
-# run_sweep NAME TITLE MODEL_INPUT "PLANT ARGS" "CONTROLLER EXE|-" "CONTROLLER ARGS" "ANALYZER ARGS"
+# run_sweep NAME TITLE "PLANT ARGS" "CONTROLLER EXE|-" "CONTROLLER ARGS" "ANALYZER ARGS" [LAW_YAML]
 run_sweep() {
-  local name=$1 title=$2 plant_args=$3 ctrl=$4 ctrl_args=$5 an_args=$6
+  local name=$1 title=$2 plant_args=$3 ctrl=$4 ctrl_args=$5 an_args=$6 law=${7:-}
   local dir="$OUT/$name" logs="$OUT/.logs-$name"
   rm -rf "$dir" "$logs"; mkdir -p "$logs"
   local t0; t0=$(date +%s)
@@ -100,12 +100,12 @@ run_sweep() {
   stop_all
   if [ "$rc" != 0 ] || [ ! -f "$dir/metadata.yaml" ]; then
     echo "[bench] $name FAILED (analyzer exit $rc); logs in $logs" >&2
-    tail -5 "$logs"/*.log >&2 || true
+    tail -n 5 "$logs"/*.log >&2 || true
     return 1
   fi
   mv "$logs"/*.log "$logs/analyzer.json" "$dir/" && rmdir "$logs"
   echo "[bench] $name: swept in $(( $(date +%s) - t0 )) s; recomputing offline from the bag"
-  torsion bode "$dir" --model lofaro2008 --online "$dir/analyzer.json" --title "$title" --out "$dir" | sed 's/^/  /'
+  torsion bode "$dir" --model lofaro2008 ${law:+--law "$law"} --online "$dir/analyzer.json" --title "$title" --out "$dir" | sed 's/^/  /'
 }
 
 if [ $QUICK = 1 ]; then PPD=6; REFINE=false; else PPD=20; REFINE=true; fi
@@ -125,16 +125,16 @@ for run in $RUNS; do
       run_sweep re "lofaro2008 + resonance equalization (thesis Figure 30 band), lockstep, dt 2 us" \
         "-p params:=lofaro2008 -p input:=voltage -p control_period_s:=0.000002" re_controller \
         "--params-file $ROOT/install/torsion_control/share/torsion_control/config/re.yaml -p reference_lockstep:=true" \
-        "-p injection:=reference -p control_period_s:=0.000002 -p frequencies_rad_s:=129.1,165.0,201.4 \
-         -p amplitude:=0.01 -p settle_periods:=1.0 -p settle_s:=0.0 -p measure_periods:=2 -p refine:=false \
-         -p settle_tol:=0.0 -p output_limit:=100.0" || FAILED=1 ;;
+        "-p injection:=reference -p control_period_s:=0.000002 -p frequencies_rad_s:=129.1,201.4 \
+         -p amplitude:=0.01 -p settle_periods:=2.0 -p settle_s:=0.0 -p measure_periods:=2 -p refine:=false \
+         -p settle_tol:=0.0 -p output_limit:=100.0" "$ROOT/torsion_control/config/re.yaml" || FAILED=1 ;;
     smc)
       run_sweep smc "lofaro2008 + sliding-mode control eta 0.3 lambda 30000 (thesis Figure 35), lockstep, dt 0.1 ms" \
         "-p params:=lofaro2008 -p input:=torque -p control_period_s:=0.0001" smc_controller \
         "--params-file $ROOT/install/torsion_control/share/torsion_control/config/smc.yaml -p reference_lockstep:=true" \
         "-p injection:=reference -p control_period_s:=0.0001 -p w_min_rad_s:=20.0 -p w_max_rad_s:=1000.0 \
          -p points_per_decade:=$(( PPD / 2 )).0 -p amplitude:=0.01 -p settle_periods:=2.0 -p settle_s:=0.02 \
-         -p measure_periods:=3 -p refine:=false -p output_limit:=100.0" || FAILED=1 ;;
+         -p measure_periods:=3 -p refine:=false -p output_limit:=100.0" "$ROOT/torsion_control/config/smc.yaml" || FAILED=1 ;;
     *) echo "[bench] unknown run $run" >&2; FAILED=1 ;;
   esac
 done

@@ -136,6 +136,9 @@ class Analyzer(Node):
             self.held_wall = self.held_wall or time.monotonic()
             return
         k = s.sample_index
+        nxt = self.sweep.next_sample
+        if nxt is not None and k < nxt:
+            return   # a State republished by a paused lockstep plant: already answered
         if not self.seen_state:
             self.seen_state = True
             if abs(s.dt_s - self.sweep.plan.dt_s) > 1e-9 * self.sweep.plan.dt_s:

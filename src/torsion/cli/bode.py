@@ -33,6 +33,8 @@ def add_parser(sub) -> None:
     p.add_argument("--input", choices=sorted(INPUT_OF_MODE.values()),
                    help="plant input of the model (default: from the bag's Command mode)")
     p.add_argument("--output", default="position[0]", help="swept output (default position[0], th_a)")
+    p.add_argument("--law", help="controller YAML (torsion_control/config/*.yaml): the model is then the sampled "
+                                 "closed loop reference -> output of that linear law around the --model plant")
     p.add_argument("--delay-samples", type=int, default=0, help="extra loop delay in samples for the model")
     p.add_argument("--out", default=None, help="output folder (default: the bag folder)")
     p.add_argument("--title", default="", help="plot title")
@@ -42,7 +44,7 @@ def add_parser(sub) -> None:
 
 
 def analyse(bag: str, *, model_name: str | None = None, input: str | None = None, output: str = "position[0]",
-            delay_samples: int = 0, online: str | None = None) -> dict:
+            delay_samples: int = 0, online: str | None = None, law: str | None = None) -> dict:
     """The recomputed sweep, with model columns when ``model_name`` is given."""
     from torsion.fr.offline import read_bag_signals, recompute
     exc, cmd, st = read_bag_signals(bag, output=output)
@@ -57,20 +59,40 @@ def analyse(bag: str, *, model_name: str | None = None, input: str | None = None
             modes = field_arrays(bag, _topic(bag, "command"), ["mode"])["mode"] if _has(bag, "command") else []
             input = INPUT_OF_MODE.get(int(modes[0]), "torque") if len(modes) else "torque"
         params = load(model_name)
+        lin = None
+        if law:
+            from torsion.laws import LinearLaw, build_law, read_node_yaml
+            cfg = read_node_yaml(law)
+            cfg["params"] = model_name
+            lin = build_law(cfg)
+            input = lin.mode
+            if not isinstance(lin, LinearLaw):
+                lin = "nonlinear"
         model = ChainModel(params, input)
         w = np.array([p["w_rad_s"] for p in pts])
-        mr = model_response(model, w, output=output, dt_s=res["dt_s"], delay_samples=delay_samples)
+        if lin == "nonlinear":
+            res["model_note"] = f"law in {law} is nonlinear: no analytic closed-loop model, plant drawn for reference"
+            lin = None
+        if lin is not None:
+            from torsion.laws.closed_loop import sampled_loop
+            sl = sampled_loop(model, lin, res["dt_s"])
+            resp_fn = lambda ww: sl.response(ww, output) * np.exp(-1j * ww * res["dt_s"] * delay_samples)  # noqa: E731
+        else:
+            resp_fn = lambda ww: model_response(model, ww, output=output, dt_s=res["dt_s"],  # noqa: E731
+                                                delay_samples=delay_samples)
+        mr = resp_fn(w)
         c = compare(w, [p["gain_db"] for p in pts], [p["phase_deg"] for p in pts], mr)
         mp = np.array([p["phase_deg"] for p in pts]) - c["phase_error_deg"]   # model phase on the measured branch
         for p, g, ph, ge, pe in zip(pts, c["model_gain_db"], mp, c["gain_error_db"], c["phase_error_deg"]):
             p.update(model_gain_db=float(g), model_phase_deg=float(ph), gain_error_db=float(ge),
                      phase_error_deg=float(pe))
-        res["model"] = {"name": params.name, "input": input, "output": output, "dt_s": res["dt_s"],
+        res["model"] = {"name": params.name + (f" + {lin.name} law ({law})" if lin is not None else ""),
+                        "closed_loop": lin is not None, "input": input, "output": output, "dt_s": res["dt_s"],
                         "delay_samples": delay_samples, "zoh": True}
         if params.m == 2:
             res["model"].update(w_ar_rad_s=model.w_ar_rad_s, w_r_rad_s=model.w_r_rad_s,
                                 peak_dip=model.peak_dip(output) if output == "position[0]" else None)
-        res["model_dense"] = _dense(model, w, output, res["dt_s"], delay_samples, pts) if pts else None
+        res["model_dense"] = _dense(resp_fn, w, pts) if pts else None
     if online:
         import json
         on = json.loads(Path(online).read_text())
@@ -98,16 +120,18 @@ def _topic(bag, name) -> str:
     return name
 
 
-def _dense(model, w, output, dt_s, delay, pts):
-    from torsion.fr.compare import model_response
+def _dense(resp_fn, w, pts):
     if w.size == 0:
         return None
-    wd = np.logspace(math.log10(w.min()), math.log10(w.max()), 600)
-    wd = np.union1d(wd, w)
-    mr = model_response(model, wd, output=output, dt_s=dt_s, delay_samples=delay)
+    lo, hi = w.min(), w.max()
+    if hi / lo < 3:
+        lo, hi = lo / 2, hi * 2
+    wd = np.union1d(np.logspace(math.log10(lo), math.log10(hi), 600), w)
+    mr = resp_fn(wd)
     ph = np.degrees(np.unwrap(np.angle(mr)))
     # put the dense phase on the measured branch at the lowest point
-    ph += 360.0 * round((pts[0]["model_phase_deg"] - ph[0]) / 360.0)
+    i0 = int(np.argmin(np.abs(wd - pts[0]["w_rad_s"])))
+    ph += 360.0 * round((pts[0]["model_phase_deg"] - ph[i0]) / 360.0)
     return {"w_rad_s": wd, "gain_db": 20 * np.log10(np.abs(mr)), "phase_deg": ph}
 
 
@@ -120,7 +144,8 @@ def write_outputs(res: dict, out: Path, title: str = "") -> list[Path]:
     dense = res.get("model_dense")
     if dense is not None:
         curves.append(Curve(dense["w_rad_s"], dense["gain_db"], dense["phase_deg"],
-                            f"model {res['model']['name']} ({res['model']['input']}), ZOH dt = {res['dt_s']:g} s"))
+                            f"model {res['model']['name']} ({res['model']['input']}), "
+                            f"{'sampled loop' if res['model'].get('closed_loop') else 'ZOH'} dt = {res['dt_s']:g} s"))
     marks = {"w_ar": res["w_ar_rad_s"], "w_r": res["w_r_rad_s"]}
     if not any(math.isfinite(v) for v in marks.values()) and res.get("model", {}).get("w_r_rad_s"):
         marks = {"model w_ar": res["model"]["w_ar_rad_s"], "model w_r": res["model"]["w_r_rad_s"]}
@@ -148,7 +173,7 @@ def summary_markdown(res: dict, title: str, bag: str) -> str:
              "signals with the analyzer's lock-in estimator.", "",
              "| quantity | measured | model |", "|---|---|---|"]
     m = res.get("model") or {}
-    pd = m.get("peak_dip") or {}
+    pd = (m.get("peak_dip") or {}) if not m.get("closed_loop") else {}
 
     def f(v, fmt="{:.3f}"):
         return fmt.format(v) if isinstance(v, (int, float)) and math.isfinite(v) else "n/a"
@@ -164,10 +189,12 @@ def summary_markdown(res: dict, title: str, bag: str) -> str:
     if pts and "gain_error_db" in pts[0]:
         ge = np.array([abs(p["gain_error_db"]) for p in pts])
         pe = np.array([abs(p["phase_error_deg"]) for p in pts])
-        lines += ["", f"Against the ZOH model (`{m['name']}`, {m['input']} input, delay {m['delay_samples']} samples): "
+        lines += ["", f"Against the {'sampled closed-loop' if m.get('closed_loop') else 'ZOH'} model (`{m['name']}`, {m['input']} input, delay {m['delay_samples']} samples): "
                   f"max |gain error| {ge.max():.4f} dB, max |phase error| {pe.max():.3f} deg"
                   + (" (a closed-loop bag: the model is the open-loop plant, drawn for reference)"
-                     if res["injection"] != "plant_input" else "") + "."]
+                     if res["injection"] != "plant_input" and not m.get("closed_loop") else "") + "."]
+        if res.get("model_note"):
+            lines += ["", res["model_note"] + "."]
     oc = res.get("online_comparison")
     if oc:
         lines += ["", f"Online analyzer points vs this offline recomputation: {oc['points_online']} vs "
@@ -179,7 +206,7 @@ def summary_markdown(res: dict, title: str, bag: str) -> str:
 def run(args) -> int:
     out = Path(args.out or (args.bag if Path(args.bag).is_dir() else Path(args.bag).parent))
     res = analyse(args.bag, model_name=args.model, input=args.input, output=args.output,
-                  delay_samples=args.delay_samples, online=args.online)
+                  delay_samples=args.delay_samples, online=args.online, law=args.law)
     files = write_outputs(res, out, args.title)
     (out / "report.md").write_text(summary_markdown(res, args.title, args.bag))
     files.append(out / "report.md")

@@ -67,13 +67,18 @@ class LinearLoop:
         py, pu = self.cy @ X, self.cu @ X
         u = np.empty(stop - start)
         y = np.empty(stop - start)
+        use_u = bool(np.any(self.cu))
+        logmag, ang = np.log(np.abs(self.lam) + 1e-300), np.angle(self.lam)
         for a in range(start, stop, _CHUNK):
             j = np.arange(a, min(stop, a + _CHUNK))
-            P = np.power(self.lam[None, :], j[:, None])
-            zj = np.exp(1j * w_rad_s * dt_s * j)
-            r = amp * np.sin(w_rad_s * dt_s * j)
+            # lambda^j as |lambda|^j e^{i j arg lambda} (cheaper and as exact as complex power)
+            jm = j[:, None].astype(float)
+            P = np.exp(jm * logmag[None, :]) * np.exp(1j * (jm * ang[None, :]))
+            ph = w_rad_s * dt_s * j
+            zj = np.exp(1j * ph)
+            r = amp * np.sin(ph)
             y[a - start:a - start + j.size] = (P @ ay).real + (py * zj).imag + self.dy * r
-            u[a - start:a - start + j.size] = (P @ au).real + (pu * zj).imag + self.du * r
+            u[a - start:a - start + j.size] = ((P @ au).real + (pu * zj).imag if use_u else 0.0) + self.du * r
         self.x = (self.V @ (np.power(self.lam, total) * d0)).real + (X * z ** total).imag
         return u, y
 

@@ -160,6 +160,11 @@ class SweepMachine:
     def measuring(self) -> bool:
         return self._cur is not None and self._phase == "measuring"
 
+    @property
+    def next_sample(self) -> int | None:
+        """The sample index excitation() expects next (None before the first)."""
+        return self._next_k
+
     def point_count(self) -> int:
         return self.base_count + self._refine_points
 
