@@ -13,7 +13,7 @@ rig_driver:
     gear_ratio: 6.75              # motor encoder turns per actuator (gearbox output) turn
     byte3: ignore                 # AD4 position byte 3: ignore | sign_extend
     checksum: false               # MVP CK 1 mode
-    reply_timeout_s: 0.0          # 0 = 3 x wire time + 5 ms
+    reply_timeout_s: 0.0          # 0 = 3 x wire time + 20 ms
     command_timeout_s: 0.1        # watchdog, s
     duty_limit: 1.0               # |duty| cap (also sent to the drive as SM)
     supply_voltage: 24.0          # V at 100 % duty (thesis: motor command scaled to +-24 V)
@@ -24,5 +24,6 @@ rig_driver:
     backoff_initial_s: 0.05
     backoff_max_s: 2.0
     lost_after_timeouts: 5
+    rt_priority: 0                # SCHED_FIFO priority of the serial threads (0 = normal)
     units: oz-in
     diagnostics_period_s: 1.0

@@ -38,7 +38,7 @@ _DOC = {
     "motor_cpr": "motor encoder lines per rev (x4 counted)", "load_cpr": "load encoder lines per rev (x4 counted)",
     "gear_ratio": "motor encoder turns per actuator (gearbox output) turn",
     "byte3": "AD4 4th position byte: ignore | sign_extend", "checksum": "use the MVP checksum mode (CK 1)",
-    "reply_timeout_s": "reply timeout, s (0 = 3 x wire time + 5 ms)",
+    "reply_timeout_s": "reply timeout, s (0 = 3 x wire time + 20 ms)",
     "command_timeout_s": "watchdog: no valid command this long -> duty 0 and DI, s",
     "duty_limit": "|duty| cap, 0..1 (also sent as SM)", "supply_voltage": "V at 100 % duty (for motor_voltage)",
     "velocity_window": "samples in the quadratic velocity/acceleration fit (>= 2)",
@@ -46,6 +46,7 @@ _DOC = {
     "period_s": "minimum cycle period, s (0 = as fast as the links allow)",
     "status_every_s": "drive ST poll period, s", "backoff_initial_s": "first reconnect delay, s",
     "backoff_max_s": "longest reconnect delay, s", "lost_after_timeouts": "consecutive timeouts that count as a lost port",
+    "rt_priority": "SCHED_FIFO priority of the serial threads (0 = normal scheduling)",
 }
 SCHEMA = ParamSchema({
     **{f.name: (f.default, _DOC[f.name]) for f in dataclasses.fields(DriverConfig)},
@@ -83,6 +84,8 @@ class RigDriverNode(Node):
             self.get_logger().warn(f"command rejected: {why}", throttle_duration_sec=1.0)
 
     def on_sample(self, s: RigSample) -> None:  # called from the driver's cycle thread
+        if not self.context.ok():  # shutting down (SIGINT): the driver is being stopped
+            return
         stamp = time_msg(s.stamp_ns)
         nan = math.nan
         msg = State(sample_index=s.index, dt_s=s.dt_s, units=self.units, position=list(s.position_rad),
@@ -98,9 +101,20 @@ class RigDriverNode(Node):
         self.js_pub.publish(js)
 
     def on_event(self, level: str, text: str) -> None:  # from driver threads
-        log = self.get_logger()
-        {"error": log.error, "warn": log.warn}.get(level, log.info)(text)
-        if level in ("error", "warn"):
+        log = self.get_logger()  # one call site per severity (rclpy refuses to mix them)
+        if not self.context.ok():
+            return
+        if level == "fatal":
+            log.fatal(text)
+            self.exit_code = 1
+            self.done = True
+        elif level == "error":
+            log.error(text)
+        elif level == "warn":
+            log.warning(text)
+        else:
+            log.info(text)
+        if level in ("error", "warn", "fatal"):
             self.publish_diagnostics()
 
     def publish_diagnostics(self) -> None:

@@ -36,6 +36,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import os
 import select
 import threading
 import time
@@ -66,7 +67,7 @@ class DriverConfig:
     gear_ratio: float = 6.75
     byte3: str = "ignore"
     checksum: bool = False
-    reply_timeout_s: float = 0.0        # 0: 3 x the transaction's wire time + 5 ms
+    reply_timeout_s: float = 0.0        # 0: 3 x the transaction's wire time + 20 ms
     command_timeout_s: float = 0.1
     duty_limit: float = 1.0
     supply_voltage: float = 24.0
@@ -77,6 +78,7 @@ class DriverConfig:
     backoff_initial_s: float = 0.05
     backoff_max_s: float = 2.0
     lost_after_timeouts: int = 5
+    rt_priority: int = 0                # SCHED_FIFO priority of the cycle and drive threads (0 = normal)
 
     def validate(self) -> None:
         if not 1 <= self.node <= 63:
@@ -113,10 +115,12 @@ class DriverConfig:
         return 1.0 / max(enc, drv)
 
     def encoder_timeout_s(self) -> float:
-        return self.reply_timeout_s or (3.0 * self.encoder_bytes_per_cycle * 10.0 / self.encoder_baud + 5e-3)
+        # +20 ms: a host (or an emulator sharing a throttled container) may stall that long;
+        # a device that really stopped answering costs lost_after_timeouts such waits
+        return self.reply_timeout_s or (3.0 * self.encoder_bytes_per_cycle * 10.0 / self.encoder_baud + 20e-3)
 
     def drive_timeout_s(self) -> float:
-        return self.reply_timeout_s or (3.0 * 20 * 10.0 / self.drive_baud + 5e-3)
+        return self.reply_timeout_s or (3.0 * 20 * 10.0 / self.drive_baud + 20e-3)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -245,6 +249,7 @@ class RigDriver:
         self.unwrap = tuple(Unwrapper(ad4.COUNTER_MODULUS) for _ in range(2))
         self.estimators = tuple(PolyEstimator(cfg.velocity_window) for _ in range(2))
         self._running = False
+        self.fatal = ""
         self._threads: list[threading.Thread] = []
         self._timeouts_in_row = {n: 0 for n in self.ports}
         self._port_up = {n: False for n in self.ports}
@@ -258,8 +263,10 @@ class RigDriver:
     # --- public -------------------------------------------------------------------
     def start(self) -> None:
         self._running = True
-        self._threads.append(threading.Thread(target=self._drive_worker, daemon=True, name="rig-drive"))
-        self._threads.append(threading.Thread(target=self._cycle_loop, daemon=True, name="rig-cycle"))
+        self._threads.append(threading.Thread(target=self._guard, args=(self._drive_worker,), daemon=True,
+                                              name="rig-drive"))
+        self._threads.append(threading.Thread(target=self._guard, args=(self._cycle_loop,), daemon=True,
+                                              name="rig-cycle"))
         for t in self._threads:
             t.start()
 
@@ -278,6 +285,31 @@ class RigDriver:
             t.join(timeout_s)
         for p in self.ports.values():
             p.close()
+
+    def _guard(self, body: Callable[[], None]) -> None:
+        """A driver thread never dies silently: a bug stops the loop and says why ("fatal")."""
+        if self.cfg.rt_priority > 0:
+            try:  # Linux: applies to the calling thread
+                os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(self.cfg.rt_priority))
+            except (OSError, AttributeError) as err:
+                self.on_event("warn", f"rt_priority {self.cfg.rt_priority} refused ({err}): normal scheduling")
+        try:
+            body()
+        except Exception as err:  # noqa: BLE001 - reported, then the driver stops
+            import traceback
+            self.fatal = f"{body.__name__} crashed: {type(err).__name__}: {err}"
+            with self._lock:
+                self.cmd.fault(self.fatal)
+                self._lock.notify_all()
+            self.on_event("fatal", self.fatal + "\n" + traceback.format_exc())
+            self._running = False
+            try:  # best effort: leave the drive safe
+                port = self.ports["drive"]
+                if port.is_open:
+                    self._drive_send(port, "W", 0)
+                    self._drive_send(port, "DI")
+            except Exception:  # noqa: BLE001
+                pass
 
     def command(self, mode: int, value: float, state_index: int) -> str:
         """Apply a duty command (thread-safe, never blocks on I/O); returns '' or why it was refused."""
@@ -302,6 +334,7 @@ class RigDriver:
                         "values": {"path": p.path, "baud": p.baud, **dataclasses.asdict(p.counters)}})
         per = np.diff(self.periods_s[-500:]) if len(self.periods_s) > 2 else np.array([])
         rate = 1.0 / float(np.mean(per)) if per.size else 0.0
+        faulted = self.fatal or faulted
         loop_level = 2 if faulted else (1 if tripped else 0)
         loop_msg = (f"fault: {faulted}; duty 0, drive disabled" if faulted else
                     "watchdog: no valid command; duty 0, drive disabled" if tripped else "ok")
@@ -351,8 +384,10 @@ class RigDriver:
         deadline = self.clock() + cfg.encoder_timeout_s()
         decode = lambda b: ad4.decode_reply(b, "read_position", byte3=cfg.byte3)  # noqa: E731
         while pending:
-            left = deadline - self.clock()
-            ready = select.select(list(pending), [], [], max(left, 0.0))[0] if left > 0 else []
+            # past the deadline, still take what has arrived (this thread may have been
+            # descheduled): only a reply that is really missing is a timeout
+            left = max(deadline - self.clock(), 0.0)
+            ready = select.select(list(pending), [], [], left)[0]
             if not ready:
                 break
             for fd in ready:
@@ -471,12 +506,13 @@ class RigDriver:
     def _drive_send(self, port: SerialPort, cmd: str, arg: int | None = None, *, plain: bool = False) -> None:
         port.write(mvp.encode_request(self.cfg.node, cmd, arg, checksum_mode=self.cfg.checksum and not plain))
 
-    def _drive_query(self, port: SerialPort, cmd: str) -> int:
+    def _drive_query(self, port: SerialPort, cmd: str, timeout_s: float | None = None) -> int:
         port.discard_input()
         self._drive_send(port, cmd)
         ck = self.cfg.checksum
         while True:
-            reply = port.read_frame(lambda b: mvp.decode_reply(b, checksum_mode=ck), self.cfg.drive_timeout_s())
+            reply = port.read_frame(lambda b: mvp.decode_reply(b, checksum_mode=ck),
+                                    timeout_s or self.cfg.drive_timeout_s())
             if reply.kind == "value":
                 if reply.node != self.cfg.node:
                     port.counters.bad_frames += 1
@@ -495,7 +531,8 @@ class RigDriver:
         self._drive_send(port, "W", 0)
         self._drive_send(port, "DI")
         self._drive_send(port, "SM", mvp.duty_to_word(cfg.duty_limit))
-        st = self._drive_query(port, "ST")
+        # the configuration burst is still on the wire ahead of ST: allow it time
+        st = self._drive_query(port, "ST", max(self.cfg.drive_timeout_s(), 0.1))
         self.drive_state.update(enabled_sent=False, word_sent=0, status_word=st, configured=True)
 
     def _drive_worker(self) -> None:

@@ -329,6 +329,7 @@ class RigEmulator:
             "devices": {name: p.device_path for name, p in self.ports.items()},
             "baud": {name: p.baud for name, p in self.ports.items()},
             "node": self.cfg.node, "pid": os.getpid(),
+            "t0_monotonic_s": self.t0,   # trace times t_s are time.monotonic() - t0_monotonic_s
         }
 
     # --- faults -----------------------------------------------------------------
@@ -506,7 +507,25 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--ports-json", default="", help="write the port paths to this JSON file when ready")
     p.add_argument("--trace", default="", help="write a JSON line per drive request / fault to this file")
     p.add_argument("--duration-s", type=float, default=0.0, help="exit after this long (0 = until SIGINT/SIGTERM)")
+    p.add_argument("--rt-priority", type=int, default=10,
+                   help="SCHED_FIFO priority for the emulator (hardware does not wait for a CPU); 0 = normal "
+                        "scheduling; falls back to normal scheduling when not permitted")
     return p
+
+
+def _set_realtime(priority: int) -> str:
+    """Real devices answer on time whatever the host's load: run the emulator at a real-time priority."""
+    if priority <= 0:
+        return "normal scheduling (--rt-priority 0)"
+    try:
+        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
+        return f"SCHED_FIFO priority {priority}"
+    except (OSError, AttributeError) as err:
+        try:
+            os.nice(-10)
+            return f"normal scheduling, nice -10 (SCHED_FIFO refused: {err})"
+        except OSError:
+            return f"normal scheduling (SCHED_FIFO refused: {err})"
 
 
 def config_from_args(a: argparse.Namespace) -> EmulatorConfig:
@@ -528,10 +547,11 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     signal.signal(signal.SIGINT, emu.stop)
     signal.signal(signal.SIGTERM, emu.stop)
+    sched = _set_realtime(a.rt_priority)
     info = emu.paths()
     pole = emu.plant.model.params.motor.drive_pole_rad_s
     print(f"rig emulator ready: params {a.params}, drive pole {pole if pole else 'none'} rad/s, "
-          f"encoders {a.encoder_baud} baud, drive {a.drive_baud} baud node {a.node}", flush=True)
+          f"encoders {a.encoder_baud} baud, drive {a.drive_baud} baud node {a.node}; {sched}", flush=True)
     for name in PORT_NAMES:
         print(f"  {name:14s} {info[name]} -> {info['devices'][name]}", flush=True)
     print(f"  {'control':14s} {info['control']}", flush=True)

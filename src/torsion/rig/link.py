@@ -162,18 +162,19 @@ class SerialPort:
                     if buf:
                         self.counters.garbage_bytes += len(buf)
                     return frame
-            left = deadline - self.clock()
-            if left <= 0:
-                self.counters.timeouts += 1
-                raise ReplyTimeout(f"{self.name}: no complete reply within {timeout_s * 1e3:.1f} ms (got {buf!r})")
+            left = max(deadline - self.clock(), 0.0)
             try:
                 # wait on the descriptor (timeout=0 on the port: pyserial's read never
-                # blocks, and changing its timeout would re-run tcsetattr every call)
+                # blocks, and changing its timeout would re-run tcsetattr every call); past
+                # the deadline still take what has arrived (this thread may have been descheduled)
                 ready, _, _ = select.select([ser.fileno()], [], [], left)
                 chunk = ser.read(4096) if ready else b""
             except (serial.SerialException, OSError, ValueError) as err:
                 self.lose(f"{self.name}: lost ({err})")
                 raise LinkError(f"{self.name}: port lost: {err}") from err
+            if not chunk and left <= 0:
+                self.counters.timeouts += 1
+                raise ReplyTimeout(f"{self.name}: no complete reply within {timeout_s * 1e3:.1f} ms (got {buf!r})")
             buf += chunk
 
 

@@ -1,0 +1,254 @@
+"""End to end over DDS and pseudo-terminals: emulator process <-serial-> driver node <-DDS-> this test.
+
+Bauds are raised (encoders 38400, drive 115200) where the baud is not the
+point, to keep the suite short; the loop is capped at period_s = 4 ms.
+"""
+from __future__ import annotations
+
+import math
+import time
+
+import numpy as np
+import pytest
+
+from conftest import wait_for
+
+pytestmark = pytest.mark.ros
+
+rclpy = pytest.importorskip("rclpy")
+from rclpy.executors import SingleThreadedExecutor  # noqa: E402
+
+from torsion import params as params_mod  # noqa: E402
+from torsion.model import ChainModel  # noqa: E402
+from torsion.rig.emulator import EmulatorProcess  # noqa: E402
+
+ENC_BAUD, DRIVE_BAUD = 38400, 115200
+
+
+def driver_args(info, **extra) -> list[str]:
+    p = {"motor_port": info["motor_encoder"], "load_port": info["load_encoder"], "drive_port": info["drive"],
+         "encoder_baud": ENC_BAUD, "drive_baud": DRIVE_BAUD, "period_s": 0.004, "diagnostics_period_s": 0.2,
+         "rt_priority": 5, **extra}  # the serial threads at a real-time priority, as on a control PC
+    out = []
+    for k, v in p.items():
+        out += ["-p", f"{k}:={v}"]
+    return out
+
+
+class Client:
+    """Answers each State with ``policy(msg) -> duty or None``; records states and diagnostics."""
+
+    def __init__(self, ctx, policy):
+        from diagnostic_msgs.msg import DiagnosticArray
+        from torsion_msgs.msg import Command, State
+        from torsion_plant.ros_io import COMMAND_TOPIC, CONTROL_QOS, STATE_TOPIC
+
+        self.node = rclpy.create_node("rig_test_client", context=ctx)
+        self.ex = SingleThreadedExecutor(context=ctx)
+        self.ex.add_node(self.node)
+        self.Command = Command
+        self.pub = self.node.create_publisher(Command, COMMAND_TOPIC, CONTROL_QOS)
+        self.states: list = []
+        self.diags: list = []
+        self.policy = policy
+        self.node.create_subscription(State, STATE_TOPIC, self.on_state, CONTROL_QOS)
+        self.node.create_subscription(DiagnosticArray, "diagnostics", self.diags.append, 10)
+        self.offset_ns = time.time_ns() - time.monotonic_ns()
+
+    def mono_s(self, msg) -> float:
+        return (msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec - self.offset_ns) * 1e-9
+
+    def on_state(self, msg):
+        self.states.append((self.mono_s(msg), msg))
+        duty = self.policy(msg)
+        if duty is not None:
+            self.send(msg.sample_index, duty)
+
+    def send(self, index, duty, mode=None):
+        c = self.Command(state_index=int(index), mode=self.Command.MODE_DUTY if mode is None else mode,
+                         value=float(duty))
+        self.pub.publish(c)
+
+    def spin(self, seconds):
+        end = time.monotonic() + seconds
+        while time.monotonic() < end:
+            self.ex.spin_once(timeout_sec=0.01)
+
+    def close(self):
+        self.ex.shutdown()
+        self.node.destroy_node()
+
+
+def applied_duty(trace, t0_monotonic_s):
+    """(times on this machine's monotonic clock, duty) of every duty change the drive applied."""
+    rows = [(r["t_s"] + t0_monotonic_s, r["duty"]) for r in trace if r.get("port") == "drive" and r.get("duty") is not None]
+    return np.array(rows)
+
+
+def lock_in(t, y, w):
+    """Phasor of y at w: least squares y = p cos + q sin + c0 + c1 t -> p - j q."""
+    A = np.column_stack([np.cos(w * t), np.sin(w * t), np.ones_like(t), t - t.mean()])
+    c, *_ = np.linalg.lstsq(A, y, rcond=None)
+    return c[0] - 1j * c[1]
+
+
+def simulate_position(model, changes, t_end, t_query, h=5e-5):
+    """Actuator angle of ``model`` driven by the duty the drive applied (exact ZOH on an h grid,
+    scipy's lsim, independent of the emulator's own stepping), at the times ``t_query``."""
+    import scipy.signal
+
+    t0 = changes[0, 0] - 0.01
+    grid = np.arange(t0, t_end, h)
+    idx = np.searchsorted(changes[:, 0], grid, side="right") - 1
+    u = np.where(idx >= 0, changes[np.clip(idx, 0, None), 1], 0.0)
+    sys_ = scipy.signal.StateSpace(model.A, model.B, model.C[0:1], model.D[0:1])
+    _, y, _ = scipy.signal.lsim(sys_, u, grid - t0, interp=False)
+    return np.interp(t_query, grid, y)
+
+
+def start_rig(spawn, tmp_path, *emu_args, **drv):
+    emu = EmulatorProcess("--encoder-baud", str(ENC_BAUD), "--drive-baud", str(DRIVE_BAUD), *emu_args,
+                          folder=tmp_path / "emu").__enter__()
+    proc = spawn("torsion_rig_driver", "driver", ros_args=driver_args(emu.info, **drv))
+    return emu, proc
+
+
+@pytest.mark.parametrize("pole_rad_s", [0.0, 70.0], ids=["no_pole", "pole70"])
+def test_open_loop_duty_sweep_recovers_the_emulator_model(spawn, ros_context, tmp_path, pole_rad_s):
+    # watchdog relaxed: on a loaded 2-core CI machine this process may stall for >0.1 s
+    emu, proc = start_rig(spawn, tmp_path, "--drive-pole-rad-s", str(pole_rad_s), command_timeout_s=1.0)
+    amp, points = 0.05, [20.0, 70.0]
+    ramp_s, settle_s, periods = 0.4, 1.2, {20.0: 6, 70.0: 20}
+    plan = {"w": None, "t0": None}
+
+    def policy(msg):
+        if plan["w"] is None:
+            return 0.0
+        t = client.mono_s(msg) - plan["t0"]
+        env = 0.5 - 0.5 * math.cos(math.pi * min(t / ramp_s, 1.0))   # raised-cosine start: rings the coupler less
+        return amp * env * math.sin(plan["w"] * t)
+
+    client = Client(ros_context, policy)
+    try:
+        assert wait_for(lambda: len(client.states) > 20, 30, spin=lambda: client.spin(0.05)), spawn.log(proc)
+        windows = {}
+        for w in points:
+            plan["w"], plan["t0"] = w, time.monotonic()
+            T = 2 * math.pi / w
+            client.spin(settle_s + periods[w] * T + 0.05)
+            windows[w] = (plan["t0"] + settle_s, plan["t0"] + settle_s + periods[w] * T)
+        plan["w"] = None
+        client.spin(0.1)
+    finally:
+        client.close()
+        emu.__exit__(None, None, None)
+    trace = emu.trace()
+    changes = applied_duty(trace, emu.info["t0_monotonic_s"])
+    base = params_mod.load("lofaro2008")
+    models = {p: ChainModel(base.with_motor(__import__("dataclasses").replace(base.motor, drive_pole_rad_s=p or None)),
+                            input="duty") for p in (0.0, 70.0)}
+    t_all = np.array([t for t, _ in client.states])
+    th_all = np.array([m.position[0] for _, m in client.states])
+    dt_all = np.array([m.dt_s for _, m in client.states][1:])
+    T_s = float(np.median(dt_all))
+    np.savez(tmp_path / "sweep.npz", t=t_all, th=th_all, changes=changes, windows=np.array(list(windows.values())))
+    # period_s = 4 ms is a floor; dt_s is the measured sample time (longer when the machine is loaded)
+    assert 0.0035 < T_s < 0.05, T_s
+    assert np.all(np.abs(np.diff(t_all)[1:] - dt_all[1:]) < 1e-3)   # dt_s is the stamp difference
+    # the comparison needs the drive enabled throughout (the watchdog is relaxed to 1 s)
+    t0m = emu.info["t0_monotonic_s"]
+    offs = [r["t_s"] + t0m for r in trace if r.get("cmd") == "DI"]
+    assert not any(ta - 0.5 < t < tb for t in offs for ta, tb in windows.values()), "drive disabled mid-sweep"
+    sims = {p: simulate_position(models[p], changes, t_all[-1] + 0.01, t_all) for p in models}
+    for w, (ta, tb) in windows.items():
+        sel = (t_all >= ta) & (t_all < tb)
+        assert sel.sum() > 60, sel.sum()
+        # The same lock-in on the measured angle and on the model driven by the duty the drive
+        # actually applied (late or irregular commands on a loaded machine affect both alike):
+        Y = lock_in(t_all[sel], th_all[sel], w)
+        ratio = Y / lock_in(t_all[sel], sims[pole_rad_s][sel], w)
+        other = Y / lock_in(t_all[sel], sims[70.0 if pole_rad_s == 0.0 else 0.0][sel], w)
+        gain_err_db = 20 * math.log10(abs(ratio))
+        phase_err_deg = math.degrees(np.angle(ratio))
+        # Bound: gain 0.5 dB (position quantization 227 urad against >= 0.2 rad amplitude, duty
+        # resolution 1/2047, the emulator's 0.1 ms plant step); phase: the host's latch-time
+        # estimate (write time + 1 byte) may be off by up to ~2 ms on average on a loaded
+        # machine, i.e. w * 2 ms, plus 2 deg.
+        bound_deg = math.degrees(w * 0.002) + 2.0
+        print(f"pole {pole_rad_s:g} rad/s, w {w:g} rad/s: gain error {gain_err_db:+.3f} dB, phase error "
+              f"{phase_err_deg:+.2f} deg (bound {bound_deg:.1f}); vs the other model: "
+              f"{20 * math.log10(abs(other)):+.2f} dB, {math.degrees(np.angle(other)):+.1f} deg; "
+              f"T_s {T_s * 1e3:.2f} ms; |Y| {abs(Y):.3f} rad")
+        assert abs(gain_err_db) < 0.5, (w, gain_err_db, phase_err_deg)
+        assert abs(phase_err_deg) < bound_deg, (w, gain_err_db, phase_err_deg, bound_deg)
+        # the other model (with / without the 70 rad/s pole) is clearly rejected by the same data
+        sep_deg = abs(math.degrees(np.angle(other)))
+        assert sep_deg > 3 * bound_deg or abs(20 * math.log10(abs(other))) > 1.5, (w, sep_deg)
+    # and the analytic response of the right model is what the open-loop Bode of the rig shows:
+    # |H| at 70 rad/s, model with the pole 3 dB and 45 deg below the one without (a finding to see)
+    h0, h70 = (models[p].frequency_response(70.0, "position[0]")[0] for p in (0.0, 70.0))
+    assert 20 * math.log10(abs(h70 / h0)) == pytest.approx(-3.01, abs=0.01)
+    assert math.degrees(np.angle(h70 / h0)) == pytest.approx(-45.0, abs=0.01)
+
+
+def test_watchdog_commands_stop_duty_zero_within_the_timeout(spawn, ros_context, tmp_path):
+    emu, proc = start_rig(spawn, tmp_path, **{"command_timeout_s": 0.1})
+    state = {"on": True}
+    client = Client(ros_context, lambda m: (0.30 + 0.01 * (m.sample_index % 2)) if state["on"] else None)
+    try:
+        assert wait_for(lambda: len(client.states) > 100, 30, spin=lambda: client.spin(0.05)), spawn.log(proc)
+        state["on"] = False
+        client.spin(0.6)
+        n_after = len(client.states)
+        client.spin(0.3)
+        assert len(client.states) > n_after + 30   # the driver keeps sampling while disarmed
+    finally:
+        client.close()
+        emu.__exit__(None, None, None)
+    tr = [r for r in emu.trace() if r.get("port") == "drive" and r.get("cmd") in ("W", "EN", "DI")]
+    last_on = max(i for i, r in enumerate(tr) if r["cmd"] == "W" and r["arg"] not in (0, None))
+    off = tr[last_on + 1:]
+    assert [r["cmd"] for r in off[:2]] == ["W", "DI"] and off[0]["arg"] == 0, off[:3]
+    gap_s = off[0]["t_s"] - tr[last_on]["t_s"]
+    # the last W went out ~0.5 ms after its command; the watchdog trips 0.1 s after that command
+    assert 0.09 < gap_s < 0.13, gap_s
+    assert not any(r["cmd"] in ("W", "EN") and r.get("arg") not in (0,) for r in off[2:]), off[2:5]
+    levels = [(s.name, s.level) for d in client.diags for s in d.status if s.name == "rig/loop"]
+    assert (("rig/loop", b"\x01") in levels), levels[-5:]
+
+
+def test_port_vanishes_fault_published_reconnect_no_stale_command(spawn, ros_context, tmp_path):
+    emu, proc = start_rig(spawn, tmp_path, **{"command_timeout_s": 0.2})
+    phase = {"pre_fault_index": None}
+    client = Client(ros_context, lambda m: 0.20 + 0.01 * (m.sample_index % 2))
+    try:
+        assert wait_for(lambda: len(client.states) > 100, 30, spin=lambda: client.spin(0.05)), spawn.log(proc)
+        k_pre = client.states[-1][1].sample_index
+        t_fault = time.monotonic()
+        emu.fault(fault="vanish", port="motor_encoder", for_s=1.0)
+        # a stale command (answering a pre-fault sample, duty 0.5) keeps coming for the whole test
+        end = time.monotonic() + 3.0
+        while time.monotonic() < end:
+            client.send(k_pre, 0.5)
+            client.spin(0.01)
+        n_before = sum(1 for t, _ in client.states if t < t_fault + 1.0)
+    finally:
+        client.close()
+        emu.__exit__(None, None, None)
+    after = [m for t, m in client.states if t > t_fault + 1.0]
+    assert len(after) > 100, "the loop must resume after the port comes back"
+    assert after[0].sample_index > k_pre and all(b.sample_index == a.sample_index + 1 for a, b in zip(after, after[1:]))
+    errors = [s for d in client.diags for s in d.status if s.level == b"\x02"]
+    assert any(s.name == "rig/motor_encoder" for s in errors) and any("fault" in s.message for s in errors)
+    tr = emu.trace()
+    t_v = next(r["t_s"] for r in tr if r.get("fault") == "vanish")
+    t_back = next(r["t_s"] for r in tr if r.get("event") == "reappeared")
+    drive = [r for r in tr if r.get("port") == "drive" and r.get("cmd") in ("W", "EN", "DI")]
+    post = [r for r in drive if r["t_s"] > t_v]
+    assert [r["cmd"] for r in post[:2]] == ["W", "DI"] and post[0]["arg"] == 0, post[:3]   # safe at once
+    assert post[1]["t_s"] - t_v < 0.1
+    resumed = [r for r in post if r["t_s"] > t_back]
+    assert any(r["cmd"] == "EN" for r in resumed), "fresh commands re-enable the drive"
+    stale_word = 1023  # duty_to_word(0.5)
+    assert not any(r["cmd"] == "W" and r["arg"] == stale_word for r in drive), "a stale command reached the drive"
+    assert n_before > 0
