@@ -175,6 +175,8 @@ def test_lockstep_plant_run_loses_nothing(spawn, ros_context, tmp_path):
         ok = wait_for(lambda: all(f"matched /{t}: 1 publisher(s)" in log() for t in ("state", "command")),
                       30, spin=lambda: ex.spin_once(timeout_sec=0.01))
         assert ok, log()
+        # the recorder's reader has matched; give the plant's writer side a moment to match it too
+        wait_for(lambda: False, 1.0, spin=lambda: ex.spin_once(timeout_sec=0.01))
         gate["open"] = True
         for s in pending:
             answer(s)

@@ -7,7 +7,7 @@ Original timing scaled by ``rate`` (``rate: 0`` = as fast as possible), ``loop``
 (``from:to,...``), ``/clock`` from the bag's log times for ``use_sim_time``
 nodes (``publish_clock``). Publishers use the QoS recorded in the bag. With
 ``wait_for_subscribers_s`` > 0 it waits (at most that long) until every
-topic has a subscriber before starting. Exits 0 when done (prints
+topic (and /clock) has a subscriber before starting. Exits 0 when done (prints
 ``played_messages=N``).
 """
 from __future__ import annotations
@@ -62,7 +62,9 @@ class PlayerNode(Node):
         self.pubs = {}
         for t in self.player.topics:
             q = t.qos[0]
-            qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=max(q.depth, 100),
+            # as fast as possible: keep-all, so a reliable subscriber gets every message (back-pressure)
+            qos = QoSProfile(history=HistoryPolicy.KEEP_ALL if p["rate"] <= 0 else HistoryPolicy.KEEP_LAST,
+                             depth=max(q.depth, 100),
                              reliability=ReliabilityPolicy.BEST_EFFORT if q.reliability.name == "BEST_EFFORT"
                              else ReliabilityPolicy.RELIABLE,
                              durability=DurabilityPolicy.TRANSIENT_LOCAL if q.durability.name == "TRANSIENT_LOCAL"
@@ -81,7 +83,8 @@ class PlayerNode(Node):
         if self.done:
             return
         end = time.monotonic() + self.p["wait_for_subscribers_s"]
-        while time.monotonic() < end and not all(pub.get_subscription_count() for pub in self.pubs.values()):
+        waiting = list(self.pubs.values()) + ([self.clock_pub] if self.clock_pub is not None else [])
+        while time.monotonic() < end and not all(pub.get_subscription_count() for pub in waiting):
             time.sleep(0.02)
         clock = Clock()
         n = 0
