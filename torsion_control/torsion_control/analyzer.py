@@ -22,6 +22,7 @@ import math
 import time
 
 from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from torsion_msgs.msg import (Command, Excitation, FrequencyPoint, FrequencyResponse, Reference, State,
                               SweepProgress)
 
@@ -30,6 +31,11 @@ from torsion.cli._common import dump_json
 from torsion.fr import INJECTIONS, StabilizingLoop, SweepMachine, gains_for, plan_from_mapping
 from torsion_plant.ros_io import (COMMAND_TOPIC, CONTROL_QOS, LATCHED_QOS, REFERENCE_TOPIC, STATE_TOPIC,
                                   ParamSchema, run)
+
+#: Publishers of per-sample signals keep a deep history, so a recorder that falls behind for a
+#: while still receives every sample (reliable delivery from the writer's history).
+RECORDED_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=20000, reliability=ReliabilityPolicy.RELIABLE,
+                          durability=DurabilityPolicy.VOLATILE)
 
 MODES = {"torque": Command.MODE_TORQUE, "voltage": Command.MODE_VOLTAGE, "duty": Command.MODE_DUTY}
 
@@ -97,15 +103,16 @@ class Analyzer(Node):
         self.out_get = _output_getter(p["output"])
         self.done, self.exit_code, self.finished_wall = False, 0, None
         self.y_of: dict[int, float] = {}
+        self.raw_of: dict[int, Command] = {}
         self.cmd = Command(mode=MODES[p["input"]])
         self.exc = Excitation(injection=INJECTIONS[self.inj])
         self.ref = Reference()
-        self.cmd_pub = self.create_publisher(Command, COMMAND_TOPIC, CONTROL_QOS)
-        self.exc_pub = self.create_publisher(Excitation, "excitation", CONTROL_QOS)
+        self.cmd_pub = self.create_publisher(Command, COMMAND_TOPIC, RECORDED_QOS)
+        self.exc_pub = self.create_publisher(Excitation, "excitation", RECORDED_QOS)
         self.prog_pub = self.create_publisher(SweepProgress, "sweep_progress", LATCHED_QOS)
         self.point_pub = self.create_publisher(FrequencyPoint, "frequency_point", CONTROL_QOS)
         self.result_pub = self.create_publisher(FrequencyResponse, "frequency_response", LATCHED_QOS)
-        self.ref_pub = self.create_publisher(Reference, REFERENCE_TOPIC, CONTROL_QOS) if self.inj == "reference" else None
+        self.ref_pub = self.create_publisher(Reference, REFERENCE_TOPIC, RECORDED_QOS) if self.inj == "reference" else None
         self.wait_for_subscribers([self.exc_pub, self.ref_pub if self.ref_pub else self.cmd_pub], p["wait_subscribers"])
         subs = [self.create_subscription(State, STATE_TOPIC, self.on_state, CONTROL_QOS)]
         if self.inj == "controller_output":
@@ -159,16 +166,20 @@ class Analyzer(Node):
             self.ref_pub.publish(ref)
         else:
             self.y_of[k] = y
+            self.join(k)
         self.drain()
 
     def on_command_raw(self, c: Command) -> None:
-        k = c.state_index
-        y = self.y_of.pop(k, None)
-        if y is None:
-            self.sweep.abort(f"command_raw for sample {k} arrived before its State")
-            y = 0.0
-        e = self.sweep.value
-        u = c.value + e
+        self.raw_of[c.state_index] = c
+        self.join(c.state_index)
+
+    def join(self, k: int) -> None:
+        """controller_output: State k and the controller's command for k both in: answer."""
+        if k not in self.y_of or k not in self.raw_of:
+            return
+        self.y_of.pop(k)
+        c = self.raw_of.pop(k)
+        u = c.value + self.sweep.value
         self.sweep.feed(k, u, -c.value, command=u)
         st = self.cmd.header.stamp
         st.sec, st.nanosec = c.header.stamp.sec, c.header.stamp.nanosec

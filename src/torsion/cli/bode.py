@@ -100,10 +100,12 @@ def analyse(bag: str, *, model_name: str | None = None, input: str | None = None
         og = np.array([p["gain_db"] for p in on["points"]])
         rw = np.array([p["w_rad_s"] for p in pts])
         rg = np.array([p["gain_db"] for p in pts])
-        same = ow.size == rw.size and np.allclose(ow, rw, rtol=1e-9)
+        idx = [int(np.argmin(np.abs(ow - x))) for x in rw]
+        match = np.array([abs(ow[i] / x - 1) < 1e-9 for i, x in zip(idx, rw)], bool)
+        diff = np.abs(og[idx] - rg)[match] if rw.size else np.array([])
         res["online_comparison"] = {"points_online": int(ow.size), "points_offline": int(rw.size),
-                                    "same_frequencies": bool(same),
-                                    "max_gain_difference_db": float(np.max(np.abs(og - rg))) if same else math.nan}
+                                    "points_compared": int(match.sum()),
+                                    "max_gain_difference_db": float(diff.max()) if diff.size else math.nan}
     return res
 
 
@@ -195,10 +197,14 @@ def summary_markdown(res: dict, title: str, bag: str) -> str:
                      if res["injection"] != "plant_input" and not m.get("closed_loop") else "") + "."]
         if res.get("model_note"):
             lines += ["", res["model_note"] + "."]
+    if res.get("skipped_points"):
+        lines += ["", f"**{len(res['skipped_points'])} point(s) not recomputed**: their measurement windows have samples "
+                  f"missing from the bag (the recorder fell behind): {res['skipped_points']}."]
     oc = res.get("online_comparison")
     if oc:
-        lines += ["", f"Online analyzer points vs this offline recomputation: {oc['points_online']} vs "
-                  f"{oc['points_offline']} points, max gain difference {f(oc['max_gain_difference_db'], '{:.2e}')} dB."]
+        lines += ["", f"Online analyzer points vs this offline recomputation: {oc['points_online']} online, "
+                  f"{oc['points_offline']} recomputed, {oc['points_compared']} at the same frequency: max gain "
+                  f"difference {f(oc['max_gain_difference_db'], '{:.2e}')} dB."]
     lines += ["", "Files: `bode.png`, `bode.svg` (plot), `bode.csv`, `bode.json` (table).", ""]
     return "\n".join(lines)
 

@@ -203,8 +203,7 @@ def figure6(out: Path) -> dict:
             "thesis": {"peak_to_dip_db": 64.15, "gain_margin_db": 9.25, "w_ar_rad_s": 129.1, "w_r_rad_s": 201.4}}
 
 
-def figure_closed(out: Path, name: str, title: str, sweeper, ol_result) -> dict:
-    from torsion.laws.closed_loop import resonance_metrics
+def figure_closed(out: Path, name: str, title: str, sweeper, ol_result, row_1435: dict | None, points: int) -> dict:
     from torsion.plots import Curve, save_bode
     w = np.geomspace(20.0, 1000.0, 41)
     w = np.union1d(w, np.geomspace(100.0, 300.0, 31))
@@ -215,7 +214,12 @@ def figure_closed(out: Path, name: str, title: str, sweeper, ol_result) -> dict:
                            Curve(a["w_rad_s"], a["gain_db"], a["phase_deg"], "open loop th_a/T, measured", "", "--")],
               title=title, marks={"w_ar": 129.1, "w_r": 201.44})
     band = (w >= 129.1 / 2) & (w <= 2 * 201.44)
-    m = resonance_metrics(Measured(sweeper), 129.1, 201.44, points=41)
+    if row_1435 is not None:      # the table's figures for this ratio, same definitions
+        m = {"tr_mag_change_db": row_1435["measured"]["tr_mag_change_db"],
+             "tr_phase_change_deg": row_1435["measured"]["tr_phase_change_deg"],
+             "slope_order": row_1435["closed_loop_slope_order"]}
+    else:
+        m = metrics(Measured(sweeper), 129.1, 201.44, points)
     return {"gain_db_range": [float(20 * np.log10(np.abs(g[band])).min()), float(20 * np.log10(np.abs(g[band])).max())],
             "phase_deg_range": [float(ph[band].min()), float(ph[band].max())], **m}
 
@@ -246,11 +250,13 @@ def run(args) -> int:
     doc["table5"] = [x for x in t3 if x["ratio"] in TABLE4] + t4
     ol = locate_open_loop(0.0033, ppd=60)["result"]
     print("[report] Figure 30 (RE closed loop)", flush=True)
-    doc["figure30"] = figure_closed(out, "figure30", "Figure 30 analogue: lofaro2008 + RE (dt 2 us)", re_sweeper(0.0033), ol)
+    pick = lambda rows: next((x for x in rows if x["ratio"] == 1.435), None)  # noqa: E731
+    doc["figure30"] = figure_closed(out, "figure30", "Figure 30 analogue: lofaro2008 + RE (dt 2 us)", re_sweeper(0.0033),
+                                    ol, pick(t3), args.points)
     if not args.no_smc:
         print("[report] Figure 35 (SMC closed loop)", flush=True)
         doc["figure35"] = figure_closed(out, "figure35", "Figure 35 analogue: lofaro2008 + SMC eta 0.3 lambda 30000 "
-                                        "(dt 0.1 ms)", smc_sweeper(0.0033), ol)
+                                        "(dt 0.1 ms)", smc_sweeper(0.0033), ol, pick(t4), args.points)
         doc["figure35"]["thesis"] = {"gain_db_range": [-1.8, 8.4], "phase_deg_range": [-12.01, 11.76]}
     doc["wall_s"] = time.time() - t0
     (out / "thesis.json").write_text(dump_json(doc))

@@ -56,19 +56,21 @@ def recompute(excitation: dict[str, np.ndarray], command: dict[str, np.ndarray],
     w_all = np.asarray(excitation["w_rad_s"], float)
     val = np.asarray(excitation["value"], float)
     amp = np.asarray(excitation["amplitude"], float)
-    points = []
+    points, skipped = [], []
     for p in np.unique(pidx[meas]):
         sel = np.flatnonzero(meas & (pidx == p))
         ks = ek[sel]
         order = np.argsort(ks)
         sel, ks = sel[order], ks[order]
-        if np.any(np.diff(ks) != 1):
-            raise EstimateError(f"point {int(p)}: measurement window samples are not consecutive")
-        missing = [int(k) for k in ks if k not in y_of or (inj != "reference" and k not in cmd_of)]
-        if missing:
-            raise EstimateError(f"point {int(p)}: {len(missing)} samples lack a State or Command "
-                                f"(first sample {missing[0]})")
         w = float(w_all[sel[0]])
+        gaps = int(np.sum(np.diff(ks) - 1)) if ks.size > 1 else 0
+        missing = [int(k) for k in ks if k not in y_of or (inj != "reference" and k not in cmd_of)]
+        if gaps or missing:
+            # A lossy recording (a recorder that fell behind): the window is not whole, so the
+            # point cannot be recomputed exactly; say so rather than estimate from a broken window.
+            skipped.append({"point_index": int(p), "w_rad_s": w, "missing_excitation_samples": gaps,
+                            "samples_without_state_or_command": len(missing)})
+            continue
         y = np.array([y_of[int(k)] for k in ks])
         e = val[sel]
         if inj == "reference":
@@ -95,7 +97,9 @@ def recompute(excitation: dict[str, np.ndarray], command: dict[str, np.ndarray],
     # Only extrema the points resolve (neighbours within 1 %: a refined sweep) are reported.
     ext = {k: e for k, e in ext.items() if e.bracket_rad_s[1] / e.bracket_rad_s[0] - 1 <= 0.01}
     pk, dp = ext.get("peak"), ext.get("dip")
-    return {"injection": inj, "dt_s": dt, "output": output, "points": points,
+    if not points:
+        raise EstimateError(f"no point could be recomputed: every measurement window has missing samples {skipped}")
+    return {"injection": inj, "dt_s": dt, "output": output, "points": points, "skipped_points": skipped,
             "w_r_rad_s": pk.w_rad_s if pk else math.nan, "w_ar_rad_s": dp.w_rad_s if dp else math.nan,
             "peak_db": pk.gain_db if pk else math.nan, "dip_db": dp.gain_db if dp else math.nan,
             "peak_to_dip_db": (pk.gain_db - dp.gain_db) if (pk and dp) else math.nan}

@@ -30,3 +30,22 @@ def test_offline_matches_online_within_0p05_db(recorded):
     assert np.max(np.abs((op - a["phase_deg"] + 180) % 360 - 180)) < 0.5
     assert off["w_r_rad_s"] == pytest.approx(result.w_r_rad_s, rel=1e-6)
     assert off["w_ar_rad_s"] == pytest.approx(result.w_ar_rad_s, rel=1e-6)
+
+
+def test_lossy_recording_skips_broken_windows_and_says_so(open_loop_sweep):
+    """Samples missing in a window (a recorder that fell behind) make that point unrecoverable:
+    it is listed as skipped, never estimated from a broken window; the others still match."""
+    from torsion.fr.offline import recompute
+    plan, result, rec = open_loop_sweep
+    keep = np.ones(rec.k.size, bool)
+    first_window = np.flatnonzero(rec.measuring & (rec.point_index == 0))
+    keep[first_window[10:15]] = False
+    exc = {"sample_index": rec.k[keep], "injection": np.zeros(keep.sum(), int),
+           "point_index": rec.point_index[keep], "w_rad_s": rec.w_rad_s[keep], "amplitude": np.ones(keep.sum()),
+           "value": rec.excitation[keep], "measuring": rec.measuring[keep]}
+    cmd = {"state_index": rec.k, "value": rec.command}
+    st = {"sample_index": rec.k, "dt_s": np.full(rec.k.size, plan.dt_s), "position[0]": rec.output}
+    off = recompute(exc, cmd, st)
+    assert [s["point_index"] for s in off["skipped_points"]] == [0]
+    assert off["skipped_points"][0]["missing_excitation_samples"] == 5
+    assert len(off["points"]) == len(result.points) - 1
