@@ -7,7 +7,9 @@ Threads (none of them the ROS executor's):
   and reads both 4-byte counts as they arrive (select), so a cycle lasts one
   encoder transaction (5 bytes on the wire, 5.2 ms at 9600 baud, plus the
   adapter's turnaround), not two, and neither encoder waits for the other;
-  it then turns the counts into a :class:`RigSample` for ``on_sample``;
+  the next reads go out as soon as both replies are in, and the counts are
+  turned into a :class:`RigSample` for ``on_sample`` while those are on the
+  wire, so host processing does not lengthen the cycle;
 - one worker for the drive port (MVP 2001): it sends each new duty as soon as
   a command arrives (``W`` is silent, no reply to wait for), polls ``ST``
   every ``status_every_s``, and runs the safety sequence; it never waits for
@@ -252,6 +254,7 @@ class RigDriver:
         self.fatal = ""
         self._threads: list[threading.Thread] = []
         self._timeouts_in_row = {n: 0 for n in self.ports}
+        self._resync: set[str] = set()
         self._port_up = {n: False for n in self.ports}
         self.drive_state = {"enabled_sent": None, "word_sent": None, "status_word": None, "configured": False}
         self.periods_s: list[float] = []
@@ -363,24 +366,33 @@ class RigDriver:
         self._link_up(name)
         return True
 
-    def _poll_encoders(self) -> dict[str, tuple[int, float] | None]:
-        """Ask both AD4-B at once and read both replies as they come (non-blocking I/O)."""
-        cfg = self.cfg
-        out: dict[str, tuple[int, float] | None] = {n: None for n in ENCODERS}
+    def _start_reads(self) -> dict[int, tuple[str, SerialPort, float]]:
+        """Ask both AD4-B at once (discard stray input, send ``01``); returns what is pending."""
         pending: dict[int, tuple[str, SerialPort, float]] = {}
-        bufs: dict[str, bytes] = {}
         for name in ENCODERS:
             port = self.ports[name]
             if not port.is_open and not self._encoder_connect(name, port):
                 continue
             try:
+                if name in self._resync:
+                    # after a timeout or a corrupt read the rest of a late reply may still be on
+                    # its way: let the line go quiet, then drop it, so the next reply is aligned
+                    time.sleep(4 * port.byte_s + 1e-3)
+                    self._resync.discard(name)
                 port.discard_input()
                 t_write = port.write(ad4.encode_read_position())
+                pending[port.fileno()] = (name, port, t_write)
             except LinkError as err:
                 self._link_down(name, str(err))
-                continue
-            pending[port.fileno()] = (name, port, t_write)
-            bufs[name] = b""
+        return pending
+
+    def _finish_reads(self, pending: dict[int, tuple[str, SerialPort, float]]
+                      ) -> dict[str, tuple[int, float] | None]:
+        """Read both replies as they come (non-blocking I/O, select); None where none came."""
+        cfg = self.cfg
+        pending = dict(pending)
+        out: dict[str, tuple[int, float] | None] = {n: None for n in ENCODERS}
+        bufs: dict[str, bytes] = {name: b"" for name, _, _ in pending.values()}
         deadline = self.clock() + cfg.encoder_timeout_s()
         decode = lambda b: ad4.decode_reply(b, "read_position", byte3=cfg.byte3)  # noqa: E731
         while pending:
@@ -413,6 +425,7 @@ class RigDriver:
                         break
         for fd, (name, port, _) in pending.items():
             port.counters.timeouts += 1
+            self._resync.add(name)
             self._timeouts_in_row[name] += 1
             if self._timeouts_in_row[name] >= cfg.lost_after_timeouts:
                 port.lose(f"{name}: {self._timeouts_in_row[name]} replies in a row timed out")
@@ -449,10 +462,16 @@ class RigDriver:
 
     # --- cycle --------------------------------------------------------------------
     def _cycle_loop(self) -> None:
+        """Pipelined: the next reads go out as soon as the last replies are in, and the
+        sample is computed and published while they are on the wire (with ``period_s``,
+        the next reads wait for the period instead)."""
         cfg = self.cfg
+        pending = self._start_reads()
+        t_start = self.clock()
         while self._running:
-            t0 = self.clock()
-            got = self._poll_encoders()
+            got = self._finish_reads(pending)
+            if not cfg.period_s:
+                pending, t_start = self._start_reads(), self.clock()
             self.counters.cycles += 1
             m, l = got["motor_encoder"], got["load_encoder"]
             if m is None or l is None or not self._publish(m, l):
@@ -460,9 +479,10 @@ class RigDriver:
                 if not all(self.ports[n].is_open for n in ENCODERS):
                     time.sleep(0.005)  # reconnecting: do not spin
             if cfg.period_s:
-                rest = t0 + cfg.period_s - self.clock()
+                rest = t_start + cfg.period_s - self.clock()
                 if rest > 0:
                     time.sleep(rest)
+                pending, t_start = self._start_reads(), self.clock()
 
     def _publish(self, m: tuple[int, float], l: tuple[int, float]) -> bool:
         cfg = self.cfg
@@ -481,6 +501,7 @@ class RigDriver:
             total = u.update(raw)
             if total is None:
                 self.counters.implausible_reads += 1
+                self._resync.add(ENCODERS[j])
                 return False
             totals.append(total)
         self._last_t_accept = [m[1], l[1]]
