@@ -130,7 +130,7 @@ class RigSample:
     index: int
     t_s: float                 # monotonic clock, s
     stamp_ns: int              # wall clock (system time), ns
-    dt_s: float                # since the previous sample, s (0 for the first)
+    dt_s: float                # since the previous sample, s (the nominal cycle for the first)
     position_rad: tuple[float, float]
     velocity_rad_s: tuple[float, float]
     acceleration_rad_s2: tuple[float, float]
@@ -288,6 +288,10 @@ class RigDriver:
             t.join(timeout_s)
         for p in self.ports.values():
             p.close()
+
+    def nominal_period_s(self) -> float:
+        """The cycle the links allow (wire time of the busiest port) or ``period_s`` if longer."""
+        return max(self.cfg.period_s, 1.0 / self.cfg.link_limit_hz())
 
     def _guard(self, body: Callable[[], None]) -> None:
         """A driver thread never dies silently: a bug stops the loop and says why ("fatal")."""
@@ -513,7 +517,9 @@ class RigDriver:
             self.cmd.latest_index = index
             duty = self.drive_state["word_sent"]
         duty_f = mvp.word_to_duty(duty) if (duty is not None and self.drive_state["enabled_sent"]) else 0.0
-        dt = 0.0 if self._last_t is None else t - self._last_t
+        # the first sample has no predecessor: it carries the nominal cycle (never 0, which
+        # consumers would divide by); every later one the measured interval
+        dt = self.nominal_period_s() if self._last_t is None else t - self._last_t
         self._last_t = t
         self.periods_s.append(t)
         if len(self.periods_s) > 20000:
