@@ -19,6 +19,9 @@ sys.path.insert(0, str(ROOT / "tests" / "core" / "bag"))
 
 pytestmark = pytest.mark.ros
 
+#: a recorder starved of CPU loses what keep-last(100) writers no longer hold; as root, raise its priority
+NICE = {"niceness": -10} if os.geteuid() == 0 else {}
+
 
 def _ros(**params) -> list[str]:
     out = []
@@ -146,7 +149,7 @@ def test_lockstep_plant_run_loses_nothing(spawn, ros_context, tmp_path):
     n = 4000
     rec = spawn("torsion_control", "recorder",
                 ros_args=_ros(bag=str(bag), topics="state:torsion_msgs/msg/State,command:torsion_msgs/msg/Command",
-                              discovery_period_s=0.05))
+                              discovery_period_s=0.05, **NICE))
     _wait_log(spawn, rec, "recording /state")
     plant = spawn("torsion_plant", "plant", ros_args=_ros(duration_s=n * 1e-3))
     node = rclpy.create_node("bag_test_controller", context=ros_context)

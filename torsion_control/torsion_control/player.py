@@ -15,6 +15,7 @@ from __future__ import annotations
 import importlib
 import time
 
+from rclpy.duration import Duration
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
@@ -32,6 +33,7 @@ SCHEMA = ParamSchema({
     "publish_clock": (True, "publish /clock with the bag time (log time)"),
     "clock_period_s": (0.01, "bag-time period of /clock messages, s"),
     "wait_for_subscribers_s": (0.0, "wait up to this long for a subscriber on every topic before playing, s"),
+    "ack_timeout_s": (5.0, "at the end, wait up to this long for reliable subscribers to acknowledge everything, s"),
 })
 
 
@@ -102,6 +104,11 @@ class PlayerNode(Node):
                 self.pubs[ev.topic].publish(ev.cdr)
                 n += 1
         wall = time.monotonic() - t0
+        # reliable subscribers get what is still in flight before this process ends
+        unacked = [name for name, pub in self.pubs.items()
+                   if not pub.wait_for_all_acked(Duration(seconds=self.p["ack_timeout_s"]))]
+        if unacked:
+            self.get_logger().warn(f"not acknowledged by every subscriber within {self.p['ack_timeout_s']:g} s: {unacked}")
         print(f"played_messages={n} wall_s={wall:.3f}", flush=True)
         self.done = True
 

@@ -38,7 +38,16 @@ SCHEMA = ParamSchema({
     "max_file_size": (0, "split into a new .mcap beyond this many bytes (0 = never)"),
     "max_file_duration_s": (0.0, "split into a new .mcap after this much log time, s (0 = never)"),
     "stats_period_s": (0.0, "log counts every this many s (0 = only at exit)"),
+    "niceness": (0, "scheduling niceness of all the recorder's threads, DDS ones included (< 0 needs "
+                    "CAP_SYS_NICE): a starved reader loses what keep-last writers no longer hold"),
 })
+
+
+def renice_all_threads(niceness: int) -> None:
+    """Linux niceness is per thread: set it on every thread of this process (DDS receive threads too)."""
+    import os
+    for tid in os.listdir("/proc/self/task"):
+        os.setpriority(os.PRIO_PROCESS, int(tid), niceness)
 
 
 def message_class(msgtype: str):
@@ -61,6 +70,11 @@ class RecorderNode(Node):
         except LookupError as err:
             raise ValueError(f"parameter 'topics': {err}") from err
         self.p, self.done, self.exit_code = p, False, 0
+        if p["niceness"]:
+            try:
+                renice_all_threads(int(p["niceness"]))
+            except OSError as err:
+                raise ValueError(f"parameter 'niceness' {p['niceness']}: {err.strerror}") from err
         self.subs: list[tuple[str, object, object]] = []  # (topic, handle, msg class)
         self.matched: dict[str, tuple[object, int]] = {}  # topic -> (subscription, publishers matched)
         self.get_logger().info(f"recording {p['topics'] or 'all topics'} into {path}")
