@@ -126,15 +126,15 @@ for run in $RUNS; do
         "-p params:=lofaro2008 -p input:=voltage -p control_period_s:=0.000002" re_controller \
         "--params-file $ROOT/install/torsion_control/share/torsion_control/config/re.yaml -p reference_lockstep:=true" \
         "-p injection:=reference -p control_period_s:=0.000002 -p frequencies_rad_s:=129.1,201.4 \
-         -p amplitude:=0.01 -p settle_periods:=2.0 -p settle_s:=0.0 -p measure_periods:=2 -p refine:=false \
+         -p amplitude:=0.01 -p settle_periods:=1.5 -p settle_s:=0.0 -p measure_periods:=2 -p refine:=false \
          -p settle_tol:=0.0 -p output_limit:=100.0" "$ROOT/torsion_control/config/re.yaml" || FAILED=1 ;;
     smc)
       run_sweep smc "lofaro2008 + sliding-mode control eta 0.3 lambda 30000 (thesis Figure 35), lockstep, dt 0.1 ms" \
         "-p params:=lofaro2008 -p input:=torque -p control_period_s:=0.0001" smc_controller \
         "--params-file $ROOT/install/torsion_control/share/torsion_control/config/smc.yaml -p reference_lockstep:=true" \
         "-p injection:=reference -p control_period_s:=0.0001 -p w_min_rad_s:=20.0 -p w_max_rad_s:=1000.0 \
-         -p points_per_decade:=$(( PPD / 2 )).0 -p amplitude:=0.01 -p settle_periods:=2.0 -p settle_s:=0.02 \
-         -p measure_periods:=3 -p refine:=false -p output_limit:=100.0" "$ROOT/torsion_control/config/smc.yaml" || FAILED=1 ;;
+         -p points_per_decade:=$(( PPD * 3 / 10 > 2 ? PPD * 3 / 10 : 2 )).0 -p amplitude:=0.01 -p settle_periods:=2.0 -p settle_s:=0.02 \
+         -p settle_tol:=0.005 -p max_settle_s:=1.0 -p measure_periods:=3 -p refine:=false -p output_limit:=100.0" "$ROOT/torsion_control/config/smc.yaml" || FAILED=1 ;;
     *) echo "[bench] unknown run $run" >&2; FAILED=1 ;;
   esac
 done
