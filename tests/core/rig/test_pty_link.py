@@ -121,3 +121,36 @@ def test_24_bit_wrap_over_a_long_constant_speed_run_gives_no_jump(tmp_path):
     assert np.ptp(twist) < 20.0
     # corrupt reads (a late reply after a host stall) are rejected and resynchronized, never integrated
     assert drv.counters.implausible_reads <= 3
+
+
+def test_random_dropped_bytes_garbage_and_stalls_are_counted_and_never_integrated(tmp_path):
+    # 1 % of reply bytes dropped, 2 % of replies with a garbage prefix, 1 % of requests stalled 30 ms
+    with EmulatorProcess("--encoder-baud", "38400", "--drive-baud", "115200", "--drop-rate", "0.01",
+                         "--garbage-rate", "0.02", "--stall-rate", "0.01", "--stall-s", "0.03", "--seed", "3",
+                         folder=tmp_path) as emu:
+        cfg = DriverConfig(motor_port=emu.info["motor_encoder"], load_port=emu.info["load_encoder"],
+                           drive_port=emu.info["drive"], encoder_baud=38400, drive_baud=115200,
+                           command_timeout_s=0.5, lost_after_timeouts=50)
+        samples = []
+        drv = RigDriver(cfg, samples.append)
+        drv.start()
+        t0 = time.monotonic()
+        while time.monotonic() - t0 < 3.0:
+            if samples:
+                drv.command(2, 0.5, samples[-1].index)
+            time.sleep(0.01)
+        health = drv.health()
+        drv.stop()
+    enc = [drv.ports[n].counters for n in ("motor_encoder", "load_encoder")]
+    assert sum(c.timeouts for c in enc) > 0 and sum(c.garbage_bytes for c in enc) > 0
+    assert drv.counters.missed_cycles > 0 and len(samples) > 500
+    assert any(h["level"] == 1 for h in health if h["name"] != "rig/loop")   # WARN: counted faults
+    # whatever was rejected, what was published is consistent: speed steps stay physical
+    t = np.array([s.t_s for s in samples])
+    pos = np.array([s.position_rad for s in samples])
+    steady = t > t[0] + 0.5
+    w_ss = 0.5 * 24.0 / 0.042685
+    err = np.abs(np.diff(pos[steady], axis=0) - w_ss * np.diff(t[steady])[:, None])
+    assert err.max() < 50.0, err.max()       # a corrupt count integrated would be >> 100 rad
+    ts, ps = t[steady], pos[steady]
+    assert (ps[-1, 0] - ps[0, 0]) / (ts[-1] - ts[0]) == pytest.approx(w_ss, rel=0.02)
