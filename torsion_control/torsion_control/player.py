@@ -33,6 +33,8 @@ SCHEMA = ParamSchema({
     "publish_clock": (True, "publish /clock with the bag time (log time)"),
     "clock_period_s": (0.01, "bag-time period of /clock messages, s"),
     "wait_for_subscribers_s": (0.0, "wait up to this long for a subscriber on every topic before playing, s"),
+    "start_delay_s": (0.0, "after the subscribers are there, wait this long before playing, s (lets both ends "
+                            "of every DDS match finish)"),
     "ack_timeout_s": (5.0, "at the end, wait up to this long for reliable subscribers to acknowledge everything, s"),
 })
 
@@ -88,14 +90,17 @@ class PlayerNode(Node):
         waiting = list(self.pubs.values()) + ([self.clock_pub] if self.clock_pub is not None else [])
         while time.monotonic() < end and not all(pub.get_subscription_count() for pub in waiting):
             time.sleep(0.02)
+        time.sleep(self.p["start_delay_s"])
         clock = Clock()
         n = 0
         t0 = time.monotonic()
         for ev in self.player.events():
             if not self.context.ok():
                 break
+            # sleep only when ahead by more than 1 ms: bursts of at most 1 ms keep the average rate
+            # exact at high rates, where a sleep per message would be longer than the gap
             due = t0 + ev.wall_s
-            while (delay := due - time.monotonic()) > 0 and self.context.ok():
+            while (delay := due - time.monotonic()) > 1e-3 and self.context.ok():
                 time.sleep(min(delay, 0.1))
             if ev.kind == "clock":
                 clock.clock = time_msg(ev.bag_time_ns)
