@@ -1,11 +1,16 @@
 """Reference publisher: a step or a sine (with exact first and second derivatives) on ``reference``.
 
     lockstep: true   answer every State k with Reference(sample_index = k, trajectory at t_k = stamp),
-                     for controllers with reference_lockstep: true (deterministic closed loop)
+                     for controllers with reference_lockstep: true (deterministic closed loop); the
+                     latest one is re-sent every resend_s of wall time, so a controller whose
+                     subscription matched late is not left waiting
     lockstep: false  publish at rate_hz on the node's clock (sim time with use_sim_time), sample_index 0
 """
 from __future__ import annotations
 
+import time
+
+from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from torsion_msgs.msg import Reference, State
 
@@ -21,6 +26,7 @@ SCHEMA = ParamSchema({
     "start_s": (0.0, "trajectory start time, s (before it: offset)"),
     "lockstep": (True, "answer each State with the reference for its sample (else free-running at rate_hz)"),
     "rate_hz": (100.0, "free-running publish rate, Hz"),
+    "resend_s": (0.25, "lockstep: re-send the latest reference after this much wall time without a new state, s"),
 })
 
 
@@ -36,6 +42,8 @@ class ReferenceNode(Node):
         self.pub = self.create_publisher(Reference, REFERENCE_TOPIC, CONTROL_QOS)
         if p["lockstep"]:
             self.hot_subscriptions = [self.create_subscription(State, STATE_TOPIC, self.on_state, CONTROL_QOS)]
+            self.last_wall = None
+            self.create_timer(p["resend_s"], self.resend, clock=Clock(clock_type=ClockType.STEADY_TIME))
         else:
             if p["rate_hz"] <= 0:
                 raise ValueError(f"parameter 'rate_hz' must be > 0, got {p['rate_hz']!r}")
@@ -52,6 +60,11 @@ class ReferenceNode(Node):
 
     def on_state(self, s: State) -> None:
         self.publish(s.sample_index, stamp_ns(s.header.stamp) * 1e-9, s.header.stamp)
+        self.last_wall = time.monotonic()
+
+    def resend(self) -> None:
+        if self.last_wall is not None and time.monotonic() - self.last_wall >= self.get_parameter("resend_s").value:
+            self.pub.publish(self.msg)
 
     def on_timer(self) -> None:
         now = self.get_clock().now()
