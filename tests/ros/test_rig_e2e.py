@@ -130,7 +130,10 @@ def test_open_loop_duty_sweep_recovers_the_emulator_model(spawn, ros_context, tm
 
     client = Client(ros_context, policy)
     try:
-        assert wait_for(lambda: len(client.states) > 20, 30, spin=lambda: client.spin(0.05)), spawn.log(proc)
+        # states flowing is not enough: the driver must also hear our commands (and enable the drive)
+        assert wait_for(lambda: len(client.states) > 20 and client.pub.get_subscription_count() > 0, 30,
+                        spin=lambda: client.spin(0.05)), spawn.log(proc)
+        client.spin(0.5)
         windows = {}
         for w in points:
             plan["w"], plan["t0"] = w, time.monotonic()
@@ -245,10 +248,15 @@ def test_port_vanishes_fault_published_reconnect_no_stale_command(spawn, ros_con
     t_back = next(r["t_s"] for r in tr if r.get("event") == "reappeared")
     drive = [r for r in tr if r.get("port") == "drive" and r.get("cmd") in ("W", "EN", "DI")]
     post = [r for r in drive if r["t_s"] > t_v]
-    assert [r["cmd"] for r in post[:2]] == ["W", "DI"] and post[0]["arg"] == 0, post[:3]   # safe at once
-    assert post[1]["t_s"] - t_v < 0.1
+    i_di = next(i for i, r in enumerate(post) if r["cmd"] == "DI")
+    # safe at once: W 0 then DI within 0.1 s of the port vanishing (a command that was still valid
+    # before the driver saw the loss may precede them)
+    assert post[i_di - 1]["cmd"] == "W" and post[i_di - 1]["arg"] == 0, post[:i_di + 1]
+    assert post[i_di]["t_s"] - t_v < 0.1
     resumed = [r for r in post if r["t_s"] > t_back]
     assert any(r["cmd"] == "EN" for r in resumed), "fresh commands re-enable the drive"
-    stale_word = 1023  # duty_to_word(0.5)
-    assert not any(r["cmd"] == "W" and r["arg"] == stale_word for r in drive), "a stale command reached the drive"
+    stale_word = 1024  # duty_to_word(0.5) = round(0.5 * 2047)
+    assert not any(r["cmd"] == "W" and r["arg"] == stale_word for r in post[i_di:]), \
+        "a command answering a pre-fault sample reached the drive after the fault"
+    assert any(r["cmd"] == "W" and r["arg"] in (409, 430) for r in resumed)   # 0.20 / 0.21 fresh ones
     assert n_before > 0

@@ -46,6 +46,7 @@ import socket
 import sys
 import tempfile
 import termios
+import threading
 import time
 import tty
 from pathlib import Path
@@ -266,7 +267,15 @@ class RigEmulator:
         }
         self.drive = MvpDevice(self.plant, cfg.node, encoder=motor_geo)
         self.rng = random.Random(cfg.seed)
-        self._trace = open(trace, "w", buffering=1) if trace else None
+        # the trace is written by a background thread: a file write may block for a long
+        # time on a busy disk, and the device loop must never wait for it
+        self._trace = open(trace, "w") if trace else None
+        self._trace_q: list[str] = []
+        self._trace_lock = threading.Lock()
+        self._trace_stop = threading.Event()
+        self._trace_thread = threading.Thread(target=self._trace_writer, daemon=True) if trace else None
+        if self._trace_thread:
+            self._trace_thread.start()
         self._events: list[tuple[float, int, Callable[[float], None]]] = []
         self._seq = itertools.count()
         self._stop = False
@@ -299,7 +308,20 @@ class RigEmulator:
 
     def log(self, rec: dict) -> None:
         if self._trace:
-            self._trace.write(json.dumps(rec) + "\n")
+            line = json.dumps(rec) + "\n"
+            with self._trace_lock:
+                self._trace_q.append(line)
+
+    def _trace_writer(self) -> None:
+        while True:
+            stopping = self._trace_stop.wait(0.1)
+            with self._trace_lock:
+                lines, self._trace_q = self._trace_q, []
+            if lines:
+                self._trace.write("".join(lines))
+                self._trace.flush()
+            if stopping:
+                return
 
     def schedule(self, t_s: float, fn: Callable[[float], None]) -> None:
         heapq.heappush(self._events, (t_s, next(self._seq), fn))
@@ -407,6 +429,8 @@ class RigEmulator:
         except OSError:
             pass
         if self._trace:
+            self._trace_stop.set()
+            self._trace_thread.join(5)
             self._trace.close()
 
 
