@@ -260,3 +260,28 @@ def test_port_vanishes_fault_published_reconnect_no_stale_command(spawn, ros_con
         "a command answering a pre-fault sample reached the drive after the fault"
     assert any(r["cmd"] == "W" and r["arg"] in (409, 430) for r in resumed)   # 0.20 / 0.21 fresh ones
     assert n_before > 0
+
+
+@pytest.mark.parametrize("override,match", [
+    ("nodee:=3", "unknown parameter"),
+    ("node:=99", "'node' must be 1..63"),
+    ("duty_limit:=1.5", "'duty_limit'"),
+])
+def test_bad_driver_parameters_are_refused_with_the_reason(spawn, tmp_path, override, match):
+    proc = spawn("torsion_rig_driver", "driver", ros_args=["-p", override])
+    assert proc.wait(60) == 2
+    assert match in spawn.log(proc)
+
+
+def test_emulator_executable_prints_its_ports(spawn, tmp_path):
+    proc = spawn("torsion_rig_driver", "emulator", "--dir", str(tmp_path / "p"), "--duration-s", "1.0",
+                 "--ports-json", str(tmp_path / "ports.json"))
+    assert proc.wait(60) == 0
+    log = spawn.log(proc)
+    for name in ("motor_encoder", "load_encoder", "drive"):
+        assert str(tmp_path / "p" / name) in log
+    import json
+    info = json.loads((tmp_path / "ports.json").read_text())
+    assert info["baud"] == {"motor_encoder": 9600, "load_encoder": 9600, "drive": 38400}
+    bad = spawn("torsion_rig_driver", "emulator", "--params", "whalley2000", "--dir", str(tmp_path / "q"))
+    assert bad.wait(60) == 2 and "motor electrics" in spawn.log(bad)
