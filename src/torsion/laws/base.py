@@ -70,6 +70,21 @@ def signal(meas: Measurement, ref: Reference, name: str) -> float:
     return float(arr[i])
 
 
+def _accessor(name: str) -> tuple[bool, str, int]:
+    """(from the reference?, attribute, index or -1) for a signal name; validates the name."""
+    if name.startswith("reference."):
+        attr = name.split(".", 1)[1]
+        if attr not in ("position", "velocity", "acceleration"):
+            raise LawError(f"unknown signal {name!r}")
+        return True, attr, -1
+    if name in ("current", "voltage"):
+        return False, name, -1
+    base, _, idx = name.partition("[")
+    if base not in ("position", "velocity", "acceleration") or not idx.endswith("]"):
+        raise LawError(f"unknown signal {name!r}")
+    return False, base, int(idx[:-1])
+
+
 def check_dt(dt_s: float) -> float:
     try:
         dt = float(dt_s)
@@ -114,10 +129,14 @@ class Law:
 
     def step(self, measurement: Measurement, reference: Reference, dt_s: float) -> float:
         dt = check_dt(dt_s)
-        v = np.array([signal(measurement, reference, n) for n in self.needs], float)
-        if not np.all(np.isfinite(v)):
+        acc = self.__dict__.get("_accessors")
+        if acc is None or acc[0] != self.needs:
+            acc = self._accessors = (self.needs, [_accessor(n) for n in self.needs])
+        vals = [getattr(reference if src else measurement, attr) if i < 0 else getattr(measurement, attr)[i]
+                for src, attr, i in acc[1]]
+        if not all(map(math.isfinite, vals)):
             return math.nan
-        return self._step(v, dt)
+        return self._step(np.array(vals, float), dt)
 
     def _step(self, v: np.ndarray, dt_s: float) -> float:
         raise NotImplementedError
@@ -182,7 +201,7 @@ class LinearLaw(Law):
         self._x = None
 
     def _step(self, v: np.ndarray, dt_s: float) -> float:
-        sys = self.lti(dt_s)
+        sys = self._cache.get(dt_s) or self.lti(dt_s)
         x = np.zeros(sys.n_states) if self._x is None or self._x.shape[0] != sys.n_states else self._x
         u = float((sys.C @ x + sys.D @ v)[0])
         if not math.isfinite(u):

@@ -14,7 +14,6 @@ import dataclasses
 import math
 from typing import Any, Mapping, Sequence
 
-import numpy as np
 
 from torsion.errors import TorsionError
 from torsion.laws.base import Measurement, Reference
@@ -102,16 +101,18 @@ class Supervisor:
         self.steps += 1
         if self.state != RUNNING:
             return self._out(k, 0.0, False, False)
-        pos = np.asarray(position, float)
-        meas = Measurement(pos, np.asarray(velocity, float), np.asarray(acceleration, float), current, voltage)
+        meas = Measurement(position, velocity, acceleration, current, voltage)
         ref = self.ref
-        bad_ref = [n for n in ("position", "velocity", "acceleration") if not math.isfinite(getattr(ref, n))]
-        if bad_ref:
+        if not (math.isfinite(ref.position) and math.isfinite(ref.velocity) and math.isfinite(ref.acceleration)):
+            bad_ref = [n for n in ("position", "velocity", "acceleration") if not math.isfinite(getattr(ref, n))]
             return self._out(k, 0.0, False, self._fault(f"non-finite reference {bad_ref} at sample {k}"), True)
-        if pos.size and self.pos_bound > 0 and np.all(np.isfinite(pos)) and np.max(np.abs(pos)) > self.pos_bound:
-            i = int(np.argmax(np.abs(pos)))
-            return self._out(k, 0.0, False, self._fault(
-                f"divergence: |position[{i}]| = {abs(pos[i]):.6g} rad > {self.pos_bound:g} rad at sample {k}"), True)
+        if self.pos_bound > 0:
+            big = [i for i, x in enumerate(position) if math.isfinite(x) and abs(x) > self.pos_bound]
+            if big:
+                i = big[0]
+                return self._out(k, 0.0, False, self._fault(
+                    f"divergence: |position[{i}]| = {abs(position[i]):.6g} rad > {self.pos_bound:g} rad at sample {k}"),
+                    True)
         try:
             u = self.law.step(meas, ref, dt_s)
         except TorsionError as err:

@@ -1,0 +1,67 @@
+"""``torsion bench controllers``: closed-loop lockstep rate of every controller node.
+
+For each law: plant node + the law's controller node (its config/<law>.yaml) +
+a free-running step reference, three processes, lockstep at the law's loop
+period; steps per second of the closed loop (from the plant's log) and the
+real-time factor at that period (simulated s per wall s = steps/s * period).
+The foundation's trivial feedback node is measured in the same run, at 1 ms,
+as the reference figure. Periods: p, notch, lowpass 1e-3 s; smc 1e-4 s (the
+thesis' 10 kHz, the hard case: RTF >= 1 needs 10 000 steps/s); re 2e-6 s
+(what its thesis gains need to be stable, see torsion.laws.re); modal 1e-2 s
+on whalley2000.
+"""
+from __future__ import annotations
+
+from torsion.bench._proc import Proc, figure
+from torsion.bench.lockstep import lockstep_rate
+
+#: law -> (period s, plant input, parameter set)
+LOOPS = {
+    "p": (1e-3, "torque", "lofaro2008"),
+    "notch": (1e-3, "torque", "lofaro2008"),
+    "lowpass": (1e-3, "torque", "lofaro2008"),
+    "re": (2e-6, "voltage", "lofaro2008"),
+    "smc": (1e-4, "torque", "lofaro2008"),
+    "modal": (1e-2, "torque", "whalley2000"),
+}
+
+
+def add_arguments(p) -> None:
+    p.add_argument("--steps", type=int, default=5000, help="lockstep samples per law (default 5000)")
+    p.add_argument("--laws", default=",".join(LOOPS), help=f"comma-separated subset of {','.join(LOOPS)}")
+
+
+def _config(law: str) -> str:
+    from ament_index_python.packages import get_package_share_directory
+    return f"{get_package_share_directory('torsion_control')}/config/{law}.yaml"
+
+
+def law_rate(law: str, steps: int, timeout: float = 600) -> float:
+    dt, inp, params = LOOPS[law]
+    with Proc("torsion_control", "reference", params={"lockstep": False, "kind": "step", "amplitude": 0.01,
+                                                     "rate_hz": 10.0}), \
+            Proc("torsion_control", f"{law}_controller", args=["--ros-args", "--params-file", _config(law)]), \
+            Proc("torsion_plant", "plant", params={"params": params, "input": inp, "control_period_s": dt,
+                                                   "duration_s": steps * dt}) as plant:
+        plant.wait(timeout)
+        return figure(plant.log(), "steps_per_s")
+
+
+def run(args) -> dict:
+    laws = [x for x in args.laws.split(",") if x]
+    unknown = sorted(set(laws) - set(LOOPS))
+    if unknown:
+        from torsion.errors import TorsionError
+        raise TorsionError(f"unknown law(s) {unknown}; known: {sorted(LOOPS)}")
+    out: dict = {"steps": args.steps}
+    trivial = lockstep_rate(args.steps)
+    out["trivial_steps_per_s"] = trivial
+    out["trivial_realtime_factor_at_1ms"] = trivial * 1e-3
+    for law in laws:
+        rate = law_rate(law, args.steps)
+        dt = LOOPS[law][0]
+        out[f"{law}_period_s"] = dt
+        out[f"{law}_steps_per_s"] = rate
+        out[f"{law}_realtime_factor"] = rate * dt
+        out[f"{law}_vs_trivial"] = rate / trivial
+    return out
