@@ -4,6 +4,8 @@ from __future__ import annotations
 import math
 
 import numpy as np
+import pytest
+
 from torsion.bag import MessageTypes
 
 T0_NS = 1_700_000_000_000_000_000
@@ -15,6 +17,12 @@ def make_types() -> MessageTypes:
               "rosgraph_msgs/msg/Clock"):
         mt.ensure(t)
     return mt
+
+
+@pytest.fixture(scope="session")
+def types() -> MessageTypes:
+    """Session fixture (import it into a test module: ``from bagmsgs import types``)."""
+    return make_types()
 
 
 def state_cdr(types: MessageTypes, k: int, dt_s: float = 1e-3) -> bytes:

@@ -13,7 +13,7 @@ import uuid
 from pathlib import Path
 
 import pytest
-from bagmsgs import T0_NS, state_cdr
+from bagmsgs import T0_NS, state_cdr, types  # noqa: F401 (types: fixture)
 from rosbags.highlevel import AnyReader
 
 from torsion.bag import BagTruncatedError, BagWriteError, BagWriter, info, read_messages, repair, scan

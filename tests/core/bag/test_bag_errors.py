@@ -6,7 +6,7 @@ import shutil
 
 import pytest
 import yaml
-from bagmsgs import T0_NS, state_cdr
+from bagmsgs import T0_NS, state_cdr, types  # noqa: F401 (types: fixture)
 from rosbags.highlevel import AnyReader
 
 from torsion.bag import (BagError, BagFormatError, BagMetadataError, BagTruncatedError, BagTypeError, BagWriter,

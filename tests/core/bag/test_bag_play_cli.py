@@ -6,7 +6,7 @@ import json
 
 import numpy as np
 import pytest
-from bagmsgs import T0_NS, clock_cdr, command_cdr, state_cdr
+from bagmsgs import T0_NS, clock_cdr, command_cdr, state_cdr, types  # noqa: F401 (types: fixture)
 
 from torsion.bag import BagError, BagWriter, Player
 from torsion.cli import main as cli

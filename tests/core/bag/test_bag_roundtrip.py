@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 import yaml
-from bagmsgs import T0_NS, clock_cdr, command_cdr, state_cdr
+from bagmsgs import T0_NS, clock_cdr, command_cdr, state_cdr, types  # noqa: F401 (types: fixture)
 from mcap.reader import make_reader
 from rosbags.highlevel import AnyReader
 

@@ -5,6 +5,7 @@ from __future__ import annotations
 from pathlib import Path
 
 import pytest
+from bagmsgs import types  # noqa: F401 (fixture)
 
 from torsion.bag.errors import BagTypeError
 from torsion.bag.msgdefs import DELIMITER, header_stamp_ns
