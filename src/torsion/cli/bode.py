@@ -175,7 +175,7 @@ def summary_markdown(res: dict, title: str, bag: str) -> str:
              "signals with the analyzer's lock-in estimator.", "",
              "| quantity | measured | model |", "|---|---|---|"]
     m = res.get("model") or {}
-    pd = (m.get("peak_dip") or {}) if not m.get("closed_loop") else {}
+    pd = (m.get("peak_dip") or {}) if res["injection"] == "plant_input" and not m.get("closed_loop") else {}
 
     def f(v, fmt="{:.3f}"):
         return fmt.format(v) if isinstance(v, (int, float)) and math.isfinite(v) else "n/a"
@@ -191,10 +191,13 @@ def summary_markdown(res: dict, title: str, bag: str) -> str:
     if pts and "gain_error_db" in pts[0]:
         ge = np.array([abs(p["gain_error_db"]) for p in pts])
         pe = np.array([abs(p["phase_error_deg"]) for p in pts])
-        lines += ["", f"Against the {'sampled closed-loop' if m.get('closed_loop') else 'ZOH'} model (`{m['name']}`, {m['input']} input, delay {m['delay_samples']} samples): "
-                  f"max |gain error| {ge.max():.4f} dB, max |phase error| {pe.max():.3f} deg"
-                  + (" (a closed-loop bag: the model is the open-loop plant, drawn for reference)"
-                     if res["injection"] != "plant_input" and not m.get("closed_loop") else "") + "."]
+        if res["injection"] == "plant_input" or m.get("closed_loop"):
+            lines += ["", f"Against the {'sampled closed-loop' if m.get('closed_loop') else 'ZOH'} model "
+                      f"(`{m['name']}`, {m['input']} input, delay {m['delay_samples']} samples): max |gain error| "
+                      f"{ge.max():.4f} dB, max |phase error| {pe.max():.3f} deg."]
+        else:
+            lines += ["", f"A closed-loop bag without a linear closed-loop model: the curve drawn is the open-loop "
+                      f"plant `{m['name']}` ({m['input']} input), for reference only; no model comparison."]
         if res.get("model_note"):
             lines += ["", res["model_note"] + "."]
     if res.get("skipped_points"):
