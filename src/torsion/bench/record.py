@@ -39,6 +39,9 @@ def add_arguments(p) -> None:
     p.add_argument("--count", type=int, default=40000, help="State messages per run (default 40000)")
     p.add_argument("--rates", default="40000,30000,20000,15000,10000,5000",
                    help="target rates to try below the publisher's maximum, msgs/s (comma-separated)")
+    p.add_argument("--publisher-depth", type=int, default=100,
+                   help="keep-last depth of the publisher (default 100, as the plant's CONTROL_QOS); a lost "
+                        "packet is only repaired while the writer still holds the sample")
     p.add_argument("--niceness", type=int, default=0, help="recorder niceness (negative needs root)")
     p.add_argument("--keep", action="store_true", help="keep the bags (printed as bag_dir)")
     p.add_argument("--publication-mode", default="SYNCHRONOUS", choices=["SYNCHRONOUS", "ASYNCHRONOUS"],
@@ -46,7 +49,7 @@ def add_arguments(p) -> None:
                         "keep-last writer drops samples its sender thread has not sent yet)")
 
 
-def _state_bag(path: Path, count: int, spacing_ns: int) -> None:
+def _state_bag(path: Path, count: int, spacing_ns: int, depth: int = 100) -> None:
     import math
 
     import numpy as np
@@ -57,7 +60,7 @@ def _state_bag(path: Path, count: int, spacing_ns: int) -> None:
     T = mt.typestore.types
     Header, Time = T["std_msgs/msg/Header"], T["builtin_interfaces/msg/Time"]
     with BagWriter(path, types=mt) as bag:
-        bag.add_topic("/state", name)
+        bag.add_topic("/state", name, qos={"depth": depth})  # the player publishes with the recorded QoS
         for k in range(count):
             t_ns = k * 1_000_000
             msg = T[name](header=Header(stamp=Time(sec=t_ns // 10**9, nanosec=t_ns % 10**9), frame_id=""),
@@ -134,7 +137,7 @@ def run(args) -> dict:
     out_dir = Path(tempfile.mkdtemp(prefix="torsion-bench-record-"))
     try:
         fast = out_dir / "fast"
-        _state_bag(fast, count, 1)
+        _state_bag(fast, count, 1, args.publisher_depth)
         # 1. the publisher alone
         pub_env = {"RMW_FASTRTPS_PUBLICATION_MODE": args.publication_mode}
         with Proc("torsion_control", "player", params={"bag": str(fast), "rate": 1.0,
@@ -150,7 +153,7 @@ def run(args) -> dict:
                 continue
             bag = fast if not target else out_dir / f"r{int(target)}"
             if target:
-                _state_bag(bag, count, int(round(1e9 / target)))
+                _state_bag(bag, count, int(round(1e9 / target)), args.publisher_depth)
             r = _run_with_recorder(bag, out_dir, count, args.niceness, pub_env)
             r["target_msgs_per_s"] = target or "max"
             runs.append(r)
@@ -165,6 +168,7 @@ def run(args) -> dict:
                "recorder_cpu_us_per_msg": 1e6 * best["recorder_cpu_s"] / count if best else None,
                "recorder_rss_mib": best["recorder_rss_mib"] if best else None,
                "niceness": args.niceness, "publication_mode": args.publication_mode,
+               "publisher_depth": args.publisher_depth,
                "runs": [{k: v for k, v in r.items()} for r in runs]}
         if args.keep:
             out["bag_dir"] = str(out_dir)
