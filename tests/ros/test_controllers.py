@@ -116,13 +116,14 @@ def run_loop(spawn, ctx, law, n, dt, controller=None, plant=None, reference=None
     return rec, procs
 
 
-def _commands(rec, n):
+def _commands(rec, n, head=None):
     """Commands by sample; NaN where the recorder missed one (it may miss the first samples: the
     plant starts on its first subscriber match). All but the first 10 % must be there (the plant
     itself advanced through every sample: it reached duration_s). Identical commands on the same
     exact-ZOH plant mean an identical state trajectory, so the commands are what is compared."""
     cmd = np.array([rec.commands[k].value if k in rec.commands else math.nan for k in range(n)])
-    assert np.all(np.isfinite(cmd[n // 10:])), f"missing commands after sample {n // 10}"
+    head = n // 10 if head is None else head
+    assert np.all(np.isfinite(cmd[head:])), f"missing commands after sample {head}"
     return cmd
 
 
@@ -166,21 +167,22 @@ def test_p_voltage_kp10_poles_match_sampled_loop(spawn, ros_context):
 
 
 def test_p_voltage_kp50_diverges_and_node_faults_safely(spawn, ros_context):
-    """K_p = 50 is unstable (SPEC: +85.7 1/s continuous; +110.6 sampled at 1 ms): the run grows at the
-    sampled-loop rate, the node detects |position| > 10 rad, faults and commands exactly 0 from then on."""
+    """K_p = 50 is unstable (SPEC: +85.7 1/s continuous; +110.6 sampled at 1 ms): from a 1e-5 rad step the
+    run grows at the sampled-loop rate, the node detects |position| > 10 rad, faults and commands exactly
+    0 from then on."""
     from torsion import params as params_mod
     from torsion.laws import build_law
     from torsion.laws.closed_loop import sampled_loop
     from torsion.model import ChainModel
-    n, dt = 300, 1e-3
+    n, dt, r = 400, 1e-3, 1e-5
     ctl = {"kp": 50.0, "mode": "voltage", "divergence_position_rad": 10.0}
-    rec, _ = run_loop(spawn, ros_context, "p", n, dt, ctl, {"input": "voltage"}, {"kind": "step", "amplitude": 0.01})
-    cmd = _commands(rec, n)
+    rec, _ = run_loop(spawn, ros_context, "p", n, dt, ctl, {"input": "voltage"}, {"kind": "step", "amplitude": r})
+    cmd = _commands(rec, n, head=60)
     zero = np.flatnonzero(cmd == 0.0)
     assert zero.size, "the K_p = 50 loop should diverge past 10 rad and fault within 0.3 s"
     k_fault = int(zero[0])
-    th = 0.01 - cmd[k_fault - 1] / 50.0                     # th_a at the last live sample, from u = kp (r - th_a)
-    assert abs(th) <= 10.0 and abs(th - (0.01 - cmd[k_fault - 2] / 50.0)) > 0  # growing, still inside the bound
+    th = r - cmd[k_fault - 1] / 50.0                     # th_a at the last live sample, from u = kp (r - th_a)
+    assert 1.0 < abs(th) <= 10.0                         # it grew 5 decades and the fault came at the bound
     seen = np.isfinite(cmd)
     assert np.all(cmd[k_fault:][seen[k_fault:]] == 0.0)
     assert np.all(cmd[:k_fault][seen[:k_fault]] != 0.0)
@@ -189,7 +191,7 @@ def test_p_voltage_kp50_diverges_and_node_faults_safely(spawn, ros_context):
     poles = sampled_loop(ChainModel(params_mod.load("lofaro2008"), "voltage"),
                          build_law({"law": "p", **ctl}), dt).poles_s
     want = poles[np.argmax(poles.real)]
-    got = max(dominant_modes(cmd[30:k_fault], dt), key=lambda z: z.real)
+    got = max(dominant_modes(cmd[60:k_fault], dt), key=lambda z: z.real)
     print(f"\n  K_p = 50: fault at sample {k_fault}; growth {got.real:.2f} 1/s at {abs(got.imag):.1f} rad/s, "
           f"sampled loop {want.real:.2f} +- {abs(want.imag):.1f}j; reason: {last.reason}")
     assert got.real == pytest.approx(want.real, rel=0.02)
