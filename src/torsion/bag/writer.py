@@ -86,8 +86,6 @@ class _FdStream:
         self.path = path
         self.fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o644)
         self.pos = 0
-        #: file offset after the last complete write call
-        self.good = 0
 
     def write(self, data) -> int:
         view = memoryview(data)
@@ -95,7 +93,6 @@ class _FdStream:
             n = os.write(self.fd, view)
             self.pos += n
             view = view[n:]
-        self.good = self.pos
         return len(data)
 
     def tell(self) -> int:
