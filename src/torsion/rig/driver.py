@@ -621,8 +621,11 @@ class RigDriver:
                     st["status_word"] = status
                     drive_enabled = not (status & mvp.ST_DISABLED)
                     if st["enabled_sent"] is not None and drive_enabled != st["enabled_sent"]:
+                        # e.g. the drive was power-cycled (disabled, W 0): resend W and EN/DI
                         self.counters.drive_status_mismatch += 1
-                        st["enabled_sent"] = None  # resend EN/DI next round
+                        st["enabled_sent"] = None
+                        st["word_sent"] = None
+                        self.on_event("warn", f"drive status {status:#06x} disagrees with what was sent: resending")
             except ReplyTimeout:
                 self._timeouts_in_row["drive"] += 1
                 if self._timeouts_in_row["drive"] >= cfg.lost_after_timeouts:

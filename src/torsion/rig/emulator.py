@@ -25,6 +25,7 @@ control socket (``<dir>/control``, one JSON datagram each)::
     {"fault": "garbage", "port": "motor_encoder", "count": 3}
     {"fault": "drop", "port": "load_encoder", "count": 2}
     {"fault": "stall", "port": "drive", "for_s": 0.2}
+    {"fault": "power_cycle", "port": "drive"}              # drive resets: banner, disabled, W 0
 
 A vanished port is a lost cable or USB adapter: the device keeps its state
 (the drive keeps its duty and enable, the counter keeps counting).
@@ -369,6 +370,10 @@ class RigEmulator:
                 port.close()
                 port.stats["vanished"] += 1
             self.schedule(now + float(spec.get("for_s", 1.0)), lambda t, p=port: self._reappear(p))
+        elif kind == "power_cycle" and name == "drive":
+            self.drive.power_up()          # disabled, W 0, OK/CK off
+            if self.cfg.banner:
+                port.send_raw(mvp.BANNER, now)
         elif kind in ("garbage", "drop"):
             port.forced[kind] += int(spec.get("count", 1))
         elif kind == "stall":

@@ -67,6 +67,8 @@ def test_banner_node_filter_garbage_and_checksum_over_the_wire(tmp_path):
         r = port.read_frame(mvp.decode_reply, 0.2)
         assert r.kind == "value" and r.node == 7 and r.value & mvp.ST_DISABLED
         assert port.counters.garbage_bytes >= 1
+        emu.fault(fault="power_cycle", port="drive")    # the drive resets and prints its banner
+        assert port.read_frame(mvp.decode_reply, 0.2).kind == "banner"
         port.write(b"7 CK 1\r")
         port.write(mvp.encode_request(7, "ST"))           # no checksum in CK 1 mode: rejected, silent
         with pytest.raises(ReplyTimeout):
@@ -75,6 +77,34 @@ def test_banner_node_filter_garbage_and_checksum_over_the_wire(tmp_path):
         r = port.read_frame(lambda b: mvp.decode_reply(b, checksum_mode=True), 0.2)
         assert r.kind == "value" and r.node == 7
         ser.close()
+
+
+def test_drive_power_cycle_is_noticed_and_the_duty_restored(tmp_path):
+    with EmulatorProcess("--encoder-baud", "38400", "--drive-baud", "115200", folder=tmp_path) as emu:
+        cfg = DriverConfig(motor_port=emu.info["motor_encoder"], load_port=emu.info["load_encoder"],
+                           drive_port=emu.info["drive"], encoder_baud=38400, drive_baud=115200,
+                           command_timeout_s=0.5, status_every_s=0.05)
+        samples = []
+        drv = RigDriver(cfg, samples.append)
+        drv.start()
+        t0 = time.monotonic()
+        cycled = False
+        while time.monotonic() - t0 < 1.5:
+            if samples:
+                drv.command(2, 0.3, samples[-1].index)
+            if not cycled and time.monotonic() - t0 > 0.5:
+                emu.fault(fault="power_cycle", port="drive")
+                t_cycle = time.monotonic() - emu.info["t0_monotonic_s"]
+                cycled = True
+            time.sleep(0.01)
+        drv.stop()
+        trace = emu.trace()
+    assert drv.counters.drive_status_mismatch >= 1
+    after = [r for r in trace if r.get("port") == "drive" and r["t_s"] > t_cycle and r.get("cmd") in ("W", "EN")]
+    # within two status polls the drive is told the duty (0.3 -> word 614) and enabled again
+    w = next(r for r in after if r["cmd"] == "W" and r["arg"] == 614)
+    en = next(r for r in after if r["cmd"] == "EN")
+    assert max(w["t_s"], en["t_s"]) - t_cycle < 0.2
 
 
 def test_24_bit_wrap_over_a_long_constant_speed_run_gives_no_jump(tmp_path):
