@@ -107,22 +107,17 @@ def test_drive_power_cycle_is_noticed_and_the_duty_restored(tmp_path):
     assert max(w["t_s"], en["t_s"]) - t_cycle < 0.2
 
 
-def test_24_bit_wrap_over_a_long_constant_speed_run_gives_no_jump(tmp_path):
-    # Full duty: the actuator settles at V/K_e = 562 rad/s, i.e. 562 * 27648 / (2 pi) = 2.47e6 motor
-    # counts/s (the 24-bit counter wraps every 6.8 s) and 0.89e6 load counts/s. Both counters start
-    # below their wrap (motor 2e6 counts, load 1e6) so that a 3.5 s run crosses it on both, and the
-    # motor travels more than half the counter range (2**23) in the run.
-    with EmulatorProcess("--initial-motor-count", str((1 << 24) - 2_000_000),
-                         "--initial-load-count", str((1 << 24) - 1_000_000), "--encoder-baud", "38400",
-                         "--drive-baud", "115200", folder=tmp_path) as emu:
+def _constant_speed_run(tmp_path, run_s, emu_args, encoder_baud):
+    with EmulatorProcess(*emu_args, "--encoder-baud", str(encoder_baud), "--drive-baud", "115200",
+                         folder=tmp_path) as emu:
         cfg = DriverConfig(motor_port=emu.info["motor_encoder"], load_port=emu.info["load_encoder"],
-                           drive_port=emu.info["drive"], encoder_baud=38400, drive_baud=115200,
+                           drive_port=emu.info["drive"], encoder_baud=encoder_baud, drive_baud=115200,
                            command_timeout_s=0.5)
         samples = []
         drv = RigDriver(cfg, samples.append)
         drv.start()
         t0 = time.monotonic()
-        while time.monotonic() - t0 < 3.5:
+        while time.monotonic() - t0 < run_s:
             if samples:
                 drv.command(2, 1.0, samples[-1].index)
             time.sleep(0.01)
@@ -130,9 +125,6 @@ def test_24_bit_wrap_over_a_long_constant_speed_run_gives_no_jump(tmp_path):
     counts = np.array([s.counts for s in samples], float)
     pos = np.array([s.position_rad for s in samples])
     t = np.array([s.t_s for s in samples])
-    assert counts[-1, 0] - counts[0, 0] > (1 << 23), "the run must cover more than half the counter range"
-    assert counts[0, 0] < 0 < counts[-1, 0], "the motor counter must have wrapped"
-    assert counts[0, 1] < 0 < counts[-1, 1], "the load counter must have wrapped"
     steady = (t > t[0] + 0.5) & (t < t[-1] - 0.1)   # settled, and before the stop sequence
     ts, ps = t[steady], pos[steady]
     w_ss = 24.0 / 0.042685
@@ -151,6 +143,26 @@ def test_24_bit_wrap_over_a_long_constant_speed_run_gives_no_jump(tmp_path):
     assert np.ptp(twist) < 20.0
     # corrupt reads (a late reply after a host stall) are rejected and resynchronized, never integrated
     assert drv.counters.implausible_reads <= 3
+    return counts
+
+
+def test_24_bit_wrap_over_a_long_constant_speed_run_gives_no_jump(tmp_path):
+    # Full duty: the actuator settles at V/K_e = 562 rad/s, i.e. 562 * 27648 / (2 pi) = 2.47e6 motor
+    # counts/s (the 24-bit counter wraps every 6.8 s) and 0.89e6 load counts/s. Both counters start
+    # below their wrap (motor 2e6 counts, load 1e6) so that a 3.5 s run crosses it on both, and the
+    # motor travels more than half the counter range (2**23) in the run.
+    counts = _constant_speed_run(tmp_path, 3.5, ["--initial-motor-count", str((1 << 24) - 2_000_000),
+                                                 "--initial-load-count", str((1 << 24) - 1_000_000)], 38400)
+    assert counts[-1, 0] - counts[0, 0] > (1 << 23), "the run must cover more than half the counter range"
+    assert counts[0, 0] < 0 < counts[-1, 0], "the motor counter must have wrapped"
+    assert counts[0, 1] < 0 < counts[-1, 1], "the load counter must have wrapped"
+
+
+@pytest.mark.long
+def test_24_bit_wrap_real_bauds_from_zero_over_30_s(tmp_path):
+    # 9600 baud, counters from 0: 30 s at 562 rad/s is 74e6 motor counts, 4.4 wraps of 2**24
+    counts = _constant_speed_run(tmp_path, 30.0, [], 9600)
+    assert counts[-1, 0] - counts[0, 0] > 4 * (1 << 24)
 
 
 def test_random_dropped_bytes_garbage_and_stalls_are_counted_and_never_integrated(tmp_path):
