@@ -51,7 +51,7 @@ def add_parser(sub) -> None:
                        description=__doc__.split("\n\n")[1])
     p.add_argument("what", choices=["thesis"], help="which report")
     p.add_argument("--out", default="out/thesis", help="output folder (default out/thesis)")
-    p.add_argument("--points", type=int, default=41, help="measured frequencies per band for the table figures")
+    p.add_argument("--points", type=int, default=25, help="measured frequencies per band for the table figures")
     p.add_argument("--ratios", default="", help="comma-separated J_L:J_a ratios to do (default: all of Table 3)")
     p.add_argument("--no-smc", action="store_true", help="skip the SMC parts (Table 4, Figure 35)")
     p.add_argument("--json", action="store_true", help="print the tables as JSON")

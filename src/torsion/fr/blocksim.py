@@ -100,29 +100,56 @@ def reference_loop(model, law, dt_s: float, output: str = "position[0]") -> Line
     return LinearLoop(sl.A, sl.B, c, cu=None, du=1.0)
 
 
+def _change_at(loop: LinearLoop, spec: PointSpec, settle: int, period: int) -> float:
+    """Relative change of G = Y/U between the two periods before sample ``settle`` of the point
+    (least-squares fits as SweepMachine; on at most ~2000 samples per period, strided: the fit
+    of a sinusoid plus offset is exact on any subset of its samples)."""
+    x0 = loop.x.copy()
+    stride = max(1, period // 2000)
+    u, y = loop.run_point(spec.w_rad_s, spec.amplitude, spec.dt_s, settle - 2 * period, settle, settle)
+    loop.x = x0
+    t = (np.arange(2 * period) + settle - 2 * period) * spec.dt_s
+    g = []
+    for seg in (slice(0, period, stride), slice(period, 2 * period, stride)):
+        M = np.column_stack([np.ones(t[seg].size), np.cos(spec.w_rad_s * t[seg]), np.sin(spec.w_rad_s * t[seg])])
+        cu = np.linalg.lstsq(M, u[seg], rcond=None)[0]
+        cy = np.linalg.lstsq(M, y[seg], rcond=None)[0]
+        U, Y = complex(cu[1], -cu[2]), complex(cy[1], -cy[2])
+        g.append(Y / U if U != 0 else complex("nan"))
+    return abs(g[1] - g[0]) / abs(g[1]) if abs(g[1]) > 0 else math.inf
+
+
 def _settle_samples(loop: LinearLoop, spec: PointSpec, plan: SweepPlan) -> int:
-    """Adaptive settling as SweepMachine: extend by periods while the last two disagree."""
+    """Adaptive settling as SweepMachine (extend by whole periods while the last two disagree by
+    more than settle_tol, up to max_settle_s): period by period while cheap (identical to
+    SweepMachine), then by doubling and bisection on the number of extra periods
+    (the change decays with the transients; slow loops would otherwise cost one evaluation per period)."""
     period = max(1, int(round(2 * math.pi / (spec.w_rad_s * spec.dt_s))))
     settle = spec.settle_samples
     if plan.settle_tol <= 0 or settle < 2 * period:
         return settle
-    x0 = loop.x.copy()
-    while True:
-        loop.x = x0.copy()
-        u, y = loop.run_point(spec.w_rad_s, spec.amplitude, spec.dt_s, settle - 2 * period, settle, settle)
-        t = (np.arange(2 * period) + settle - 2 * period) * spec.dt_s
-        g = []
-        for seg in (slice(0, period), slice(period, 2 * period)):
-            M = np.column_stack([np.ones(period), np.cos(spec.w_rad_s * t[seg]), np.sin(spec.w_rad_s * t[seg])])
-            cu = np.linalg.lstsq(M, u[seg], rcond=None)[0]
-            cy = np.linalg.lstsq(M, y[seg], rcond=None)[0]
-            U, Y = complex(cu[1], -cu[2]), complex(cy[1], -cy[2])
-            g.append(Y / U if U != 0 else complex("nan"))
-        change = abs(g[1] - g[0]) / abs(g[1]) if abs(g[1]) > 0 else math.inf
-        if change <= plan.settle_tol or (settle + period) * spec.dt_s > plan.max_settle_s:
-            loop.x = x0
-            return settle
-        settle += period
+    n_max = max(0, int((plan.max_settle_s / spec.dt_s - settle) // period))
+
+    def ok(n: int) -> bool:
+        return _change_at(loop, spec, settle + n * period, period) <= plan.settle_tol
+
+    # Period by period (exactly as SweepMachine) while that is cheap: 16 periods, or more when
+    # periods are short (up to ~1e6 samples evaluated); beyond, doubling and bisection.
+    n_lin = min(n_max, max(16, 500_000 // (2 * period)))
+    for n in range(0, n_lin + 1):
+        if ok(n):
+            return settle + n * period
+    if n_max <= n_lin:
+        return settle + n_max * period
+    lo, hi = n_lin, 2 * n_lin
+    while hi < n_max and not ok(hi):
+        lo, hi = hi, min(2 * hi, n_max)
+    if hi >= n_max and not ok(n_max):
+        return settle + n_max * period
+    while hi - lo > 1:
+        mid = (lo + hi) // 2
+        lo, hi = (lo, mid) if ok(mid) else (mid, hi)
+    return settle + hi * period
 
 
 def sweep_linear(loop: LinearLoop, plan: SweepPlan, *, output_name: str = "position[0]") -> SweepResult:
