@@ -18,7 +18,7 @@ rig_driver:
     duty_limit: 1.0               # |duty| cap (also sent to the drive as SM)
     supply_voltage: 24.0          # V at 100 % duty (thesis: motor command scaled to +-24 V)
     velocity_window: 5            # samples in the quadratic velocity/acceleration fit
-    max_speed_rad_s: 2000.0       # plausibility bound on each shaft, rad/s
+    max_speed_rad_s: 1000.0       # plausibility bound on each shaft, rad/s (24 V no-load: 562)
     period_s: 0.0                 # 0 = as fast as the links allow
     status_every_s: 0.1           # drive ST poll period, s
     backoff_initial_s: 0.05

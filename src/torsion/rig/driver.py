@@ -74,7 +74,7 @@ class DriverConfig:
     duty_limit: float = 1.0
     supply_voltage: float = 24.0
     velocity_window: int = 5
-    max_speed_rad_s: float = 2000.0     # plausibility bound per encoder (modelled shaft), rad/s
+    max_speed_rad_s: float = 1000.0     # plausibility bound per shaft, rad/s (1.8 x the 24 V no-load 562 rad/s)
     period_s: float = 0.0               # minimum cycle period; 0 = as fast as the links allow
     status_every_s: float = 0.1
     backoff_initial_s: float = 0.05
@@ -496,9 +496,10 @@ class RigDriver:
             u = self.unwrap[j]
             last = self._last_t_accept[j]
             if u.last_raw is not None and last is not None:
-                # the latch times are estimates (write time + 1 byte): allow one transaction's
-                # worth of uncertainty on top of the estimated interval
-                span = (tl - last) + cfg.encoder_timeout_s()
+                # the latch times are estimates (write time + 1 byte): allow twice the estimated
+                # interval + 2 ms; after a rejection the interval to the last accepted read grows,
+                # so a true fast move is accepted a cycle later (no lock-out)
+                span = 2.0 * (tl - last) + 2e-3
                 u.max_delta = int(cfg.max_speed_rad_s * self.geometry[j].counts_per_rad * span) + 8
             else:
                 u.max_delta = 0
