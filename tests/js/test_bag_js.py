@@ -12,10 +12,12 @@ from pathlib import Path
 
 import pytest
 
-from conftest import ROOT, wait_for
 
 HERE = Path(__file__).resolve().parent
+ROOT = Path(__file__).resolve().parents[2]
 sys.path.insert(0, str(ROOT / "tests" / "core" / "bag"))
+
+from bagmsgs import wait_for  # noqa: E402
 
 
 @pytest.fixture(scope="module")

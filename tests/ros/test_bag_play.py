@@ -8,12 +8,16 @@ import os
 import sys
 import time
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 
-from conftest import ROOT, wait_for
 
+ROOT = Path(__file__).resolve().parents[2]
 sys.path.insert(0, str(ROOT / "tests" / "core" / "bag"))
+
+from bagmsgs import wait_for  # noqa: E402
 
 pytestmark = pytest.mark.ros
 

@@ -13,9 +13,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from conftest import ROOT, executable, wait_for
 
+ROOT = Path(__file__).resolve().parents[2]
 sys.path.insert(0, str(ROOT / "tests" / "core" / "bag"))
+
+from bagmsgs import executable, wait_for  # noqa: E402
 
 pytestmark = pytest.mark.ros
 
