@@ -26,9 +26,13 @@ def config_file(law: str) -> Path:
 
 
 class Recorder:
-    """Test-side node: records state, command and controller_status."""
+    """Test-side node: records controller_status and the commands. With ``relay`` it sits on the
+    command path: the controller publishes on ``command_ctl`` (remapped), the recorder re-publishes
+    each command on ``command`` at once; it opens that publisher only when everything else is
+    matched, so the plant (which starts when a command publisher appears) starts last and no
+    command can be missed (a missed one would stall the lockstep plant)."""
 
-    def __init__(self, ctx, states: bool = False):
+    def __init__(self, ctx, states: bool = False, relay: bool = False):
         import rclpy
         from rclpy.executors import SingleThreadedExecutor
         from torsion_msgs.msg import Command, ControllerStatus, State
@@ -43,8 +47,8 @@ class Recorder:
         if states:  # off by default: a Python subscriber on a 1-2 kHz stream can fall behind on a loaded machine
             self.node.create_subscription(State, "state", lambda m: self.states.setdefault(m.sample_index, m),
                                           CONTROL_QOS)
-        self.node.create_subscription(Command, "command", lambda m: self.commands.setdefault(m.state_index, m),
-                                      CONTROL_QOS)
+        self.Command, self.relay_pub = Command, None
+        self.node.create_subscription(Command, "command_ctl" if relay else "command", self.on_command, CONTROL_QOS)
         self.node.create_subscription(ControllerStatus, "controller_status", self.status.append, LATCHED_QOS)
         self.ex = SingleThreadedExecutor(context=ctx)
         self.ex.add_node(self.node)
@@ -54,6 +58,15 @@ class Recorder:
         while time.monotonic() < end and not pred():
             self.ex.spin_once(timeout_sec=0.02)
         return pred()
+
+    def on_command(self, m):
+        if self.relay_pub is not None:
+            self.relay_pub.publish(m)
+        self.commands.setdefault(m.state_index, m)
+
+    def open_gate(self):
+        from torsion_plant.ros_io import CONTROL_QOS
+        self.relay_pub = self.node.create_publisher(self.Command, "command", CONTROL_QOS)
 
     def drain(self, complete, quiet_s=0.5, timeout=10.0):
         """Spin until complete() or no new message for quiet_s."""
@@ -83,27 +96,25 @@ def _ros_args(params: dict) -> list[str]:
 
 
 def run_loop(spawn, ctx, law, n, dt, controller=None, plant=None, reference=None, timeout=90.0):
-    """Run n lockstep samples; returns (recorder, {name: proc})."""
-    rec = Recorder(ctx)
-    # Controller and reference publisher first, matched with each other and with the recorder; the
-    # plant last: it starts on its first match, so one of them may miss State 0, which the plant
-    # re-sends after command_timeout_s (and the reference publisher re-sends its latest reference).
-    # The recorder may miss the first samples (tolerated in _commands).
+    """Run n lockstep samples (plant, reference publisher, controller: three processes; the test
+    relays the commands, see Recorder); returns (recorder, {name: proc})."""
+    rec = Recorder(ctx, relay=True)
     procs = {
-        "controller": spawn("torsion_control", f"{law}_controller",
-                            ros_args=["--params-file", str(config_file(law))]
-                            + _ros_args({"reference_lockstep": True, **(controller or {})})),
+        "plant": spawn("torsion_plant", "plant", ros_args=_ros_args(
+            {"mode": "lockstep", "control_period_s": dt, "duration_s": n * dt, "command_timeout_s": 2.0,
+             **(plant or {})})),
         "reference": spawn("torsion_control", "reference", ros_args=_ros_args({"lockstep": True, **(reference or {})})),
+        "controller": spawn("torsion_control", f"{law}_controller",
+                            ros_args=["--params-file", str(config_file(law)), "-r", "command:=command_ctl"]
+                            + _ros_args({"reference_lockstep": True, **(controller or {})})),
     }
     t0 = time.monotonic()
-    up = lambda: (rec.node.count_subscribers("state") >= 2 and rec.node.count_publishers("command") >= 1  # noqa: E731
-                  and rec.node.count_publishers("reference") >= 1 and rec.node.count_subscribers("reference") >= 1
-                  and rec.node.count_publishers("controller_status") >= 1)
-    assert rec.spin_until(up, 30.0), "controller/reference did not come up:\n" + "\n".join(
-        spawn.log(p) for p in procs.values())
-    rec.spin_until(lambda: False, 0.5)
-    procs["plant"] = spawn("torsion_plant", "plant", ros_args=_ros_args(
-        {"mode": "lockstep", "control_period_s": dt, "duration_s": n * dt, "command_timeout_s": 1.0, **(plant or {})}))
+    up = lambda: (rec.node.count_publishers("state") >= 1 and rec.node.count_subscribers("state") >= 2  # noqa: E731
+                  and rec.node.count_publishers("command_ctl") >= 1 and rec.node.count_publishers("reference") >= 1
+                  and rec.node.count_subscribers("reference") >= 1 and rec.node.count_subscribers("command") >= 1)
+    assert rec.spin_until(up, 30.0), "nodes did not come up:\n" + "\n".join(spawn.log(p) for p in procs.values())
+    rec.spin_until(lambda: False, 1.0)
+    rec.open_gate()
     t1 = time.monotonic()
     done = rec.spin_until(lambda: procs["plant"].poll() is not None, timeout)
     t2 = time.monotonic()
@@ -116,15 +127,12 @@ def run_loop(spawn, ctx, law, n, dt, controller=None, plant=None, reference=None
     return rec, procs
 
 
-def _commands(rec, n, head=None):
-    """Commands by sample; NaN where the recorder missed one (it may miss the first samples: the
-    plant starts on its first subscriber match). All but the first 10 % must be there (the plant
-    itself advanced through every sample: it reached duration_s). Identical commands on the same
-    exact-ZOH plant mean an identical state trajectory, so the commands are what is compared."""
-    cmd = np.array([rec.commands[k].value if k in rec.commands else math.nan for k in range(n)])
-    head = n // 10 if head is None else head
-    assert np.all(np.isfinite(cmd[head:])), f"missing commands after sample {head}"
-    return cmd
+def _commands(rec, n):
+    """Commands by sample: the recorder relays them, so every one answering samples 0..n-1 is there.
+    Identical commands on the same exact-ZOH plant mean an identical state trajectory, so the commands
+    are what is compared."""
+    assert sorted(rec.commands)[:n] == list(range(n))
+    return np.array([rec.commands[k].value for k in range(n)])
 
 
 def _predict(law_name, n, dt, controller, plant_params, plant_input, traj):
@@ -139,8 +147,7 @@ def _predict(law_name, n, dt, controller, plant_params, plant_input, traj):
 
 def _check_matches_core(rec, n, pred, rtol=1e-6):
     cmd = _commands(rec, n)
-    ok = np.isfinite(cmd)
-    np.testing.assert_allclose(cmd[ok], pred["command"][ok], atol=rtol * np.max(np.abs(pred["command"])))
+    np.testing.assert_allclose(cmd, pred["command"], atol=rtol * np.max(np.abs(pred["command"])))
     return cmd
 
 
@@ -177,15 +184,13 @@ def test_p_voltage_kp50_diverges_and_node_faults_safely(spawn, ros_context):
     n, dt, r = 400, 1e-3, 1e-5
     ctl = {"kp": 50.0, "mode": "voltage", "divergence_position_rad": 10.0}
     rec, _ = run_loop(spawn, ros_context, "p", n, dt, ctl, {"input": "voltage"}, {"kind": "step", "amplitude": r})
-    cmd = _commands(rec, n, head=60)
+    cmd = _commands(rec, n)
     zero = np.flatnonzero(cmd == 0.0)
-    assert zero.size, "the K_p = 50 loop should diverge past 10 rad and fault within 0.3 s"
+    assert zero.size, "the K_p = 50 loop should diverge past 10 rad and fault within 0.4 s"
     k_fault = int(zero[0])
     th = r - cmd[k_fault - 1] / 50.0                     # th_a at the last live sample, from u = kp (r - th_a)
     assert 1.0 < abs(th) <= 10.0                         # it grew 5 decades and the fault came at the bound
-    seen = np.isfinite(cmd)
-    assert np.all(cmd[k_fault:][seen[k_fault:]] == 0.0)
-    assert np.all(cmd[:k_fault][seen[:k_fault]] != 0.0)
+    assert np.all(cmd[k_fault:] == 0.0) and np.all(cmd[:k_fault] != 0.0)
     last = rec.status[-1]
     assert last.state == last.STATE_FAULT and "divergence" in last.reason, last.reason
     poles = sampled_loop(ChainModel(params_mod.load("lofaro2008"), "voltage"),
