@@ -185,7 +185,8 @@ def test_random_dropped_bytes_garbage_and_stalls_are_counted_and_bounded(tmp_pat
         drv.stop()
     enc = [drv.ports[n].counters for n in ("motor_encoder", "load_encoder")]
     assert sum(c.timeouts for c in enc) > 0 and sum(c.garbage_bytes for c in enc) > 0
-    assert drv.counters.missed_cycles > 0 and len(samples) > 500
+    # every dropped byte costs a reply timeout (21 ms): the loop slows down but keeps going
+    assert drv.counters.missed_cycles > 0 and drv.counters.implausible_reads > 0 and len(samples) > 200
     assert any(h["level"] == 1 for h in health if h["name"] != "rig/loop")   # WARN: counted faults
     # What was published is consistent. Per step, each shaft moved no more than the plausibility
     # bound allows (max_speed over 2 x interval + 2 ms). A corrupt count inside that bound is not
