@@ -53,7 +53,7 @@ def bode_figure(curves: Sequence[Curve], *, title: str = "", marks: Mapping[str,
     if len(curves) > 1 or curves and curves[0].label:
         ax_g.legend(fontsize=8, loc="best")
     if title:
-        ax_g.set_title(title)
+        ax_g.set_title(title, fontsize=10)
     return fig
 
 

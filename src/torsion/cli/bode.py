@@ -145,7 +145,9 @@ def write_outputs(res: dict, out: Path, title: str = "") -> list[Path]:
                     np.array([p["phase_deg"] for p in pts]), "measured (recomputed from bag)", marker="o", line="")]
     dense = res.get("model_dense")
     if dense is not None:
+        ref_only = res["injection"] != "plant_input" and not res["model"].get("closed_loop")
         curves.append(Curve(dense["w_rad_s"], dense["gain_db"], dense["phase_deg"],
+                            ("open-loop plant, for reference: " if ref_only else "") +
                             f"model {res['model']['name']} ({res['model']['input']}), "
                             f"{'sampled loop' if res['model'].get('closed_loop') else 'ZOH'} dt = {res['dt_s']:g} s"))
     marks = {"w_ar": res["w_ar_rad_s"], "w_r": res["w_r_rad_s"]}

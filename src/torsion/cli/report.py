@@ -5,8 +5,8 @@ estimator (torsion.fr: plan, adaptive settling, lock-in over whole periods,
 refinement), run against the core model with the core laws, without ROS
 (the bench's node runs, scripts/bench.sh, use the same estimator):
 
-* open loop: the plant through the weak PD loop, G = Y/U (dt 1e-4 s, so that
-  10 w_r stays below Nyquist for every Table 3 ratio), exact closed-form
+* open loop: the plant through the weak PD loop, G = Y/U (dt 1e-5 s, so that
+  the hold's droop at 10 w_r stays < 0.01 dB for every Table 3 ratio), exact closed-form
   sampled simulation (torsion.fr.blocksim);
 * RE (torsion.laws.re, voltage plant): sampled at dt 2e-6 s, the period at
   which the loop is (marginally) stable, closed-form sampled simulation;
@@ -18,7 +18,9 @@ The table figures are torsion.laws.closed_loop.resonance_metrics (the
 controllers issue's definitions) evaluated on the *measured* response at
 ``--points`` log-spaced frequencies over [w_ar/2, 2 w_r] plus the asymptote
 points at w_ar/10 and 10 w_r; w_ar and w_r are located by refined open-loop
-sweeps. Each row: thesis value, measured value, difference.
+sweeps (the local extrema of the measured gain: with the coupler damping they sit
+away from the undamped sqrt(K/J_L) and sqrt(K (J_a+J_L)/(J_a J_L)) when those are close, and
+at J_L:J_a = 0.01 the measured gain has none, reported n/a). Each row: thesis value, measured value, difference.
 """
 from __future__ import annotations
 
@@ -43,7 +45,7 @@ COLUMNS = ("tr_mag_change_db", "tr_phase_change_deg", "closed_loop_db_separation
 J_A = 0.0023
 RE_DT_S = 2e-6
 SMC_DT_S = 1e-4
-OL_DT_S = 1e-4
+OL_DT_S = 1e-5
 
 
 def add_parser(sub) -> None:
@@ -108,13 +110,15 @@ def open_loop_sweeper(jl: float):
     return model, loop, fn
 
 
-def locate_open_loop(jl: float, ppd: float = 40.0) -> dict:
-    """Refined open-loop sweep around TR: located w_ar, w_r and peak-to-dip."""
+def locate_open_loop(jl: float, ppd: float = 0.0) -> dict:
+    """Refined open-loop sweep around TR: located w_ar, w_r and peak-to-dip. The grid puts about
+    8 points between w_ar and w_r (however close they are) so that each extremum is bracketed."""
     from torsion.fr import SweepPlan
     from torsion.fr.blocksim import open_loop_with_weak_loop, sweep_linear
     model, loop, _ = open_loop_sweeper(jl)
     war, wr = model.w_ar_rad_s, model.w_r_rad_s
-    plan = SweepPlan(dt_s=OL_DT_S, w_min_rad_s=0.7 * war, w_max_rad_s=1.4 * wr, points_per_decade=ppd,
+    ppd = ppd or max(40.0, 8.0 / math.log10(wr / war))
+    plan = SweepPlan(dt_s=OL_DT_S, w_min_rad_s=0.85 * war, w_max_rad_s=1.15 * wr, points_per_decade=ppd,
                      amplitude=0.05, settle_s=max(3.0, 100.0 / (0.05 * war)), max_settle_s=1e9)
     res = sweep_linear(open_loop_with_weak_loop(model, OL_DT_S, loop), plan)
     return {"w_ar_rad_s": res.w_ar_rad_s, "w_r_rad_s": res.w_r_rad_s, "peak_to_dip_db": res.peak_to_dip_db,
@@ -248,7 +252,7 @@ def run(args) -> int:
                 t4.append(row(r, "smc", args.points, ol_cache))
     doc["table4"] = t4
     doc["table5"] = [x for x in t3 if x["ratio"] in TABLE4] + t4
-    ol = locate_open_loop(0.0033, ppd=60)["result"]
+    ol = locate_open_loop(0.0033)["result"]
     print("[report] Figure 30 (RE closed loop)", flush=True)
     pick = lambda rows: next((x for x in rows if x["ratio"] == 1.435), None)  # noqa: E731
     doc["figure30"] = figure_closed(out, "figure30", "Figure 30 analogue: lofaro2008 + RE (dt 2 us)", re_sweeper(0.0033),
