@@ -35,7 +35,16 @@ done
 LOG_DIR=${LOG_DIR:-$(mktemp -d /tmp/rig.XXXX)}
 LIB="$ROOT/install"
 pids=()
-cleanup() { for p in "${pids[@]:-}"; do [ -n "$p" ] && kill -INT -- "-$p" 2>/dev/null || true; done; }
+# stop in reverse order (analyzer, controller, driver, then the emulator), so the driver
+# leaves the drive at W 0 / DI before its ports go away
+cleanup() {
+  local i p
+  for ((i=${#pids[@]}-1; i>=0; i--)); do
+    p=${pids[$i]}
+    kill -INT -- "-$p" 2>/dev/null || true
+    for _ in $(seq 30); do kill -0 "$p" 2>/dev/null || break; sleep 0.1; done
+  done
+}
 trap cleanup EXIT
 say() { printf '[rig.sh] %s\n' "$*"; }
 
