@@ -1,4 +1,5 @@
 """The closed-form linear-loop sweep equals the sample-by-sample one (same plan, estimator, refinement)."""
+from fr_fixtures import lofaro, open_loop_sweep  # noqa: F401 (fixtures)
 import numpy as np
 import pytest
 

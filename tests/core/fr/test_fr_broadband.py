@@ -1,4 +1,5 @@
 """Multisine H1 cross-check against the stepped sine."""
+from fr_fixtures import lofaro, open_loop_sweep  # noqa: F401 (fixtures)
 import numpy as np
 
 from torsion.fr import SweepPlan, gains_for

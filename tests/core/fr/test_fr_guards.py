@@ -1,4 +1,5 @@
 """Guards: a sweep of an unstable closed loop stops, commands zero, and says where and why."""
+from fr_fixtures import lofaro, open_loop_sweep  # noqa: F401 (fixtures)
 import math
 
 import numpy as np

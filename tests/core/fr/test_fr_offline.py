@@ -1,4 +1,5 @@
 """Offline recomputation from a recorded bag reproduces the online points."""
+from fr_fixtures import lofaro, open_loop_sweep  # noqa: F401 (fixtures)
 import numpy as np
 import pytest
 

@@ -1,4 +1,5 @@
 """Open-loop stepped sine of lofaro2008 th_a/T against the analytic ZOH model (issue 4, "Tests must show")."""
+from fr_fixtures import lofaro, open_loop_sweep  # noqa: F401 (fixtures)
 import math
 
 import numpy as np
