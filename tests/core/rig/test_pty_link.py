@@ -33,13 +33,14 @@ def test_byte_time_and_turnaround_at_the_real_bauds(tmp_path):
         drv = SerialPort("d", emu.info["drive"], 38400)
         assert enc.try_open() and drv.try_open()
         rt = roundtrips_ms(enc, ad4.encode_read_position(), lambda b: ad4.decode_reply(b, "read_position"), 20)
-        # 1 + 4 bytes x 10 bits at 9600 baud = 5.208 ms, + 0.5 ms turnaround
+        # 1 + 4 bytes x 10 bits at 9600 baud = 5.208 ms, + 0.5 ms turnaround: never faster, and the
+        # fastest of 20 (the one this process was not delayed on) within 1 ms of it
         assert rt.min() >= 5.70
-        assert np.median(rt) < 5.71 + 2.0, rt
+        assert rt.min() < 5.71 + 1.0, rt
         rt = roundtrips_ms(drv, mvp.encode_request(1, "ST"), mvp.decode_reply, 20)
         # "1 ST\r" (5) + "\r\n0001 0100\r\n" (13) = 18 bytes at 38400 = 4.688 ms, + 0.2 ms turnaround
         assert rt.min() >= 4.88
-        assert np.median(rt) < 4.89 + 2.0, rt
+        assert rt.min() < 4.89 + 1.0, rt
         enc.close(), drv.close()
 
 
