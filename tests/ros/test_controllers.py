@@ -4,6 +4,7 @@ processes over DDS, in lockstep, compared sample by sample with the ROS-free cor
 from __future__ import annotations
 
 import math
+import os
 import subprocess
 import sys
 import time
@@ -249,7 +250,6 @@ def test_modal_whalley_step(spawn, ros_context):
 
 def test_non_finite_state_and_reference_give_zero_command(spawn, ros_context):
     """The test plays the plant: a NaN state and a NaN reference are answered with exactly 0, and FAULT."""
-    import rclpy
     from torsion_msgs.msg import Reference, State
 
     from torsion_plant.ros_io import CONTROL_QOS
@@ -282,7 +282,6 @@ def test_non_finite_state_and_reference_give_zero_command(spawn, ros_context):
         rec.close()
         spawn.stop(proc)
         assert "FAULT" in spawn.log(proc)
-        rclpy.spin_once  # noqa: B018 (keep rclpy imported for the context fixture)
 
 
 def test_unknown_parameter_is_rejected(spawn):
@@ -296,7 +295,7 @@ def test_script_realtime(tmp_path):
     """scripts/closed_loop.sh: plant free-running at 1 kHz (wall clock), P + notch, sine reference, 1 s."""
     r = subprocess.run(["bash", str(ROOT / "scripts" / "closed_loop.sh"), "notch", "--mode", "realtime", "--ref", "sine",
                         "--duration", "1"], capture_output=True, text=True, timeout=120,
-                       env={**__import__("os").environ, "LOG_DIR": str(tmp_path)})
+                       env={**os.environ, "LOG_DIR": str(tmp_path)})
     assert r.returncode == 0, r.stdout + r.stderr
     assert "duration reached: 1000 samples" in r.stdout
     assert "FAULT" not in (tmp_path / "controller.log").read_text()
