@@ -299,3 +299,43 @@ def test_script_realtime(tmp_path):
     assert r.returncode == 0, r.stdout + r.stderr
     assert "duration reached: 1000 samples" in r.stdout
     assert "FAULT" not in (tmp_path / "controller.log").read_text()
+
+
+def test_enable_switch_at_run_time(spawn, ros_context):
+    """enabled: false -> zero commands and DISABLED; true again -> the law runs; other parameters are read-only."""
+    from rclpy.parameter import Parameter
+    from rclpy.parameter_client import AsyncParameterClient
+    from torsion_msgs.msg import Reference, State
+
+    from torsion_plant.ros_io import CONTROL_QOS
+    proc = spawn("torsion_control", "p_controller", ros_args=["--params-file", str(config_file("p"))])
+    rec = Recorder(ros_context)
+    spub = rec.node.create_publisher(State, "state", CONTROL_QOS)
+    rpub = rec.node.create_publisher(Reference, "reference", CONTROL_QOS)
+    client = AsyncParameterClient(rec.node, "p_controller")
+    assert rec.spin_until(lambda: spub.get_subscription_count() >= 1 and rpub.get_subscription_count() >= 1
+                          and client.services_are_ready(), 30.0), spawn.log(proc)
+    rpub.publish(Reference(position=0.1))
+    rec.spin_until(lambda: False, 0.3)
+
+    def answer(k):
+        spub.publish(State(sample_index=k, dt_s=1e-3, units="oz-in", position=[0.0, 0.0], velocity=[0.0, 0.0],
+                           acceleration=[0.0, 0.0], motor_current=math.nan, motor_voltage=math.nan))
+        assert rec.spin_until(lambda: k in rec.commands, 10.0)
+        return rec.commands[k].value
+
+    def set_params(*params):
+        fut = client.set_parameters(list(params))
+        assert rec.spin_until(fut.done, 10.0)
+        return fut.result().results
+
+    assert answer(0) == pytest.approx(0.03)
+    assert set_params(Parameter("enabled", value=False))[0].successful
+    assert answer(1) == 0.0
+    assert rec.spin_until(lambda: rec.status and rec.status[-1].state == rec.status[-1].STATE_DISABLED, 5.0)
+    assert set_params(Parameter("enabled", value=True))[0].successful
+    assert answer(2) == pytest.approx(0.03)
+    res = set_params(Parameter("kp", value=5.0))[0]
+    assert not res.successful and "read-only" in res.reason
+    assert answer(3) == pytest.approx(0.03)
+    rec.close()
