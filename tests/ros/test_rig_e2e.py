@@ -222,6 +222,7 @@ def test_watchdog_commands_stop_duty_zero_within_the_timeout(spawn, ros_context,
     off = tr[last_on + 1:]
     assert [r["cmd"] for r in off[:2]] == ["W", "DI"] and off[0]["arg"] == 0, off[:3]
     gap_s = off[0]["t_s"] - tr[last_on]["t_s"]
+    print(f"watchdog: W 0 {gap_s * 1e3:.1f} ms after the last commanded W (timeout 100 ms)")
     # the last W went out ~0.5 ms after its command; the watchdog trips 0.1 s after that command
     assert 0.09 < gap_s < 0.13, gap_s
     assert not any(r["cmd"] in ("W", "EN") and r.get("arg") not in (0,) for r in off[2:]), off[2:5]
@@ -264,6 +265,8 @@ def test_port_vanishes_fault_published_reconnect_no_stale_command(spawn, ros_con
     assert post[i_di]["t_s"] - t_v < 0.1
     resumed = [r for r in post if r["t_s"] > t_back]
     assert any(r["cmd"] == "EN" for r in resumed), "fresh commands re-enable the drive"
+    print(f"vanish: DI {1e3 * (post[i_di]['t_s'] - t_v):.1f} ms after the port vanished; back after "
+          f"{t_back - t_v:.2f} s, EN {1e3 * (next(r for r in resumed if r['cmd'] == 'EN')['t_s'] - t_back):.0f} ms later")
     stale_word = 1024  # duty_to_word(0.5) = round(0.5 * 2047)
     assert not any(r["cmd"] == "W" and r["arg"] == stale_word for r in post[i_di:]), \
         "a command answering a pre-fault sample reached the drive after the fault"
