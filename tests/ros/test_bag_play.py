@@ -59,8 +59,6 @@ def test_clock_drives_a_use_sim_time_node(spawn, ros_context, tmp_path, rate):
     from rosgraph_msgs.msg import Clock
     from torsion_msgs.msg import State
 
-    from torsion_plant.ros_io import CLOCK_QOS
-
     bag = tmp_path / "synthetic"
     n = 100
     sent = _synthetic_bag(bag, n)
@@ -72,7 +70,7 @@ def test_clock_drives_a_use_sim_time_node(spawn, ros_context, tmp_path, rate):
                              QoSProfile(depth=1000), raw=True)
     clocks: list[int] = []
     node.create_subscription(Clock, "/clock", lambda c: clocks.append(c.clock.sec * 10**9 + c.clock.nanosec),
-                             CLOCK_QOS)
+                             QoSProfile(depth=1000))  # deep: this test's own reader must not drop any
     ex = SingleThreadedExecutor(context=ros_context)
     ex.add_node(node)
     player = spawn("torsion_control", "player",
@@ -125,7 +123,7 @@ def test_recorded_sweep_replayed_gives_the_live_frequency_response(spawn, ros_co
 
     bag = tmp_path / "sweep"
     rec = spawn("torsion_control", "recorder",
-                ros_args=_ros(bag=str(bag), discovery_period_s=0.05, **NICE,
+                ros_args=_ros(bag=str(bag), discovery_period_s=0.05, stats_period_s=0.05, **NICE,
                               topics="state:torsion_msgs/msg/State,command:torsion_msgs/msg/Command,"
                                      "excitation:torsion_msgs/msg/Excitation"))
     plant = spawn("torsion_plant", "plant", ros_args=_ros(duration_s=n * T, control_period_s=T, joint_states_every=0))
@@ -159,14 +157,17 @@ def test_recorded_sweep_replayed_gives_the_live_frequency_response(spawn, ros_co
 
     node.create_subscription(State, "state", on_state, CONTROL_QOS)
     try:
+        import re
         log = lambda: spawn.log(rec)  # noqa: E731
-        assert wait_for(lambda: all(f"matched /{t}: 1 publisher(s)" in log() for t in ("state", "command", "excitation")),
+        got_any = lambda: any(int(x) > 0 for x in re.findall(r"recorded (\d+) messages", log()))  # noqa: E731
+        # both ends of every pair matched: the recorder's side (its log), this process's writers (their
+        # subscriber counts) and the plant's writer (the recorder has received a State)
+        assert wait_for(lambda: all(f"matched /{t}: 1 publisher(s)" in log() for t in ("state", "command", "excitation"))
+                        and cpub.get_subscription_count() >= 2 and epub.get_subscription_count() >= 1
+                        and got_any() and gate["pending"],
                         30, spin=lambda: ex.spin_once(timeout_sec=0.01)), log()
-        # the recorder's reader has matched; give the plant's writer side a moment to match it too
-        wait_for(lambda: False, 1.0, spin=lambda: ex.spin_once(timeout_sec=0.01))
         gate["open"] = True
-        for s in gate["pending"]:
-            answer(s)
+        answer(gate["pending"][-1])
         assert wait_for(lambda: plant.poll() is not None, 120, spin=lambda: ex.spin_once(timeout_sec=0.01))
         time.sleep(0.5)
     finally:

@@ -134,12 +134,14 @@ def test_round_trip_all_topics_also_late_ones(spawn, ros_context, tmp_path):
 def test_lockstep_plant_run_loses_nothing(spawn, ros_context, tmp_path):
     """Every State the plant published and every Command answering it is in the bag, in order.
 
-    (/clock is not asserted here: the plant publishes it keep-last 10, and at full lockstep speed on
-    two cores a reader that falls behind for a moment can lose samples the writer no longer holds.)
+    DDS cannot deliver what was published before both ends of a reader/writer pair matched, so the run
+    starts (the controller in this process answers State 0) only once the recorder has matched both
+    publishers on its side, this process's command writer counts the recorder, and the recorder has
+    received a State (so the plant's writer has matched it). A State 0 published before that may be
+    missing; the plant republishes a State it waits on after command_timeout_s ("paused at sample").
+    (/clock is not recorded here: the plant publishes it keep-last 10.)"""
+    import re
 
-    DDS cannot deliver what was published before a reader matched the writer, so the run starts only
-    once the recorder has matched both the plant and the controller: the controller (in this process)
-    answers State 0 only after the recorder logged both matches."""
     import rclpy
     from rclpy.executors import SingleThreadedExecutor
     from torsion_msgs.msg import Command, State
@@ -151,7 +153,7 @@ def test_lockstep_plant_run_loses_nothing(spawn, ros_context, tmp_path):
     n = 4000
     rec = spawn("torsion_control", "recorder",
                 ros_args=_ros(bag=str(bag), topics="state:torsion_msgs/msg/State,command:torsion_msgs/msg/Command",
-                              discovery_period_s=0.05, **NICE))
+                              discovery_period_s=0.05, stats_period_s=0.05, **NICE))
     _wait_log(spawn, rec, "recording /state")
     plant = spawn("torsion_plant", "plant", ros_args=_ros(duration_s=n * 1e-3))
     node = rclpy.create_node("bag_test_controller", context=ros_context)
@@ -159,7 +161,8 @@ def test_lockstep_plant_run_loses_nothing(spawn, ros_context, tmp_path):
     ex.add_node(node)
     pub = node.create_publisher(Command, "command", CONTROL_QOS)
     cmd = Command(mode=0)
-    pending: list = []
+    sent: list[int] = []
+    latest: list = []
     gate = {"open": False}
 
     def answer(s):
@@ -167,24 +170,24 @@ def test_lockstep_plant_run_loses_nothing(spawn, ros_context, tmp_path):
         cmd.state_index = s.sample_index
         cmd.value = -0.5 * s.position[0] - 0.01 * s.velocity[0] + 0.01
         pub.publish(cmd)
+        sent.append(s.sample_index)
 
     def on_state(s):
         if gate["open"]:
             answer(s)
         else:
-            pending.append(s)
+            latest[:] = [s]
 
     node.create_subscription(State, "state", on_state, CONTROL_QOS)
     try:
         log = lambda: spawn.log(rec)  # noqa: E731
-        ok = wait_for(lambda: all(f"matched /{t}: 1 publisher(s)" in log() for t in ("state", "command")),
+        got_any = lambda: any(int(x) > 0 for x in re.findall(r"recorded (\d+) messages", log()))  # noqa: E731
+        ok = wait_for(lambda: all(f"matched /{t}: 1 publisher(s)" in log() for t in ("state", "command"))
+                      and pub.get_subscription_count() >= 2 and got_any() and latest,
                       30, spin=lambda: ex.spin_once(timeout_sec=0.01))
         assert ok, log()
-        # the recorder's reader has matched; give the plant's writer side a moment to match it too
-        wait_for(lambda: False, 1.0, spin=lambda: ex.spin_once(timeout_sec=0.01))
         gate["open"] = True
-        for s in pending:
-            answer(s)
+        answer(latest[0])
         assert wait_for(lambda: plant.poll() is not None, 120, spin=lambda: ex.spin_once(timeout_sec=0.01))
     finally:
         ex.shutdown()
@@ -193,19 +196,19 @@ def test_lockstep_plant_run_loses_nothing(spawn, ros_context, tmp_path):
     time.sleep(0.5)
     assert spawn.stop(rec) == 0, spawn.log(rec)
     assert f"duration reached: {n} samples" in spawn.log(plant)
-    # a lockstep plant republishes the State it waits on after command_timeout_s ("paused at sample"):
-    # those repeats were published too, so they are in the bag as well
     repeats = spawn.log(plant).count("paused at sample")
     res = info(bag)
     counts = {t["name"]: t["count"] for t in res["topics"]}
-    assert counts == {"/state": n + repeats, "/command": n}, (counts, spawn.log(rec))
+    assert n <= counts["/state"] <= n + repeats, (counts, repeats, spawn.log(rec))
+    assert counts["/command"] == len(sent), (counts, len(sent))
     st = field_arrays(bag, "/state", ["sample_index", "header.stamp"])
     k = st["sample_index"]
-    assert np.all(np.diff(k) >= 0) and np.count_nonzero(np.diff(k) == 0) == repeats
-    np.testing.assert_array_equal(np.unique(k), np.arange(n))
+    assert np.all(np.diff(k) >= 0)
+    np.testing.assert_array_equal(np.unique(k), np.arange(n))  # every sample, none missing
     np.testing.assert_array_equal(st["publish_time_ns"], k * 1_000_000)  # stamp k*T
     cm = field_arrays(bag, "/command", ["state_index"])
-    np.testing.assert_array_equal(cm["state_index"], np.arange(n))
+    np.testing.assert_array_equal(cm["state_index"], np.array(sent))
+    np.testing.assert_array_equal(np.unique(cm["state_index"]), np.arange(n))
     assert np.all(np.diff(st["log_time_ns"]) >= 0)
 
 
