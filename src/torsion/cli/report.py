@@ -311,7 +311,22 @@ def markdown(doc) -> str:
                   f"TR magnitude change {f['tr_mag_change_db']:.3f} dB, TR phase change {f['tr_phase_change_deg']:.3f} deg, "
                   f"low-frequency slope {-20 * f['slope_order']} dB/dec."
                   + (f" Thesis: {f['thesis']}." if f.get("thesis") else ""), ""]
-    L += ["Differences are reported, not tuned away. Causes worth knowing: the table figures depend on the "
+    L += ["Known causes of the larger differences (measured, not tuned away):", "",
+          "- RE closed-loop dB separation at J_L:J_a <= 0.1: the definition reads the high-frequency level at "
+          "10 w_r (5-15 krad/s), beyond the RE loop's own 7.9 krad/s electromechanical mode, so that level is "
+          "not the load-free asymptote the thesis' 0 dB implies.",
+          "- RE TR changes at J_L:J_a = 100 and 10 are far below the thesis' 12.5 dB / 82 deg: the law reproduces "
+          "the thesis' Eq. 37 (ratio 1.435) exactly, but the thesis' Fig. 29 diagram for the other ratios is not "
+          "in its text; with the same gains the rate loop equalizes heavy loads more than the thesis reports.",
+          "- w_ar, w_r at J_L:J_a = 0.1 and 0.01 are the measured gain's local extrema: with the coupler damping "
+          "(zero damping ratio ~0.07 at J_L = 2.3e-5) they move away from the undamped formulas when the pair is "
+          "close, and at 0.01 the measured gain has none (n/a).",
+          "- SMC: the sampled law (torsion.laws.smc: discrete lambda, one-step prediction, boundary-layer floor) "
+          "is not the thesis' Simulink diagram; at the same eta, lambda, J bounds and 10 kHz its TR magnitude "
+          "change is far smaller at ratios 2 and 1.435, while the TR phase excursion is comparable at 1.435 and "
+          "larger at 0.5 (the load mode rings through the coupler with time constant 2 J_L / B_c; the adaptive "
+          "settling bounds how much of it is left in each window).", "",
+          "Differences are reported, not tuned away. General causes: the table figures depend on the "
           "band and the detrending that define 'TR change' (the thesis does not define them; the definitions "
           "are torsion.laws.closed_loop.resonance_metrics'), the thesis ran continuous Simulink models while "
           "these are sampled loops (RE at 2e-6 s, SMC at 1e-4 s, as the thesis' SMC), and the thesis' RE "
