@@ -5,6 +5,8 @@
   set before anything imports rclpy (subprocess nodes inherit it).
 - Discovery limited to localhost.
 - ``ros_context``: an rclpy Context per test, shut down afterwards.
+- Helpers (``executable``, ``wait_for``, ``Spawner``, ``ROOT``) live in
+  ``tests/torsion_testing.py``; import them from there.
 - ``spawn``: start an installed executable (``<prefix>/lib/<pkg>/<exe>``, what
   ``ros2 run`` runs) in its own process group; every one is killed at teardown.
 """
@@ -21,7 +23,8 @@ from pathlib import Path
 
 import pytest
 
-ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from torsion_testing import ROOT, Spawner, executable, wait_for  # noqa: E402,F401  (re-exported)
 
 
 def _claim_domain() -> tuple[int, object]:
@@ -63,74 +66,8 @@ def ros_context():
     rclpy.try_shutdown(context=ctx)
 
 
-def executable(package: str, name: str) -> Path:
-    """Where ``ros2 run package name`` finds the executable."""
-    from ament_index_python.packages import get_package_prefix
-
-    return Path(get_package_prefix(package)) / "lib" / package / name
-
-
-class Spawner:
-    def __init__(self, tmp_path: Path) -> None:
-        self.procs: list[tuple[subprocess.Popen, Path]] = []
-        self.tmp = tmp_path
-
-    def __call__(self, package: str, name: str, *args: str, ros_args: list[str] | None = None,
-                 env: dict | None = None) -> subprocess.Popen:
-        exe = executable(package, name)
-        cmd = [str(exe), *args]
-        if ros_args:
-            cmd += ["--ros-args", *ros_args]
-        log = self.tmp / f"{name}-{len(self.procs)}.log"
-        fh = open(log, "w")
-        p = subprocess.Popen(cmd, stdout=fh, stderr=subprocess.STDOUT, start_new_session=True,
-                             env={**os.environ, **(env or {})})
-        self.procs.append((p, log))
-        return p
-
-    def log(self, proc: subprocess.Popen) -> str:
-        for p, log in self.procs:
-            if p is proc:
-                return log.read_text(errors="replace")
-        return ""
-
-    def stop(self, proc: subprocess.Popen, timeout: float = 10.0) -> int | None:
-        if proc.poll() is None:
-            try:
-                os.killpg(proc.pid, signal.SIGINT)
-            except ProcessLookupError:
-                pass
-            try:
-                proc.wait(timeout)
-            except subprocess.TimeoutExpired:
-                os.killpg(proc.pid, signal.SIGKILL)
-                proc.wait(5)
-        return proc.returncode
-
-    def close(self) -> None:
-        for p, _ in self.procs:
-            self.stop(p, timeout=5)
-
-
 @pytest.fixture
 def spawn(tmp_path):
     s = Spawner(tmp_path)
     yield s
     s.close()
-
-
-def wait_for(pred, timeout: float, interval: float = 0.01, spin=None):
-    """Poll pred() (spinning ``spin()`` between polls) until true or timeout."""
-    end = time.monotonic() + timeout
-    while time.monotonic() < end:
-        if spin is not None:
-            spin()
-        v = pred()
-        if v:
-            return v
-        if spin is None:
-            time.sleep(interval)
-    return pred()
-
-
-sys.path.insert(0, str(ROOT / "tests"))

@@ -13,7 +13,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from conftest import ROOT
+from torsion_testing import ROOT
 
 sys.path.insert(0, str(ROOT / "tests" / "core" / "laws"))
 from _fit import dominant_modes  # noqa: E402

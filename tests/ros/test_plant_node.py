@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 import scipy.optimize
 
-from conftest import executable
+from torsion_testing import executable
 
 pytestmark = pytest.mark.ros
 

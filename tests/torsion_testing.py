@@ -1,0 +1,76 @@
+"""Helpers shared by the suites: import them with ``from torsion_testing import ...``
+(a uniquely named module: ``from conftest import`` can resolve to another
+folder's conftest)."""
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def executable(package: str, name: str) -> Path:
+    """Where ``ros2 run package name`` finds the executable."""
+    from ament_index_python.packages import get_package_prefix
+
+    return Path(get_package_prefix(package)) / "lib" / package / name
+
+
+class Spawner:
+    def __init__(self, tmp_path: Path) -> None:
+        self.procs: list[tuple[subprocess.Popen, Path]] = []
+        self.tmp = tmp_path
+
+    def __call__(self, package: str, name: str, *args: str, ros_args: list[str] | None = None,
+                 env: dict | None = None) -> subprocess.Popen:
+        exe = executable(package, name)
+        cmd = [str(exe), *args]
+        if ros_args:
+            cmd += ["--ros-args", *ros_args]
+        log = self.tmp / f"{name}-{len(self.procs)}.log"
+        fh = open(log, "w")
+        p = subprocess.Popen(cmd, stdout=fh, stderr=subprocess.STDOUT, start_new_session=True,
+                             env={**os.environ, **(env or {})})
+        self.procs.append((p, log))
+        return p
+
+    def log(self, proc: subprocess.Popen) -> str:
+        for p, log in self.procs:
+            if p is proc:
+                return log.read_text(errors="replace")
+        return ""
+
+    def stop(self, proc: subprocess.Popen, timeout: float = 10.0) -> int | None:
+        if proc.poll() is None:
+            try:
+                os.killpg(proc.pid, signal.SIGINT)
+            except ProcessLookupError:
+                pass
+            try:
+                proc.wait(timeout)
+            except subprocess.TimeoutExpired:
+                os.killpg(proc.pid, signal.SIGKILL)
+                proc.wait(5)
+        return proc.returncode
+
+    def close(self) -> None:
+        for p, _ in self.procs:
+            self.stop(p, timeout=5)
+
+
+
+def wait_for(pred, timeout: float, interval: float = 0.01, spin=None):
+    """Poll pred() (spinning ``spin()`` between polls) until true or timeout."""
+    end = time.monotonic() + timeout
+    while time.monotonic() < end:
+        if spin is not None:
+            spin()
+        v = pred()
+        if v:
+            return v
+        if spin is None:
+            time.sleep(interval)
+    return pred()
