@@ -13,6 +13,8 @@
 #     -p key:=value       controller parameter override (repeatable), e.g. -p kp:=10.0
 #   Logs go to $LOG_DIR (default a new /tmp/closed_loop.XXXX); the plant's and the
 #   controller's last lines are printed at the end. Exit status: the plant's.
+#   ROS_DOMAIN_ID: yours if set; otherwise a free one in 150..229 is claimed (flock on
+#   /tmp/torsion-ros-domain-N.lock, as the test suite does) so runs never cross-talk.
 set -euo pipefail
 ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 [ $# -ge 1 ] || { sed -n '2,16p' "$0"; exit 2; }
@@ -33,6 +35,13 @@ AMP=$(flt "$AMP"); W=$(flt "$W"); DURATION=$(flt "$DURATION")
 case $MODE in lockstep|realtime) ;; *) echo "--mode must be lockstep or realtime" >&2; exit 2;; esac
 # shellcheck disable=SC1091
 . "$ROOT/scripts/env.sh" >/dev/null
+if [ -z "${ROS_DOMAIN_ID:-}" ]; then
+  for d in $(shuf -i 150-229); do
+    exec {lockfd}>"/tmp/torsion-ros-domain-$d.lock"
+    if flock -n "$lockfd"; then export ROS_DOMAIN_ID=$d; break; fi
+    exec {lockfd}>&-
+  done
+fi
 CFG="$ROOT/install/torsion_control/share/torsion_control/config/$LAW.yaml"
 if [ -z "$PERIOD" ]; then case $LAW in smc) PERIOD=1e-4;; re) PERIOD=2e-6;; *) PERIOD=1e-3;; esac; fi
 PERIOD=$(flt "$PERIOD")
@@ -43,10 +52,18 @@ if [ -z "$INPUT" ]; then
 fi
 [ -n "$PARAMS" ] || PARAMS=$(python -c "import sys; from torsion.laws import read_node_yaml; print(read_node_yaml(sys.argv[1]).get('params', 'lofaro2008'))" "$CFG")
 LOG_DIR=${LOG_DIR:-$(mktemp -d /tmp/closed_loop.XXXX)}
+mkdir -p "$LOG_DIR"
 LIB="$ROOT/install"
 LOCK=true; [ "$MODE" = lockstep ] || LOCK=false
 pids=()
-cleanup() { for p in "${pids[@]:-}"; do [ -n "$p" ] && kill -INT -- "-$p" 2>/dev/null || true; done; }
+cleanup() {  # SIGINT each process group, SIGKILL what is left after 5 s
+  for p in "${pids[@]:-}"; do [ -n "$p" ] && kill -INT -- "-$p" 2>/dev/null || true; done
+  for _ in $(seq 50); do
+    alive=0; for p in "${pids[@]:-}"; do [ -n "$p" ] && kill -0 -- "-$p" 2>/dev/null && alive=1; done
+    [ $alive = 0 ] && return 0; sleep 0.1
+  done
+  for p in "${pids[@]:-}"; do [ -n "$p" ] && kill -KILL -- "-$p" 2>/dev/null || true; done
+}
 trap cleanup EXIT
 setsid "$LIB/torsion_control/lib/torsion_control/${LAW}_controller" --ros-args --params-file "$CFG" \
   -p "reference_lockstep:=$LOCK" -p use_sim_time:=true "${OVR[@]}" >"$LOG_DIR/controller.log" 2>&1 & pids+=($!)
@@ -57,7 +74,8 @@ set +e
   -p "control_period_s:=$PERIOD" -p "duration_s:=$DURATION" >"$LOG_DIR/plant.log" 2>&1
 rc=$?
 set -e
-cleanup; trap - EXIT; sleep 0.5
-echo "== $LAW on $PARAMS ($INPUT input), $MODE, period $PERIOD s, $REF reference, $DURATION s; logs in $LOG_DIR"
-tail -n 3 "$LOG_DIR/plant.log"; grep -E "FAULT|ERROR|FATAL" "$LOG_DIR/controller.log" | tail -n 3 || true
+cleanup; trap - EXIT
+echo "== $LAW on $PARAMS ($INPUT input), $MODE, period $PERIOD s, $REF reference, $DURATION s;" \
+  "ROS_DOMAIN_ID ${ROS_DOMAIN_ID:-0}; logs in $LOG_DIR"
+tail -n 3 "$LOG_DIR/plant.log"; grep -E "FAULT|ERROR" "$LOG_DIR/controller.log" | tail -n 3 || true
 exit $rc
