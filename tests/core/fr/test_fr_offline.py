@@ -50,3 +50,31 @@ def test_lossy_recording_skips_broken_windows_and_says_so(open_loop_sweep):
     assert [s["point_index"] for s in off["skipped_points"]] == [0]
     assert off["skipped_points"][0]["missing_excitation_samples"] == 5
     assert len(off["points"]) == len(result.points) - 1
+
+
+def test_torsion_bode_cli_writes_plot_table_and_report(recorded, tmp_path):
+    import json
+
+    from torsion.cli import main
+    result, bag = recorded
+    out = tmp_path / "out"
+    assert main(["bode", str(bag), "--model", "lofaro2008", "--out", str(out)]) == 0
+    for name in ("bode.png", "bode.svg", "bode.csv", "bode.json", "report.md"):
+        assert (out / name).is_file() and (out / name).stat().st_size > 0, name
+    doc = json.loads((out / "bode.json").read_text())
+    p0 = doc["points"][0]
+    for key in ("w_rad_s", "gain_db", "phase_deg", "quality", "model_gain_db", "model_phase_deg"):
+        assert key in p0
+    err = np.array([p["gain_db"] - p["model_gain_db"] for p in doc["points"]])
+    w = np.array([p["w_rad_s"] for p in doc["points"]])
+    away = np.abs(w / 129.1 - 1) > 0.01
+    assert np.max(np.abs(err[away])) < 0.1          # against the ZOH model, recomputed offline
+    assert doc["w_r_rad_s"] == pytest.approx(201.44, rel=2e-3)
+
+
+def test_offline_path_is_ros_free():
+    import subprocess
+    import sys
+    code = ("import sys, torsion.fr, torsion.fr.offline, torsion.fr.blocksim, torsion.cli.bode, torsion.cli.report, "
+            "torsion.plots; torsion.cli.bode.analyse; assert 'rclpy' not in sys.modules, 'rclpy imported'")
+    subprocess.run([sys.executable, "-c", code], check=True)
