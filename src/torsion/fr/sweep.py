@@ -295,9 +295,11 @@ class SweepMachine:
         if self._queue:
             spec = self._queue.pop(0)
             if self.plan.output_target > 0 and self.results:
-                last = self.results[-1].estimate
-                g = abs(last.response)
-                amp = self.plan.output_target / g if g > 0 else self.plan.amplitude_max
+                # output per unit excitation of the last point, extrapolated geometrically
+                # from the last two (a -40 dB/dec plant keeps falling between points)
+                g = [r.estimate.output_amplitude / r.spec.amplitude for r in self.results[-2:]]
+                kp = g[-1] if len(g) < 2 or g[0] <= 0 else min(max(g[-1] ** 2 / g[0], g[-1] / 10), 10 * g[-1])
+                amp = self.plan.output_target / kp if kp > 0 else self.plan.amplitude_max
                 amp = min(max(amp, self.plan.amplitude_min), self.plan.amplitude_max)
                 spec = self.plan.point(spec.index, spec.w_target_rad_s, amplitude=amp)
             return self._start_point(spec, k)

@@ -70,3 +70,19 @@ def test_samples_must_be_consecutive():
     sm.feed(5, 0.0, 0.0)
     with pytest.raises(SweepStateError, match="expected 6"):
         sm.excitation(7)
+
+
+def test_amplitude_scheduling_keeps_output_near_target(lofaro):
+    """output_target: each point's amplitude is the target over the previous point's gain (clipped),
+    so a -40 dB/dec plant is driven harder as w rises and the output stays near the target."""
+    from torsion.fr import gains_for
+    p, model = lofaro
+    target = 1e-3
+    plan = SweepPlan(dt_s=DT_S, w_min_rad_s=20.0, w_max_rad_s=100.0, points_per_decade=10, amplitude=0.01,
+                     output_target=target, amplitude_max=5.0, refine=False)
+    res, _ = simulate_sweep(model, plan, loop=gains_for(p, 20.0))
+    out = np.array([r.estimate.output_amplitude for r in res.points])
+    amp = np.array([r.spec.amplitude for r in res.points])
+    assert np.all(np.diff(amp[1:]) > 0)                       # amplitude grows with the falling gain
+    # the command fundamental is smaller than the excitation (the weak loop), so allow a factor 2
+    assert np.all((out[1:] > target / 2) & (out[1:] < 2 * target))
