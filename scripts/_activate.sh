@@ -14,4 +14,6 @@ _torsion_nounset=0; case $- in *u*) _torsion_nounset=1; set +u;; esac
 [ $_torsion_nounset = 1 ] && set -u; unset _torsion_nounset
 # The bench's DDS settings: Fast DDS, discovery on this machine only.
 export RMW_IMPLEMENTATION=${RMW_IMPLEMENTATION:-rmw_fastrtps_cpp}
+# Synchronous publishing: an asynchronous writer drops bursts before sending them (measured, bag issue).
+export RMW_FASTRTPS_PUBLICATION_MODE=${RMW_FASTRTPS_PUBLICATION_MODE:-SYNCHRONOUS}
 export ROS_AUTOMATIC_DISCOVERY_RANGE=${ROS_AUTOMATIC_DISCOVERY_RANGE:-LOCALHOST}

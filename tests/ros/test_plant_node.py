@@ -112,10 +112,9 @@ def test_bad_commands_are_rejected_saturated_and_counted(spawn, ros_context):
 
     proc = spawn("torsion_plant", "plant", ros_args=["-p", "command_limit:=1.0", "-p", "command_timeout_s:=0.5"])
     d = Driver(ros_context, cmd)
-    d.spin_until(lambda: any(s.sample_index == 9 for s in d.states), 30)
-    # sample 8 got a wrong-mode command and sample 9 a future index: the plant stays at 8/9 and says so
-    time.sleep(1.2)
-    d.spin_until(lambda: False, 0.5)
+    assert d.spin_until(lambda: any(s.sample_index == 8 for s in d.states), 30), spawn.log(proc)
+    # sample 8 got a wrong-mode command: the plant stays at 8 and, after the timeout, says so
+    d.spin_until(lambda: "paused at sample" in spawn.log(proc), 5.0)
     log = spawn.log(proc)
     by_k = {}
     for s in d.states:

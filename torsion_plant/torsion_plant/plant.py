@@ -38,6 +38,8 @@ SCHEMA = ParamSchema({
     "joint_states_every": (1, "publish sensor_msgs/JointState every N samples (0 = never)"),
     "duration_s": (0.0, "stop (exit 0) after this much simulated time, s (0 = run forever)"),
     "publish_clock": (True, "publish /clock (simulated time) for use_sim_time nodes"),
+    "wait_for_subscribers": (1, "lockstep: start (publish State 0) once `state` has this many subscribers, "
+                                "e.g. 2 for controller + recorder, so a recorder misses nothing"),
 })
 
 
@@ -158,7 +160,8 @@ class PlantNode(Node):
     def watch_lockstep(self) -> None:
         now = time.monotonic()
         if not self.started:
-            if self.state_pub.get_subscription_count() > 0 and self.count_publishers(COMMAND_TOPIC) > 0:
+            if (self.state_pub.get_subscription_count() >= max(1, self.p["wait_for_subscribers"])
+                    and self.count_publishers(COMMAND_TOPIC) > 0):
                 self.started = True
                 self.last_valid_wall = self.wall_start = now
                 self.publish_state()

@@ -28,13 +28,15 @@ JOINT_STATES_TOPIC = "joint_states"
 COMMAND_TOPIC = "command"
 REFERENCE_TOPIC = "reference"
 
-#: Lockstep traffic must not drop a sample: reliable, keep-last with room.
-CONTROL_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100,
+#: Lockstep traffic must not drop a sample: reliable, keep-last with room for a
+#: recorder (not in the loop) that falls behind for a moment to get resends.
+CONTROL_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000,
                          reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
 #: Status/progress/results: reliable, a late joiner gets the last one.
 LATCHED_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
                          reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
-CLOCK_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10, reliability=ReliabilityPolicy.RELIABLE)
+#: /clock: reliable with room, so a recorder that falls behind briefly gets every tick resent.
+CLOCK_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000, reliability=ReliabilityPolicy.RELIABLE)
 
 JOINT_NAMES_2 = ("actuator", "load")
 
