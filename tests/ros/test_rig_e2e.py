@@ -166,7 +166,12 @@ def test_open_loop_duty_sweep_recovers_the_emulator_model(spawn, ros_context, tm
     np.savez(tmp_path / "sweep.npz", t=t_all, th=th_all, changes=changes, windows=np.array(list(windows.values())))
     # period_s = 4 ms is a floor; dt_s is the measured sample time (longer when the machine is loaded)
     assert 0.0035 < T_s < 0.05, T_s
-    assert np.all(np.abs(np.diff(t_all)[1:] - dt_all[1:]) < 1e-3)   # dt_s is the stamp difference
+    # dt_s is the stamp difference between consecutive samples (a sample this test's own subscriber
+    # missed under load spans two periods, so compare consecutive indices only)
+    idx = np.array([m.sample_index for _, m in client.states])
+    consecutive = np.diff(idx)[1:] == 1
+    assert consecutive.mean() > 0.95, f"{(~consecutive).sum()} gaps in {consecutive.size} samples"
+    assert np.all(np.abs(np.diff(t_all)[1:] - dt_all[1:])[consecutive] < 1e-3)
     # the comparison needs the drive enabled throughout (the watchdog is relaxed to 1 s)
     t0m = emu.info["t0_monotonic_s"]
     offs = [r["t_s"] + t0m for r in trace if r.get("cmd") == "DI"]
