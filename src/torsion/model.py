@@ -124,8 +124,9 @@ class ChainModel:
     def tf(self, output: str | int = 0) -> control.TransferFunction:
         """Transfer function from the input to one output, denominator monic.
 
-        Coefficients below 1e-10 of their polynomial's largest are rounding
-        noise of the double integrator and are set to exactly zero.
+        Coefficients whose term at the spectral radius is below 1e-10 of the
+        largest term are rounding noise (e.g. of the double integrator) and are
+        set to exactly zero.
         """
         i = self.output_index(output)
         num, den = _ss2tf(self.A, self.B[:, 0], self.C[i], float(self.D[i, 0]))
@@ -194,10 +195,17 @@ class ChainModel:
                 "peak_to_dip_db": -pk.fun - dp.fun}
 
 
-def _clean(c: np.ndarray) -> np.ndarray:
+def _clean(c: np.ndarray, w0: float) -> np.ndarray:
+    """Zero the coefficients that are rounding noise: those whose term |c_k| w0^k is
+    below 1e-10 of the largest term, with w0 the system's spectral radius (so the
+    judgement is scale-aware: a 1e12 coefficient beside a monic s^n is not noise)."""
     c = np.real_if_close(np.asarray(c, float))
-    scale = np.max(np.abs(c)) if c.size else 0.0
-    c = np.where(np.abs(c) < 1e-10 * scale, 0.0, c)
+    n = c.size - 1
+    w0 = w0 if w0 > 0 else 1.0
+    with np.errstate(over="ignore"):
+        terms = np.abs(c) * w0 ** np.arange(n, -1, -1, dtype=float)
+    scale = np.max(terms) if c.size else 0.0
+    c = np.where(terms < 1e-10 * scale, 0.0, c)
     nz = np.flatnonzero(c)
     return c[nz[0]:] if nz.size else np.zeros(1)
 
@@ -207,4 +215,5 @@ def _ss2tf(A: np.ndarray, b: np.ndarray, c: np.ndarray, d: float) -> tuple[np.nd
     num(s) = det(sI - A + b c) - det(sI - A) + d det(sI - A), den = det(sI - A)."""
     den = np.poly(A).real
     num = np.poly(A - np.outer(b, c)).real - den + d * den
-    return _clean(num), _clean(den)
+    w0 = float(np.max(np.abs(np.linalg.eigvals(A)))) if A.size else 1.0
+    return _clean(num, w0), _clean(den, w0)

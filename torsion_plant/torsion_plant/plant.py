@@ -151,6 +151,8 @@ class PlantNode(Node):
         if not v.advance or self.done:
             return
         self.last_valid_wall = time.monotonic()
+        if self.paused_said:
+            self.get_logger().info(f"resumed at sample {self.sim.k}")
         self.paused_said = False
         self.sim.step(v.value)
         if not self.finish_if_done():
@@ -166,10 +168,14 @@ class PlantNode(Node):
                 self.last_valid_wall = self.wall_start = now
                 self.publish_state()
             return
-        if not self.paused_said and now - self.last_valid_wall > self.p["command_timeout_s"]:
+        if now - self.last_valid_wall > self.p["command_timeout_s"]:
+            # Re-send State k every timeout while paused: a late DDS match must not stall the run for good.
+            if not self.paused_said:
+                self.get_logger().warning(
+                    f"paused at sample {self.sim.k} (t = {self.sim.t_s:.6g} s): no command answering it within "
+                    f"{self.p['command_timeout_s']:g} s; republishing it every {self.p['command_timeout_s']:g} s and waiting")
             self.paused_said = True
-            self.get_logger().warn(f"paused at sample {self.sim.k} (t = {self.sim.t_s:.6g} s): no command answering it "
-                                   f"within {self.p['command_timeout_s']:g} s; republishing it and waiting")
+            self.last_valid_wall = now
             self.publish_state()
 
     def tick_realtime(self) -> None:

@@ -124,7 +124,12 @@ def spin_hot(node: Node, executor, subscriptions, slow_period_s: float = 0.02, p
                     next_tick = now + period
                 continue
             wait_ns = min(timeout_ns, int((next_tick - now) * 1e9))
-        ws.wait(wait_ns)
+        try:
+            ws.wait(wait_ns)
+        except Exception:  # noqa: BLE001 - rclpy raises RCLError once SIGINT has shut the context down
+            if not node.context.ok():
+                return
+            raise
         for i, (_, h, mtype, raw, cb) in enumerate(subs):
             if ws.is_ready("subscription", i):
                 while True:

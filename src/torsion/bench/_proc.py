@@ -82,6 +82,32 @@ class Proc:
         self.stop()
 
 
+_DOMAIN_LOCK = None
+
+
+def claim_domain(lo: int = 101, hi: int = 200) -> int:
+    """Give this benchmark run a ROS_DOMAIN_ID of its own (unless one is set).
+
+    Claimed with an flock'ed /tmp file, like the test sessions (which use 1..100),
+    so a stray node on the default domain 0 cannot answer the benchmark's states.
+    """
+    global _DOMAIN_LOCK
+    if os.environ.get("ROS_DOMAIN_ID"):
+        return int(os.environ["ROS_DOMAIN_ID"])
+    import fcntl
+    for i in range(lo, hi + 1):
+        fh = open(f"/tmp/torsion-ros-domain-{i}.lock", "w")
+        try:
+            fcntl.flock(fh, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:
+            fh.close()
+            continue
+        _DOMAIN_LOCK = fh
+        os.environ["ROS_DOMAIN_ID"] = str(i)
+        return i
+    raise TorsionError(f"no free ROS_DOMAIN_ID in {lo}..{hi}")
+
+
 def _ros_value(v) -> str:
     if isinstance(v, bool):
         return "true" if v else "false"

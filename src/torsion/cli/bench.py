@@ -1,7 +1,8 @@
 """``torsion bench NAME [--json]``: run a benchmark of ``torsion.bench.NAME`` and print its figures.
 
 Benchmarks: lockstep, realtime (foundation), controllers, sweep, record, rig.
-Each prints one JSON object with ``--json``; keys end in their unit.
+Each prints one JSON object with ``--json``; keys end in their unit. Unless
+ROS_DOMAIN_ID is set, a run claims a free domain in 101..200 for its nodes.
 """
 from __future__ import annotations
 
@@ -29,6 +30,8 @@ def add_parser(sub) -> None:
 
 
 def run(args) -> int:
+    from torsion.bench._proc import claim_domain
+    claim_domain()
     res = args.bench_module.run(args)
     if args.json:
         print(dump_json(res))
