@@ -24,7 +24,7 @@ from torsion.laws.supervisor import Decision, Supervisor
 from torsion_plant.ros_io import COMMAND_TOPIC, CONTROL_QOS, LATCHED_QOS, REFERENCE_TOPIC, STATE_TOPIC, ParamSchema, run
 
 STATUS_TOPIC = "controller_status"
-MODE = {"torque": Command.MODE_TORQUE, "voltage": Command.MODE_VOLTAGE}
+MODE = {"torque": Command.MODE_TORQUE, "voltage": Command.MODE_VOLTAGE, "duty": Command.MODE_DUTY}
 
 
 class ControllerNode(Node):

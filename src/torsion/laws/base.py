@@ -22,7 +22,7 @@ import numpy as np
 
 from torsion.errors import LawError
 
-MODES = ("torque", "voltage")
+MODES = ("torque", "voltage", "duty")  # duty: the rig's MVP 2001 open-loop PWM, -1..1
 
 
 @dataclasses.dataclass(frozen=True)

@@ -36,7 +36,7 @@ LAW_KEYS: dict[str, dict[str, tuple[Any, str]]] = {
     "p": {
         "kp": (0.3, "position gain, command units per rad"),
         "kd": (0.0, "velocity gain (PD), command units per rad/s; 0 = P"),
-        "mode": ("torque", "command: torque | voltage"),
+        "mode": ("torque", "command: torque | voltage | duty (rig: PWM duty -1..1, gains then in duty per rad)"),
     },
     "notch": {
         "kp": (0.3, "position gain, command units per rad"),
@@ -44,14 +44,14 @@ LAW_KEYS: dict[str, dict[str, tuple[Any, str]]] = {
         "notch_w_rad_s": (0.0, "notch centre, rad/s; 0 = w_r of params"),
         "notch_width": (0.04, "pole damping ratio = half-width of the -3 dB band as a fraction of the centre"),
         "notch_depth": (0.0, "zero damping ratio; 0 = infinite notch, else 20 log10(depth/width) dB"),
-        "mode": ("torque", "command: torque | voltage"),
+        "mode": ("torque", "command: torque | voltage | duty (rig: PWM duty -1..1, gains then in duty per rad)"),
     },
     "lowpass": {
         "kp": (0.3, "position gain, command units per rad"),
         "kd": (0.0, "velocity gain (PD) ahead of the low-pass, command units per rad/s"),
         "cutoff_w_rad_s": (0.0, "Butterworth -3 dB corner, rad/s; 0 = (w_ar + w_r)/2 of params"),
         "order": (4, "low-pass order"),
-        "mode": ("torque", "command: torque | voltage"),
+        "mode": ("torque", "command: torque | voltage | duty (rig: PWM duty -1..1, gains then in duty per rad)"),
     },
     "re": {
         "velocity_gain": (20.0, "actuator-velocity feedback, V per rad/s"),
