@@ -8,17 +8,16 @@ The foundation's trivial feedback node is measured in the same run, at 1 ms,
 as the reference figure. Periods: p, notch, lowpass 1e-3 s; smc 1e-4 s (the
 thesis' 10 kHz, the hard case: RTF >= 1 needs 10 000 steps/s); re 2e-6 s
 (what its thesis gains need to be stable, see torsion.laws.re); modal 1e-2 s
-on whalley2000. Unless ROS_DOMAIN_ID is set, a free domain in 150..229 is
-claimed (flock on /tmp/torsion-ros-domain-N.lock, as the tests do) so that
-other runs on the machine cannot answer this run's states.
+on whalley2000. Unless ROS_DOMAIN_ID is set, a free domain is claimed
+(``torsion.bench._proc.claim_domain``) so that other runs on the machine
+cannot answer this run's states. ``torsion bench lockstep --controller LAW``
+measures one law the same way.
 """
 from __future__ import annotations
 
-import fcntl
 import os
-import random
 
-from torsion.bench._proc import Proc, figure
+from torsion.bench._proc import Proc, claim_domain, figure
 from torsion.bench.lockstep import lockstep_rate
 
 #: law -> (period s, plant input, parameter set)
@@ -53,27 +52,8 @@ def law_rate(law: str, steps: int, timeout: float = 600) -> float:
         return figure(plant.log(), "steps_per_s")
 
 
-def claim_domain() -> object | None:
-    """Set ROS_DOMAIN_ID to a free id (kept while the returned lock file stays open)."""
-    if os.environ.get("ROS_DOMAIN_ID"):
-        return None
-    ids = list(range(150, 230))
-    random.shuffle(ids)
-    for i in ids:
-        fh = open(f"/tmp/torsion-ros-domain-{i}.lock", "w")
-        try:
-            fcntl.flock(fh, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except OSError:
-            fh.close()
-            continue
-        os.environ["ROS_DOMAIN_ID"] = str(i)
-        os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
-        return fh
-    return None
-
-
 def run(args) -> dict:
-    lock = claim_domain()  # noqa: F841 (held for the run)
+    claim_domain()
     laws = [x for x in args.laws.split(",") if x]
     unknown = sorted(set(laws) - set(LOOPS))
     if unknown:

@@ -25,6 +25,8 @@ def add_arguments(p) -> None:
     p.add_argument("--baseline-count", type=int, default=5000, help="ping-pong round trips (default 5000)")
     p.add_argument("--pin", action="store_true",
                    help="pin the plant to CPU 0 and the controller to CPU 1 (when 2+ CPUs)")
+    p.add_argument("--controller", default="", help="measure this law's controller node instead of the trivial "
+                   "one (p, notch, lowpass, re, smc, modal; at its loop period, see `torsion bench controllers`)")
     p.add_argument("--variants", action="store_true", help="also run the variants that show what limits the rate")
 
 
@@ -49,6 +51,16 @@ def baseline_rate(count: int, timeout: float = 120, hot: bool = False) -> float:
 
 
 def run(args) -> dict:
+    if args.controller:
+        from torsion.bench.controllers import LOOPS, law_rate
+        if args.controller not in LOOPS:
+            from torsion.errors import TorsionError
+            raise TorsionError(f"unknown controller {args.controller!r}; known: {sorted(LOOPS)}")
+        trivial = lockstep_rate(args.steps)
+        rate = law_rate(args.controller, args.steps)
+        dt = LOOPS[args.controller][0]
+        return {"controller": args.controller, "steps": args.steps, "period_s": dt, "steps_per_s": rate,
+                "realtime_factor": rate * dt, "trivial_steps_per_s": trivial, "ratio": rate / trivial}
     base = baseline_rate(args.baseline_count)
     rate = lockstep_rate(args.steps, pin=args.pin)
     out = {"steps": args.steps, "steps_per_s": rate, "baseline_steps_per_s": base, "ratio": rate / base,
