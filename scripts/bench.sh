@@ -89,6 +89,9 @@ run_sweep() {
     # shellcheck disable=SC2086
     "$CTRL/$ctrl" --ros-args $ctrl_args >"$logs/controller.log" 2>&1 &
     PIDS+=($!)
+    # the plant last, once the controller is up (its reference subscription exists)
+    for _ in $(seq 100); do grep -q "reference_lockstep" "$logs/controller.log" 2>/dev/null && break; sleep 0.1; done
+    sleep 0.5
   fi
   # shellcheck disable=SC2086
   "$PLANT" --ros-args -p joint_states_every:=0 $plant_args >"$logs/plant.log" 2>&1 &

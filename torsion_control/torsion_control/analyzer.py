@@ -145,7 +145,16 @@ class Analyzer(Node):
         k = s.sample_index
         nxt = self.sweep.next_sample
         if nxt is not None and k < nxt:
-            return   # a State republished by a paused lockstep plant: already answered
+            # A State republished by a paused lockstep plant: already answered. Re-send the answer
+            # for the last sample (a controller that joined late may have missed our reference;
+            # a duplicate command is only counted as stale by the plant).
+            if k == nxt - 1:
+                if self.inj == "reference":
+                    self.ref_pub.publish(self.ref)
+                elif self.inj == "plant_input":
+                    self.cmd_pub.publish(self.cmd)
+                self.get_logger().warning(f"State {k} republished by the plant: answer re-sent")
+            return
         if not self.seen_state:
             self.seen_state = True
             if abs(s.dt_s - self.sweep.plan.dt_s) > 1e-9 * self.sweep.plan.dt_s:
