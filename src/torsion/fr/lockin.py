@@ -24,6 +24,9 @@ Quality figures, all from the same window:
   for a sinusoid whatever the segment length), and
   |sum Y_i U_i*|^2 / (sum |U_i|^2 sum |Y_i|^2) is 1 when the ratio is the same
   in every period and drops with transients, drift, noise or nonlinearity.
+
+Non-uniform sampling (the rig's measured sample times): :func:`estimate_point_t`
+fits sin/cos + offset + drift at the actual sample times by least squares.
 """
 from __future__ import annotations
 
@@ -53,6 +56,8 @@ class PointEstimate:
     thd: float
     periods: int
     samples: int
+    dt_median_s: float = math.nan   # stamp-based estimate: achieved sample times in the window
+    dt_max_s: float = math.nan
 
 
 def fundamental(x: np.ndarray, w_rad_s: float, dt_s: float, harmonic: int = 1) -> complex:
@@ -130,6 +135,106 @@ def estimate_point(u: np.ndarray, y: np.ndarray, w_rad_s: float, dt_s: float, pe
         periods=int(periods), samples=int(y.size))
 
 
+def _ls_phasor(M: np.ndarray, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Least-squares coefficients of x on the columns of M, and the residual."""
+    coef, *_ = np.linalg.lstsq(M, x, rcond=None)
+    return coef, x - M @ coef
+
+
+def estimate_point_t(t_s: np.ndarray, u: np.ndarray, y: np.ndarray, w_rad_s: float, periods: int, *,
+                     drift: bool = True, harmonics: int = 5) -> PointEstimate:
+    """Stamp-based estimate of G = Y/U at w from samples taken at arbitrary times ``t_s``.
+
+    For non-uniform sampling (the rig: the sample time is measured and jitters) the
+    single-bin DFT is no longer orthogonal to an offset or to harmonics, so each signal
+    x is fitted by least squares (numpy lstsq) at its actual sample times:
+
+        x(t) ~ a cos(w t) + b sin(w t) + c0 + c1 (t - mean t)     (c1 only with ``drift``)
+
+    plus cos/sin of the harmonics 2..``harmonics`` below pi / median dt (fitted
+    jointly: on a non-uniform grid they are not orthogonal to the fundamental), and
+    its phasor is X = a - j b (x ~ Re(X e^{j w t}), the lock-in's convention). On a
+    uniform grid over whole periods, with no drift in the data, this equals the
+    lock-in estimate of :func:`estimate_point` to rounding. Quality figures from the
+    same window:
+
+    * ``quality_db``: 20 log10(rms fundamental / rms of what the offset, drift and
+      fundamental leave: harmonics, transients, noise);
+    * ``thd``: sqrt(sum |Y_h|^2) / |Y_1| of the fitted harmonics;
+    * ``coherence``: the window split in ``periods`` equal time segments, each fitted
+      with [1, cos, sin] at its sample times, |sum Y_i U_i*|^2 / (sum |U_i|^2 sum |Y_i|^2).
+
+    Raises:
+        EstimateError: mismatched lengths, non-finite values, times not strictly
+            increasing, fewer than 6 samples, or an input with no fundamental.
+    """
+    t = np.asarray(t_s, float)
+    u = np.asarray(u, float)
+    y = np.asarray(y, float)
+    if not (t.shape == u.shape == y.shape and u.ndim == 1):
+        raise EstimateError(f"times, input and output must be 1-D of equal length, got {t.shape}, {u.shape}, {y.shape}")
+    if u.size < 6:
+        raise EstimateError(f"need at least 6 samples, got {u.size}")
+    if not (np.all(np.isfinite(t)) and np.all(np.isfinite(u)) and np.all(np.isfinite(y))):
+        raise EstimateError("non-finite samples or times in the measurement window")
+    dts = np.diff(t)
+    if np.any(dts <= 0):
+        raise EstimateError("sample times must be strictly increasing")
+    if not (w_rad_s > 0 and periods >= 1):
+        raise EstimateError(f"need w_rad_s > 0 and periods >= 1, got {w_rad_s!r}, {periods!r}")
+    tc = t - t[0]
+    ph = w_rad_s * tc
+    dt_med = float(np.median(dts))
+    base = [np.cos(ph), np.sin(ph), np.ones_like(tc)] + ([tc - tc.mean()] if drift else [])
+    # harmonics below the achieved Nyquist frequency are fitted jointly (on a non-uniform grid
+    # they are not orthogonal to the fundamental), as far as the samples allow
+    hs = [h for h in range(2, harmonics + 1) if h * w_rad_s < math.pi / dt_med]
+    while hs and u.size < 2 * (len(base) + 2 * len(hs)):
+        hs.pop()
+    M = np.column_stack(base + [f(h * ph) for h in hs for f in (np.cos, np.sin)])
+    cu, _ = _ls_phasor(M, u - u.mean())
+    cy, _ = _ls_phasor(M, y - y.mean())
+    U, Y = complex(cu[0], -cu[1]), complex(cy[0], -cy[1])
+    if abs(U) == 0 or not math.isfinite(abs(U)):
+        raise EstimateError(f"input has no fundamental at {w_rad_s:g} rad/s (|U| = {abs(U)!r})")
+    G = Y / U
+    nb = len(base)
+    resid = (y - y.mean()) - M[:, :nb] @ cy[:nb]     # what offset, drift and fundamental leave
+    rms_fund = abs(Y) / math.sqrt(2.0)
+    rms_res = float(np.sqrt(np.mean(resid ** 2)))
+    if rms_res == 0.0:
+        quality = QUALITY_CAP_DB
+    elif rms_fund == 0.0:
+        quality = -QUALITY_CAP_DB
+    else:
+        quality = min(QUALITY_CAP_DB, 20.0 * math.log10(rms_fund / rms_res))
+    harm = cy[nb:]
+    thd = float(np.sqrt(np.sum(harm ** 2)) / abs(Y)) if harm.size and abs(Y) > 0 else 0.0
+    coh = float("nan")
+    if periods >= 2:
+        span = t[-1] - t[0] + dt_med
+        seg = np.minimum(np.floor(tc / span * periods + 1e-9).astype(int), periods - 1)
+        Us, Ys = [], []
+        for i in range(periods):
+            m = seg == i
+            if m.sum() < 4:
+                continue
+            Ms = np.column_stack([np.ones(m.sum()), np.cos(ph[m]), np.sin(ph[m])])
+            a, _ = _ls_phasor(Ms, u[m])
+            b, _ = _ls_phasor(Ms, y[m])
+            Us.append(complex(a[1], -a[2]))
+            Ys.append(complex(b[1], -b[2]))
+        if len(Us) >= 2:
+            Us, Ys = np.array(Us), np.array(Ys)
+            den = float(np.sum(np.abs(Us) ** 2) * np.sum(np.abs(Ys) ** 2))
+            coh = float(abs(np.sum(Ys * np.conj(Us))) ** 2 / den) if den > 0 else 0.0
+    return PointEstimate(
+        w_rad_s=float(w_rad_s), response=complex(G), gain_db=20.0 * math.log10(abs(G)) if abs(G) > 0 else -math.inf,
+        phase_deg=math.degrees(math.atan2(G.imag, G.real)), input_amplitude=abs(U), output_amplitude=abs(Y),
+        quality_db=quality, coherence=min(1.0, coh) if math.isfinite(coh) else coh, thd=thd,
+        periods=int(periods), samples=int(y.size), dt_median_s=dt_med, dt_max_s=float(dts.max()))
+
+
 def unwrap_deg(phases_deg: np.ndarray, start_branch_deg: float | None = None) -> np.ndarray:
     """Unwrap a phase sequence (deg) along the sweep.
 
@@ -154,4 +259,4 @@ def wrap_deg(d: np.ndarray | float) -> np.ndarray | float:
     return (np.asarray(d, float) + 180.0) % 360.0 - 180.0
 
 
-__all__ = ["PointEstimate", "estimate_point", "fundamental", "unwrap_deg", "wrap_deg", "QUALITY_CAP_DB"]
+__all__ = ["PointEstimate", "estimate_point", "estimate_point_t", "fundamental", "unwrap_deg", "wrap_deg", "QUALITY_CAP_DB"]

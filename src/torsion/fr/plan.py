@@ -21,6 +21,8 @@ from torsion.fr.errors import PlanError
 
 #: Injection points (SPEC 4) and the matching Excitation.msg constants.
 INJECTIONS = {"plant_input": 0, "reference": 1, "controller_output": 2}
+#: Sample timebases (see SweepPlan.timebase).
+TIMEBASES = ("samples", "stamps")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -75,6 +77,15 @@ class SweepPlan:
             ``max_settle_s`` (0 = off).
         snap_tol: relative tolerance of the frequency snap of grid points
             (0 = the best of a few period counts; > 0 = the fewest periods that snap within it).
+        timebase: "samples" (uniform: excitation phase w j dt, lock-in over whole
+            periods of equally spaced samples) or "stamps" (the excitation is
+            A sin(w t) with t the sample's stamp since the point start; settling
+            and measuring windows in seconds; the estimate is a least-squares
+            fit at the actual sample times, :func:`torsion.fr.lockin.estimate_point_t`;
+            ``dt_s`` is then the nominal period, used for the schedule and the ETA).
+        dt_factor: stamps: a point is aborted when the median achieved sample
+            time of its window is outside [dt_s / dt_factor, dt_s * dt_factor]
+            or its frequency is at or above pi / median dt.
         output_target: amplitude scheduling from the previous point's gain so
             the output amplitude is about this (0 = off); clipped to
             [amplitude_min, amplitude_max].
@@ -103,6 +114,8 @@ class SweepPlan:
     settle_tol: float = 1e-3
     max_settle_s: float = 5.0
     snap_tol: float = 0.0
+    timebase: str = "samples"
+    dt_factor: float = 2.0
 
     def __post_init__(self) -> None:
         def num(name: str, *, pos: bool = False, nonneg: bool = False, allow_inf: bool = False) -> float:
@@ -139,6 +152,10 @@ class SweepPlan:
         num("settle_tol", nonneg=True)
         num("max_settle_s", nonneg=True)
         num("snap_tol", nonneg=True)
+        if self.timebase not in TIMEBASES:
+            raise PlanError(f"plan field 'timebase' must be one of {list(TIMEBASES)}, got {self.timebase!r}")
+        if not num("dt_factor") > 1:
+            raise PlanError(f"plan field 'dt_factor' must be > 1, got {self.dt_factor!r}")
         amp = num("amplitude")
         if not self.amplitude_schedule and amp == 0:
             raise PlanError("plan field 'amplitude' is zero: a zero excitation measures nothing")
@@ -264,4 +281,4 @@ def log_grid(w_min_rad_s: float, w_max_rad_s: float, points_per_decade: float) -
     return np.logspace(math.log10(w_min_rad_s), math.log10(w_max_rad_s), n)
 
 
-__all__ = ["INJECTIONS", "PointSpec", "SweepPlan", "plan_from_mapping", "log_grid"]
+__all__ = ["INJECTIONS", "TIMEBASES", "PointSpec", "SweepPlan", "plan_from_mapping", "log_grid"]

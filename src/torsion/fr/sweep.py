@@ -20,6 +20,19 @@ peak exceeds ``divergence_growth`` times the point's first period peak). A
 trip aborts the sweep: ``excitation`` returns 0 from then on,
 ``result.status == "aborted"`` and ``result.reason`` says which point, which
 frequency and why.
+
+Timebase ``stamps`` (``plan.timebase``, for a plant sampled at the rate it
+achieves, e.g. the rig): call ``excitation(k, t_s)`` and ``feed(..., t_s=)``
+with the sample's time stamp (s, any origin, strictly increasing); indices must
+increase but may skip. The excitation is A sin(w (t - t_point_start)); a point
+settles for ``settle_s`` seconds and is measured over the next P periods in
+seconds (the samples whose stamps fall in [settle, settle + P 2 pi / w)); the
+point closes at the first sample past the window (that sample starts the next
+point) and is estimated by :func:`torsion.fr.lockin.estimate_point_t`. The
+divergence guard works per period of time. Adaptive settling (``settle_tol``)
+is not applied. Plausibility instead of an exact period: a point whose window's
+median sample time is outside a factor ``dt_factor`` of the nominal ``dt_s``, or
+whose frequency is at or above pi / median dt, aborts the sweep.
 """
 from __future__ import annotations
 
@@ -30,7 +43,7 @@ from typing import Any
 import numpy as np
 
 from torsion.fr.errors import SweepStateError
-from torsion.fr.lockin import PointEstimate, estimate_point, unwrap_deg
+from torsion.fr.lockin import PointEstimate, estimate_point, estimate_point_t, unwrap_deg
 from torsion.fr.plan import PointSpec, SweepPlan
 from torsion.fr.refine import Extremum, candidates, golden_search
 
@@ -139,6 +152,13 @@ class SweepMachine:
         self._period_samples = 1
         self._period_peak = 0.0
         self._first_peak: float | None = None
+        self.stamps = plan.timebase == "stamps"
+        self._t_now = self._t0 = self._t_start = self._t_end = None
+        self._tl: list[float] = []
+        self._ul: list[float] = []
+        self._yl: list[float] = []
+        self._period_i = 0
+        self._point_fed = False
         self.value = 0.0      # excitation at the last sample, its rate (/s) and acceleration (/s^2)
         self.rate = 0.0
         self.accel = 0.0
@@ -171,6 +191,8 @@ class SweepMachine:
     def elapsed_s(self, k: int | None = None) -> float:
         if self._k0 is None:
             return 0.0
+        if self.stamps:
+            return self._t_now - self._t0 + self.plan.dt_s
         k = self._next_k - 1 if k is None else k
         return (k - self._k0 + 1) * self.plan.dt_s
 
@@ -178,6 +200,8 @@ class SweepMachine:
         if self._cur is None:
             return 0.0
         rest = self._cur.total_samples - (k - self._k_start)
+        if self.stamps:
+            rest = self._cur.total_samples - (self._t_now - self._t_start) / self.plan.dt_s
         rest += sum(p.total_samples for p in self._queue)
         if self.plan.refine:
             left = 2 * _REFINE_ETA_POINTS - (self._refine_points if self._refine_started else 0)
@@ -185,8 +209,10 @@ class SweepMachine:
         return rest * self.plan.dt_s
 
     # ------------------------------------------------------------------
-    def excitation(self, k: int) -> float:
-        """Injected value at sample k (call once per sample, k consecutive)."""
+    def excitation(self, k: int, t_s: float | None = None) -> float:
+        """Injected value at sample k (call once per sample, k consecutive; stamps: t_s its time, s)."""
+        if self.stamps:
+            return self._excitation_t(k, t_s)
         if self._next_k is not None and k != self._next_k:
             raise SweepStateError(f"sample {k} given, expected {self._next_k} (samples must be consecutive)")
         if self._fed_k is not None and self._fed_k != k - 1 and not self.finished:
@@ -213,13 +239,91 @@ class SweepMachine:
         self.accel = -p.w_rad_s * p.w_rad_s * self.value
         return self.value
 
-    def feed(self, k: int, input_value: float, output_value: float, command: float | None = None) -> None:
-        """The input/output pair of sample k (after ``excitation(k)``)."""
+    def _excitation_t(self, k: int, t: float | None) -> float:
+        if t is None or not math.isfinite(t):
+            raise SweepStateError(f"timebase 'stamps' needs the time stamp of sample {k}, got {t!r}")
+        if self._next_k is not None and k < self._next_k:
+            raise SweepStateError(f"sample {k} given after sample {self._next_k - 1} (indices must increase)")
+        if self._t_now is not None and not self.finished and t <= self._t_now:
+            self._next_k = k + 1
+            self.abort(f"sample {k} stamp {t:.9f} s is not after the previous one ({self._t_now:.9f} s)", k)
+            return 0.0
+        self._next_k = k + 1
+        self._t_now = t
+        if self._k0 is None:
+            self._k0, self._t0 = k, t
+        if self.finished:
+            self.value = self.rate = self.accel = 0.0
+            return 0.0
+        p = self._cur
+        if p is not None and self._phase == "measuring" and t - self._t_start >= self._t_end:
+            self._finish_point_t(k)
+            p = None
+            if self.finished:
+                self.value = self.rate = self.accel = 0.0
+                return 0.0
+        if p is None:
+            self._start_next(k)
+            if self.finished:
+                self.value = self.rate = self.accel = 0.0
+                return 0.0
+        p = self._cur
+        tau = t - self._t_start
+        if self._phase == "settling" and tau >= p.settle_s:
+            self._phase = "measuring"
+            self._progress(k)
+        ph = p.w_rad_s * tau
+        self.value = p.amplitude * math.sin(ph)
+        self.rate = p.amplitude * p.w_rad_s * math.cos(ph)
+        self.accel = -p.w_rad_s * p.w_rad_s * self.value
+        return self.value
+
+    def _feed_t(self, k: int, input_value: float, output_value: float) -> None:
+        """Stamps: divergence per period of time, and the measurement window."""
+        p = self._cur
+        tau = self._t_now - self._t_start
+        if not self._point_fed:
+            self._point_fed, self._y0 = True, output_value
+        per = int(tau * p.w_rad_s / (2 * math.pi))
+        if per != self._period_i:
+            if self._first_peak is None:
+                self._first_peak = max(self._period_peak, 1e-300)
+            elif self._period_peak > self.plan.divergence_growth * self._first_peak:
+                return self.abort(f"diverging: output peak {self._period_peak:.6g} grew more than "
+                                  f"{self.plan.divergence_growth:g} x its first period's {self._first_peak:.6g}", k)
+            self._period_i, self._period_peak = per, 0.0
+        self._period_peak = max(self._period_peak, abs(output_value - self._y0))
+        if self._phase == "measuring":
+            self._tl.append(tau)
+            self._ul.append(input_value)
+            self._yl.append(output_value)
+
+    def _finish_point_t(self, k: int) -> None:
+        p = self._cur
+        t = np.array(self._tl)
+        if t.size < 6:
+            return self.abort(f"only {t.size} samples in the {p.periods}-period window", k)
+        dt_med = float(np.median(np.diff(t)))
+        f = self.plan.dt_factor
+        if not (self.plan.dt_s / f <= dt_med <= self.plan.dt_s * f):
+            return self.abort(f"median sample time {dt_med:.6g} s in the window is not within a factor {f:g} of "
+                              f"the nominal {self.plan.dt_s:g} s", k)
+        if p.w_rad_s >= math.pi / dt_med:
+            return self.abort(f"w = {p.w_rad_s:.6g} rad/s is at or above the achieved Nyquist frequency "
+                              f"pi / median dt = {math.pi / dt_med:.6g} rad/s", k)
+        est = estimate_point_t(t, np.array(self._ul), np.array(self._yl), p.w_rad_s, p.periods)
+        self._record(p, est)
+
+    def feed(self, k: int, input_value: float, output_value: float, command: float | None = None,
+             t_s: float | None = None) -> None:
+        """The input/output pair of sample k (after ``excitation(k)``; stamps: the same t_s)."""
         if self.finished:
             self._fed_k = k
             return
         if self._next_k is None or k != self._next_k - 1:
             raise SweepStateError(f"feed({k}) without excitation({k}) first")
+        if self.stamps and t_s is not None and t_s != self._t_now:
+            raise SweepStateError(f"feed({k}) at t = {t_s!r} s but excitation({k}) was at {self._t_now!r} s")
         self._fed_k = k
         p = self._cur
         j = k - self._k_start
@@ -234,6 +338,8 @@ class SweepMachine:
         cmd = command if command is not None else (input_value if self.plan.injection == "plant_input" else None)
         if clim > 0 and cmd is not None and abs(cmd) > clim:
             return self.abort(f"command |u| = {abs(cmd):.6g} exceeds command_limit {clim:g}", k)
+        if self.stamps:
+            return self._feed_t(k, input_value, output_value)
         # Divergence: peak of |y - y(point start)| per excitation period.
         if j == 0:
             self._y0 = output_value
@@ -287,6 +393,11 @@ class SweepMachine:
         use = self.plan.settle_tol > 0 and spec.settle_samples >= two
         self._su = np.empty(two if use else 0)
         self._sy = np.empty(two if use else 0)
+        if self.stamps:
+            self._t_start = self._t_now
+            self._t_end = spec.settle_s + spec.periods * 2 * math.pi / spec.w_rad_s
+            self._tl, self._ul, self._yl = [], [], []
+            self._period_i, self._point_fed = 0, False
         if spec.settle_samples == 0:
             self._phase = "measuring"
         self._progress(k)
@@ -366,7 +477,9 @@ class SweepMachine:
 
     def _finish_point(self, k: int) -> None:
         p = self._cur
-        est = estimate_point(self._u, self._y, p.w_rad_s, p.dt_s, p.periods)
+        self._record(p, estimate_point(self._u, self._y, p.w_rad_s, p.dt_s, p.periods))
+
+    def _record(self, p: PointSpec, est: PointEstimate) -> None:
         refined = p.index >= self.base_count
         if refined:
             # Unwrap against the measured point nearest in frequency.

@@ -1,0 +1,151 @@
+"""Stamp-based (non-uniform sampling) frequency-response estimate and sweep (timebase 'stamps')."""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+import scipy.linalg
+
+from torsion.fr import SweepPlan, SweepStateError, gains_for
+from torsion.fr.lockin import estimate_point, estimate_point_t
+from torsion.fr.sweep import SweepMachine
+from torsion.model import ChainModel
+from torsion.params import load
+
+
+def jittered_times(n, dt_s, rng, jitter_s=0.7e-3, grid_s=None):
+    """Sample times with the rig's kind of jitter: nominal dt plus a one-sided exponential
+    delay (p99 about 4.6 x jitter_s) and a little symmetric noise; optionally on a grid."""
+    d = dt_s + rng.exponential(jitter_s / 3, n) + rng.uniform(-0.1e-3, 0.1e-3, n)
+    if grid_s:
+        d = np.maximum(1, np.round(d / grid_s)) * grid_s
+    return np.concatenate([[0.0], np.cumsum(d[:-1])])
+
+
+def test_uniform_case_equals_the_lock_in_estimate():
+    dt, w, P = 1e-3, 2 * math.pi * 5 / (400 * 1e-3), 5     # 400 samples hold exactly 5 periods
+    n = np.arange(400)
+    t = n * dt
+    u = 0.3 * np.sin(w * t + 0.2) + 0.02 * np.cos(3 * w * t) + 1.5
+    y = -2.0 * np.sin(w * t - 1.1) + 0.1 * np.sin(2 * w * t) - 4.0
+    a = estimate_point(u, y, w, dt, P)
+    b = estimate_point_t(t, u, y, w, P)
+    assert abs(b.response / a.response - 1) < 1e-9
+    assert b.thd == pytest.approx(a.thd, rel=1e-6)
+    assert b.coherence == pytest.approx(a.coherence, abs=1e-9)
+    assert b.dt_median_s == pytest.approx(dt) and b.samples == 400
+
+
+def test_jittered_times_through_a_known_model_recover_gain_and_phase():
+    """Continuous sine into th_a' / T of lofaro2008-damped (bounded: the velocity of a free chain
+    under a sine torque is a sine plus a constant), sampled at jittered times, ~7 ms."""
+    rng = np.random.default_rng(3)
+    model = ChainModel(load("lofaro2008-damped"), "torque")
+    import scipy.signal
+    sys_ = scipy.signal.StateSpace(model.A, model.B, model.C[[model.output_index("velocity[0]")]],
+                                   model.D[[model.output_index("velocity[0]")]])
+    h = 2e-5
+    for w in (12.0, 35.0, 60.0):
+        P = 6
+        t_settle = 4.0
+        t_end = t_settle + P * 2 * math.pi / w + 0.05
+        grid = np.arange(0.0, t_end, h)
+        u_g = 0.05 * np.sin(w * grid)
+        _, y_g, _ = scipy.signal.lsim(sys_, u_g, grid)
+        ts = t_settle + jittered_times(2000, 7e-3, rng)
+        ts = ts[ts < t_settle + P * 2 * math.pi / w]
+        y = np.interp(ts, grid, y_g)
+        u = 0.05 * np.sin(w * ts)
+        est = estimate_point_t(ts, u, y, w, P)
+        G = model.frequency_response(np.array([w]), "velocity[0]")[0]
+        err_db = est.gain_db - 20 * math.log10(abs(G))
+        err_deg = (est.phase_deg - math.degrees(np.angle(G)) + 180) % 360 - 180
+        # residual transient of the damped resonance after 4 s and interpolation on the 20 us
+        # grid: both far below 0.02 dB / 0.1 deg
+        assert abs(err_db) < 0.02 and abs(err_deg) < 0.1, (w, err_db, err_deg)
+        assert est.quality_db > 40 and est.coherence > 0.999
+        assert 7e-3 < est.dt_median_s < 7.5e-3 and est.dt_max_s > est.dt_median_s
+
+
+def run_stamp_sweep(model, plan, loop, rng, grid_s=1e-4, jitter_s=0.7e-3, t_max_s=60.0, period_s=None):
+    """Sweep a model sampled at jittered times (multiples of grid_s), command held (exact ZOH)
+    from each sample to the next: what the rig does with zero latency."""
+    d = model.discretize(grid_s)
+    Ad, Bd = d.Ad, d.Bd.reshape(-1)
+    i_pos, i_vel = model.output_index("position[0]"), model.output_index("velocity[0]")
+    C = model.C
+    # Phi_n = Ad^n, Gam_n = sum_{i<n} Ad^i Bd for the step counts used
+    powers = {}
+
+    def step(n):
+        if n not in powers:
+            Phi = np.linalg.matrix_power(Ad, n)
+            Gam = sum(np.linalg.matrix_power(Ad, i) @ Bd for i in range(n))
+            powers[n] = (Phi, Gam)
+        return powers[n]
+    sweep = SweepMachine(plan)
+    x = np.zeros(model.A.shape[0])
+    t, k = 0.0, 0
+    while not sweep.finished and t < t_max_s:
+        yv = C @ x
+        r = sweep.excitation(k, t)
+        u = loop.command(r, yv[i_pos], yv[i_vel])
+        sweep.feed(k, u, yv[i_pos], command=u, t_s=t)
+        n = max(1, int(round(((period_s or plan.dt_s) + rng.exponential(jitter_s / 3)) / grid_s)))
+        Phi, Gam = step(n)
+        x = Phi @ x + Gam * u
+        t += n * grid_s
+        k += 1
+    return sweep
+
+
+def test_stamp_sweep_of_a_jittered_zoh_plant_matches_the_discrete_model():
+    rng = np.random.default_rng(7)
+    p = load("lofaro2008")
+    model = ChainModel(p, "duty")
+    plan = SweepPlan(dt_s=7e-3, frequencies_rad_s=(10.0, 20.0, 40.0, 60.0), amplitude=0.05, settle_s=1.5,
+                     measure_periods=4, refine=False, timebase="stamps")
+    sweep = run_stamp_sweep(model, plan, gains_for(p, 5.0, 1.0, "duty"), rng)
+    res = sweep.result
+    assert res is not None and res.status == "complete", res and res.reason
+    assert len(res.points) == 4
+    dts = [pt.estimate.dt_median_s for pt in res.points]
+    # the held command over [t_k, t_k+1): the exact ZOH discretization at the mean period
+    # (the mean, not the median: the hold's delay is half the mean interval)
+    for pt in res.points:
+        w = pt.w_rad_s
+        T = 7e-3 + 0.7e-3 / 3           # mean of the simulated intervals (rounding to 0.1 ms is unbiased)
+        dd = model.discretize(T)
+        z = np.exp(1j * w * T)
+        c = model.C[model.output_index("position[0]")]
+        Gd = c @ np.linalg.solve(z * np.eye(dd.Ad.shape[0]) - dd.Ad, dd.Bd.reshape(-1))
+        err_db = pt.gain_db - 20 * math.log10(abs(Gd))
+        err_deg = (pt.estimate.phase_deg - math.degrees(np.angle(Gd)) + 180) % 360 - 180
+        # jitter (0.23 ms std about a 7.2 ms mean) perturbs the equivalent hold: second order in
+        # w x jitter (<= 1e-4 at 60 rad/s) for the gain, first order averaged out for the phase;
+        # bound 0.1 dB and 0.5 deg
+        assert abs(err_db) < 0.1 and abs(err_deg) < 0.5, (w, err_db, err_deg)
+        assert pt.estimate.quality_db > 30
+    assert all(6.9e-3 < d < 7.6e-3 for d in dts), dts
+
+
+def test_stamps_plausibility_aborts_on_a_slow_loop_and_on_stamps_going_back():
+    p = load("lofaro2008")
+    model = ChainModel(p, "duty")
+    plan = SweepPlan(dt_s=2e-3, frequencies_rad_s=(10.0,), amplitude=0.05, settle_s=0.2, refine=False,
+                     timebase="stamps", dt_factor=2.0)
+    # the loop really runs at ~7 ms: a factor 3.6 from the nominal 2 ms
+    sweep = run_stamp_sweep(model, plan, gains_for(p, 5.0, 1.0, "duty"), np.random.default_rng(1), t_max_s=10,
+                            period_s=7e-3)
+    assert sweep.aborted and "median sample time" in sweep.result.reason, sweep.result
+    s = SweepMachine(SweepPlan(dt_s=7e-3, frequencies_rad_s=(10.0,), amplitude=0.05, refine=False,
+                               timebase="stamps"))
+    s.excitation(0, 1.0)
+    s.feed(0, 0.0, 0.0, t_s=1.0)
+    assert s.excitation(1, 1.0) == 0.0 and s.aborted and "not after" in s.result.reason
+    with pytest.raises(SweepStateError, match="time stamp"):
+        SweepMachine(SweepPlan(dt_s=7e-3, frequencies_rad_s=(10.0,), amplitude=0.05,
+                               timebase="stamps")).excitation(0)
+    with pytest.raises(Exception, match="timebase"):
+        SweepPlan(dt_s=7e-3, timebase="wall")
