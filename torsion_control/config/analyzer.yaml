@@ -6,6 +6,8 @@ analyzer:
     injection: plant_input        # plant_input | reference | controller_output
     input: torque                 # torque | voltage | duty
     control_period_s: 0.001
+    timebase: samples             # samples (lockstep plant) | stamps (the rig: measured sample times)
+    dt_factor: 2.0                # stamps: median sample time within this factor of control_period_s
     output: "position[0]"         # th_a
     w_min_rad_s: 20.0
     w_max_rad_s: 1000.0

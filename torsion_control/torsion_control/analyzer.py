@@ -8,6 +8,14 @@ Injection points (parameter ``injection``):
   controller_output  loop gain: takes the controller's Command on ``command_raw`` (remap it there), adds
                      the excitation, publishes ``command``; response L = -controller / command
 
+Timebase (parameter ``timebase``): ``samples`` (default; a lockstep plant with a fixed period: the
+first State's dt_s must equal ``control_period_s``) or ``stamps`` (a plant sampled at the rate it
+achieves, e.g. the rig driver: the excitation is A sin(w t) with t the State's header stamp since
+the point start, windows in seconds, a least-squares estimate at the actual sample times,
+``control_period_s`` the nominal period; see torsion.fr.sweep). With ``stamps`` the Excitation
+messages carry header.frame_id "timebase=stamps" so an offline recompute uses the same estimator.
+For the rig use ``input: duty`` (it accepts only MODE_DUTY).
+
 Publishes ``excitation`` (torsion_msgs/Excitation, every sample, the raw input for offline Bode),
 ``sweep_progress`` (SweepProgress, also logged), ``frequency_point`` (one per point) and
 ``frequency_response`` (final). A guard trip stops the excitation, commands zero (plant_input,
@@ -30,7 +38,7 @@ from torsion import params as params_mod
 from torsion.cli._common import dump_json
 from torsion.fr import INJECTIONS, StabilizingLoop, SweepMachine, gains_for, plan_from_mapping
 from torsion_plant.ros_io import (COMMAND_TOPIC, CONTROL_QOS, LATCHED_QOS, REFERENCE_TOPIC, STATE_TOPIC,
-                                  ParamSchema, run)
+                                  ParamSchema, run, stamp_ns)
 
 #: Publishers of per-sample signals keep a deep history, so a recorder that falls behind for a
 #: while still receives every sample (reliable delivery from the writer's history).
@@ -42,7 +50,9 @@ MODES = {"torque": Command.MODE_TORQUE, "voltage": Command.MODE_VOLTAGE, "duty":
 SCHEMA = ParamSchema({
     "injection": ("plant_input", "plant_input | reference | controller_output"),
     "input": ("torque", "command kind the plant takes: torque | voltage | duty (plant_input, controller_output)"),
-    "control_period_s": (1e-3, "loop period, s; must equal State.dt_s"),
+    "control_period_s": (1e-3, "loop period, s; timebase samples: must equal State.dt_s; stamps: the nominal period"),
+    "timebase": ("samples", "samples (uniform, lockstep) | stamps (State header stamps: non-uniform sampling, the rig)"),
+    "dt_factor": (2.0, "stamps: abort a point whose median sample time is not within this factor of control_period_s"),
     "output": ("position[0]", "measured output: position[i] | velocity[i] | current"),
     "w_min_rad_s": (20.0, "grid start, rad/s"),
     "w_max_rad_s": (1000.0, "grid end, rad/s (below pi / control_period_s)"),
@@ -90,7 +100,8 @@ class Analyzer(Node):
         plan = plan_from_mapping({
             k: p[k] for k in ("w_min_rad_s", "w_max_rad_s", "points_per_decade", "amplitude", "settle_periods",
                               "settle_s", "settle_tol", "max_settle_s", "measure_periods", "refine", "refine_tol",
-                              "output_limit", "command_limit", "divergence_growth", "output_target", "injection")},
+                              "output_limit", "command_limit", "divergence_growth", "output_target", "injection", "timebase",
+                              "dt_factor")},
             dt_s=p["control_period_s"], amplitude_schedule=_pairs(p["amplitude_schedule"]),
             frequencies_rad_s=tuple(float(w) for w in p["frequencies_rad_s"].split(",") if w.strip()),
             amplitude_max=p["amplitude_max"] or math.inf)
@@ -106,6 +117,10 @@ class Analyzer(Node):
         self.raw_of: dict[int, Command] = {}
         self.cmd = Command(mode=MODES[p["input"]])
         self.exc = Excitation(injection=INJECTIONS[self.inj])
+        self.stamps = p["timebase"] == "stamps"
+        if self.stamps:
+            self.exc.header.frame_id = "timebase=stamps"     # offline recompute: the stamp estimator
+        self.t0_ns = None
         self.ref = Reference()
         self.cmd_pub = self.create_publisher(Command, COMMAND_TOPIC, RECORDED_QOS)
         self.exc_pub = self.create_publisher(Excitation, "excitation", RECORDED_QOS)
@@ -125,7 +140,8 @@ class Analyzer(Node):
         self.create_timer(0.1, self.on_timer)
         self.get_logger().info(
             f"sweep {self.inj}: {self.sweep.base_count} points {plan.grid()[0]:.4g}..{plan.grid()[-1]:.4g} rad/s, "
-            f"base grid {plan.duration_s():.1f} s simulated, output {p['output']}, dt {plan.dt_s:g} s")
+            f"base grid {plan.duration_s():.1f} s simulated, output {p['output']}, dt {plan.dt_s:g} s, "
+            f"timebase {p['timebase']}")
 
     def wait_for_subscribers(self, pubs, n: int) -> None:
         """Block until every publisher has n subscribers (graph updates need no spinning)."""
@@ -155,19 +171,24 @@ class Analyzer(Node):
                     self.cmd_pub.publish(self.cmd)
                 self.get_logger().warning(f"State {k} republished by the plant: answer re-sent")
             return
+        t = None
+        if self.stamps:
+            if self.t0_ns is None:
+                self.t0_ns = stamp_ns(s.header.stamp)
+            t = (stamp_ns(s.header.stamp) - self.t0_ns) * 1e-9
         if not self.seen_state:
             self.seen_state = True
-            if abs(s.dt_s - self.sweep.plan.dt_s) > 1e-9 * self.sweep.plan.dt_s:
+            if not self.stamps and abs(s.dt_s - self.sweep.plan.dt_s) > 1e-9 * self.sweep.plan.dt_s:
                 self.sweep.abort(f"State.dt_s = {s.dt_s:g} s but control_period_s = {self.sweep.plan.dt_s:g} s")
         y = self.out_get(s)
-        r = self.sweep.excitation(k)
+        r = self.sweep.excitation(k, t) if self.stamps else self.sweep.excitation(k)
         self.publish_excitation(s, k, r)      # before feed: feed may close the point
         if self.inj == "plant_input":
             u = self.loop.command(r, s.position[0], s.velocity[0]) if not self.sweep.finished else 0.0
-            self.sweep.feed(k, u, y, command=u)
+            self.sweep.feed(k, u, y, command=u, t_s=t)
             self.publish_command(s, 0.0 if self.sweep.aborted else u)
         elif self.inj == "reference":
-            self.sweep.feed(k, r, y)
+            self.sweep.feed(k, r, y, t_s=t)
             ref = self.ref
             ref.header.stamp = s.header.stamp
             ref.sample_index = k

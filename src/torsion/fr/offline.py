@@ -11,6 +11,13 @@ window (a whole number of periods by construction) and the same
     plant_input         u = command,        y = output       (G = Y/U)
     reference           u = excitation,     y = output       (closed loop Y/R)
     controller_output   u = command,        y = excitation - command (= -controller output; loop gain)
+
+A run with timebase ``stamps`` (the analyzer sets Excitation header.frame_id to
+"timebase=stamps"; a State dt_s that varies is taken as the same sign) is
+recomputed with :func:`torsion.fr.lockin.estimate_point_t` at the recorded header
+stamps of the window's samples (the window is P periods in seconds, not a whole
+number of samples); a window with up to 5 % of its samples missing from the
+recording is still estimated (the count is reported in the point).
 """
 from __future__ import annotations
 
@@ -21,13 +28,17 @@ from typing import Any
 import numpy as np
 
 from torsion.fr.errors import EstimateError
-from torsion.fr.lockin import estimate_point, unwrap_deg
+from torsion.fr.lockin import estimate_point, estimate_point_t, unwrap_deg
 from torsion.fr.refine import locate
 
 #: Excitation.injection constants -> plan injection names.
 INJECTION_NAMES = {0: "plant_input", 1: "reference", 2: "controller_output"}
 #: plant-model output name -> State field path.
 STATE_FIELDS = {"current": "motor_current", "torque": "torque"}
+#: Excitation header.frame_id of a stamp-timebase run.
+STAMPS_MARK = "timebase=stamps"
+#: stamps: largest fraction of a window's samples that may be missing from the recording.
+MAX_MISSING_FRACTION = 0.05
 
 
 def state_field(output: str) -> str:
@@ -48,6 +59,12 @@ def recompute(excitation: dict[str, np.ndarray], command: dict[str, np.ndarray],
     if dts.size == 0:
         raise EstimateError("no State dt_s recorded: cannot tell the sample period")
     dt = float(np.median(dts))
+    frames = excitation.get("header.frame_id")
+    stamps = (frames is not None and any(str(f) == STAMPS_MARK for f in np.asarray(frames).tolist())) \
+        or (dts.size > 2 and float(dts.max() - dts.min()) > 1e-6 * dt)
+    if stamps and "header.stamp" not in excitation:
+        raise EstimateError("a stamp-timebase run needs the Excitation header stamps")
+    t_exc = np.asarray(excitation.get("header.stamp", np.zeros(ek.size)), np.int64)
     y_of = dict(zip(sk.tolist(), yv.tolist()))
     cmd_of = dict(zip(np.asarray(command["state_index"], np.int64).tolist(),
                       np.asarray(command["value"], float).tolist())) if command else {}
@@ -65,6 +82,10 @@ def recompute(excitation: dict[str, np.ndarray], command: dict[str, np.ndarray],
         w = float(w_all[sel[0]])
         gaps = int(np.sum(np.diff(ks) - 1)) if ks.size > 1 else 0
         missing = [int(k) for k in ks if k not in y_of or (inj != "reference" and k not in cmd_of)]
+        if stamps:
+            pt = _stamp_point(int(p), w, ks, sel, missing, y_of, cmd_of, val, amp, t_exc, inj)
+            (points if "gain_db" in pt else skipped).append(pt)
+            continue
         if gaps or missing:
             # A lossy recording (a recorder that fell behind): the window is not whole, so the
             # point cannot be recomputed exactly; say so rather than estimate from a broken window.
@@ -99,10 +120,36 @@ def recompute(excitation: dict[str, np.ndarray], command: dict[str, np.ndarray],
     pk, dp = ext.get("peak"), ext.get("dip")
     if not points:
         raise EstimateError(f"no point could be recomputed: every measurement window has missing samples {skipped}")
-    return {"injection": inj, "dt_s": dt, "output": output, "points": points, "skipped_points": skipped,
+    return {"injection": inj, "dt_s": dt, "timebase": "stamps" if stamps else "samples", "output": output, "points": points, "skipped_points": skipped,
             "w_r_rad_s": pk.w_rad_s if pk else math.nan, "w_ar_rad_s": dp.w_rad_s if dp else math.nan,
             "peak_db": pk.gain_db if pk else math.nan, "dip_db": dp.gain_db if dp else math.nan,
             "peak_to_dip_db": (pk.gain_db - dp.gain_db) if (pk and dp) else math.nan}
+
+
+def _stamp_point(p, w, ks, sel, missing, y_of, cmd_of, val, amp, t_exc, inj) -> dict[str, Any]:
+    """One stamp-timebase point from the samples present in the recording (see the module docstring)."""
+    if len(missing) > MAX_MISSING_FRACTION * ks.size:
+        return {"point_index": p, "w_rad_s": w, "samples_without_state_or_command": len(missing),
+                "samples": int(ks.size)}
+    keep = np.array([int(k) not in set(missing) for k in ks])
+    ks, sel = ks[keep], sel[keep]
+    t = (t_exc[sel] - t_exc[sel[0]]) * 1e-9
+    y = np.array([y_of[int(k)] for k in ks])
+    e = val[sel]
+    if inj == "reference":
+        u = e
+    else:
+        u = np.array([cmd_of[int(k)] for k in ks])
+        if inj == "controller_output":
+            y = e - u
+    dt_med = float(np.median(np.diff(t))) if t.size > 1 else math.nan
+    periods = max(1, int(round((t[-1] - t[0] + dt_med) * w / (2 * math.pi))))
+    est = estimate_point_t(t, u, y, w, periods)
+    return {"point_index": p, "w_rad_s": w, "gain_db": est.gain_db, "phase_deg": est.phase_deg,
+            "amplitude": float(amp[sel[0]]), "periods": periods, "quality_db": est.quality_db,
+            "coherence": est.coherence, "thd": est.thd, "response": est.response,
+            "dt_median_s": est.dt_median_s, "dt_max_s": est.dt_max_s,
+            "samples_missing_from_recording": len(missing)}
 
 
 def read_bag_signals(bag: str | os.PathLike, *, output: str = "position[0]", prefix: str = "") -> tuple[dict, dict, dict]:
@@ -117,8 +164,8 @@ def read_bag_signals(bag: str | os.PathLike, *, output: str = "position[0]", pre
                 return t
         raise EstimateError(f"bag {bag} has no {name!r} topic; it has {sorted(topics)}")
     exc = field_arrays(b, find("excitation"), ["sample_index", "injection", "point_index", "w_rad_s", "amplitude",
-                                               "value", "measuring"])
-    st = field_arrays(b, find("state"), ["sample_index", "dt_s", state_field(output)])
+                                               "value", "measuring", "header.stamp", "header.frame_id"])
+    st = field_arrays(b, find("state"), ["sample_index", "dt_s", state_field(output), "header.stamp"])
     inj = INJECTION_NAMES.get(int(exc["injection"][0]), "plant_input") if exc["injection"].size else "plant_input"
     cmd = {}
     if inj != "reference":

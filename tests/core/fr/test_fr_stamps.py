@@ -85,12 +85,16 @@ def run_stamp_sweep(model, plan, loop, rng, grid_s=1e-4, jitter_s=0.7e-3, t_max_
             powers[n] = (Phi, Gam)
         return powers[n]
     sweep = SweepMachine(plan)
+    sweep.rec = []
     x = np.zeros(model.A.shape[0])
     t, k = 0.0, 0
     while not sweep.finished and t < t_max_s:
         yv = C @ x
         r = sweep.excitation(k, t)
         u = loop.command(r, yv[i_pos], yv[i_vel])
+        cur = sweep.current
+        sweep.rec.append((k, t, r, sweep.measuring, cur.index if cur else 0, cur.w_rad_s if cur else 0.0,
+                          u, yv[i_pos]))
         sweep.feed(k, u, yv[i_pos], command=u, t_s=t)
         n = max(1, int(round(((period_s or plan.dt_s) + rng.exponential(jitter_s / 3)) / grid_s)))
         Phi, Gam = step(n)
@@ -149,3 +153,29 @@ def test_stamps_plausibility_aborts_on_a_slow_loop_and_on_stamps_going_back():
                                timebase="stamps")).excitation(0)
     with pytest.raises(Exception, match="timebase"):
         SweepPlan(dt_s=7e-3, timebase="wall")
+
+
+def test_offline_recompute_of_a_stamp_run_equals_the_online_points():
+    from torsion.fr.offline import STAMPS_MARK, recompute
+    rng = np.random.default_rng(11)
+    p = load("lofaro2008")
+    model = ChainModel(p, "duty")
+    plan = SweepPlan(dt_s=7e-3, frequencies_rad_s=(15.0, 45.0), amplitude=0.05, settle_s=1.0,
+                     measure_periods=4, refine=False, timebase="stamps")
+    sweep = run_stamp_sweep(model, plan, gains_for(p, 5.0, 1.0, "duty"), rng)
+    assert sweep.result.status == "complete"
+    k, t, r, meas, pidx, w, u, y = (np.array(c) for c in zip(*sweep.rec))
+    t_ns = np.round((t + 1000.0) * 1e9).astype(np.int64)     # stamps with an arbitrary origin
+    exc = {"sample_index": k, "injection": np.zeros(k.size, int), "point_index": pidx, "w_rad_s": w,
+           "amplitude": np.full(k.size, 0.05), "value": r, "measuring": meas, "header.stamp": t_ns,
+           "header.frame_id": np.array([STAMPS_MARK] * k.size)}
+    st = {"sample_index": k, "dt_s": np.concatenate([[7e-3], np.diff(t)]), "position[0]": y, "header.stamp": t_ns}
+    off = recompute(exc, {"state_index": k, "value": u}, st)
+    assert off["timebase"] == "stamps" and len(off["points"]) == 2
+    for a, b in zip(off["points"], sweep.result.points):
+        assert a["w_rad_s"] == b.w_rad_s
+        # the same samples and estimator; stamps rounded to 1 ns
+        assert abs(a["gain_db"] - b.gain_db) < 1e-5 and abs(a["phase_deg"] - b.phase_deg) < 1e-4
+    # without the mark, the varying dt_s alone selects the stamp estimator
+    exc.pop("header.frame_id")
+    assert recompute(exc, {"state_index": k, "value": u}, st)["timebase"] == "stamps"
