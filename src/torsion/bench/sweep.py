@@ -16,30 +16,13 @@ import tempfile
 import time
 from pathlib import Path
 
-from torsion.bench._proc import Proc
+from torsion.bench._proc import Proc, claim_domain
 
 
 def add_arguments(p) -> None:
     p.add_argument("--points", type=int, default=40, help="grid points (default 40)")
     p.add_argument("--settle-s", type=float, default=0.3, help="settling per point, s (default 0.3)")
     p.add_argument("--timeout", type=float, default=600.0, help="wall-clock limit of the node sweep, s")
-
-
-def _claim_domain():
-    """A ROS_DOMAIN_ID no other bench/test session holds (flock'ed file per id, as tests/conftest.py)."""
-    import fcntl
-    import os
-    import random
-    ids = list(range(1, 101))
-    random.shuffle(ids)
-    for i in ids:
-        fh = open(f"/tmp/torsion-ros-domain-{i}.lock", "w")
-        try:
-            fcntl.flock(fh, fcntl.LOCK_EX | fcntl.LOCK_NB)
-            return i, fh
-        except OSError:
-            fh.close()
-    return int(os.environ.get("ROS_DOMAIN_ID", "0")), None
 
 
 def _plan_kw(args) -> dict:
@@ -62,8 +45,7 @@ def run(args) -> dict:
         res_file = Path(tmp) / "result.json"
         params = {**kw, "refine": False, "injection": "plant_input", "input": "torque", "control_period_s": 1e-3,
                   "loop_w_rad_s": 20.0, "result_file": str(res_file), "linger_s": 0.2}
-        domain, lock = _claim_domain()
-        env = {"ROS_DOMAIN_ID": str(domain), "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST"}
+        env = {"ROS_DOMAIN_ID": str(claim_domain()), "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST"}
         t0 = time.monotonic()
         with Proc("torsion_control", "analyzer", params=params, env=env) as an, \
                 Proc("torsion_plant", "plant", params={"params": "lofaro2008", "joint_states_every": 0}, env=env):
@@ -71,8 +53,6 @@ def run(args) -> dict:
             wall = time.monotonic() - t0
             if code != 0:
                 raise RuntimeError(f"analyzer exited {code}:\n{an.log()[-2000:]}")
-        if lock is not None:
-            lock.close()
         res = json.loads(res_file.read_text())
     n = len(res["points"])
     sweep_wall = float(res["wall_s"])

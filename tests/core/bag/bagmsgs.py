@@ -51,26 +51,5 @@ def clock_cdr(types: MessageTypes, t_ns: int) -> bytes:
     return bytes(types.typestore.serialize_cdr(msg, "rosgraph_msgs/msg/Clock"))
 
 
-# -- helpers for the ROS and JS bag tests (local copies: ``from conftest import ...`` can resolve to
-#    another folder's conftest.py module when several are collected in one session) --------------------
-def wait_for(pred, timeout: float, interval: float = 0.01, spin=None):
-    """Poll pred() (spinning ``spin()`` between polls) until true or timeout."""
-    import time
-    end = time.monotonic() + timeout
-    while time.monotonic() < end:
-        if spin is not None:
-            spin()
-        v = pred()
-        if v:
-            return v
-        if spin is None:
-            time.sleep(interval)
-    return pred()
-
-
-def executable(package: str, name: str):
-    """Where ``ros2 run package name`` finds the executable."""
-    from pathlib import Path
-
-    from ament_index_python.packages import get_package_prefix
-    return Path(get_package_prefix(package)) / "lib" / package / name
+# -- helpers for the ROS and JS bag tests: the shared ones (tests/torsion_testing.py) ----------
+from torsion_testing import executable, wait_for  # noqa: E402,F401
