@@ -293,7 +293,9 @@ class Analyzer(Node):
     def on_timer(self) -> None:
         if self.held is not None and self.ready_to_start():
             s, self.held = self.held, None
-            self.on_state(s)
+            if not self.stamps:
+                self.on_state(s)      # lockstep: the plant waits for this answer
+            # stamps: the plant samples on its own; start from the next (fresh) State
             return
         if self.finished_wall is not None and time.monotonic() - self.finished_wall >= self.p["linger_s"]:
             self.done = True

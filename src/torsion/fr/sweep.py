@@ -29,7 +29,8 @@ settles for ``settle_s`` seconds and is measured over the next P periods in
 seconds (the samples whose stamps fall in [settle, settle + P 2 pi / w)); the
 point closes at the first sample past the window (that sample starts the next
 point) and is estimated by :func:`torsion.fr.lockin.estimate_point_t`. The
-divergence guard works per period of time. Adaptive settling (``settle_tol``)
+divergence guard works per period of time (its reference is the first period in
+which the output moved). Adaptive settling (``settle_tol``)
 is not applied. Plausibility instead of an exact period: a point whose window's
 median sample time is outside a factor ``dt_factor`` of the nominal ``dt_s``, or
 whose frequency is at or above pi / median dt, aborts the sweep.
@@ -287,7 +288,9 @@ class SweepMachine:
         per = int(tau * p.w_rad_s / (2 * math.pi))
         if per != self._period_i:
             if self._first_peak is None:
-                self._first_peak = max(self._period_peak, 1e-300)
+                # the reference is the first period in which the output moved at all (a quantized
+                # rig position may not change a count while the drive comes up)
+                self._first_peak = self._period_peak if self._period_peak > 0 else None
             elif self._period_peak > self.plan.divergence_growth * self._first_peak:
                 return self.abort(f"diverging: output peak {self._period_peak:.6g} grew more than "
                                   f"{self.plan.divergence_growth:g} x its first period's {self._first_peak:.6g}", k)
