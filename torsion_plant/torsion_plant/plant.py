@@ -191,6 +191,17 @@ class PlantNode(Node):
             self.publish_state()
 
 
+    def close(self) -> None:
+        """Before the node goes: let every subscriber (a recorder) acknowledge what was sent."""
+        from rclpy.duration import Duration
+        for pub in (self.state_pub, self.js_pub, self.clock_pub):
+            if pub is not None:
+                try:
+                    pub.wait_for_all_acked(Duration(seconds=2.0))
+                except Exception:  # noqa: BLE001 - context already shut down (SIGINT): nothing to wait for
+                    pass
+
+
 def main(args=None) -> int:
     return run(PlantNode, args)
 

@@ -52,4 +52,8 @@ def clock_cdr(types: MessageTypes, t_ns: int) -> bytes:
 
 
 # -- helpers for the ROS and JS bag tests: the shared ones (tests/torsion_testing.py) ----------
+import sys  # noqa: E402
+from pathlib import Path  # noqa: E402
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[2]))  # tests/ (also for subprocesses importing this)
 from torsion_testing import executable, wait_for  # noqa: E402,F401
