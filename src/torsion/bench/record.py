@@ -39,8 +39,8 @@ def add_arguments(p) -> None:
     p.add_argument("--count", type=int, default=40000, help="State messages per run (default 40000)")
     p.add_argument("--rates", default="40000,30000,20000,15000,10000,5000",
                    help="target rates to try below the publisher's maximum, msgs/s (comma-separated)")
-    p.add_argument("--publisher-depth", type=int, default=100,
-                   help="keep-last depth of the publisher (default 100, as the plant's CONTROL_QOS); a lost "
+    p.add_argument("--publisher-depth", type=int, default=1000,
+                   help="keep-last depth of the publisher (default 1000, as the plant's CONTROL_QOS); a lost "
                         "packet is only repaired while the writer still holds the sample")
     p.add_argument("--niceness", type=int, default=0, help="recorder niceness (negative needs root)")
     p.add_argument("--keep", action="store_true", help="keep the bags (printed as bag_dir)")
