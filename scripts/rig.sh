@@ -1,16 +1,21 @@
 #!/usr/bin/env bash
-# The rig stack without launch files: rig emulator + rig driver + a controller + the analyzer,
-# each its own process (the physical rig: give --ports to skip the emulator).
+# The rig stack without launch files: rig emulator + rig driver + a controller + the analyzer
+# (+ the recorder), each its own process (the physical rig: give --ports to skip the emulator).
+# The analyzer sweeps with timebase stamps (the rig samples at the rate it achieves) in duty;
+# the script waits until the sweep is done and prints where the result and the bag are.
 #
 #   scripts/rig.sh [CONTROLLER] [options] [-p key:=value ...]
 #     CONTROLLER        torsion_control executable, e.g. p_controller (default: none = open loop,
-#                       the analyzer injects at the plant input)
-#     --duration S      wall seconds to run (default 20)
+#                       the analyzer injects duty at the plant input, with its weak PD loop)
+#     --duration S      wall seconds to run at most (default 120; the sweep ends sooner)
+#     --freqs LIST      sweep frequencies, rad/s, comma-separated (default 10,15,25,40,60,100,150)
+#     --amplitude A     excitation amplitude, duty (default 0.05)
 #     --pole P          emulator drive pole, rad/s (default 0 = none; the thesis found ~70)
 #     --encoder-baud B  (default 9600)   --drive-baud B (default 38400)
 #     --period S        driver minimum cycle period, s (default 0.007: the thesis' 142 Hz)
 #     --ports M,L,D     use these serial ports (the real rig) instead of the emulator
 #     --no-analyzer     do not start the analyzer
+#     --no-bag          do not record a bag
 #     -p key:=value     controller parameter override (repeatable)
 #   Parts whose executables are not installed yet are skipped, saying so. Logs go to
 #   $LOG_DIR (default a new /tmp/rig.XXXX); each part's last lines are printed at the end.
@@ -18,15 +23,16 @@ set -euo pipefail
 ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 CTL=none
 if [ $# -gt 0 ] && [[ $1 != -* ]]; then CTL=$1; shift; fi
-DURATION=20 POLE=0 EBAUD=9600 DBAUD=38400 PERIOD=0.007 PORTS="" ANALYZER=1 OVR=()
+DURATION=120 FREQS=10,15,25,40,60,100,150 AMP=0.05 BAG=1 POLE=0 EBAUD=9600 DBAUD=38400 PERIOD=0.007 PORTS="" ANALYZER=1 OVR=()
 while [ $# -gt 0 ]; do
   case $1 in
     --duration) DURATION=$2; shift 2;; --pole) POLE=$2; shift 2;;
     --encoder-baud) EBAUD=$2; shift 2;; --drive-baud) DBAUD=$2; shift 2;;
     --period) PERIOD=$2; shift 2;; --ports) PORTS=$2; shift 2;;
     --no-analyzer) ANALYZER=0; shift;;
+    --freqs) FREQS=$2; shift 2;; --amplitude) AMP=$2; shift 2;; --no-bag) BAG=0; shift;;
     -p) OVR+=(-p "$2"); shift 2;;
-    -h|--help) sed -n '2,17p' "$0"; exit 0;;
+    -h|--help) sed -n '2,22p' "$0"; exit 0;;
     *) echo "unknown option $1" >&2; exit 2;;
   esac
 done
@@ -83,23 +89,65 @@ if [ "$CTL" != none ]; then
     say "controller $CTL is not installed yet: skipped (open loop instead)"
   fi
 fi
+AN_PID="" WAIT_SUBS=0
+if [ $ANALYZER = 1 ] && [ $BAG = 1 ]; then
+  EXE="$LIB/torsion_control/lib/torsion_control/recorder"
+  if [ -x "$EXE" ]; then
+    setsid "$EXE" --ros-args -p "bag:=$LOG_DIR/bag" -p "topics:=state:torsion_msgs/msg/State,command:torsion_msgs/msg/Command,excitation:torsion_msgs/msg/Excitation,reference:torsion_msgs/msg/Reference" \
+      >"$LOG_DIR/recorder.log" 2>&1 & pids+=($!)
+    WAIT_SUBS=1
+    say "recorder started: $LOG_DIR/bag"
+  else
+    say "recorder is not installed yet: no bag"; BAG=0
+  fi
+fi
 if [ $ANALYZER = 1 ]; then
   EXE="$LIB/torsion_control/lib/torsion_control/analyzer"
   if [ -x "$EXE" ]; then
-    setsid "$EXE" --ros-args -p "injection:=$INJ" -p input:=duty -p "control_period_s:=$PERIOD" \
-      -p w_min_rad_s:=5.0 -p w_max_rad_s:=200.0 -p points_per_decade:=5.0 -p amplitude:=0.05 \
-      -p "result_file:=$LOG_DIR/analyzer_result.json" >"$LOG_DIR/analyzer.log" 2>&1 & pids+=($!)
-    say "analyzer started (injection $INJ, duty amplitude 0.05)"
+    # timebase stamps: the excitation follows the State header stamps and the estimate is a
+    # least-squares fit at the measured sample times (the rig's dt_s is measured and jitters);
+    # control_period_s is the nominal period (the median achieved one must be within dt_factor 2).
+    # plant_input: the weak PD loop in duty units (rigid-body pole ~30 rad/s design, ~5 rad/s real
+    # with the back EMF) keeps the free chain from drifting.
+    setsid "$EXE" --ros-args -p "injection:=$INJ" -p input:=duty -p timebase:=stamps -p "control_period_s:=$PERIOD" \
+      -p "frequencies_rad_s:=$FREQS" -p "amplitude:=$AMP" -p settle_s:=1.0 -p settle_periods:=2.0 \
+      -p measure_periods:=4 -p refine:=false -p params:=lofaro2008 -p loop_w_rad_s:=30.0 -p command_limit:=0.9 \
+      -p "wait_subscribers:=$WAIT_SUBS" -p start_delay_s:=0.5 \
+      -p "result_file:=$LOG_DIR/analyzer_result.json" >"$LOG_DIR/analyzer.log" 2>&1 & AN_PID=$!; pids+=($AN_PID)
+    say "analyzer started (injection $INJ, timebase stamps, duty amplitude $AMP, $FREQS rad/s)"
   else
     say "analyzer is not installed yet: skipped"
   fi
 fi
 
-say "running for $DURATION s; logs in $LOG_DIR"
-sleep "$DURATION"
+say "running for at most $DURATION s; logs in $LOG_DIR"
+end=$((SECONDS + ${DURATION%.*}))
+while [ $SECONDS -lt $end ]; do
+  if [ -n "$AN_PID" ] && ! kill -0 "$AN_PID" 2>/dev/null; then break; fi
+  sleep 0.5
+done
+AN_RC=""
+if [ -n "$AN_PID" ]; then
+  if kill -0 "$AN_PID" 2>/dev/null; then say "the sweep did not finish within $DURATION s"; else wait "$AN_PID" && AN_RC=0 || AN_RC=$?; fi
+fi
+sleep 0.5
 cleanup; trap - EXIT; sleep 1
-for f in emulator driver controller analyzer; do
+for f in emulator driver controller recorder analyzer; do
   [ -f "$LOG_DIR/$f.log" ] && { say "--- $f (last lines)"; tail -5 "$LOG_DIR/$f.log"; }
 done
-[ -f "$LOG_DIR/analyzer_result.json" ] && say "analyzer result: $LOG_DIR/analyzer_result.json"
+if [ -f "$LOG_DIR/analyzer_result.json" ]; then
+  say "analyzer result (exit $AN_RC): $LOG_DIR/analyzer_result.json"
+  python - "$LOG_DIR/analyzer_result.json" <<'PY'
+import json, sys
+r = json.load(open(sys.argv[1]))
+print(f"[rig.sh] sweep {r['status']}{': ' + r['reason'] if r['reason'] else ''}")
+for p in r["points"]:
+    print(f"[rig.sh]   w {p['w_rad_s']:8.3f} rad/s  gain {p['gain_db']:8.3f} dB  phase {p['phase_deg']:8.2f} deg  "
+          f"quality {p['quality_db']:6.1f} dB  coherence {p['coherence']:.4f}")
+PY
+  [ $BAG = 1 ] && say "bag: $LOG_DIR/bag   (offline: torsion bode $LOG_DIR/bag --model lofaro2008)"
+  [ "$AN_RC" = 0 ] || exit 3
+else
+  [ $ANALYZER = 1 ] && { say "no analyzer result"; exit 3; }
+fi
 exit 0

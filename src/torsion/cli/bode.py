@@ -8,7 +8,11 @@ re-plotting the analyzer's points, and writes ``bode.png``, ``bode.svg``,
 ``model_phase_deg``) and a short ``report.md``. With ``--model`` the analytic
 response of that parameter set's plant (input from the bag's Command mode,
 output as swept) is evaluated through the zero-order hold at the bag's sample
-period (python-control ``c2d``), plus ``--delay-samples`` of loop delay. For a
+period (python-control ``c2d``), plus ``--delay-samples`` of loop delay and
+``--delay-s`` of pure delay (the rig's command latency, ~3.4 ms at raised bauds).
+A bag of a ``timebase: stamps`` run (the rig) is recomputed with the stamp-based
+least-squares estimator at the recorded sample times; the model's ZOH period is
+then the median achieved sample time. For a
 closed-loop bag (reference injection) the model curve is the open-loop plant,
 drawn for reference. Needs no ROS.
 """
@@ -36,6 +40,8 @@ def add_parser(sub) -> None:
     p.add_argument("--law", help="controller YAML (torsion_control/config/*.yaml): the model is then the sampled "
                                  "closed loop reference -> output of that linear law around the --model plant")
     p.add_argument("--delay-samples", type=int, default=0, help="extra loop delay in samples for the model")
+    p.add_argument("--delay-s", type=float, default=0.0, help="extra pure delay for the model, s (e.g. the rig's "
+                   "State-stamp-to-applied-duty latency)")
     p.add_argument("--out", default=None, help="output folder (default: the bag folder)")
     p.add_argument("--title", default="", help="plot title")
     p.add_argument("--online", help="analyzer result JSON to compare the recomputed points with")
@@ -44,7 +50,8 @@ def add_parser(sub) -> None:
 
 
 def analyse(bag: str, *, model_name: str | None = None, input: str | None = None, output: str = "position[0]",
-            delay_samples: int = 0, online: str | None = None, law: str | None = None) -> dict:
+            delay_samples: int = 0, online: str | None = None, law: str | None = None,
+            delay_s: float = 0.0) -> dict:
     """The recomputed sweep, with model columns when ``model_name`` is given."""
     from torsion.fr.offline import read_bag_signals, recompute
     exc, cmd, st = read_bag_signals(bag, output=output)
@@ -80,6 +87,9 @@ def analyse(bag: str, *, model_name: str | None = None, input: str | None = None
         else:
             resp_fn = lambda ww: model_response(model, ww, output=output, dt_s=res["dt_s"],  # noqa: E731
                                                 delay_samples=delay_samples)
+        if delay_s:
+            base_fn = resp_fn
+            resp_fn = lambda ww: base_fn(ww) * np.exp(-1j * np.asarray(ww, float) * delay_s)  # noqa: E731
         mr = resp_fn(w)
         c = compare(w, [p["gain_db"] for p in pts], [p["phase_deg"] for p in pts], mr)
         mp = np.array([p["phase_deg"] for p in pts]) - c["phase_error_deg"]   # model phase on the measured branch
@@ -88,7 +98,7 @@ def analyse(bag: str, *, model_name: str | None = None, input: str | None = None
                      phase_error_deg=float(pe))
         res["model"] = {"name": params.name + (f" + {lin.name} law ({law})" if lin is not None else ""),
                         "closed_loop": lin is not None, "input": input, "output": output, "dt_s": res["dt_s"],
-                        "delay_samples": delay_samples, "zoh": True}
+                        "delay_samples": delay_samples, "delay_s": delay_s, "zoh": True}
         if params.m == 2:
             res["model"].update(w_ar_rad_s=model.w_ar_rad_s, w_r_rad_s=model.w_r_rad_s,
                                 peak_dip=model.peak_dip(output) if output == "position[0]" else None)
@@ -174,7 +184,9 @@ def summary_markdown(res: dict, title: str, bag: str) -> str:
     lines = [f"# {title or 'Frequency response'}", "",
              f"Bag: `{bag}`; injection `{res['injection']}`, output `{res['output']}`, sample period "
              f"{res['dt_s']:g} s; {len(pts)} points recomputed offline from the raw Excitation/Command/State "
-             "signals with the analyzer's lock-in estimator.", "",
+             + ("signals with the analyzer's stamp-based least-squares estimator (timebase stamps: non-uniform "
+                "sampling; the period is the median)." if res.get("timebase") == "stamps"
+                else "signals with the analyzer's lock-in estimator."), "",
              "| quantity | measured | model |", "|---|---|---|"]
     m = res.get("model") or {}
     pd = (m.get("peak_dip") or {}) if res["injection"] == "plant_input" and not m.get("closed_loop") else {}
@@ -195,7 +207,8 @@ def summary_markdown(res: dict, title: str, bag: str) -> str:
         pe = np.array([abs(p["phase_error_deg"]) for p in pts])
         if res["injection"] == "plant_input" or m.get("closed_loop"):
             lines += ["", f"Against the {'sampled closed-loop' if m.get('closed_loop') else 'ZOH'} model "
-                      f"(`{m['name']}`, {m['input']} input, delay {m['delay_samples']} samples): max |gain error| "
+                      f"(`{m['name']}`, {m['input']} input, delay {m['delay_samples']} samples"
+                      f"{' + ' + format(m.get('delay_s', 0.0) * 1e3, 'g') + ' ms' if m.get('delay_s') else ''}): max |gain error| "
                       f"{ge.max():.4f} dB, max |phase error| {pe.max():.3f} deg."]
         else:
             lines += ["", f"A closed-loop bag without a linear closed-loop model: the curve drawn is the open-loop "
@@ -217,7 +230,7 @@ def summary_markdown(res: dict, title: str, bag: str) -> str:
 def run(args) -> int:
     out = Path(args.out or (args.bag if Path(args.bag).is_dir() else Path(args.bag).parent))
     res = analyse(args.bag, model_name=args.model, input=args.input, output=args.output,
-                  delay_samples=args.delay_samples, online=args.online, law=args.law)
+                  delay_samples=args.delay_samples, online=args.online, law=args.law, delay_s=args.delay_s)
     files = write_outputs(res, out, args.title)
     (out / "report.md").write_text(summary_markdown(res, args.title, args.bag))
     files.append(out / "report.md")
