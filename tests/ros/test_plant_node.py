@@ -36,6 +36,9 @@ class Driver:
         self.command_for, self.mode, self.Command = command_for, mode, Command
         self.answer = True
         self.node.create_subscription(State, "state", self.on_state, CONTROL_QOS)
+        from sensor_msgs.msg import JointState
+        self.joint_states: list = []
+        self.node.create_subscription(JointState, "joint_states", self.joint_states.append, 100)
         self.ex = SingleThreadedExecutor(context=ctx)
         self.ex.add_node(self.node)
 
@@ -86,6 +89,20 @@ def test_torque_step_rings_at_w_r_and_decays_at_modal_rate(spawn, ros_context):
     assert abs(abs(w) - w_r) / w_r < 0.01, w
     assert abs(sig - sigma) / sigma < 0.05, sig
     assert abs(a - tau / (Ja + Jl)) / (tau / (Ja + Jl)) < 0.01  # rigid-body acceleration T/(J_a+J_L)
+
+
+def test_joint_states_mirror_the_state_every_tenth_sample(spawn, ros_context):
+    proc = spawn("torsion_plant", "plant", ros_args=["-p", "joint_states_every:=10"])
+    d = Driver(ros_context, lambda s: (0, 0.01, s.sample_index))
+    assert d.spin_until(lambda: len(d.joint_states) >= 20, 30), spawn.log(proc)
+    d.close()
+    by_stamp = {(s.header.stamp.sec, s.header.stamp.nanosec): s for s in d.states}
+    for js in d.joint_states[:20]:
+        s = by_stamp[(js.header.stamp.sec, js.header.stamp.nanosec)]
+        assert s.sample_index % 10 == 0
+        assert list(js.name) == ["actuator", "load"]
+        assert list(js.position) == list(s.position) and list(js.velocity) == list(s.velocity)
+        assert js.effort[0] == s.torque and js.effort[1] == 0.0   # effort: drive torque on the actuator
 
 
 def test_lockstep_runs_are_identical(spawn, ros_context):

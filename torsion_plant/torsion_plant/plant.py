@@ -35,7 +35,8 @@ SCHEMA = ParamSchema({
     "integration_step_s": (0.0, "ZOH sub-step, s; must divide control_period_s (0 = the period; exact either way)"),
     "command_timeout_s": (2.0, "wall-clock s without a valid command: lockstep pauses and says so, realtime holds 0"),
     "command_limit": (0.0, "saturation of |command| in the input's unit (0 = none; duty is always limited to 1)"),
-    "joint_states_every": (1, "publish sensor_msgs/JointState every N samples (0 = never)"),
+    "joint_states_every": (10, "publish sensor_msgs/JointState every N samples (0 = never); it is for "
+                               "visualization tools and costs the lockstep loop a DDS write on its critical path"),
     "duration_s": (0.0, "stop (exit 0) after this much simulated time, s (0 = run forever)"),
     "publish_clock": (True, "publish /clock (simulated time) for use_sim_time nodes"),
     "wait_for_subscribers": (1, "lockstep: start (publish State 0) once `state` has this many subscribers, "

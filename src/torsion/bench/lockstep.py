@@ -16,6 +16,7 @@ from torsion.bench._proc import Proc, figure
 VARIANTS = {
     # name: plant params (trivial controller gets executor too)
     "default": {},
+    "joint_states_every_sample": {"joint_states_every": 1},
     "no_joint_states_clock": {"joint_states_every": 0, "publish_clock": False},
 }
 
