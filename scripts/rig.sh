@@ -32,7 +32,7 @@ while [ $# -gt 0 ]; do
     --no-analyzer) ANALYZER=0; shift;;
     --freqs) FREQS=$2; shift 2;; --amplitude) AMP=$2; shift 2;; --no-bag) BAG=0; shift;;
     -p) OVR+=(-p "$2"); shift 2;;
-    -h|--help) sed -n '2,22p' "$0"; exit 0;;
+    -h|--help) sed -n '2,21p' "$0"; exit 0;;
     *) echo "unknown option $1" >&2; exit 2;;
   esac
 done
