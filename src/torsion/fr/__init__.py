@@ -11,11 +11,11 @@
 - :mod:`offline`: recompute a sweep from recorded raw signals (bags)
 """
 from torsion.fr.errors import EstimateError, PlanError, SweepStateError
-from torsion.fr.lockin import PointEstimate, estimate_point
+from torsion.fr.lockin import PointEstimate, estimate_point, estimate_point_t
 from torsion.fr.loop import StabilizingLoop, gains_for
-from torsion.fr.plan import INJECTIONS, PointSpec, SweepPlan, plan_from_mapping
+from torsion.fr.plan import INJECTIONS, TIMEBASES, PointSpec, SweepPlan, plan_from_mapping
 from torsion.fr.sweep import PointResult, Progress, SweepMachine, SweepResult
 
-__all__ = ["EstimateError", "PlanError", "SweepStateError", "PointEstimate", "estimate_point", "StabilizingLoop",
-           "gains_for", "INJECTIONS", "PointSpec", "SweepPlan", "plan_from_mapping", "PointResult", "Progress",
+__all__ = ["EstimateError", "PlanError", "SweepStateError", "PointEstimate", "estimate_point", "estimate_point_t", "StabilizingLoop",
+           "gains_for", "INJECTIONS", "TIMEBASES", "PointSpec", "SweepPlan", "plan_from_mapping", "PointResult", "Progress",
            "SweepMachine", "SweepResult"]
