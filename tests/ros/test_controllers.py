@@ -259,8 +259,11 @@ def test_non_finite_state_and_reference_give_zero_command(spawn, ros_context):
         spub = rec.node.create_publisher(State, "state", CONTROL_QOS)
         rpub = rec.node.create_publisher(Reference, "reference", CONTROL_QOS)
         assert rec.spin_until(lambda: spub.get_subscription_count() >= 1 and rpub.get_subscription_count() >= 1, 30.0)
-        rpub.publish(Reference(position=0.1))
-        rec.spin_until(lambda: False, 0.3)
+        # Publish the reference a few times: the writer can see the reader matched before the reader has
+        # matched the writer, and a volatile sample sent in that gap is lost (seen under load).
+        for _ in range(10):
+            rpub.publish(Reference(position=0.1))
+            rec.spin_until(lambda: False, 0.05)
 
         def state(k, x):
             return State(sample_index=k, dt_s=1e-3, units="oz-in", position=[x, 0.0], velocity=[0.0, 0.0],
