@@ -318,8 +318,9 @@ def test_enable_switch_at_run_time(spawn, ros_context):
     client = AsyncParameterClient(rec.node, "p_controller")
     assert rec.spin_until(lambda: spub.get_subscription_count() >= 1 and rpub.get_subscription_count() >= 1
                           and client.services_are_ready(), 30.0), spawn.log(proc)
-    rpub.publish(Reference(position=0.1))
-    rec.spin_until(lambda: False, 0.3)
+    for _ in range(10):            # across the DDS match gap (see test_non_finite_state_and_reference_give_zero_command)
+        rpub.publish(Reference(position=0.1))
+        rec.spin_until(lambda: False, 0.05)
 
     def answer(k):
         spub.publish(State(sample_index=k, dt_s=1e-3, units="oz-in", position=[0.0, 0.0], velocity=[0.0, 0.0],
