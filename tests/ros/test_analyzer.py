@@ -7,17 +7,8 @@ import json
 
 import numpy as np
 import pytest
+from torsion_testing import wait_for
 
-
-def wait_for(pred, timeout: float, interval: float = 0.05):
-    """Local (a `from conftest import` can resolve to another suite's conftest module)."""
-    import time
-    end = time.monotonic() + timeout
-    while time.monotonic() < end:
-        if pred():
-            return True
-        time.sleep(interval)
-    return pred()
 
 pytestmark = pytest.mark.ros
 

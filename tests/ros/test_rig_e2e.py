@@ -19,19 +19,11 @@ from rclpy.executors import SingleThreadedExecutor  # noqa: E402
 from torsion import params as params_mod  # noqa: E402
 from torsion.model import ChainModel  # noqa: E402
 from torsion.rig.emulator import EmulatorProcess  # noqa: E402
+from torsion_testing import wait_for  # noqa: E402
 
 ENC_BAUD, DRIVE_BAUD = 38400, 115200
 
 
-def wait_for(pred, timeout, spin):
-    """Spin until pred() or timeout (local: ``from conftest import`` is ambiguous when another
-    folder's conftest.py is imported first)."""
-    end = time.monotonic() + timeout
-    while time.monotonic() < end:
-        spin()
-        if pred():
-            return True
-    return bool(pred())
 
 
 def driver_args(info, **extra) -> list[str]:

@@ -21,6 +21,8 @@ from torsion.fr.compare import model_response  # noqa: E402
 from torsion.fr.lockin import estimate_point_t  # noqa: E402
 from torsion.model import ChainModel  # noqa: E402
 from torsion.rig.emulator import EmulatorProcess  # noqa: E402
+from test_rig_e2e import simulate_position  # noqa: E402  (the same reference simulation)
+from torsion_testing import wait_for  # noqa: E402
 
 ENC_BAUD, DRIVE_BAUD, PERIOD_S = 38400, 115200, 0.004
 FREQS_RAD_S = (10.0, 20.0, 40.0, 60.0)
@@ -35,27 +37,8 @@ def _ros(**params) -> list[str]:
     return out
 
 
-def wait_for(pred, timeout: float, interval: float = 0.05):
-    end = time.monotonic() + timeout
-    while time.monotonic() < end:
-        if pred():
-            return True
-        time.sleep(interval)
-    return pred()
 
 
-def simulate_position(model, changes, t_end, t_query, h=5e-5):
-    """(copied from test_rig_e2e.py) Actuator angle of ``model`` driven by the duty the drive
-    applied (exact ZOH on an h grid, scipy's lsim), at the times ``t_query``."""
-    import scipy.signal
-
-    t0 = changes[0, 0] - 0.01
-    grid = np.arange(t0, t_end, h)
-    idx = np.searchsorted(changes[:, 0], grid, side="right") - 1
-    u = np.where(idx >= 0, changes[np.clip(idx, 0, None), 1], 0.0)
-    sys_ = scipy.signal.StateSpace(model.A, model.B, model.C[0:1], model.D[0:1])
-    _, y, _ = scipy.signal.lsim(sys_, u, grid - t0, interp=False)
-    return np.interp(t_query, grid, y)
 
 
 def command_latency_s(changes, t, u, ta, tb):
