@@ -155,8 +155,14 @@ def smc_sweeper(jl: float):
 
 
 def metrics(response, war: float, wr: float, points: int) -> dict:
+    """TR figures on ``points`` log-spaced band frequencies plus 40 within +-7 % of each of w_ar and
+    w_r (the open-loop ones, located by refinement): with a heavy load the closed-loop TR feature
+    is a narrow peak/dip pair at w_ar that an evenly spaced sparse sweep steps over (at J_L:J_a =
+    100, 25 band points gave 0.05 dB where the dense analytic loop has 12.6 dB)."""
     from torsion.laws.closed_loop import resonance_metrics
-    return resonance_metrics(response, war, wr, points=points)
+    w = np.union1d(np.geomspace(0.5 * war, 2.0 * wr, points),
+                   np.union1d(np.geomspace(0.93 * war, 1.07 * war, 40), np.geomspace(0.93 * wr, 1.07 * wr, 40)))
+    return resonance_metrics(response, war, wr, w_rad_s=w)
 
 
 def row(ratio: float, kind: str, points: int, ol_cache: dict) -> dict:

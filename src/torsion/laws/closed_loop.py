@@ -162,7 +162,8 @@ def continuous_response(model: ChainModel, law: LinearLaw, w_rad_s, output: str 
     return np.array([c @ np.linalg.solve(1j * wk * np.eye(A.shape[0]) - A, B[:, 0]) for wk in w])
 
 
-def resonance_metrics(response, w_ar_rad_s: float, w_r_rad_s: float, points: int = 4001) -> dict[str, float]:
+def resonance_metrics(response, w_ar_rad_s: float, w_r_rad_s: float, points: int = 4001,
+                      w_rad_s=None) -> dict[str, float]:
     """Figures of a response around the torsional resonance (TR), all measured on ``response(w)``.
 
     tr_mag_change_db     peak-to-peak of |G| in dB over [w_ar/2, 2 w_r] after removing the
@@ -173,8 +174,16 @@ def resonance_metrics(response, w_ar_rad_s: float, w_r_rad_s: float, points: int
     db_separation_db     |(dB + 20 n log10 w) at w_ar/10  -  (same) at 10 w_r|: the level step
                          between the low- and high-frequency asymptotes (Eq. 29's 40 log10(w_r/w_ar)
                          for the open loop)
+
+    ``w_rad_s`` (optional): evaluate on these frequencies (clipped to the band, its end points
+    added) instead of ``points`` log-spaced ones: a sparse measured sweep must put points where
+    the narrow TR features are, or it steps over them.
     """
-    w = np.geomspace(0.5 * w_ar_rad_s, 2.0 * w_r_rad_s, points)
+    lo_b, hi_b = 0.5 * w_ar_rad_s, 2.0 * w_r_rad_s
+    if w_rad_s is None:
+        w = np.geomspace(lo_b, hi_b, points)
+    else:
+        w = np.unique(np.concatenate([[lo_b, hi_b], np.clip(np.asarray(w_rad_s, float), lo_b, hi_b)]))
     g = response(w)
     db = 20 * np.log10(np.abs(g))
     ph = np.degrees(np.unwrap(np.angle(g)))
