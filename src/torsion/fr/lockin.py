@@ -41,6 +41,17 @@ from torsion.fr.errors import EstimateError
 QUALITY_CAP_DB = 300.0
 
 
+def _quality_db(Y: complex, resid: np.ndarray) -> float:
+    """Fundamental-to-residual ratio of the output, dB (capped at +-QUALITY_CAP_DB)."""
+    rms_fund = abs(Y) / math.sqrt(2.0)
+    rms_res = float(np.sqrt(np.mean(resid ** 2)))
+    if rms_res == 0.0:
+        return QUALITY_CAP_DB
+    if rms_fund == 0.0:
+        return -QUALITY_CAP_DB
+    return min(QUALITY_CAP_DB, 20.0 * math.log10(rms_fund / rms_res))
+
+
 @dataclasses.dataclass(frozen=True)
 class PointEstimate:
     """Frequency-response estimate of one point."""
@@ -110,14 +121,7 @@ def estimate_point(u: np.ndarray, y: np.ndarray, w_rad_s: float, dt_s: float, pe
     n = np.arange(y.size)
     fit = np.real(Y * np.exp(1j * w_rad_s * dt_s * n))
     resid = yc - fit
-    rms_fund = abs(Y) / math.sqrt(2.0)
-    rms_res = float(np.sqrt(np.mean(resid ** 2)))
-    if rms_res == 0.0:
-        quality = QUALITY_CAP_DB
-    elif rms_fund == 0.0:
-        quality = -QUALITY_CAP_DB
-    else:
-        quality = min(QUALITY_CAP_DB, 20.0 * math.log10(rms_fund / rms_res))
+    quality = _quality_db(Y, resid)
     nyq = math.pi / dt_s
     harm = [abs(fundamental(yc, w_rad_s, dt_s, h)) for h in range(2, 6) if h * w_rad_s < nyq]
     thd = float(np.sqrt(np.sum(np.square(harm))) / abs(Y)) if harm and abs(Y) > 0 else 0.0
@@ -200,14 +204,7 @@ def estimate_point_t(t_s: np.ndarray, u: np.ndarray, y: np.ndarray, w_rad_s: flo
     G = Y / U
     nb = len(base)
     resid = (y - y.mean()) - M[:, :nb] @ cy[:nb]     # what offset, drift and fundamental leave
-    rms_fund = abs(Y) / math.sqrt(2.0)
-    rms_res = float(np.sqrt(np.mean(resid ** 2)))
-    if rms_res == 0.0:
-        quality = QUALITY_CAP_DB
-    elif rms_fund == 0.0:
-        quality = -QUALITY_CAP_DB
-    else:
-        quality = min(QUALITY_CAP_DB, 20.0 * math.log10(rms_fund / rms_res))
+    quality = _quality_db(Y, resid)
     harm = cy[nb:]
     thd = float(np.sqrt(np.sum(harm ** 2)) / abs(Y)) if harm.size and abs(Y) > 0 else 0.0
     coh = float("nan")

@@ -92,14 +92,7 @@ def recompute(excitation: dict[str, np.ndarray], command: dict[str, np.ndarray],
             skipped.append({"point_index": int(p), "w_rad_s": w, "missing_excitation_samples": gaps,
                             "samples_without_state_or_command": len(missing)})
             continue
-        y = np.array([y_of[int(k)] for k in ks])
-        e = val[sel]
-        if inj == "reference":
-            u = e
-        else:
-            u = np.array([cmd_of[int(k)] for k in ks])
-            if inj == "controller_output":
-                y = e - u
+        u, y = _io_signals(inj, ks, val[sel], y_of, cmd_of)
         periods_f = ks.size * w * dt / (2 * math.pi)
         periods = int(round(periods_f))
         if periods < 1 or abs(periods_f - periods) > 1e-6 * max(1.0, periods):
@@ -134,14 +127,7 @@ def _stamp_point(p, w, ks, sel, missing, y_of, cmd_of, val, amp, t_exc, inj) -> 
     keep = np.array([int(k) not in set(missing) for k in ks])
     ks, sel = ks[keep], sel[keep]
     t = (t_exc[sel] - t_exc[sel[0]]) * 1e-9
-    y = np.array([y_of[int(k)] for k in ks])
-    e = val[sel]
-    if inj == "reference":
-        u = e
-    else:
-        u = np.array([cmd_of[int(k)] for k in ks])
-        if inj == "controller_output":
-            y = e - u
+    u, y = _io_signals(inj, ks, val[sel], y_of, cmd_of)
     dt_med = float(np.median(np.diff(t))) if t.size > 1 else math.nan
     periods = max(1, int(round((t[-1] - t[0] + dt_med) * w / (2 * math.pi))))
     est = estimate_point_t(t, u, y, w, periods)
@@ -218,3 +204,15 @@ def write_recording_bag(rec, path: str | os.PathLike, *, dt_s: float, injection:
 
 
 __all__ = ["recompute", "recompute_bag", "read_bag_signals", "write_recording_bag", "INJECTION_NAMES", "state_field"]
+
+
+def _io_signals(inj: str, ks, e, y_of: dict, cmd_of: dict):
+    """Input and output of one window, by injection point: reference -> (excitation, output);
+    plant input -> (command, output); controller output -> (command, excitation - command)."""
+    y = np.array([y_of[int(k)] for k in ks])
+    if inj == "reference":
+        return e, y
+    u = np.array([cmd_of[int(k)] for k in ks])
+    if inj == "controller_output":
+        y = e - u
+    return u, y
