@@ -10,20 +10,22 @@ A file has the keys::
     motor: {resistance, inductance, back_emf, torque_constant[, supply_voltage, drive_pole_rad_s]}  # optional
     description / source: free text  # optional
 
-``load(name_or_path)`` accepts a built-in name (``lofaro2008``,
+Every number is checked by :func:`torsion.checks.number` (ints, floats and
+float literals such as ``23e-4``, which YAML 1.1 reads as a string; errors
+name the key). ``load(name_or_path)`` accepts a built-in name (``lofaro2008``,
 ``lofaro2008-damped``, ``whalley2000``, and the Table 3 sweep
 ``lofaro2008-jl<J_L>`` such as ``lofaro2008-jl0.23``) or a file path.
 """
 from __future__ import annotations
 
 import dataclasses
-import math
 from importlib import resources
 from pathlib import Path
 from typing import Any, Mapping
 
 import yaml
 
+from torsion.checks import number
 from torsion.errors import ParameterError
 
 #: Torque of 1 oz-in in N m (avoirdupois ounce-force times inch).
@@ -93,19 +95,6 @@ class DriveParams:
         )
 
 
-def _number(value: Any, key: str, *, positive: bool = False, nonneg: bool = False) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float)):
-        raise ParameterError(f"parameter '{key}' must be a number, got {value!r}")
-    v = float(value)
-    if not math.isfinite(v):
-        raise ParameterError(f"parameter '{key}' must be finite, got {value!r}")
-    if positive and v <= 0:
-        raise ParameterError(f"parameter '{key}' must be > 0, got {v!r}")
-    if nonneg and v < 0:
-        raise ParameterError(f"parameter '{key}' must be >= 0, got {v!r}")
-    return v
-
-
 def _check_keys(mapping: Mapping[str, Any], allowed: set[str], where: str) -> None:
     unknown = sorted(set(mapping) - allowed)
     if unknown:
@@ -126,7 +115,7 @@ def from_mapping(data: Mapping[str, Any], *, name: str = "custom") -> DriveParam
     inertias = data["inertias"]
     if not isinstance(inertias, (list, tuple)) or len(inertias) < 2:
         raise ParameterError("parameter 'inertias' must be a list of at least 2 inertias (actuator first)")
-    J = tuple(_number(v, f"inertias[{i}]", positive=True) for i, v in enumerate(inertias))
+    J = tuple(number(v, f"inertias[{i}]", positive=True) for i, v in enumerate(inertias))
     m = len(J)
     couplers = data["couplers"]
     if not isinstance(couplers, (list, tuple)) or len(couplers) != m - 1:
@@ -139,12 +128,12 @@ def from_mapping(data: Mapping[str, Any], *, name: str = "custom") -> DriveParam
         for key in _COUPLER_KEYS:
             if key not in cpl:
                 raise ParameterError(f"missing parameter key 'couplers[{i}].{key}'")
-        k.append(_number(cpl["stiffness"], f"couplers[{i}].stiffness", positive=True))
-        c.append(_number(cpl["damping"], f"couplers[{i}].damping", nonneg=True))
+        k.append(number(cpl["stiffness"], f"couplers[{i}].stiffness", positive=True))
+        c.append(number(cpl["damping"], f"couplers[{i}].damping", nonneg=True))
     damping = data["damping"]
     if not isinstance(damping, (list, tuple)) or len(damping) != m:
         raise ParameterError(f"parameter 'damping' must list {m} values (one per inertia, to ground)")
-    b = tuple(_number(v, f"damping[{i}]", nonneg=True) for i, v in enumerate(damping))
+    b = tuple(number(v, f"damping[{i}]", nonneg=True) for i, v in enumerate(damping))
     motor = None
     if data.get("motor") is not None:
         md = data["motor"]
@@ -156,12 +145,12 @@ def from_mapping(data: Mapping[str, Any], *, name: str = "custom") -> DriveParam
                 raise ParameterError(f"missing parameter key 'motor.{key}'")
         pole = md.get("drive_pole_rad_s")
         motor = Motor(
-            resistance=_number(md["resistance"], "motor.resistance", positive=True),
-            inductance=_number(md["inductance"], "motor.inductance", positive=True),
-            back_emf=_number(md["back_emf"], "motor.back_emf", nonneg=True),
-            torque_constant=_number(md["torque_constant"], "motor.torque_constant", positive=True),
-            supply_voltage=_number(md.get("supply_voltage", 24.0), "motor.supply_voltage", positive=True),
-            drive_pole_rad_s=None if pole is None else _number(pole, "motor.drive_pole_rad_s", positive=True),
+            resistance=number(md["resistance"], "motor.resistance", positive=True),
+            inductance=number(md["inductance"], "motor.inductance", positive=True),
+            back_emf=number(md["back_emf"], "motor.back_emf", nonneg=True),
+            torque_constant=number(md["torque_constant"], "motor.torque_constant", positive=True),
+            supply_voltage=number(md.get("supply_voltage", 24.0), "motor.supply_voltage", positive=True),
+            drive_pole_rad_s=None if pole is None else number(pole, "motor.drive_pole_rad_s", positive=True),
         )
     return DriveParams(J, tuple(k), tuple(c), b, units, motor, str(data.get("name", name)))
 

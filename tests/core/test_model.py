@@ -115,6 +115,35 @@ def test_bad_parameter_files_name_the_key(tmp_path, mutate, match):
         params.load(f)
 
 
+def test_yaml_float_strings_are_numbers(tmp_path):
+    """YAML 1.1 (PyYAML) reads 23e-4 as the string '23e-4': a float literal is taken as the number."""
+    f = tmp_path / "p.yaml"
+    f.write_text("units: oz-in\ninertias: [23e-4, 33e-4]\ncouplers: [{stiffness: 55, damping: 5e-3}]\n"
+                 "damping: [0, 0]\nmotor: {resistance: 0.38, inductance: 842e-6, back_emf: 0.042685, "
+                 "torque_constant: 6.046}\n")
+    import yaml
+    assert yaml.safe_load(f.read_text())["inertias"] == ["23e-4", "33e-4"]  # what the parser hands over
+    p = params.load(f)
+    assert p.inertias == (0.0023, 0.0033) and p.coupler_damping == (0.005,) and p.stiffness == (55.0,)
+    assert p.motor.inductance == 842e-6
+    ref = params.load("lofaro2008")
+    assert ChainModel(p).w_r_rad_s == ChainModel(ref).w_r_rad_s
+
+
+@pytest.mark.parametrize("text, match", [
+    ("inertias: [abc, 33e-4]", r"^parameter 'inertias\[0\]' must be a number, got 'abc'$"),
+    ("inertias: [true, 33e-4]", r"^parameter 'inertias\[0\]' must be a number, got True$"),
+    ("inertias: [.nan, 33e-4]", r"^parameter 'inertias\[0\]' must be finite"),
+    ("inertias: [23e-4, '-1e-3']", r"^parameter 'inertias\[1\]' must be > 0, got -0.001$"),
+])
+def test_non_numbers_refused_in_one_line(tmp_path, text, match):
+    f = tmp_path / "p.yaml"
+    f.write_text(f"units: oz-in\n{text}\ncouplers: [{{stiffness: 55, damping: 0}}]\ndamping: [0, 0]\n")
+    with pytest.raises(ParameterError, match=match) as info:
+        params.load(f)
+    assert "\n" not in str(info.value)
+
+
 def test_voltage_input_needs_motor():
     with pytest.raises(ModelError, match="needs motor electrics"):
         ChainModel(params.load("whalley2000"), "voltage")

@@ -17,6 +17,7 @@ import math
 import warnings
 import numpy as np
 
+from torsion.checks import number
 from torsion.fr.errors import PlanError
 
 #: Injection points (SPEC 4) and the matching Excitation.msg constants.
@@ -120,16 +121,10 @@ class SweepPlan:
     def __post_init__(self) -> None:
         def num(name: str, *, pos: bool = False, nonneg: bool = False, allow_inf: bool = False) -> float:
             v = getattr(self, name)
-            if isinstance(v, bool) or not isinstance(v, (int, float, np.floating, np.integer)):
-                raise PlanError(f"plan field '{name}' must be a number, got {v!r}")
-            v = float(v)
-            if math.isnan(v) or (math.isinf(v) and not allow_inf):
-                raise PlanError(f"plan field '{name}' must be finite, got {v!r}")
-            if pos and v <= 0:
-                raise PlanError(f"plan field '{name}' must be > 0, got {v!r}")
-            if nonneg and v < 0:
-                raise PlanError(f"plan field '{name}' must be >= 0, got {v!r}")
-            return v
+            f = number(v, name, kind="plan field", error=PlanError, positive=pos, nonneg=nonneg, allow_inf=allow_inf)
+            if isinstance(v, str):  # a float literal (YAML 1.1 reads 1e-3 as a string): keep the number
+                object.__setattr__(self, name, f)
+            return f
 
         dt = num("dt_s", pos=True)
         nyq = math.pi / dt

@@ -20,6 +20,7 @@ from typing import Sequence
 
 import numpy as np
 
+from torsion.checks import number
 from torsion.errors import LawError
 
 MODES = ("torque", "voltage", "duty")  # duty: the rig's MVP 2001 open-loop PWM, -1..1
@@ -96,17 +97,8 @@ def check_dt(dt_s: float) -> float:
 
 
 def check_gain(value: float, name: str, *, positive: bool = False, nonneg: bool = False) -> float:
-    try:
-        v = float(value)
-    except (TypeError, ValueError):
-        raise LawError(f"gain '{name}' must be a number, got {value!r}") from None
-    if not math.isfinite(v):
-        raise LawError(f"gain '{name}' must be finite, got {value!r}")
-    if positive and v <= 0:
-        raise LawError(f"gain '{name}' must be > 0, got {v!r}")
-    if nonneg and v < 0:
-        raise LawError(f"gain '{name}' must be >= 0, got {v!r}")
-    return v
+    """A gain as a float (:func:`torsion.checks.number`: ints and float literals accepted)."""
+    return number(value, name, kind="gain", error=LawError, positive=positive, nonneg=nonneg)
 
 
 def check_mode(mode: str, allowed: Sequence[str] = MODES) -> str:

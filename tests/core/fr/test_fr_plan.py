@@ -75,3 +75,13 @@ def test_plan_from_mapping_rejects_unknown_and_takes_flat_schedule():
 def test_near_nyquist_warns():
     with pytest.warns(UserWarning, match="half the Nyquist"):
         SweepPlan(dt_s=1e-3, w_min_rad_s=100.0, w_max_rad_s=2000.0)
+
+
+def test_plan_takes_float_literals_and_refuses_other_strings():
+    """The one number check (torsion.checks): a float literal (YAML 1.1 reads 1e-3 as a string) is the number."""
+    assert SweepPlan(dt_s="1e-3").dt_s == 1e-3
+    assert SweepPlan(dt_s="1e-3").points() == SweepPlan(dt_s=1e-3).points()
+    with pytest.raises(PlanError, match=r"^plan field 'settle_s' must be a number, got 'long'$"):
+        SweepPlan(dt_s=1e-3, settle_s="long")
+    with pytest.raises(PlanError, match=r"^plan field 'settle_s' must be a number, got True$"):
+        SweepPlan(dt_s=1e-3, settle_s=True)
