@@ -91,3 +91,57 @@ def test_p_arithmetic():
     law = build_law({"law": "p", "kp": 2.0, "kd": 0.5})
     u = law.step(Measurement.of([0.1, 0.0], [1.0, 0.0]), Reference(0.3, 0.2, 0.0), 1e-3)
     assert u == pytest.approx(2.0 * (0.3 - 0.1) + 0.5 * (0.2 - 1.0), rel=1e-15)
+
+
+#: every float key of every law written as an integer, as a ROS user writes 1 for 1.0 (notch_width < 1:
+#: as the float literal YAML 1.1 reads as a string)
+WHOLE = {
+    "p": {"law": "p", "kp": 1, "kd": 0},
+    "notch": {"law": "notch", "kp": 1, "kd": 0, "notch_w_rad_s": 400, "notch_width": "4e-2", "notch_depth": 0},
+    "lowpass": {"law": "lowpass", "kp": 1, "kd": 0, "cutoff_w_rad_s": 200},
+    "re": {"law": "re", "velocity_gain": 20, "current_gain": 0, "input_gain": 200, "kp": 0},
+    "smc": {"law": "smc", "eta": 1, "lam": 30000, "phi": 1, "j_min": 0, "j_max": 0, "damping": 0},
+    "modal": {"law": "modal", "params": "whalley2000", "gamma": [-1, -3], "decay_1_s": 1},
+    "modal_h": {"law": "modal", "params": "whalley2000", "design": False, "H": [2, 1], "input_gain": 100,
+                "drive_damping": 0},
+}
+
+
+def _as(cfg: dict, conv) -> dict:
+    return {k: v if k in ("law", "params", "design") else [conv(x) for x in v] if isinstance(v, list) else conv(v)
+            for k, v in cfg.items()}
+
+
+@pytest.mark.parametrize("case", WHOLE)
+def test_integer_and_float_literal_values_accepted(case):
+    """``kp: 1`` (an int) and ``23e-4`` (a string to YAML 1.1) configure the same law as the floats."""
+    cfg = WHOLE[case]
+    as_float = build_law(_as(cfg, float))
+    as_int = build_law(cfg)
+    as_str = build_law(_as(cfg, lambda v: f"{float(v):e}"))
+    for k in range(30):
+        u = as_float.step(_meas(k), _ref(k), 1e-3)
+        assert math.isfinite(u)
+        assert as_int.step(_meas(k), _ref(k), 1e-3) == u and as_str.step(_meas(k), _ref(k), 1e-3) == u
+
+
+def test_whole_number_cases_cover_every_float_key():
+    from torsion.laws import LAW_KEYS
+
+    for name in LAWS:
+        covered = set().union(*(c for c in WHOLE.values() if c["law"] == name))
+        floats = {k for k, (d, _) in LAW_KEYS[name].items()
+                  if isinstance(d, float) or (isinstance(d, list) and isinstance(d[0], float))}
+        assert floats <= covered, (name, floats - covered)
+
+
+def test_non_number_values_refused_in_one_line():
+    with pytest.raises(LawError, match=r"^parameter 'kp' must be a number, got 'abc'$"):
+        build_law({"law": "p", "kp": "abc"})
+    with pytest.raises(LawError, match=r"^parameter 'kp' must be a number, got True$"):
+        build_law({"law": "p", "kp": True})
+    with pytest.raises(LawError, match=r"^parameter 'gamma\[1\]' must be a number, got 'x'$"):
+        build_law({"law": "modal", "params": "whalley2000", "gamma": [-1, "x"]})
+    with pytest.raises(LawError, match=r"^gain 'kp' must be finite, got inf$"):
+        from torsion.laws.p import PLaw
+        PLaw(float("inf"))
