@@ -52,7 +52,7 @@ fi
 # shellcheck disable=SC1091
 . "$VENV/bin/activate"
 
-# 2. CMake include-path fix for the PyPI message wheels (ROS_ENV.md) ---------
+# 2. CMake include-path fix for the PyPI message wheels (docs/ros-setup.md) ---------
 if [ $SYSTEM_ROS = 0 ]; then
   PY_INC=$(python -c 'import sysconfig;print(sysconfig.get_paths()["include"])')
   NP_INC=$(python -c 'import numpy;print(numpy.get_include())')

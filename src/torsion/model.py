@@ -1,4 +1,4 @@
-"""The m-inertia coupled drive (SPEC 2.1-2.3), written once for m >= 2.
+"""The m-inertia coupled drive (docs/model.md), written once for m >= 2.
 
     J th'' + C th' + K th = e_1 T                      (mechanics)
     L di/dt = V - K_e th_1' - R i,   T = K_t i          (optional motor)
@@ -159,7 +159,7 @@ class ChainModel:
         lam = np.linalg.eigvals(np.linalg.solve(self.J, self.K)).real
         return np.sqrt(np.clip(np.sort(lam), 0.0, None))
 
-    # --- two-inertia figures (SPEC 2.1) ----------------------------------
+    # --- two-inertia figures (docs/model.md) ----------------------------------
     def _two(self) -> tuple[float, float, float]:
         if self.params.m != 2:
             raise ModelError("w_ar, w_r, peak and dip are defined for m = 2")

@@ -1,4 +1,4 @@
-"""SPEC 2.5 reference numbers and the ZOH discretization."""
+"""Reference numbers (docs/model.md) and the ZOH discretization."""
 import numpy as np
 import pytest
 import scipy.integrate
@@ -30,7 +30,7 @@ def rel_close(actual, expected, rtol):
 ])
 def test_transfer_functions_match_spec(spec, inp, num, den):
     n, d = coeffs(ChainModel(params.load(spec), inp).tf(0))
-    # SPEC prints 4 significant digits: 0.1 % of the printed value is the honest bound.
+    # docs/model.md prints 4 significant digits: 0.1 % of the printed value is the honest bound.
     rel_close(n, num, 1e-3)
     rel_close(d, den, 1.5e-3)
 
@@ -150,7 +150,7 @@ def test_voltage_input_needs_motor():
 
 
 def test_core_imports_without_rclpy():
-    """The core must never import rclpy (SPEC/STYLE: ROS-free core)."""
+    """The core must never import rclpy (a ROS-free core)."""
     import subprocess
     import sys
     code = ("import sys, importlib, pkgutil\n"

@@ -175,7 +175,7 @@ def test_p_voltage_kp10_poles_match_sampled_loop(spawn, ros_context):
 
 
 def test_p_voltage_kp50_diverges_and_node_faults_safely(spawn, ros_context):
-    """K_p = 50 is unstable (SPEC: +85.7 1/s continuous; +110.6 sampled at 1 ms): from a 1e-5 rad step the
+    """K_p = 50 is unstable (docs/laws.md: +85.7 1/s continuous; +110.6 sampled at 1 ms): from a 1e-5 rad step the
     run grows at the sampled-loop rate, the node detects |position| > 10 rad, faults and commands exactly
     0 from then on."""
     from torsion import params as params_mod

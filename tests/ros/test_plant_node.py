@@ -85,7 +85,7 @@ def test_torque_step_rings_at_w_r_and_decays_at_modal_rate(spawn, ros_context):
     p0 = [tau / (Ja + Jl), 0.0, np.ptp(v[:50]) / 2, 1.0, 200.0, 0.0]
     popt, _ = scipy.optimize.curve_fit(model, t, v, p0=p0, maxfev=20000)
     a, _, _, sig, w, _ = popt
-    w_r, sigma = 201.444, 1.8445           # SPEC 2.5: w_r and -Re of the resonant pole pair
+    w_r, sigma = 201.444, 1.8445           # docs/model.md: w_r and -Re of the resonant pole pair
     assert abs(abs(w) - w_r) / w_r < 0.01, w
     assert abs(sig - sigma) / sigma < 0.05, sig
     assert abs(a - tau / (Ja + Jl)) / (tau / (Ja + Jl)) < 0.01  # rigid-body acceleration T/(J_a+J_L)

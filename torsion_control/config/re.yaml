@@ -3,7 +3,7 @@
 # v_in = reference.position (kp = 0: the rate loop's input) or kp (r - th_a).
 # Needs the plant with input: voltage. With these gains the loop has a
 # 7.9 krad/s, zeta 0.014 electromechanical mode: sampled it is stable only
-# for dt <= ~2e-6 s (see torsion closed-loop and the issue-3 report).
+# for dt <= ~2e-6 s (torsion closed-loop; docs/laws.md).
 /**:
   ros__parameters:
     law: re

@@ -6,7 +6,7 @@ messages without the executor's overhead, i.e. the transport's own floor.
 Two processes: ``pingpong --ros-args -p role:=ping -p count:=N`` publishes
 std_msgs/Float64 on ``ping`` and waits for the answer on ``pong`` before the
 next; ``role:=pong`` answers each. Plain ``rclpy.spin``, default QoS: the
-"naive code" figure of ROS_ENV.md. Ping prints ``round_trips_per_s=...``.
+"naive code" figure of docs/ros-setup.md. Ping prints ``round_trips_per_s=...``.
 """
 from __future__ import annotations
 

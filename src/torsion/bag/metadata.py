@@ -1,6 +1,6 @@
 """rosbag2 ``metadata.yaml`` (version 9) and QoS profiles, ROS-free.
 
-What rosbag2 (Jazzy) requires is in SPEC section 7; :func:`build` produces
+What rosbag2 (Jazzy) requires is in docs/bag-format.md; :func:`build` produces
 exactly those keys, :func:`load` reads and validates them. QoS profiles use
 rosbags' :class:`rosbags.interfaces.Qos` and its v9 serializer
 (``dump_qos_v9``), so the YAML is the one ``ros2 bag`` writes.

@@ -31,7 +31,7 @@ writer loses at most that much), ``compression`` ('' or 'zstd': zstd chunks),
 ``.reserve`` of this size is held in the bag folder while writing and deleted
 on a full disk, so that the summary and metadata.yaml still fit).
 
-Layout (what ``ros2 bag info/play`` and Foxglove expect, SPEC section 7):
+Layout (what ``ros2 bag info/play`` and Foxglove expect, docs/bag-format.md):
 folder ``<name>/`` with ``metadata.yaml`` and ``<name>_0.mcap`` (profile
 ``ros2``); schemas ``pkg/msg/Type`` / ``ros2msg`` with full definitions;
 channels ``cdr`` with metadata ``offered_qos_profiles`` and

@@ -1,4 +1,4 @@
-"""``torsion bench rig``: the rig driver's loop rate against the serial links' limit (SPEC 6).
+"""``torsion bench rig``: the rig driver's loop rate against the serial links' limit (docs/rig-protocols.md).
 
 Runs the rig emulator in its own process (two AD4-B at 9600 baud, the MVP
 2001 at 38400 baud by default, byte-timed) and the driver core in this one,

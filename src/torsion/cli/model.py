@@ -5,7 +5,7 @@ JSON keys (``--json``):
   num, den                              TF coefficients, descending powers of s, den monic
   poles, zeros                          lists of [re, im], 1/s
   modal_frequencies_rad_s               undamped natural frequencies (0 = rigid-body mode)
-  m = 2 only: w_ar_rad_s, w_r_rad_s     anti-resonance and resonance, rad/s (SPEC 2.1)
+  m = 2 only: w_ar_rad_s, w_r_rad_s     anti-resonance and resonance, rad/s (docs/model.md)
               peak_db, dip_db            local max/min of |y/u| near w_r and w_ar, dB
               peak_to_dip_db, gain_separation_db (40 log10(w_r/w_ar)), dB
 """

@@ -303,7 +303,7 @@ def markdown(doc) -> str:
          f"Open loop th_a/T, 20..1000 rad/s, {f6['points']} points (grid + refinement): w_ar = "
          f"{f6['w_ar_rad_s']:.3f} rad/s (thesis 129.1), w_r = {f6['w_r_rad_s']:.3f} rad/s (thesis 201.4), peak "
          f"{f6['peak_db']:.2f} dB (thesis gain margin 9.25 dB), dip {f6['dip_db']:.2f} dB, peak-to-dip "
-         f"{f6['peak_to_dip_db']:.2f} dB (thesis 64.15; SPEC 64.17 continuous).", ""]
+         f"{f6['peak_to_dip_db']:.2f} dB (thesis 64.15; 64.17 continuous, docs/misprints.md).", ""]
     L += _table(doc["table3"], "Table 3 (RE, velocity gain 20, current gain -0.2, dt 2e-6 s)")
     if doc.get("table4"):
         L += _table(doc["table4"], "Table 4 (SMC, eta 0.3, lambda 30000, J in [J_a, J_a + J_L], dt 1e-4 s)")

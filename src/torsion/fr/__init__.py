@@ -1,4 +1,4 @@
-"""Frequency-response analysis, ROS-free (SPEC section 4).
+"""Frequency-response analysis, ROS-free (docs/analyzer.md).
 
 - :mod:`plan`: sweep plans (log grid, amplitude schedule, settle/measure, injection) and their validation
 - :mod:`lockin`: the stepped-sine estimator (lock-in over whole periods, quality, THD, coherence)

@@ -20,7 +20,7 @@ import numpy as np
 from torsion.checks import number
 from torsion.fr.errors import PlanError
 
-#: Injection points (SPEC 4) and the matching Excitation.msg constants.
+#: Injection points (docs/analyzer.md) and the matching Excitation.msg constants.
 INJECTIONS = {"plant_input": 0, "reference": 1, "controller_output": 2}
 #: Sample timebases (see SweepPlan.timebase).
 TIMEBASES = ("samples", "stamps")

@@ -1,7 +1,7 @@
 """Resonance equalization (Bigley & Rizzo), as the thesis' Fig. 29 realizes it.
 
 The rate loop is state feedback of motor current and actuator velocity
-around the voltage-driven motor (SPEC 2.3):
+around the voltage-driven motor (docs/model.md):
 
     V = input_gain * v_in - velocity_gain * th_a' - current_gain * i
 

@@ -1,4 +1,4 @@
-"""Sliding-mode control (Slotine; thesis Eq. 38-56, SPEC 3) with a boundary layer.
+"""Sliding-mode control (Slotine; thesis Eq. 38-56; docs/laws.md) with a boundary layer.
 
 Model th'' = b T - R th', b = 1/J, R = B/J, J in [j_min, j_max]:
 

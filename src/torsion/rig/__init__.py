@@ -1,4 +1,4 @@
-"""The physical rig's serial devices, ROS-free (SPEC 1 and 6).
+"""The physical rig's serial devices, ROS-free (docs/rig-protocols.md).
 
 - :mod:`torsion.rig.ad4`: US Digital AD4-B encoder reader protocol (binary).
 - :mod:`torsion.rig.mvp`: MicroMo MVP 2001 drive protocol (ASCII).

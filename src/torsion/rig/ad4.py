@@ -1,4 +1,4 @@
-"""US Digital AD4-B quadrature encoder reader: binary protocol (SPEC 6.1), no I/O.
+"""US Digital AD4-B quadrature encoder reader: binary protocol (docs/rig-protocols.md), no I/O.
 
 One AD4-B reads one encoder on its own serial port (8N1, 9600 baud after
 power-up). Frames have no terminators; a reply is known only from the request
@@ -13,7 +13,7 @@ initialize         ``22`` mode preset0..preset3          1 byte ("checksum", ign
 read status        ``55``                                1 byte LS7166 status
 =================  ====================================  ==========================
 
-Uncertain items (SPEC 6.1) are options with the documented default:
+Uncertain items (docs/rig-protocols.md) are options with the documented default:
 
 - ``byte3``: what the 4th position byte means. ``"ignore"`` (default: the
   device sends 0 and the host ignores it) or ``"sign_extend"`` (EPICS reads

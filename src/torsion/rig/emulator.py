@@ -1,4 +1,4 @@
-"""The whole rig on pseudo-terminals: two AD4-B readers and one MVP 2001 (SPEC 6).
+"""The whole rig on pseudo-terminals: two AD4-B readers and one MVP 2001 (docs/rig-protocols.md).
 
 One pty per device; the device end is the master, the host opens the slave
 through a stable symlink in the emulator's folder (``motor_encoder``,

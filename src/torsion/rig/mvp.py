@@ -1,4 +1,4 @@
-"""MicroMo MVP 2001 drive: ASCII protocol (SPEC 6.2), no I/O.
+"""MicroMo MVP 2001 drive: ASCII protocol (docs/rig-protocols.md), no I/O.
 
 Request ``<node> <CMD> [<arg>]\\r`` (spaces, case-insensitive, decimal
 argument). A reply is framed by CR LF on both sides and carries the node and
@@ -13,7 +13,7 @@ Node 0 is broadcast: every drive executes it and none answers.
 
 Checksum mode (``CK 1``): a frame's text is followed by ``#`` and two
 characters, ``0x30 + high nibble`` and ``0x30 + low nibble`` of the sum of the
-text's bytes mod 256. Uncertain items, documented choices (SPEC 6.2):
+text's bytes mod 256. Uncertain items, documented choices (docs/rig-protocols.md):
 
 - the checksum covers the text between the framing (request: before ``#``;
   reply: after the leading CR LF, before ``#``) and applies in both directions;

@@ -14,7 +14,7 @@ DT_S = 1e-3
 
 def _unstable_p(model):
     # Torque-driven P loop on th_a, sampled at 1 ms with the ZOH: a high gain
-    # is unstable (SPEC 2.5: only sampling or delay destabilizes it). Check it.
+    # is unstable (docs/laws.md: only sampling or delay destabilizes it). Check it.
     law = PLaw(kp=400.0, mode="torque")
     d = model.discretize(DT_S)
     A = d.Ad - np.outer(d.Bd, 400.0 * model.C[0])

@@ -1,4 +1,4 @@
-"""Open-loop stepped sine of lofaro2008 th_a/T against the analytic ZOH model (issue 4, "Tests must show")."""
+"""Open-loop stepped sine of lofaro2008 th_a/T against the analytic ZOH model."""
 from fr_fixtures import lofaro, open_loop_sweep  # noqa: F401 (fixtures)
 import math
 
@@ -50,7 +50,7 @@ def test_near_anti_resonance(open_loop_sweep, lofaro):
 
 def test_resonance_and_anti_resonance_located(open_loop_sweep):
     _, result, _ = open_loop_sweep
-    # SPEC 2.5: w_ar = 129.10, w_r = 201.44 rad/s; required within 0.2 %
+    # docs/model.md: w_ar = 129.10, w_r = 201.44 rad/s; required within 0.2 %
     assert result.w_ar_rad_s == pytest.approx(129.10, rel=2e-3)
     assert result.w_r_rad_s == pytest.approx(201.44, rel=2e-3)
     # the refinement's final bracket is narrower than refine_tol (0.1 %)

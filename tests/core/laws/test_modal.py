@@ -24,7 +24,7 @@ def _match(got: np.ndarray, want: np.ndarray) -> float:
 
 def test_whalley_example_gains_and_poles():
     d = design_modal(params_mod.load("whalley2000"), [-1.0, -3.0], 0.5)
-    np.testing.assert_allclose(d.H, [2.0, 1.0], rtol=1e-12)   # SPEC 2.5: the paper prints (2.0, -1.0)
+    np.testing.assert_allclose(d.H, [2.0, 1.0], rtol=1e-12)   # docs/misprints.md: the paper prints (2.0, -1.0)
     assert d.input_gain == pytest.approx(100.0)               # k_bar = J_1 (monic K = e_1)
     np.testing.assert_allclose(d.damping, [100.0, 100.0])     # c_k = 2 D J_k, the example's brakes
     assert d.drive_damping == pytest.approx(0.0, abs=1e-12)   # already in the plant

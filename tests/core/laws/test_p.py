@@ -18,7 +18,7 @@ def _rightmost(poles):
 
 @pytest.mark.parametrize("kp, want", [(10.0, -3.9), (50.0, 85.7)])
 def test_eq36_unity_feedback_root_locus(kp, want):
-    """SPEC 2.5 / thesis Fig. 9: K_p = 10 rightmost -3.9 1/s (stable), K_p = 50 +85.7 1/s (unstable)."""
+    """docs/laws.md / thesis Fig. 9: K_p = 10 rightmost -3.9 1/s (stable), K_p = 50 +85.7 1/s (unstable)."""
     mdl = ChainModel(P, "voltage")
     A, _ = continuous_loop_matrix(mdl, build_law({"law": "p", "kp": kp, "mode": "voltage"}))
     assert _rightmost(np.linalg.eigvals(A)).real == pytest.approx(want, abs=0.05)

@@ -70,7 +70,7 @@ def test_stable_at_10_khz(ratio):
 
 
 def test_continuous_limit_is_the_spec_law():
-    """At dt -> 0 the sampled law is u = u_hat - Q sat(s/phi) with the SPEC formulas (eta + F)."""
+    """At dt -> 0 the sampled law is u = u_hat - Q sat(s/phi) with the formulas of docs/laws.md (eta + F)."""
     law = SMCLaw(0.0023, 0.0056, eta=0.3, lam=30000.0, phi=2.0, damping=0.01)
     meas = Measurement.of([0.01, 0.0], [0.5, 0.0])
     ref = Reference(0.0100001, 0.49, 3.0)

@@ -62,7 +62,7 @@ def test_request_garbage_prefix_and_garbage_lines_counted():
 
 # Golden replies: (bytes, kind, node, raw value, width, signed)
 GOLDEN_REPLIES = [
-    (b"\r\n0004 0064\r\n", "value", 4, 0x64, 4, 100),            # SPEC example: 4 AC -> 100
+    (b"\r\n0004 0064\r\n", "value", 4, 0x64, 4, 100),            # docs/rig-protocols.md example: 4 AC -> 100
     (b"\r\n0001 FF9C\r\n", "value", 1, 0xFF9C, 4, -100),          # 4-digit two's complement
     (b"\r\n0001 FFFFFC18\r\n", "value", 1, 0xFFFFFC18, 8, -1000),  # 8 digits (POS/LA/LR/EP/LL)
     (b"\r\n0003 00012345\r\n", "value", 3, 0x12345, 8, 0x12345),

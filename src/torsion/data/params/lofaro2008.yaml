@@ -1,6 +1,6 @@
 # Lofaro (2008) thesis, Table 1 (mechanics) and Table 2 (DC motor).
 # The thesis uses these numbers as one coherent unit system even where its
-# tables print other labels (oz/in, oz-in/krpm, N-m/A); SPEC.md 2.4.
+# tables print other labels (oz/in, oz-in/krpm, N-m/A); docs/model.md.
 name: lofaro2008
 units: oz-in          # torque oz-in, inertia oz-in-s^2, stiffness oz-in/rad, damping oz-in-s/rad
 inertias: [0.0023, 0.0033]            # [J_a, J_L], oz-in-s^2 (actuator first)
