@@ -12,36 +12,18 @@
 """
 from __future__ import annotations
 
-import fcntl
 import os
-import random
-import signal
-import subprocess
 import sys
-import time
 from pathlib import Path
 
 import pytest
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from torsion_testing import ROOT, Spawner, executable, wait_for  # noqa: E402,F401  (re-exported)
+from torsion.bench._proc import claim_domain  # noqa: E402
 
 
-def _claim_domain() -> tuple[int, object]:
-    ids = list(range(1, 101))
-    random.Random(os.getpid()).shuffle(ids)
-    for i in ids:
-        fh = open(f"/tmp/torsion-ros-domain-{i}.lock", "w")
-        try:
-            fcntl.flock(fh, fcntl.LOCK_EX | fcntl.LOCK_NB)
-            return i, fh
-        except OSError:
-            fh.close()
-    raise RuntimeError("no free ROS_DOMAIN_ID in 1..100")
-
-
-_DOMAIN, _DOMAIN_LOCK = _claim_domain()
-os.environ["ROS_DOMAIN_ID"] = str(_DOMAIN)
+_DOMAIN = claim_domain(1, 100, honour_env=False, seed=os.getpid())
 os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
 os.environ.pop("ROS_LOCALHOST_ONLY", None)
 os.environ.setdefault("RMW_IMPLEMENTATION", "rmw_fastrtps_cpp")

@@ -1,22 +1,17 @@
 """Helpers shared by the suites: import them with ``from torsion_testing import ...``
 (a uniquely named module: ``from conftest import`` can resolve to another
-folder's conftest)."""
+folder's conftest). Starting, stopping and finding executables is
+:mod:`torsion.bench._proc`'s, shared with the benchmarks."""
 from __future__ import annotations
 
 import os
-import signal
 import subprocess
 import time
 from pathlib import Path
 
+from torsion.bench._proc import executable, stop_group  # one implementation for benchmarks and tests
+
 ROOT = Path(__file__).resolve().parents[1]
-
-
-def executable(package: str, name: str) -> Path:
-    """Where ``ros2 run package name`` finds the executable."""
-    from ament_index_python.packages import get_package_prefix
-
-    return Path(get_package_prefix(package)) / "lib" / package / name
 
 
 class Spawner:
@@ -44,22 +39,11 @@ class Spawner:
         return ""
 
     def stop(self, proc: subprocess.Popen, timeout: float = 10.0) -> int | None:
-        if proc.poll() is None:
-            try:
-                os.killpg(proc.pid, signal.SIGINT)
-            except ProcessLookupError:
-                pass
-            try:
-                proc.wait(timeout)
-            except subprocess.TimeoutExpired:
-                os.killpg(proc.pid, signal.SIGKILL)
-                proc.wait(5)
-        return proc.returncode
+        return stop_group(proc, timeout)
 
     def close(self) -> None:
         for p, _ in self.procs:
             self.stop(p, timeout=5)
-
 
 
 def wait_for(pred, timeout: float, interval: float = 0.01, spin=None):

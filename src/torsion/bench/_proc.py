@@ -1,4 +1,5 @@
-"""Start and stop installed node executables for benchmarks."""
+"""Start and stop installed node executables: for the benchmarks, and shared by the test suites
+(tests/torsion_testing.py and tests/conftest.py use ``executable``, ``stop_group`` and ``claim_domain``)."""
 from __future__ import annotations
 
 import os
@@ -61,17 +62,7 @@ class Proc:
             raise TorsionError(f"{self.name} did not finish within {timeout:g} s; log:\n{self.log()[-2000:]}") from None
 
     def stop(self) -> int | None:
-        if self.popen.poll() is None:
-            for sig, wait in ((signal.SIGINT, 5.0), (signal.SIGKILL, 5.0)):
-                try:
-                    os.killpg(self.popen.pid, sig)
-                except ProcessLookupError:
-                    break
-                try:
-                    self.popen.wait(wait)
-                    break
-                except subprocess.TimeoutExpired:
-                    continue
+        stop_group(self.popen)
         self._fh.close()
         return self.popen.returncode
 
@@ -82,26 +73,51 @@ class Proc:
         self.stop()
 
 
+def stop_group(popen: subprocess.Popen, timeout: float = 5.0, kill_timeout: float = 5.0) -> int | None:
+    """Stop a process started with ``start_new_session``: SIGINT to its group (a clean stop), SIGKILL
+    to the group if it has not exited within ``timeout``; returns its exit code."""
+    if popen.poll() is None:
+        for sig, wait in ((signal.SIGINT, timeout), (signal.SIGKILL, kill_timeout)):
+            try:
+                os.killpg(popen.pid, sig)
+            except ProcessLookupError:
+                break
+            try:
+                popen.wait(wait)
+                break
+            except subprocess.TimeoutExpired:
+                continue
+    return popen.returncode
+
+
 _DOMAIN_LOCK = None
 
 
-def claim_domain(lo: int = 101, hi: int = 200) -> int:
-    """Give this benchmark run a ROS_DOMAIN_ID of its own (unless one is set).
+def claim_domain(lo: int = 101, hi: int = 200, *, honour_env: bool = True, seed: int | None = None) -> int:
+    """Give this run a ROS_DOMAIN_ID of its own (with ``honour_env``, unless one is set) and set it.
 
-    Claimed with an flock'ed /tmp file, like the test sessions (which use 1..100),
-    so a stray node on the default domain 0 cannot answer the benchmark's states.
+    Claimed with an flock'ed /tmp file held for the life of the process: benchmarks use 101..200,
+    test sessions 1..100 (``honour_env=False``: tests always isolate themselves), so a stray node on
+    the default domain 0 cannot answer a run's states. ``seed``: try the ids in a shuffled order
+    (concurrent sessions then rarely race for the same one).
     """
     global _DOMAIN_LOCK
-    if os.environ.get("ROS_DOMAIN_ID"):
+    if honour_env and os.environ.get("ROS_DOMAIN_ID"):
         return int(os.environ["ROS_DOMAIN_ID"])
     import fcntl
-    for i in range(lo, hi + 1):
+    import random
+    ids = list(range(lo, hi + 1))
+    if seed is not None:
+        random.Random(seed).shuffle(ids)
+    for i in ids:
         fh = open(f"/tmp/torsion-ros-domain-{i}.lock", "w")
         try:
             fcntl.flock(fh, fcntl.LOCK_EX | fcntl.LOCK_NB)
         except OSError:
             fh.close()
             continue
+        if _DOMAIN_LOCK is not None:
+            _DOMAIN_LOCK.close()
         _DOMAIN_LOCK = fh
         os.environ["ROS_DOMAIN_ID"] = str(i)
         return i

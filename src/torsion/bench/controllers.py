@@ -10,46 +10,21 @@ thesis' 10 kHz, the hard case: RTF >= 1 needs 10 000 steps/s); re 2e-6 s
 (what its thesis gains need to be stable, see torsion.laws.re); modal 1e-2 s
 on whalley2000. Unless ROS_DOMAIN_ID is set, a free domain is claimed
 (``torsion.bench._proc.claim_domain``) so that other runs on the machine
-cannot answer this run's states. ``torsion bench lockstep --controller LAW``
-measures one law the same way.
+cannot answer this run's states. The loop of one law (``LOOPS``, ``law_rate``)
+is in :mod:`torsion.bench.lockstep`, where ``torsion bench lockstep
+--controller LAW`` measures one law the same way.
 """
 from __future__ import annotations
 
 import os
 
-from torsion.bench._proc import Proc, claim_domain, figure
-from torsion.bench.lockstep import lockstep_rate
-
-#: law -> (period s, plant input, parameter set)
-LOOPS = {
-    "p": (1e-3, "torque", "lofaro2008"),
-    "notch": (1e-3, "torque", "lofaro2008"),
-    "lowpass": (1e-3, "torque", "lofaro2008"),
-    "re": (2e-6, "voltage", "lofaro2008"),
-    "smc": (1e-4, "torque", "lofaro2008"),
-    "modal": (1e-2, "torque", "whalley2000"),
-}
+from torsion.bench._proc import claim_domain
+from torsion.bench.lockstep import LOOPS, law_rate, lockstep_rate
 
 
 def add_arguments(p) -> None:
     p.add_argument("--steps", type=int, default=5000, help="lockstep samples per law (default 5000)")
     p.add_argument("--laws", default=",".join(LOOPS), help=f"comma-separated subset of {','.join(LOOPS)}")
-
-
-def _config(law: str) -> str:
-    from ament_index_python.packages import get_package_share_directory
-    return f"{get_package_share_directory('torsion_control')}/config/{law}.yaml"
-
-
-def law_rate(law: str, steps: int, timeout: float = 600) -> float:
-    dt, inp, params = LOOPS[law]
-    with Proc("torsion_control", "reference", params={"lockstep": False, "kind": "step", "amplitude": 0.01,
-                                                     "rate_hz": 10.0}), \
-            Proc("torsion_control", f"{law}_controller", args=["--ros-args", "--params-file", _config(law)]), \
-            Proc("torsion_plant", "plant", params={"params": params, "input": inp, "control_period_s": dt,
-                                                   "duration_s": steps * dt}) as plant:
-        plant.wait(timeout)
-        return figure(plant.log(), "steps_per_s")
 
 
 def run(args) -> dict:

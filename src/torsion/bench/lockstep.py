@@ -8,10 +8,23 @@ show what limits the rate: the loop with plant and controller pinned to
 separate CPUs (``pinned``), the same loop on the plain rclpy executor
 (``executor_loop``), the transport's floor (``hot_pingpong``: Float64 ping-pong
 through the same hot wait-set loop), and the plant without /clock and JointState.
+``--controller LAW``: one law's controller node instead of the trivial one, at
+the law's loop period (``LOOPS``; plant + controller + a step reference), against
+the trivial loop in the same run (``torsion bench controllers`` does every law).
 """
 from __future__ import annotations
 
 from torsion.bench._proc import Proc, figure
+
+#: law -> (period s, plant input, parameter set)
+LOOPS = {
+    "p": (1e-3, "torque", "lofaro2008"),
+    "notch": (1e-3, "torque", "lofaro2008"),
+    "lowpass": (1e-3, "torque", "lofaro2008"),
+    "re": (2e-6, "voltage", "lofaro2008"),
+    "smc": (1e-4, "torque", "lofaro2008"),
+    "modal": (1e-2, "torque", "whalley2000"),
+}
 
 VARIANTS = {
     # name: plant params (trivial controller gets executor too)
@@ -44,6 +57,22 @@ def lockstep_rate(steps: int, plant_params: dict | None = None, ctl_params: dict
         return figure(plant.log(), "steps_per_s")
 
 
+def _config(law: str) -> str:
+    from ament_index_python.packages import get_package_share_directory
+    return f"{get_package_share_directory('torsion_control')}/config/{law}.yaml"
+
+
+def law_rate(law: str, steps: int, timeout: float = 600) -> float:
+    dt, inp, params = LOOPS[law]
+    with Proc("torsion_control", "reference", params={"lockstep": False, "kind": "step", "amplitude": 0.01,
+                                                     "rate_hz": 10.0}), \
+            Proc("torsion_control", f"{law}_controller", args=["--ros-args", "--params-file", _config(law)]), \
+            Proc("torsion_plant", "plant", params={"params": params, "input": inp, "control_period_s": dt,
+                                                   "duration_s": steps * dt}) as plant:
+        plant.wait(timeout)
+        return figure(plant.log(), "steps_per_s")
+
+
 def baseline_rate(count: int, timeout: float = 120, hot: bool = False) -> float:
     with Proc("torsion_plant", "pingpong", params={"role": "pong", "hot": hot}) as pong, \
             Proc("torsion_plant", "pingpong", params={"role": "ping", "count": count, "hot": hot}) as ping:
@@ -53,7 +82,6 @@ def baseline_rate(count: int, timeout: float = 120, hot: bool = False) -> float:
 
 def run(args) -> dict:
     if args.controller:
-        from torsion.bench.controllers import LOOPS, law_rate
         if args.controller not in LOOPS:
             from torsion.errors import TorsionError
             raise TorsionError(f"unknown controller {args.controller!r}; known: {sorted(LOOPS)}")
