@@ -48,10 +48,37 @@ def notch(w0_rad_s: float, width: float, depth: float, dt_s: float) -> Filter:
 
 
 def butterworth_lowpass(wc_rad_s: float, order: int, dt_s: float) -> Filter:
-    """Butterworth low-pass of the given order, -3 dB at wc (Tustin, prewarped at wc), unity DC gain."""
+    """Butterworth low-pass of the given order, -3 dB at wc (Tustin, prewarped at wc), unity DC gain.
+
+    Realized as a cascade of second-order sections (``scipy.signal.butter(output="sos")``): a
+    single companion-form realization of the whole polynomial has eigenvalues as ill-conditioned
+    as the polynomial's roots, which cluster at z = 1 when wc dt is small (at wc dt = 1.2e-3 the
+    4th-order filter's computed poles moved by ~10 rad/s and a stable loop read as unstable).
+    """
     _check_below_nyquist(wc_rad_s, dt_s, "low-pass corner")
     if int(order) != order or order < 1:
         raise LawError(f"low-pass order must be a positive integer, got {order!r}")
     z, p, k = scipy.signal.butter(int(order), wc_rad_s / (2 * math.pi), btype="low", output="zpk", fs=1.0 / dt_s)
-    a, b, c, d = scipy.signal.zpk2ss(z, p, k)
-    return np.atleast_2d(a), np.atleast_2d(b).reshape(-1, 1), np.atleast_2d(c), np.atleast_2d(d)
+    sos = scipy.signal.zpk2sos(z, p, k, pairing="minimal")      # no padding poles at z = 0
+    first = (sos[:, 0] == 0.0) & (sos[:, 3] == 0.0)               # a first-order section, as (b1 z + b2) / (z + a2)
+    sos[first] = np.column_stack([sos[first][:, [1, 2]], np.zeros(first.sum()), sos[first][:, [4, 5]],
+                                  np.zeros(first.sum())])
+    sos = sos / sos[:, 3:4]
+    dc = sos[:, :3].sum(axis=1) / sos[:, 3:].sum(axis=1)
+    sos[:, :3] /= dc[:, None]        # unity DC gain per section: no 1e7 gains between sections at small wc dt
+    A, B, C, D = np.zeros((0, 0)), np.zeros((0, 1)), np.zeros((1, 0)), np.full((1, 1), float(np.prod(dc)))
+    for (b0, b1, b2, a0, a1, a2) in sos:
+        # (b0 + b1 z^-1 + b2 z^-2) / (1 + a1 z^-1 + a2 z^-2) in controllable canonical form
+        # (written out: scipy.signal.tf2ss strips a numerator whose coefficients are ~1e-13,
+        # which these are at microsecond periods)
+        if b2 == 0.0 and a2 == 0.0:
+            ai, bi, ci = np.array([[-a1]]), np.array([[1.0]]), np.array([[b1 - a1 * b0]])
+        else:
+            ai, bi = np.array([[-a1, -a2], [1.0, 0.0]]), np.array([[1.0], [0.0]])
+            ci = np.array([[b1 - a1 * b0, b2 - a2 * b0]])
+        n, m = A.shape[0], ai.shape[0]
+        A = np.block([[A, np.zeros((n, m))], [bi @ C, ai]])
+        B = np.vstack([B, bi @ D])
+        C = np.hstack([b0 * C, ci])
+        D = b0 * D
+    return A, B, C, D

@@ -92,3 +92,31 @@ def test_phase_margin_with_pd():
     assert p_["phase_margin_w_rad_s"] < 10 and p_["phase_margin_deg"] > 20
     assert n_["phase_margin_deg"] == pytest.approx(p_["phase_margin_deg"], abs=0.5)
     assert lp["phase_margin_deg"] < p_["phase_margin_deg"] - 5
+
+
+@pytest.mark.parametrize("order", [2, 3, 4, 6])
+@pytest.mark.parametrize("dt", [1e-3, 1e-5, 2e-6])
+def test_lowpass_realization_is_well_conditioned(order, dt):
+    """The law's low-pass poles are where Tustin puts the prewarped analog Butterworth poles, to 1e-6
+    relative in s, even at small wc dt (a companion-form realization of the whole polynomial misplaced
+    them by ~10 rad/s at wc dt = 1.2e-3 and made a stable loop read as unstable); unity DC gain."""
+    import math
+
+    import scipy.signal
+    from torsion.laws import _filters
+    wc = 120.0
+    a, b, c, d = _filters.butterworth_lowpass(wc, order, dt)
+    wp = 2 / dt * math.tan(wc * dt / 2)
+    sa = np.roots(scipy.signal.butter(order, wp, analog=True)[1])
+    want = np.log((1 + sa * dt / 2) / (1 - sa * dt / 2)) / dt
+    got = np.log(np.linalg.eigvals(a).astype(complex)) / dt
+    np.testing.assert_allclose(np.sort_complex(got), np.sort_complex(want), rtol=1e-6)
+    dc = (c @ np.linalg.solve(np.eye(a.shape[0]) - a, b) + d)[0, 0]
+    assert dc == pytest.approx(1.0, abs=1e-7)   # I - A has entries ~(wc dt)^2: the evaluation's own rounding
+
+
+def test_pd_lowpass_loop_stable_at_every_period():
+    """The shipped PD + low-pass design (kd 0.05, corner 120 rad/s) is stable from 2 us to 7 ms
+    (it read as unstable at 1e-5 s before the low-pass was realized in second-order sections)."""
+    for dt in (2e-6, 1e-5, 1e-4, 1e-3, 7e-3):
+        assert _loop({"law": "lowpass", "kd": 0.05, "cutoff_w_rad_s": 120.0}, dt).stability == "stable", dt
