@@ -59,51 +59,72 @@ class SampledLoop:
         """Closed-loop response r -> output at z = exp(j w dt)."""
         i = self.model.output_index(output)
         c = np.concatenate([self.model.C[i], np.zeros(self.A.shape[0] - self.model.n_states)])
-        w = np.atleast_1d(np.asarray(w_rad_s, float))
-        n = self.A.shape[0]
-        out = np.empty(w.shape, complex)
-        for k, wk in enumerate(w):
-            z = np.exp(1j * wk * self.dt_s)
-            out[k] = c @ np.linalg.solve(z * np.eye(n) - self.A, self.B[:, 0])
-        return out
+        return _evaluate(self.A, self.B[:, 0], c, w_rad_s, self.dt_s)
 
     def loop_response(self, w_rad_s) -> np.ndarray:
         """L(exp(j w dt)) of the loop broken at the plant input (negative-feedback convention)."""
-        w = np.atleast_1d(np.asarray(w_rad_s, float))
-        A, B, C = self.L.A, self.L.B[:, 0], self.L.C[0]
-        n = A.shape[0]
-        return np.array([C @ np.linalg.solve(np.exp(1j * wk * self.dt_s) * np.eye(n) - A, B) for wk in w])
+        return _evaluate(self.L.A, self.L.B[:, 0], self.L.C[0], w_rad_s, self.dt_s)
 
-    def margins(self, w_min_rad_s: float = 0.1, points: int = 20000) -> dict[str, float]:
-        """Classical margins of L on a log grid from w_min to Nyquist, crossings refined linearly.
+    def crossovers(self, w_min_rad_s: float = 0.1, points: int = 20000) -> dict[str, list[tuple[float, float]]]:
+        """Where L crosses |L| = 1 and arg L = -180 deg (mod 360), from w_min to the Nyquist frequency.
 
-        phase_margin_deg: 180 + arg L (wrapped to (-180, 180]) at the gain crossover (|L| = 1)
-        where L comes closest in angle to -1 (sign kept: negative = past -180 deg);
-        gain_margin_db: smallest -20 log10 |L| over the phase crossovers (arg L = -180 mod 360)
-        where |L| < 1 (the gain increase that destabilizes); inf when there is none.
+        On a log grid up to 0.999 pi/dt, crossings refined linearly, plus the Nyquist frequency
+        itself when L(-1) is real negative (a sampled loop's last chance to reach -180 deg):
+
+            gain:  [(w_rad_s, phase_margin_deg), ...]   180 + arg L wrapped to (-180, 180]
+            phase: [(w_rad_s, gain_margin_db), ...]     -20 log10 |L| (negative where |L| > 1)
         """
         w = np.geomspace(w_min_rad_s, 0.999 * math.pi / self.dt_s, points)
         Lw = self.loop_response(w)
-        mag = np.abs(Lw)
+        lm = np.log10(np.maximum(np.abs(Lw), 1e-300))
         ph = np.degrees(np.unwrap(np.angle(Lw)))
-        out = {"gain_margin_db": math.inf, "gain_margin_w_rad_s": math.nan,
-               "phase_margin_deg": math.inf, "phase_margin_w_rad_s": math.nan}
-        lm = np.log10(np.maximum(mag, 1e-300))
+        gain, phase = [], []
         for i in np.flatnonzero(np.sign(lm[:-1]) != np.sign(lm[1:])):
             f = lm[i] / (lm[i] - lm[i + 1])
-            p = ph[i] + f * (ph[i + 1] - ph[i])
-            pm = (p + 180.0) % 360.0
-            pm = pm - 360.0 if pm > 180.0 else pm
-            if abs(pm) < abs(out["phase_margin_deg"]):
-                out["phase_margin_deg"], out["phase_margin_w_rad_s"] = float(pm), float(w[i] + f * (w[i + 1] - w[i]))
+            pm = (ph[i] + f * (ph[i + 1] - ph[i]) + 180.0) % 360.0
+            gain.append((float(w[i] + f * (w[i + 1] - w[i])), float(pm - 360.0 if pm > 180.0 else pm)))
         q = (ph + 180.0) / 360.0
         for i in np.flatnonzero(np.floor(q[:-1]) != np.floor(q[1:])):
             k = max(np.floor(q[i]), np.floor(q[i + 1]))
             f = (k - q[i]) / (q[i + 1] - q[i])
-            lmi = lm[i] + f * (lm[i + 1] - lm[i])
-            if lmi < 0 and -20 * lmi < out["gain_margin_db"]:
-                out["gain_margin_db"], out["gain_margin_w_rad_s"] = float(-20 * lmi), float(w[i] + f * (w[i + 1] - w[i]))
+            phase.append((float(w[i] + f * (w[i + 1] - w[i])), float(-20.0 * (lm[i] + f * (lm[i + 1] - lm[i])))))
+        w_nyq = math.pi / self.dt_s
+        L_nyq = complex(self.L.C[0] @ np.linalg.solve(-np.eye(self.L.A.shape[0]) - self.L.A, self.L.B[:, 0]))
+        if L_nyq.real < 0 and abs(L_nyq.imag) <= 1e-9 * abs(L_nyq):
+            phase.append((w_nyq, float(-20.0 * math.log10(abs(L_nyq)))))
+        return {"gain": gain, "phase": phase}
+
+    def margins(self, w_min_rad_s: float = 0.1, points: int = 20000) -> dict[str, float]:
+        """Classical margins of L from :meth:`crossovers`.
+
+        phase_margin_deg: at the gain crossover where L comes closest in angle to -1 (sign kept:
+        negative = past -180 deg); inf when |L| never crosses 1. gain_margin_db: the smallest
+        positive -20 log10 |L| over the phase crossovers (the gain increase that destabilizes);
+        inf when there is none. The frequencies are nan where the margin is inf.
+        """
+        c = self.crossovers(w_min_rad_s, points)
+        out = {"gain_margin_db": math.inf, "gain_margin_w_rad_s": math.nan,
+               "phase_margin_deg": math.inf, "phase_margin_w_rad_s": math.nan}
+        if c["gain"]:
+            w, pm = min(c["gain"], key=lambda t: abs(t[1]))
+            out["phase_margin_deg"], out["phase_margin_w_rad_s"] = pm, w
+        pos = [t for t in c["phase"] if t[1] > 0]
+        if pos:
+            w, gm = min(pos, key=lambda t: t[1])
+            out["gain_margin_db"], out["gain_margin_w_rad_s"] = gm, w
         return out
+
+
+def _evaluate(A: np.ndarray, b: np.ndarray, c: np.ndarray, w_rad_s, dt_s: float, block: int = 4096) -> np.ndarray:
+    """c (z I - A)^-1 b at z = exp(j w dt), solved in batches."""
+    w = np.atleast_1d(np.asarray(w_rad_s, float))
+    n = A.shape[0]
+    out = np.empty(w.shape, complex)
+    for k in range(0, w.size, block):
+        z = np.exp(1j * w[k:k + block] * dt_s)
+        M = z[:, None, None] * np.eye(n) - A
+        out[k:k + block] = np.linalg.solve(M, np.broadcast_to(b.astype(complex), (z.size, n))[..., None])[..., 0] @ c
+    return out
 
 
 def _measurement_rows(model: ChainModel, names: tuple[str, ...]) -> tuple[np.ndarray, np.ndarray]:
