@@ -160,7 +160,7 @@ def test_p_voltage_kp10_poles_match_sampled_loop(spawn, ros_context):
     from torsion.laws.trajectory import Trajectory
     from torsion.model import ChainModel
     n, dt = 1500, 1e-3
-    ctl = {"kp": 10.0, "mode": "voltage"}
+    ctl = {"kp": 10.0, "kd": 0.0, "mode": "voltage"}     # plain P (p.yaml ships PD)
     rec, _ = run_loop(spawn, ros_context, "p", n, dt, ctl, {"input": "voltage"}, {"kind": "step", "amplitude": 0.01})
     pred, _ = _predict("p", n, dt, ctl, "lofaro2008", "voltage", Trajectory("step", 0.01))
     cmd = _check_matches_core(rec, n, pred)
@@ -183,7 +183,7 @@ def test_p_voltage_kp50_diverges_and_node_faults_safely(spawn, ros_context):
     from torsion.laws.closed_loop import sampled_loop
     from torsion.model import ChainModel
     n, dt, r = 400, 1e-3, 1e-5
-    ctl = {"kp": 50.0, "mode": "voltage", "divergence_position_rad": 10.0}
+    ctl = {"kp": 50.0, "kd": 0.0, "mode": "voltage", "divergence_position_rad": 10.0}
     rec, _ = run_loop(spawn, ros_context, "p", n, dt, ctl, {"input": "voltage"}, {"kind": "step", "amplitude": r})
     cmd = _commands(rec, n)
     zero = np.flatnonzero(cmd == 0.0)

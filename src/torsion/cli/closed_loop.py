@@ -12,18 +12,27 @@ held over each period, exactly as in lockstep (torsion.laws.closed_loop).
 JSON keys (``--json``):
   params, units, law, input, dt_s
   stability                 stable | marginal (pole on the unit circle, e.g. a rate loop's integrator) | unstable
+  reason                    why, in words: the growing (or undamped) pole and the margin that is negative
+                            there (which margin, at what frequency); for a stable loop its slowest mode
   poles_z                   closed-loop poles in z, [re, im]
   poles_s                   the same as s = ln(z)/dt, [re, im] 1/s
   rightmost_pole_s          [re, im] of the pole with the largest real part, 1/s
   continuous_poles_s        poles of the continuous loop (static laws only), [re, im] 1/s
   gain_margin_db, gain_margin_w_rad_s, phase_margin_deg, phase_margin_w_rad_s
-                            loop broken at the plant input (torsion.laws.closed_loop.SampledLoop.margins)
+                            loop broken at the plant input (torsion.laws.closed_loop.SampledLoop.margins);
+                            null where there is no such crossover (gain margin: no phase crossover with
+                            |L| < 1 up to Nyquist; phase margin: |L| never crosses 1)
+  crossovers                {"gain": [[w_rad_s, phase_margin_deg], ...], "phase": [[w_rad_s, gain_margin_db], ...]}:
+                            every crossover of |L| = 1 and of arg L = -180 deg (negative margins included)
+  nyquist_rad_s             pi / dt_s
   m = 2 only: resonant_peak_db, resonant_peak_w_rad_s
                             max |th_a / r| in [w_ar/2, 1.5 w_r], dB
               tr_mag_change_db, tr_phase_change_deg, db_separation_db, slope_order
                             torsion.laws.closed_loop.resonance_metrics of th_a / r
 """
 from __future__ import annotations
+
+import math
 
 import numpy as np
 
@@ -60,11 +69,91 @@ def analyse(controller_file: str, params_spec: str | None = None, dt_s: float = 
         A, _ = cl.continuous_loop_matrix(mdl, law)
         res["continuous_poles_s"] = complex_pairs(np.linalg.eigvals(A))
     res.update(loop.margins())
+    cross = loop.crossovers()
+    res["crossovers"] = {k: [list(t) for t in v] for k, v in cross.items()}
+    res["nyquist_rad_s"] = math.pi / dt_s
+    res["reason"] = explain(loop, cross)
     if p.m == 2:
         mt = ChainModel(p)
         res.update(cl.resonant_peak(loop, (0.5 * mt.w_ar_rad_s, 1.5 * mt.w_r_rad_s)))
         res.update(cl.resonance_metrics(loop.response, mt.w_ar_rad_s, mt.w_r_rad_s))
     return res
+
+
+def _pole_text(z: complex, s: complex, dt_s: float) -> tuple[str, float | None]:
+    """A pole in words, and the frequency (rad/s) at which it oscillates (None: not oscillating)."""
+    if abs(z.imag) <= 1e-9 * max(1.0, abs(z)) and z.real < 0:
+        return (f"a real pole at z = {z.real:.4g}: the loop alternates sign every sample (the Nyquist frequency "
+                f"{math.pi / dt_s:.6g} rad/s)"), math.pi / dt_s
+    if abs(s.imag) <= 1e-9 * max(1.0, abs(s)):
+        return f"a real pole at s = {s.real:.4g} 1/s (z = {z.real:.8g})", None
+    return f"a pole pair at s = {s.real:.4g} +- {abs(s.imag):.6g}j 1/s", abs(s.imag)
+
+
+def explain(loop: cl.SampledLoop, cross: dict) -> str:
+    """Why the loop is stable, marginal or unstable, in one sentence or two (see the module docstring)."""
+    z = loop.poles_z.astype(complex)
+    s = loop.poles_s
+    r = np.abs(z)
+    if loop.stability == "unstable":
+        k = int(np.argmax(r))
+        what, w_p = _pole_text(z[k], s[k], loop.dt_s)
+        grow = (f"growing {r[k]:.4g}x per sample" if z[k].real < 0 and abs(z[k].imag) < 1e-9 * r[k]
+                else f"growing with time constant {1.0 / s[k].real:.3g} s")
+        bad = [("phase", w, m) for w, m in cross["gain"] if m < 0] + [("gain", w, m) for w, m in cross["phase"] if m < 0]
+        text = f"unstable: {what}, {grow}."
+        if bad:
+            ref = w_p if w_p else min(w for _, w, _ in bad)
+            kind, w, m = min(bad, key=lambda t: abs(math.log(t[1] / ref)))
+            if kind == "phase":
+                text += (f" The loop gain crosses 0 dB at {w:.4g} rad/s with phase margin {m:.3g} deg "
+                         f"(past -180 deg).")
+            else:
+                text += (f" Where the loop phase is -180 deg, at {w:.6g} rad/s, the loop gain is {-m:+.3g} dB: "
+                         f"gain margin {m:.3g} dB.")
+        else:
+            text += " No classical margin is negative (several crossovers): the poles decide."
+        return text
+    if loop.stability == "marginal":
+        on = np.flatnonzero(np.abs(r - 1.0) <= 1e-9)
+        parts = []
+        for k in on:
+            if abs(z[k] - 1.0) <= 1e-6:
+                parts.append("a pole at z = 1 (an integrator: a state no feedback reaches, e.g. th_a of a rate "
+                             "loop, which integrates the controlled velocity)")
+            else:
+                parts.append(_pole_text(z[k], s[k], loop.dt_s)[0] + " on the unit circle (undamped)")
+        text = "marginal: " + "; ".join(dict.fromkeys(parts)) + "; every other pole is inside the unit circle."
+    else:
+        text = "stable: every pole is inside the unit circle."
+    inside = np.flatnonzero(r < 1.0 - 1e-9)
+    osc = [k for k in inside if abs(s[k].imag) > 1e-9 * max(1.0, abs(s[k]))]
+    if osc:
+        k = min(osc, key=lambda i: -s[i].real / abs(s[i]))
+        text += (f" Least damped mode: {abs(s[k].imag):.5g} rad/s, damping ratio {-s[k].real / abs(s[k]):.3g}.")
+    return text
+
+
+def _margin_lines(res: dict) -> list[str]:
+    cg, cp = res["crossovers"]["gain"], res["crossovers"]["phase"]
+    if math.isfinite(res["phase_margin_deg"]):
+        pm = f"phase margin {res['phase_margin_deg']:.3g} deg at {res['phase_margin_w_rad_s']:.4g} rad/s"
+    else:
+        pm = "phase margin: none (|L| never crosses 0 dB from 0.1 rad/s to Nyquist)"
+    if math.isfinite(res["gain_margin_db"]):
+        w = res["gain_margin_w_rad_s"]
+        gm = (f"gain margin {res['gain_margin_db']:.3g} dB at {w:.4g} rad/s"
+              + (" (the Nyquist frequency)" if w == res["nyquist_rad_s"] else ""))
+    elif cp:
+        gm = "gain margin: none positive (|L| > 1 at every phase crossover)"
+    else:
+        gm = f"gain margin: unbounded (the phase never reaches -180 deg up to Nyquist, {res['nyquist_rad_s']:.5g} rad/s)"
+    out = [f"  {pm}; {gm}"]
+    if len(cg) > 1 or len(cp) > 1 or (cp and not math.isfinite(res["gain_margin_db"])):
+        fmt = lambda ts: ", ".join(f"{w:.4g}: {m:+.3g}" for w, m in ts[:8]) + (" ..." if len(ts) > 8 else "")  # noqa: E731
+        out.append(f"  crossovers: |L| = 1 at (rad/s: PM deg) {fmt(cg) or 'none'}; "
+                   f"arg L = -180 deg at (rad/s: GM dB) {fmt(cp) or 'none'}")
+    return out
 
 
 def run(args) -> int:
@@ -73,10 +162,11 @@ def run(args) -> int:
         print(dump_json(res))
         return 0
     print(f"{res['law']} on {res['params']} ({res['input']} input), dt {res['dt_s']:g} s: {res['stability']}")
+    print(f"  {res['reason']}")
     r = res["rightmost_pole_s"]
     print(f"  rightmost pole {r[0]:.6g} +- {r[1]:.6g}j 1/s")
-    print(f"  gain margin {res['gain_margin_db']:.3g} dB at {res['gain_margin_w_rad_s']:.4g} rad/s, "
-          f"phase margin {res['phase_margin_deg']:.3g} deg at {res['phase_margin_w_rad_s']:.4g} rad/s")
+    for line in _margin_lines(res):
+        print(line)
     if "resonant_peak_db" in res:
         print(f"  resonant peak {res['resonant_peak_db']:.2f} dB at {res['resonant_peak_w_rad_s']:.2f} rad/s; "
               f"TR magnitude change {res['tr_mag_change_db']:.2f} dB, phase change {res['tr_phase_change_deg']:.2f} deg")

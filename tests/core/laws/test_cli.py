@@ -37,7 +37,9 @@ def test_closed_loop_json(capsys, law):
                 "resonant_peak_db"):
         assert key in res
     assert res["law"] == law
-    assert res["stability"] == {"p": "unstable", "notch": "unstable", "lowpass": "unstable", "re": "marginal",
+    # the shipped PD designs are stable (tests/core/cli/test_cli_closed_loop.py: their margins);
+    # RE's rate loop leaves th_a a free integrator (z = 1)
+    assert res["stability"] == {"p": "stable", "notch": "stable", "lowpass": "stable", "re": "marginal",
                                 "modal": "stable"}[law]
 
 
