@@ -1,0 +1,164 @@
+"""A measured frequency response to fit: from a bag (recomputed as ``torsion bode`` does) or a ``bode.json``.
+
+``bode.json`` keys read (as ``torsion bode`` writes them; anything else is ignored):
+
+    points[].w_rad_s                 frequency, rad/s (required)
+    points[].gain_db, phase_deg      measured response, dB and deg (null/NaN points are dropped)
+    points[].coherence               0..1, optional (the analyzer's per-period coherence, or H1's)
+    points[].quality | quality_db    fundamental-to-residual ratio, dB, optional
+    dt_s                             sample period, s: the fitted model is sampled through a ZOH at dt_s
+                                     (absent: the continuous model is fitted, and the report says so)
+    input                            torque | voltage | duty (absent: --input, default torque)
+    output                           swept output (absent: position[0])
+    injection                        must be plant_input when present (a closed loop is not the plant)
+    units                            SI | oz-in (absent: --units, or the motor set's)
+
+Each point's weight is 1/sigma with the relative uncertainty
+
+    sigma^2 = SIGMA_FLOOR^2 + 10^(-quality_db/10) + (1 - coherence) / coherence
+
+(each term dimensionless, relative to |G|; only the ratios between points matter:
+the standard errors are scaled by the residuals, see torsion.fit.solve).
+"""
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+
+from torsion.fit.errors import FitError
+
+#: relative uncertainty floor of a point (0.01 dB, 0.06 deg): no point is trusted beyond it.
+SIGMA_FLOOR = 1e-3
+_INPUT_OF_MODE = {0: "torque", 1: "voltage", 2: "duty"}
+
+
+@dataclasses.dataclass(frozen=True)
+class FrequencyData:
+    """Finite measured points, sorted by frequency."""
+
+    w_rad_s: np.ndarray
+    response: np.ndarray            # complex G(j w) as measured
+    sigma: np.ndarray               # relative uncertainty per point (see the module docstring)
+    coherence: np.ndarray           # NaN where not given
+    dt_s: float | None
+    input: str | None
+    output: str
+    units: str | None
+    source: str
+    dropped: int = 0                # non-finite points left out
+
+    @property
+    def gain_db(self) -> np.ndarray:
+        return 20 * np.log10(np.abs(self.response))
+
+    @property
+    def phase_deg(self) -> np.ndarray:
+        from torsion.fr.lockin import unwrap_deg
+        return unwrap_deg(np.degrees(np.angle(self.response)))
+
+
+def from_points(w, gain_db, phase_deg, *, coherence=None, quality_db=None, dt_s=None, input=None,
+                output="position[0]", units=None, source="points") -> FrequencyData:
+    """Validate and weight raw points; every error names what is missing."""
+    w = np.asarray([_num(v) for v in w], float)
+    n = w.size
+    if n == 0:
+        raise FitError(f"{source}: no frequency points")
+    g = np.asarray([_num(v) for v in gain_db], float)
+    p = np.asarray([_num(v) for v in phase_deg], float)
+    coh = np.asarray([_num(v) for v in coherence], float) if coherence is not None else np.full(n, math.nan)
+    q = np.asarray([_num(v) for v in quality_db], float) if quality_db is not None else np.full(n, math.nan)
+    if not (g.size == p.size == coh.size == q.size == n):
+        raise FitError(f"{source}: points have different numbers of w_rad_s, gain_db, phase_deg values")
+    ok = np.isfinite(w) & (w > 0) & np.isfinite(g) & np.isfinite(p)
+    if not ok.any():
+        raise FitError(f"{source}: all {n} points have a non-finite w_rad_s, gain_db or phase_deg: nothing to fit")
+    if dt_s is not None and not (math.isfinite(dt_s) and dt_s > 0):
+        raise FitError(f"{source}: dt_s must be > 0 and finite, got {dt_s!r}")
+    if dt_s is not None and np.any(w[ok] >= math.pi / dt_s):
+        raise FitError(f"{source}: points at or above Nyquist pi/dt_s = {math.pi / dt_s:.4g} rad/s")
+    order = np.argsort(w[ok])
+    w, g, p, coh, q = (a[ok][order] for a in (w, g, p, coh, q))
+    if np.any(np.diff(w) <= 0):
+        raise FitError(f"{source}: two points at the same frequency")
+    G = 10 ** (g / 20) * np.exp(1j * np.radians(p))
+    c = np.where(np.isfinite(coh), np.clip(coh, 1e-6, 1.0), 1.0)
+    var = SIGMA_FLOOR ** 2 + np.where(np.isfinite(q), 10 ** (-np.clip(q, -300, 300) / 10), 0.0) + (1 - c) / c
+    return FrequencyData(w, G, np.sqrt(var), coh, dt_s, input, output, units, source, int(n - ok.sum()))
+
+
+def _num(v) -> float:
+    if v is None:
+        return math.nan
+    try:
+        return float(v)
+    except (TypeError, ValueError):
+        return math.nan
+
+
+def load(source: str | Path) -> FrequencyData:
+    """A bag folder / .mcap (recomputed from its raw signals) or a bode.json."""
+    path = Path(source)
+    if path.is_dir() or path.suffix == ".mcap":
+        return _from_bag(path)
+    if not path.is_file():
+        raise FitError(f"{source}: no such bag folder or bode.json")
+    try:
+        doc = json.loads(path.read_text())
+    except (UnicodeDecodeError, json.JSONDecodeError) as err:
+        raise FitError(f"{source}: not a JSON file ({err})") from None
+    return from_json(doc, source=str(source))
+
+
+def from_json(doc, *, source: str = "bode.json") -> FrequencyData:
+    if not isinstance(doc, dict) or not isinstance(doc.get("points"), list):
+        raise FitError(f"{source}: no 'points' list (a bode.json as torsion bode writes it)")
+    pts = doc["points"]
+    for i, pt in enumerate(pts):
+        if not isinstance(pt, dict) or "w_rad_s" not in pt:
+            raise FitError(f"{source}: points[{i}] has no w_rad_s")
+        for key in ("gain_db", "phase_deg"):
+            if key not in pt:
+                raise FitError(f"{source}: points[{i}] has no {key}")
+    inj = doc.get("injection")
+    if inj not in (None, "plant_input"):
+        raise FitError(f"{source}: injection is {inj!r}: a fit needs the plant's own response (injection plant_input), "
+                       f"not a closed loop")
+    qual = [pt.get("quality", pt.get("quality_db")) for pt in pts]
+    dt = doc.get("dt_s")
+    return from_points([pt["w_rad_s"] for pt in pts], [pt["gain_db"] for pt in pts], [pt["phase_deg"] for pt in pts],
+                       coherence=[pt.get("coherence") for pt in pts], quality_db=qual,
+                       dt_s=None if dt is None else _num(dt), input=doc.get("input"),
+                       output=doc.get("output") or "position[0]", units=doc.get("units"), source=source)
+
+
+def _from_bag(path: Path) -> FrequencyData:
+    from torsion.bag import Bag, field_arrays
+    from torsion.fr.errors import EstimateError
+    from torsion.fr.offline import recompute_bag
+    try:
+        res = recompute_bag(path)
+    except EstimateError as err:
+        raise FitError(f"{path}: {err}") from None
+    if res["injection"] != "plant_input":
+        raise FitError(f"{path}: the sweep injects at {res['injection']}: a fit needs the plant's own response "
+                       f"(injection plant_input), not a closed loop")
+    topics = {t.lstrip("/"): t for t in Bag(path).topics()}
+    units = mode = None
+    if "state" in topics:
+        u = field_arrays(path, topics["state"], ["units"]).get("units")
+        units = str(u[0]) if u is not None and len(u) else None
+    if "command" in topics:
+        md = field_arrays(path, topics["command"], ["mode"]).get("mode")
+        mode = _INPUT_OF_MODE.get(int(md[0])) if md is not None and len(md) else None
+    pts = res["points"]
+    return from_points([p["w_rad_s"] for p in pts], [p["gain_db"] for p in pts], [p["phase_deg"] for p in pts],
+                       coherence=[p.get("coherence") for p in pts], quality_db=[p.get("quality_db") for p in pts],
+                       dt_s=res["dt_s"], input=mode, output=res["output"], units=units or None, source=str(path))
+
+
+__all__ = ["FrequencyData", "from_points", "from_json", "load", "SIGMA_FLOOR"]

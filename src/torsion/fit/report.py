@@ -1,0 +1,166 @@
+"""What ``torsion fit`` writes: the parameter YAML, fit.json, fit.png and report.md.
+
+fit.json keys:
+  params                 the fitted parameter set, as the parameter YAML (units as the data's)
+  std                    standard errors, the same shape (null: held fixed)
+  drive_pole_rad_s       fitted drive pole p of p/(s + p), rad/s (null: not fitted)
+  delay_s                fitted input delay, s (null: not fitted)
+  w_ar_rad_s, w_r_rad_s  antiresonance / resonance of the fitted mechanics (undamped, the lowest pair), rad/s
+  residual_gain_db_rms, residual_phase_deg_rms   measured minus fitted, over the points
+  converged              scipy least_squares reported convergence
+  also: structure, input, units, dt_s, source, points, dropped_points, free, fixed, initial,
+        modal_frequencies_rad_s, antiresonances_rad_s, poorly_determined, nfev, message
+"""
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+import yaml
+
+from torsion.fit.solve import FitResult
+from torsion.fit.space import DELAY, POLE
+
+
+def structure_name(res: FitResult) -> str:
+    return "two-inertia" if res.space.m == 2 else f"chain:{res.space.m}"
+
+
+def summary(res: FitResult) -> dict:
+    d, sp = res.data, res.space
+    ar, modal = res.antiresonances_rad_s, res.modal_frequencies_rad_s
+    return {
+        "params": res.mapping(), "std": sp.shaped(res.std),
+        "drive_pole_rad_s": res.values.get(POLE) if sp.drive_pole else None,
+        "delay_s": res.values.get(DELAY) if sp.delay else None,
+        "w_ar_rad_s": float(ar[0]), "w_r_rad_s": float(modal[1]),
+        "residual_gain_db_rms": res.residual_gain_db_rms, "residual_phase_deg_rms": res.residual_phase_deg_rms,
+        "converged": res.converged,
+        "structure": structure_name(res), "input": sp.input, "units": res.units, "dt_s": d.dt_s,
+        "source": d.source, "points": int(d.w_rad_s.size), "dropped_points": d.dropped,
+        "free": list(res.free), "fixed": {k: v for k, v in res.values.items() if k not in res.free},
+        "initial": {k: res.initial[k] for k in res.free},
+        "modal_frequencies_rad_s": [float(x) for x in modal[1:]], "antiresonances_rad_s": [float(x) for x in ar],
+        "poorly_determined": list(res.poorly_determined), "nfev": res.nfev, "message": res.message,
+    }
+
+
+def write_yaml(res: FitResult, path: Path) -> Path:
+    sp = res.space
+    head = [f"# Fitted by torsion fit from {res.data.source} ({structure_name(res)}, {sp.input} input, "
+            f"{res.data.w_rad_s.size} points, ZOH dt {res.data.dt_s if res.data.dt_s else 'none'} s).",
+            f"# Units {res.units}; standard errors in fit.json (std). Fitted: {', '.join(res.free)}."]
+    if sp.delay:
+        head.append("# delay_s: the input delay seen from the sampled command (on the rig: host and link latency).")
+    path.write_text("\n".join(head) + "\n" + yaml.safe_dump(res.mapping(), sort_keys=False, default_flow_style=None))
+    return path
+
+
+def plot(res: FitResult, path: Path) -> Path:
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    d = res.data
+    w = d.w_rad_s
+    hi = min(w[-1] * 1.5, 0.999 * math.pi / d.dt_s) if d.dt_s else w[-1] * 1.5
+    wd = np.union1d(np.logspace(math.log10(w[0] / 1.5), math.log10(hi), 800), w)
+    gd = res.predict(wd)
+    gp = res.predict(w)
+    ph_meas = d.phase_deg
+    ph_mod = np.degrees(np.unwrap(np.angle(gd)))
+    i0 = int(np.searchsorted(wd, w[0]))
+    ph_mod += 360.0 * round((ph_meas[0] - ph_mod[i0]) / 360.0)
+    e = np.log(gp / d.response)
+    fig, (ag, ap, ar) = plt.subplots(3, 1, sharex=True, figsize=(8, 8.5), constrained_layout=True,
+                                     gridspec_kw={"height_ratios": [3, 2.2, 1.6]})
+    lab = f"fitted {structure_name(res)} ({res.space.input} input" + \
+          (f", ZOH dt = {d.dt_s:g} s" if d.dt_s else ", continuous") + \
+          (f", pole {res.values[POLE]:.4g} rad/s" if res.space.drive_pole else "") + \
+          (f", delay {res.values[DELAY] * 1e3:.3g} ms" if res.space.delay else "") + ")"
+    ag.semilogx(wd, 20 * np.log10(np.abs(gd)), "-", color="C1", lw=1.3, label=lab)
+    ag.semilogx(w, d.gain_db, "o", color="C0", ms=3.5, label=f"measured ({w.size} points)")
+    ap.semilogx(wd, ph_mod, "-", color="C1", lw=1.3)
+    ap.semilogx(w, ph_meas, "o", color="C0", ms=3.5)
+    ar.semilogx(w, -e.real * 20 / math.log(10), "o-", color="C0", ms=3, lw=0.8,
+                label=f"gain, rms {res.residual_gain_db_rms:.3g} dB")
+    ar2 = ar.twinx()
+    ar2.semilogx(w, -np.degrees(e.imag), "s-", color="C3", ms=3, lw=0.8,
+                 label=f"phase, rms {res.residual_phase_deg_rms:.3g} deg")
+    ar.axhline(0, color="0.5", lw=0.8)
+    for ax, v in ((ar, e.real * 20 / math.log(10)), (ar2, np.degrees(e.imag))):   # both zeros on the same line
+        lim = 1.15 * float(np.max(np.abs(v))) or 1.0
+        ax.set_ylim(-lim, lim)
+    for k, x in (("w_ar", res.antiresonances_rad_s), ("w_r", res.modal_frequencies_rad_s[1:])):
+        for j, wx in enumerate(x):
+            for ax in (ag, ap, ar):
+                ax.axvline(wx, color="0.4", ls=":", lw=1)
+            ag.annotate(f"{k}{j + 1 if len(x) > 1 else ''} = {wx:.2f} rad/s", xy=(wx, 0.03 if k == "w_r" else 0.10),
+                        xycoords=("data", "axes fraction"), xytext=(3, 0), textcoords="offset points", fontsize=8,
+                        color="0.25")
+    ag.set_ylabel("gain (dB)")
+    ap.set_ylabel("phase (deg)")
+    ar.set_ylabel("gain residual (dB)", color="C0")
+    ar2.set_ylabel("phase residual (deg)", color="C3")
+    ar.set_xlabel("frequency w (rad/s)")
+    for ax in (ag, ap, ar):
+        ax.grid(True, which="both", alpha=0.3)
+    ag.legend(fontsize=8, loc="best")
+    h1, l1 = ar.get_legend_handles_labels()
+    h2, l2 = ar2.get_legend_handles_labels()
+    ar.legend(h1 + h2, l1 + l2, fontsize=7, loc="best")
+    ag.set_title(f"torsion fit: {Path(d.source).name} ({d.output}), measured vs fitted; residual = measured - fitted",
+                 fontsize=10)
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return path
+
+
+def markdown(res: FitResult, files: list[Path]) -> str:
+    s = summary(res)
+    sp = res.space
+    lines = [f"# Fit of {res.data.source}", "",
+             f"Structure `{s['structure']}`, {sp.input} input, {s['points']} points"
+             + (f" ({s['dropped_points']} non-finite dropped)" if s["dropped_points"] else "")
+             + (f", model sampled through a ZOH at dt = {res.data.dt_s:g} s." if res.data.dt_s
+                else ", continuous model (the data give no dt_s)."),
+             f"Converged: {s['converged']} ({res.message.rstrip('.')}; {res.nfev} evaluations). Residual "
+             f"(measured - fitted) rms {s['residual_gain_db_rms']:.3g} dB, {s['residual_phase_deg_rms']:.3g} deg.", "",
+             "| parameter | fitted | std error | unit | start |", "|---|---|---|---|---|"]
+    for k in res.free:
+        std = res.std[k]
+        rel = f" ({100 * std / abs(res.values[k]):.2g} %)" if res.values[k] else ""
+        lines.append(f"| `{k}` | {res.values[k]:.6g} | {std:.3g}{rel} | {sp.unit(k, res.units)} | {res.initial[k]:.4g} |")
+    fixed = [k for k in sp.names if k not in res.free]
+    if fixed:
+        lines += ["", "Held fixed: " + ", ".join(f"`{k}` = {res.values[k]:.6g} {sp.unit(k, res.units)}".rstrip()
+                                                 for k in fixed) + "."]
+    if sp.input != "torque":
+        lines += ["", "The response to " + sp.input + " cannot separate the torque constant `motor.torque_constant`"
+                  " from the inertias (it scales with K_t / J), and identifies seven combinations of the mechanics"
+                  " and the electrics: the electrics are held at the motor set's values; `--free` one of"
+                  " resistance, inductance, back_emf (or supply_voltage for duty) to fit it too."]
+    if res.poorly_determined:
+        lines += ["", "**Poorly determined** (standard error above half the value): "
+                  + ", ".join(f"`{k}`" for k in res.poorly_determined)
+                  + ". The band does not show them; hold them with `--fix NAME=VALUE` or widen the band"
+                  " (ground damping shows below the rigid-body corner B/J_t)."]
+    lines += ["", "| figure | rad/s |", "|---|---|"]
+    for i, x in enumerate(s["antiresonances_rad_s"]):
+        lines.append(f"| antiresonance {i + 1} (w_ar) | {x:.3f} |")
+    for i, x in enumerate(s["modal_frequencies_rad_s"]):
+        lines.append(f"| resonance {i + 1} (w_r) | {x:.3f} |")
+    lines += ["", "Files: " + ", ".join(f"`{Path(f).name}`" for f in files) + ".", ""]
+    return "\n".join(lines)
+
+
+def write_outputs(res: FitResult, out: Path, stem: str = "fit") -> list[Path]:
+    from torsion.cli._common import dump_json
+    out.mkdir(parents=True, exist_ok=True)
+    files = [write_yaml(res, out / f"{stem}.yaml"), out / "fit.json", plot(res, out / "fit.png"), out / "report.md"]
+    (out / "fit.json").write_text(dump_json(summary(res)))
+    (out / "report.md").write_text(markdown(res, files))
+    return files
+
+
+__all__ = ["summary", "write_yaml", "plot", "markdown", "write_outputs"]

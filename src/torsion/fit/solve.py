@@ -1,0 +1,255 @@
+"""Weighted nonlinear least squares of a chain model on a measured frequency response.
+
+Residual of point i (both parts dimensionless):
+
+    r_i = ln(G_model(w_i) / G_i) / sigma_i = [ln-gain error, phase error (rad, wrapped)] / sigma_i
+
+with G_model the sampled response of :mod:`torsion.fit.response` (ZOH at the
+data's dt_s, the drive pole and delay when fitted) and sigma_i from the
+coherence / quality (:mod:`torsion.fit.data`). The solver is
+``scipy.optimize.least_squares`` (trust-region reflective, bounds keep inertias,
+stiffnesses, the pole and the electrics > 0 and dampings and the delay >= 0),
+over the free parameters divided by their starting values. A second pass
+reweights the gain and phase parts by their own residual scatter (a feasible
+generalized least squares: e.g. 0.1 dB of gain noise beside 1 deg of phase noise).
+
+Standard errors: cov = s^2 (J^T J)^-1 with J the weighted residuals' Jacobian at
+the solution and s^2 = sum r^2 / (2 N - p) (the residuals set the scale). A
+parameter combination the response does not depend on (a singular value of J
+below 1e-5 of the largest, at the start or at the solution) is refused, naming
+the parameters that move together.
+
+The fit runs with BLAS limited to one thread (threadpoolctl): its matrices are
+tiny, and on a loaded 2-core machine OpenBLAS threads made it ~10x slower.
+"""
+from __future__ import annotations
+
+import dataclasses
+import math
+from typing import Mapping
+
+import numpy as np
+import scipy.optimize
+from threadpoolctl import threadpool_limits
+
+from torsion.fit import initial
+from torsion.fit.data import FrequencyData
+from torsion.fit.errors import FitError
+from torsion.fit.response import sampled_response
+from torsion.fit.space import DELAY, POLE, Space
+from torsion.model import ChainModel
+from torsion.params import DriveParams, from_mapping, to_mapping
+
+#: relative singular value below which a direction in parameter space is not identifiable
+RANK_TOL = 1e-5
+#: a standard error above this fraction of the value: "poorly determined" in the report
+POOR_REL_STD = 0.5
+_POSITIVE_FLOOR = 1e-9      # lower bound of positive parameters, relative to their starting value
+
+
+@dataclasses.dataclass
+class FitResult:
+    space: Space
+    units: str
+    values: dict[str, float]          # every parameter of the structure
+    std: dict[str, float | None]      # None: held fixed
+    free: tuple[str, ...]
+    initial: dict[str, float]
+    converged: bool
+    message: str
+    nfev: int
+    data: FrequencyData
+    residual_gain_db_rms: float
+    residual_phase_deg_rms: float
+    poorly_determined: tuple[str, ...] = ()
+
+    @property
+    def drive_params(self) -> DriveParams:
+        """The fitted parameter set, validated as a parameter file is."""
+        return from_mapping(self.mapping())
+
+    def mapping(self) -> dict:
+        """The parameter YAML mapping (units as the data's), with ``delay_s`` when fitted."""
+        p = self.space.drive_params(self.values, self.units, name="fit")
+        out = to_mapping(p)
+        if self.space.delay:
+            out["delay_s"] = self.values[DELAY]
+        return out
+
+    def model(self, input: str | None = None) -> ChainModel:
+        return ChainModel(self.space.drive_params(self.values, self.units), input or self.space.input)
+
+    def predict(self, w) -> np.ndarray:
+        return predict(self.space, self.values, self.units, w, self.data.dt_s, self.data.output)
+
+    @property
+    def modal_frequencies_rad_s(self) -> np.ndarray:
+        return ChainModel(self.space.drive_params(self.values, self.units)).modal_frequencies_rad_s()
+
+    @property
+    def antiresonances_rad_s(self) -> np.ndarray:
+        """Undamped antiresonances of the collocated response: the chain with inertia 1 held."""
+        mdl = ChainModel(self.space.drive_params(self.values, self.units))
+        lam = np.linalg.eigvals(np.linalg.solve(mdl.J[1:, 1:], mdl.K[1:, 1:])).real
+        return np.sqrt(np.sort(np.clip(lam, 0.0, None)))
+
+
+def predict(space: Space, values: Mapping[str, float], units: str, w, dt_s, output="position[0]") -> np.ndarray:
+    mdl = ChainModel(space.drive_params(values, units), space.input)
+    return sampled_response(mdl, w, dt_s, output=output, delay_s=values.get(DELAY, 0.0))
+
+
+class Problem:
+    """The weighted residuals of one data set and one structure, over the free parameters."""
+
+    def __init__(self, data: FrequencyData, space: Space, units: str, fixed: Mapping[str, float],
+                 free: tuple[str, ...]) -> None:
+        self.data, self.space, self.units, self.fixed, self.free = data, space, units, dict(fixed), free
+        self.scale = np.ones(len(free))
+        self.part_scale = (1.0, 1.0)      # gain, phase residual scatter (second pass)
+
+    def values(self, x) -> dict[str, float]:
+        v = dict(self.fixed)
+        v.update({n: float(xi * s) for n, xi, s in zip(self.free, x, self.scale)})
+        return v
+
+    def residual_of(self, v: Mapping[str, float]) -> np.ndarray:
+        d = self.data
+        with np.errstate(all="ignore"):
+            e = np.log(predict(self.space, v, self.units, d.w_rad_s, d.dt_s, d.output) / d.response)
+        r = np.concatenate([e.real / (d.sigma * self.part_scale[0]), e.imag / (d.sigma * self.part_scale[1])])
+        return np.where(np.isfinite(r), r, 1e6)
+
+    def residual(self, x) -> np.ndarray:
+        return self.residual_of(self.values(x))
+
+    def cost(self, v: Mapping[str, float]) -> float:
+        r = self.residual_of(v)
+        return float(0.5 * r @ r)
+
+
+def fit(data: FrequencyData, space: Space, *, units: str, fixed: Mapping[str, float] | None = None,
+        free_extra: tuple[str, ...] = (), max_nfev: int = 4000) -> FitResult:
+    """Fit ``space`` to ``data``: the mechanics (and the drive pole / delay when the space has them)
+    are free unless in ``fixed``; the motor electrics are held at their ``fixed`` values (which must
+    all be given), except those named in ``free_extra``, which start there."""
+    with threadpool_limits(1):
+        return _fit(data, space, units=units, fixed=fixed, free_extra=free_extra, max_nfev=max_nfev)
+
+
+def _fit(data: FrequencyData, space: Space, *, units: str, fixed: Mapping[str, float] | None,
+         free_extra: tuple[str, ...], max_nfev: int) -> FitResult:
+    fixed = {space.canonical(k): float(v) for k, v in (fixed or {}).items()}
+    extra = tuple(space.canonical(n) for n in free_extra)
+    free = tuple(n for n in space.mechanics + ((POLE,) if space.drive_pole else ()) + ((DELAY,) if space.delay else ())
+                 if n not in fixed) + tuple(dict.fromkeys(extra))
+    missing = [n for n in space.electrics if n not in fixed]
+    if missing:
+        raise FitError(f"input {space.input!r}: the motor electrics must be given (motor set or --fix; a freed one "
+                       f"starts from its value there): {', '.join(missing)} missing")
+    n = data.w_rad_s.size
+    if n < len(free):
+        raise FitError(f"too few points: {n} finite point(s) for {len(free)} free parameters "
+                       f"({', '.join(free)}); need at least {len(free)}")
+    if data.output not in ("position[0]", "velocity[0]"):
+        raise FitError(f"output {data.output!r}: the fit takes the actuator's collocated response (position[0])")
+    prob = Problem(data, space, units, {k: v for k, v in fixed.items() if k not in free}, free)
+    v0 = start_values(prob, {k: fixed[k] for k in extra})
+    prob.fixed = {k: v for k, v in v0.items() if k not in free}
+    prob.scale = np.array([abs(v0[k]) or 1.0 for k in free])
+    x0 = np.ones(len(free))
+    lb = np.array([0.0 if _nonneg(space, k) else _POSITIVE_FLOOR for k in free])
+    _check_rank(scipy.optimize.approx_fprime(x0, prob.residual, 1e-6), free, "at the starting values")
+    res = scipy.optimize.least_squares(prob.residual, x0, bounds=(lb, np.inf), method="trf", x_scale="jac",
+                                       max_nfev=max_nfev, xtol=1e-12, ftol=1e-12, gtol=1e-12)
+    nfev = res.nfev
+    if res.status > 0:
+        r = res.fun
+        ng = data.w_rad_s.size
+        prob.part_scale = (max(float(np.sqrt(np.mean(r[:ng] ** 2))), 1e-9),
+                           max(float(np.sqrt(np.mean(r[ng:] ** 2))), 1e-9))
+        res = scipy.optimize.least_squares(prob.residual, res.x, bounds=(lb, np.inf), method="trf", x_scale="jac",
+                                           max_nfev=max_nfev, xtol=1e-12, ftol=1e-12, gtol=1e-12)
+        nfev += res.nfev
+    if res.status <= 0:
+        raise FitError(f"the fit did not converge ({res.message.rstrip('.')} after {nfev} evaluations): the band may lack "
+                       f"the features of the structure, or some parameters are poorly determined (--fix them)")
+    _check_rank(res.jac, free, "at the solution")
+    values = prob.values(res.x)
+    dof = max(2 * n - len(free), 1)
+    s2 = float(res.fun @ res.fun) / dof
+    cov = np.linalg.pinv(res.jac.T @ res.jac) * s2
+    std_x = np.sqrt(np.clip(np.diag(cov), 0.0, None))
+    std = {k: None for k in space.names}
+    std.update({k: float(sx * s) for k, sx, s in zip(free, std_x, prob.scale)})
+    e = np.log(predict(space, values, units, data.w_rad_s, data.dt_s, data.output) / data.response)
+    poor = tuple(k for k in free if std[k] is not None and std[k] > POOR_REL_STD * abs(values[k]))
+    return FitResult(space=space, units=units, values=values, std=std, free=free, initial=v0,
+                     converged=bool(res.success), message=str(res.message), nfev=nfev, data=data,
+                     residual_gain_db_rms=float(np.sqrt(np.mean((e.real * 20 / math.log(10)) ** 2))),
+                     residual_phase_deg_rms=float(np.sqrt(np.mean(np.degrees(e.imag) ** 2))), poorly_determined=poor)
+
+
+def _nonneg(space: Space, name: str) -> bool:
+    return space.is_damping(name) or name in (DELAY, "motor.back_emf")
+
+
+def _check_rank(jac: np.ndarray, free: tuple[str, ...], where: str) -> None:
+    if not np.all(np.isfinite(jac)):
+        raise FitError(f"the model's response is not finite {where}: cannot fit")
+    colnorm = np.linalg.norm(jac, axis=0)
+    dead = [free[i] for i in np.flatnonzero(colnorm == 0)]
+    if dead:
+        raise FitError(f"the response does not depend on {', '.join(dead)} {where}: fix it with --fix NAME=VALUE")
+    _, s, vt = np.linalg.svd(jac / colnorm, full_matrices=False)
+    if s[-1] < RANK_TOL * s[0]:
+        v = vt[-1] / colnorm                  # the direction in relative parameter changes
+        v = v / np.max(np.abs(v))
+        names = [free[i] for i in np.argsort(-np.abs(v)) if abs(v[i]) > 0.2]
+        raise FitError(f"the data cannot separate {', '.join(names)} (they change the response together, {where}): "
+                       f"fix one of them with --fix NAME=VALUE")
+
+
+def start_values(prob: Problem, given: Mapping[str, float] | None = None) -> dict[str, float]:
+    """Starting values (torsion.fit.initial): closed form from the measured features, scans of the
+    coupler damping ratio and the drive pole, delay from the phase slope; fixed values (and the
+    ``given`` starting values of freed electrics) kept."""
+    d, space = prob.data, prob.space
+    band = f"{d.w_rad_s[0]:.4g}..{d.w_rad_s[-1]:.4g} rad/s"
+    user = {**prob.fixed, **(given or {})}
+    if space.drive_pole and POLE not in user:
+        hi = 10 * d.w_rad_s[-1] if d.dt_s is None else min(10 * d.w_rad_s[-1], 0.9 * math.pi / d.dt_s)
+        poles = list(np.logspace(math.log10(d.w_rad_s[0] / 3), math.log10(hi), 16))
+    else:
+        poles = [user.get(POLE)]
+    best, best_cost, last_err = None, math.inf, None
+    for pole in poles:
+        v = dict(user)
+        if pole is not None:
+            v[POLE] = pole
+        if space.delay:
+            v.setdefault(DELAY, 0.0)
+        try:
+            for _ in range(2 if space.delay and DELAY not in user else 1):
+                gm = initial.torque_equivalent(d.w_rad_s, d.response, v, space.input, d.dt_s)
+                mech, _, _ = initial.mechanics(d.w_rad_s, gm, space.m, band)
+                v.update({k: x for k, x in mech.items() if k not in user})
+                cands = [initial.coupler_damping(v, space.m, z) for z in initial._ZETA_GRID]
+                cands = [{**c, **{k: x for k, x in user.items()}} for c in cands]
+                costs = [prob.cost(c) for c in cands]
+                v = cands[int(np.argmin(costs))]
+                if space.delay and DELAY not in user:
+                    g_mod = predict(space, v, prob.units, d.w_rad_s, d.dt_s, d.output)
+                    v[DELAY] = max(0.0, v[DELAY] + initial.phase_slope_delay(d.w_rad_s, d.response, g_mod, d.sigma))
+        except FitError as err:
+            last_err = err
+            continue
+        c = prob.cost(v)
+        if c < best_cost:
+            best, best_cost = v, c
+    if best is None:
+        raise last_err if last_err is not None else FitError("no starting values found")
+    return best
+
+
+__all__ = ["fit", "FitResult", "Problem", "predict", "start_values", "RANK_TOL"]
