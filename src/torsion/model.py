@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import dataclasses
 import functools
+import math
 
 import control
 import numpy as np
@@ -44,6 +45,27 @@ class Discrete:
     Ad: np.ndarray
     Bd: np.ndarray
     dt_s: float
+
+
+@dataclasses.dataclass(frozen=True)
+class Sampled:
+    """The sampled plant seen from the held command, with its input delay (see ChainModel.sampled):
+    z[k+1] = A z[k] + B u[k], y[k] = C z[k] + D u[k], z = [x, u[k-1], ..., u[k-q]]."""
+
+    A: np.ndarray
+    B: np.ndarray        # (n_z,)
+    C: np.ndarray        # (outputs, n_z), rows as ChainModel.output_names
+    D: np.ndarray        # (outputs,)
+    dt_s: float
+    n_plant: int         # the first n_plant states are the plant's x
+
+    def response(self, w_rad_s, row: int) -> np.ndarray:
+        """Complex response of output ``row`` at z = exp(j w dt)."""
+        w = np.atleast_1d(np.asarray(w_rad_s, float))
+        z = np.exp(1j * w * self.dt_s)
+        n = self.A.shape[0]
+        x = np.linalg.solve(z[:, None, None] * np.eye(n) - self.A, np.broadcast_to(self.B[:, None], (w.size, n, 1)))
+        return x[:, :, 0] @ self.C[row] + self.D[row]
 
 
 class ChainModel:
@@ -153,6 +175,52 @@ class ChainModel:
         M[:n, :n], M[:n, n:] = self.A, self.B
         E = scipy.linalg.expm(M * dt_s)
         return Discrete(E[:n, :n].copy(), E[:n, n].copy(), float(dt_s))
+
+    @property
+    def delay_s(self) -> float:
+        """Pure input delay of the parameter set, s (0: none)."""
+        return float(self.params.delay_s)
+
+    @functools.lru_cache(maxsize=32)
+    def sampled(self, dt_s: float) -> Sampled:
+        """The plant as a sampled loop drives it: the command u[k] answering sample k is held
+        over [t_k + tau, t_{k+1} + tau), tau = ``delay_s`` = d dt + f (0 <= f < dt). Over one
+        period the plant sees u[k-d-1] for f and u[k-d] for dt - f, so with the ZOH blocks of
+        :meth:`discretize` (Phi(h), Gamma(h))
+
+            x[k+1] = Phi(dt) x[k] + Phi(dt - f) Gamma(f) u[k-d-1] + Gamma(dt - f) u[k-d]
+
+        (the modified z-transform, exact for any delay), the past commands kept as states.
+        Without a delay this is just (Ad, Bd, C, D)."""
+        full = self.discretize(dt_s)
+        n, tau = self.n_states, self.delay_s
+        d = int(math.floor(tau / dt_s + 1e-9))
+        f = tau - d * dt_s
+        if f <= 1e-9 * dt_s:
+            f, b_now, b_prev = 0.0, full.Bd, np.zeros(n)
+        else:
+            late, early = self.discretize(dt_s - f), self.discretize(f)
+            b_now, b_prev = late.Bd, late.Ad @ early.Bd
+        q = d + (1 if f else 0)                    # past commands held as states
+        A = np.zeros((n + q, n + q))
+        B = np.zeros(n + q)
+        A[:n, :n] = full.Ad
+        if d == 0:
+            B[:n] = b_now
+        else:
+            A[:n, n + d - 1] = b_now
+        if f:
+            A[:n, n + d] = b_prev
+        if q:
+            B[n] = 1.0
+            A[n + 1:, n:n + q - 1] = np.eye(q - 1)
+        C = np.zeros((self.C.shape[0], n + q))
+        C[:, :n] = self.C
+        D = self.D[:, 0].copy()
+        if q:                                      # feedthrough (accelerations, torque) of the applied command
+            C[:, n + q - 1] += D
+            D[:] = 0.0
+        return Sampled(A, B, C, D, float(dt_s), n)
 
     def modal_frequencies_rad_s(self) -> np.ndarray:
         """Undamped natural frequencies sqrt(eig(J^-1 K)), ascending (0 = rigid-body mode)."""

@@ -8,6 +8,7 @@ A file has the keys::
     couplers: [{stiffness, damping}, ...]   # m - 1 of them, adjacent pairs
     damping: [b_1, ..., b_m]         # to ground (bearing, brake, tacho)
     motor: {resistance, inductance, back_emf, torque_constant[, supply_voltage, drive_pole_rad_s]}  # optional
+    delay_s: 0.0                     # optional pure input delay, s (e.g. fitted to a rig sweep by torsion fit)
     description / source: free text  # optional
 
 Every number is checked by :func:`torsion.checks.number` (ints, floats and
@@ -37,7 +38,7 @@ UNIT_SYSTEMS = {
 #: Lofaro (2008) Table 3: the J_L values swept with J_a = 0.0023 and K_c = 55 fixed.
 TABLE3_JL = (0.23, 0.023, 0.0046, 0.0033, 0.00115, 0.00023, 0.000023)
 
-_TOP_KEYS = {"name", "units", "inertias", "couplers", "damping", "motor", "description", "source"}
+_TOP_KEYS = {"name", "units", "inertias", "couplers", "damping", "motor", "delay_s", "description", "source"}
 _REQUIRED = ("units", "inertias", "couplers", "damping")
 _COUPLER_KEYS = {"stiffness", "damping"}
 _MOTOR_REQUIRED = ("resistance", "inductance", "back_emf", "torque_constant")
@@ -67,6 +68,7 @@ class DriveParams:
     units: str
     motor: Motor | None = None
     name: str = "custom"
+    delay_s: float = 0.0       # pure input delay, s: the command acts on the plant this much later
 
     @property
     def m(self) -> int:
@@ -152,7 +154,8 @@ def from_mapping(data: Mapping[str, Any], *, name: str = "custom") -> DriveParam
             supply_voltage=number(md.get("supply_voltage", 24.0), "motor.supply_voltage", positive=True),
             drive_pole_rad_s=None if pole is None else number(pole, "motor.drive_pole_rad_s", positive=True),
         )
-    return DriveParams(J, tuple(k), tuple(c), b, units, motor, str(data.get("name", name)))
+    delay = number(data.get("delay_s", 0.0), "delay_s", nonneg=True)
+    return DriveParams(J, tuple(k), tuple(c), b, units, motor, str(data.get("name", name)), delay)
 
 
 def to_mapping(p: DriveParams) -> dict[str, Any]:
@@ -164,6 +167,8 @@ def to_mapping(p: DriveParams) -> dict[str, Any]:
     }
     if p.motor is not None:
         out["motor"] = {k: v for k, v in dataclasses.asdict(p.motor).items() if v is not None}
+    if p.delay_s:
+        out["delay_s"] = p.delay_s
     return out
 
 

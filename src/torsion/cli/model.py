@@ -5,6 +5,7 @@ JSON keys (``--json``):
   num, den                              TF coefficients, descending powers of s, den monic
   poles, zeros                          lists of [re, im], 1/s
   modal_frequencies_rad_s               undamped natural frequencies (0 = rigid-body mode)
+  delay_s                               the set's pure input delay, s (e^{-s delay_s}, not in num/den)
   m = 2 only: w_ar_rad_s, w_r_rad_s     anti-resonance and resonance, rad/s (docs/model.md)
               peak_db, dip_db            local max/min of |y/u| near w_r and w_ar, dB
               peak_to_dip_db, gain_separation_db (40 log10(w_r/w_ar)), dB
@@ -37,7 +38,7 @@ def describe(params_spec: str, input: str = "torque", output: str | int = 0) -> 
         "params": p.name, "units": p.units, "input": input, "output": mdl.output_names[mdl.output_index(out)],
         "num": num, "den": den,
         "poles": complex_pairs(np.roots(den)), "zeros": complex_pairs(np.roots(num)) if num.size > 1 else [],
-        "modal_frequencies_rad_s": mdl.modal_frequencies_rad_s(),
+        "modal_frequencies_rad_s": mdl.modal_frequencies_rad_s(), "delay_s": mdl.delay_s,
     }
     if p.m == 2:
         res.update({"w_ar_rad_s": mdl.w_ar_rad_s, "w_r_rad_s": mdl.w_r_rad_s,
@@ -58,6 +59,8 @@ def run(args) -> int:
     print("  poles: " + ", ".join(f"{r:.6g}{i:+.6g}j" for r, i in res["poles"]))
     print("  zeros: " + ", ".join(f"{r:.6g}{i:+.6g}j" for r, i in res["zeros"]))
     print("  modal frequencies: " + ", ".join(f"{w:.6g}" for w in res["modal_frequencies_rad_s"]) + " rad/s")
+    if res["delay_s"]:
+        print(f"  input delay {res['delay_s'] * 1e3:.4g} ms (times e^(-s delay), not in num/den)")
     if "w_r_rad_s" in res:
         print(f"  w_ar {res['w_ar_rad_s']:.4f} rad/s, w_r {res['w_r_rad_s']:.4f} rad/s, gain separation {res['gain_separation_db']:.2f} dB")
         print(f"  peak {res['peak_db']:.2f} dB, dip {res['dip_db']:.2f} dB, peak-to-dip {res['peak_to_dip_db']:.2f} dB")

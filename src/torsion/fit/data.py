@@ -137,7 +137,7 @@ def from_json(doc, *, source: str = "bode.json") -> FrequencyData:
 
 
 def _from_bag(path: Path) -> FrequencyData:
-    from torsion.bag import Bag, field_arrays
+    from torsion.bag import Bag
     from torsion.fr.errors import EstimateError
     from torsion.fr.offline import recompute_bag
     try:
@@ -147,14 +147,14 @@ def _from_bag(path: Path) -> FrequencyData:
     if res["injection"] != "plant_input":
         raise FitError(f"{path}: the sweep injects at {res['injection']}: a fit needs the plant's own response "
                        f"(injection plant_input), not a closed loop")
-    topics = {t.lstrip("/"): t for t in Bag(path).topics()}
-    units = mode = None
-    if "state" in topics:
-        u = field_arrays(path, topics["state"], ["units"]).get("units")
-        units = str(u[0]) if u is not None and len(u) else None
-    if "command" in topics:
-        md = field_arrays(path, topics["command"], ["mode"]).get("mode")
-        mode = _INPUT_OF_MODE.get(int(md[0])) if md is not None and len(md) else None
+    bag = Bag(path)
+    topics = {t.lstrip("/"): t for t in bag.topics()}
+
+    def first(topic):     # the first message only: units and mode do not change within a run
+        return next(iter(bag.messages(topics[topic])), None) if topic in topics else None
+    st, cm = first("state"), first("command")
+    units = str(st.message.units) if st is not None and st.message.units else None
+    mode = _INPUT_OF_MODE.get(int(cm.message.mode)) if cm is not None else None
     pts = res["points"]
     return from_points([p["w_rad_s"] for p in pts], [p["gain_db"] for p in pts], [p["phase_deg"] for p in pts],
                        coherence=[p.get("coherence") for p in pts], quality_db=[p.get("quality_db") for p in pts],

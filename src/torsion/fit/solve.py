@@ -70,10 +70,9 @@ class FitResult:
 
     def mapping(self) -> dict:
         """The parameter YAML mapping (units as the data's), with ``delay_s`` when fitted."""
-        p = self.space.drive_params(self.values, self.units, name="fit")
-        out = to_mapping(p)
+        out = to_mapping(self.space.drive_params(self.values, self.units, name="fit"))
         if self.space.delay:
-            out["delay_s"] = self.values[DELAY]
+            out["delay_s"] = self.values[DELAY]       # also when it is 0 (fitted)
         return out
 
     def model(self, input: str | None = None) -> ChainModel:
@@ -95,8 +94,7 @@ class FitResult:
 
 
 def predict(space: Space, values: Mapping[str, float], units: str, w, dt_s, output="position[0]") -> np.ndarray:
-    mdl = ChainModel(space.drive_params(values, units), space.input)
-    return sampled_response(mdl, w, dt_s, output=output, delay_s=values.get(DELAY, 0.0))
+    return sampled_response(ChainModel(space.drive_params(values, units), space.input), w, dt_s, output=output)
 
 
 class Problem:

@@ -114,7 +114,8 @@ class Space:
         return DriveParams(inertias=tuple(v[f"inertias[{i}]"] for i in range(m)),
                            stiffness=tuple(v[f"couplers[{i}].stiffness"] for i in range(m - 1)),
                            coupler_damping=tuple(v[f"couplers[{i}].damping"] for i in range(m - 1)),
-                           damping=tuple(v[f"damping[{i}]"] for i in range(m)), units=units, motor=motor, name=name)
+                           damping=tuple(v[f"damping[{i}]"] for i in range(m)), units=units, motor=motor, name=name,
+                           delay_s=v.get(DELAY, 0.0))
 
     def shaped(self, v: Mapping[str, float | None]) -> dict:
         """Values arranged as the parameter YAML arranges them (for ``std`` beside ``params``)."""
@@ -144,6 +145,7 @@ def values_of(p: DriveParams, space: Space) -> dict[str, float]:
             v[f"motor.{k}"] = getattr(p.motor, k)
         if p.motor.drive_pole_rad_s is not None:
             v[POLE] = p.motor.drive_pole_rad_s
+    v[DELAY] = p.delay_s
     return {k: x for k, x in v.items() if k in space.names}
 
 

@@ -44,9 +44,8 @@ def synthetic(mapping, band, dt_s, *, w=None, seed=0, input="torque", delay_s=0.
               **grid):
     """(truth, FrequencyData): the exact ZOH response at ``w`` (default: :func:`refined_grid`) with
     seeded Gaussian noise of ``gain_db`` dB and ``phase_deg`` deg."""
-    p = from_mapping(mapping)
-    mdl = ChainModel(p, input)
+    p = from_mapping({**mapping, "delay_s": delay_s})
     w = refined_grid(ChainModel(p), band, **grid) if w is None else np.asarray(w, float)
-    G = sampled_response(mdl, w, dt_s, delay_s=delay_s)
+    G = sampled_response(ChainModel(p, input), w, dt_s)
     g, ph = noisy(G, np.random.default_rng(seed), gain_db, phase_deg)
     return p, from_points(w, g, ph, dt_s=dt_s, input=input, units=p.units, source=f"synthetic seed {seed}")

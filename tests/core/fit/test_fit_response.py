@@ -1,4 +1,6 @@
-"""The fit's model response: the exact ZOH of torsion.model, with an exact fractional input delay."""
+"""The sampled model the fit uses (ChainModel.sampled): the exact ZOH, with an exact fractional input delay."""
+import dataclasses
+
 import numpy as np
 import pytest
 
@@ -11,7 +13,11 @@ from torsion.params import load
 @pytest.fixture(scope="module")
 def duty_model():
     p = load("lofaro2008")
-    return ChainModel(p.with_motor(p.motor.__class__(**{**p.motor.__dict__, "drive_pole_rad_s": 70.0})), "duty")
+    return ChainModel(p.with_motor(dataclasses.replace(p.motor, drive_pole_rad_s=70.0)), "duty")
+
+
+def delayed(model, tau):
+    return ChainModel(model.params.replace(delay_s=tau), model.input)
 
 
 def test_no_delay_is_the_zoh_model_of_python_control(duty_model):
@@ -19,32 +25,36 @@ def test_no_delay_is_the_zoh_model_of_python_control(duty_model):
     a = sampled_response(duty_model, w, 4e-3)
     b = model_response(duty_model, w, dt_s=4e-3)
     assert np.max(np.abs(a / b - 1)) < 1e-9
+    acc = "acceleration[0]"   # an output with feedthrough
+    assert np.max(np.abs(sampled_response(duty_model, w, 4e-3, output=acc)
+                         / model_response(duty_model, w, output=acc, dt_s=4e-3) - 1)) < 1e-9
 
 
-def test_whole_sample_delay_is_z_to_the_minus_d(duty_model):
+@pytest.mark.parametrize("output", ["position[0]", "acceleration[0]"])
+def test_whole_sample_delay_is_z_to_the_minus_d(duty_model, output):
     w = np.logspace(1, np.log10(700), 40)
-    a = sampled_response(duty_model, w, 4e-3, delay_s=2 * 4e-3)
-    b = model_response(duty_model, w, dt_s=4e-3, delay_samples=2)
+    a = sampled_response(delayed(duty_model, 2 * 4e-3), w, 4e-3, output=output)
+    b = model_response(duty_model, w, output=output, dt_s=4e-3, delay_samples=2)
     assert np.max(np.abs(a / b - 1)) < 1e-9
 
 
-@pytest.mark.parametrize("delay_s", [1.3e-3, 5.7e-3])
+@pytest.mark.parametrize("delay_s", [1.2e-3, 5.6e-3])
 def test_fractional_delay_matches_a_time_domain_simulation(duty_model, delay_s):
     """A held command applied tau late (tau on a grid 20x finer than dt), integrated exactly on that
     grid and sampled at the periods: the lock-in over whole periods of the simulated steady state
-    equals the modified-z response."""
+    equals the modified-z response (and the shortcut e^{-j w tau} on the ZOH response does not)."""
     dt, sub = 4e-3, 20
+    h = dt / sub
+    lag = int(round(delay_s / h))
+    mdl = delayed(duty_model, lag * h)
+    dd = duty_model.discretize(h)
+    c = duty_model.C[0]
     for w in (2 * np.pi / (dt * 50), 2 * np.pi / (dt * 12)):      # 31.4 and 131 rad/s
-        h = dt / sub
-        dd = duty_model.discretize(h)
-        lag = int(round(delay_s / h))
-        n_per = int(round(2 * np.pi / (w * dt)))
-        periods = 24
+        n_per, periods = int(round(2 * np.pi / (w * dt))), 24
         k = np.arange(n_per * periods)
         u = np.cos(w * k * dt)
         x = np.zeros(duty_model.n_states)
         y = np.empty(k.size)
-        c = duty_model.C[0]
         for j in range(k.size * sub):
             if j % sub == 0:
                 y[j // sub] = c @ x
@@ -53,7 +63,16 @@ def test_fractional_delay_matches_a_time_domain_simulation(duty_model, delay_s):
         last = slice(k.size - 4 * n_per, k.size)   # 4 periods of steady state
         e = np.exp(-1j * w * k[last] * dt)
         G_sim = (y[last] @ e) / (u[last] @ e)
-        G = sampled_response(duty_model, [w], dt, delay_s=lag * h)[0]
+        G = sampled_response(mdl, [w], dt)[0]
         assert abs(G_sim / G - 1) < 1e-6, (w, G_sim, G)
-        # the first-order shortcut e^{-j w tau} on the ZOH response is measurably worse here
         assert abs(model_response(duty_model, [w], dt_s=dt)[0] * np.exp(-1j * w * lag * h) / G - 1) > 1e-6
+
+
+def test_delay_is_a_parameter_key():
+    from torsion.params import ParameterError, from_mapping, to_mapping
+    m = to_mapping(load("lofaro2008"))
+    assert from_mapping({**m, "delay_s": 3.4e-3}).delay_s == 3.4e-3
+    assert to_mapping(from_mapping({**m, "delay_s": 3.4e-3}))["delay_s"] == 3.4e-3
+    assert "delay_s" not in to_mapping(load("lofaro2008"))
+    with pytest.raises(ParameterError, match="delay_s"):
+        from_mapping({**m, "delay_s": -1.0})
