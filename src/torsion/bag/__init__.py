@@ -1,7 +1,8 @@
 """rosbag2-compatible MCAP bags (metadata version 9), ROS-free.
 
 - :class:`BagWriter` (writer.py): write raw CDR into a bag folder; the API is
-  in ``torsion.bag.writer``'s docstring.
+  in ``torsion.bag.writer``'s docstring. Its MCAP storage backend (the ``mcap``
+  library under ``rosbags.rosbag2.Writer``) is storage_mcap.py.
 - :func:`read_messages`, :func:`info`, :func:`field_arrays`, :class:`Bag` (reader.py).
 - :func:`repair` (repair.py): close the files of a killed recorder, rebuild metadata.yaml.
 - :class:`MessageTypes` (msgdefs.py): full definitions and RIHS01 hashes.

@@ -38,10 +38,9 @@ channels ``cdr`` with metadata ``offered_qos_profiles`` and
 ``topic_type_hash``; a ``rosbag2`` metadata record (``serialized_metadata``);
 chunk indexes, message indexes, statistics and summary offsets. Connections
 are managed by ``rosbags.rosbag2.Writer`` (path checks, QoS serialization,
-duplicate detection); the MCAP records are written by the ``mcap`` library's
-``Writer`` plugged in as rosbags' storage backend, since rosbags' own MCAP
-backend omits ``topic_type_hash``, stores log time as publish time, has a
-fixed 1 MiB chunk, buffers in user space and cannot split.
+duplicate detection); the MCAP files by :mod:`torsion.bag.storage_mcap`, the
+``mcap`` library's ``Writer`` plugged in as rosbags' storage backend (why not
+rosbags' own: see there).
 
 Crash safety: the file is written with unbuffered ``os.write`` calls, one per
 record group, so what the kernel has is exactly the closed chunks plus at most
@@ -56,17 +55,11 @@ from __future__ import annotations
 import errno
 import os
 import signal
-import time
-from dataclasses import dataclass
 from functools import partial
-from importlib.metadata import version as _pkg_version
 from pathlib import Path
 from types import TracebackType
 from typing import Any
 
-from mcap.writer import CompressionType
-from mcap.writer import Writer as McapWriter
-from rosbags.interfaces import Connection
 from rosbags.rosbag2 import StoragePlugin
 from rosbags.rosbag2 import Writer as Rosbag2Writer
 from rosbags.rosbag2.enums import CompressionFormat, CompressionMode
@@ -75,157 +68,7 @@ from rosbags.rosbag2.errors import WriterError
 from . import metadata as md
 from .errors import BagError, BagTypeError, BagWriteError
 from .msgdefs import MessageTypes, header_stamp_ns
-
-LIBRARY = f"torsion-bag (mcap {_pkg_version('mcap')}, rosbags {_pkg_version('rosbags')})"
-
-
-class _FdStream:
-    """Unbuffered binary sink for mcap.Writer: every write goes to the kernel at once."""
-
-    def __init__(self, path: Path) -> None:
-        self.path = path
-        self.fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o644)
-        self.pos = 0
-
-    def write(self, data) -> int:
-        view = memoryview(data)
-        while view.nbytes:
-            n = os.write(self.fd, view)
-            self.pos += n
-            view = view[n:]
-        return len(data)
-
-    def tell(self) -> int:
-        return self.pos
-
-    def flush(self) -> None:
-        pass
-
-    def close(self) -> None:
-        if self.fd >= 0:
-            os.close(self.fd)
-            self.fd = -1
-
-
-@dataclass
-class _Options:
-    chunk_size: int
-    chunk_interval_s: float
-    compression: str
-    max_file_size: int
-    max_file_duration_ns: int
-
-
-class _McapFile:
-    """One ``<name>_<i>.mcap`` being written through mcap.Writer."""
-
-    def __init__(self, path: Path, opts: _Options) -> None:
-        self.path = path
-        self.stream = _FdStream(path)
-        self.writer = McapWriter(self.stream, chunk_size=opts.chunk_size,
-                                 compression=CompressionType.ZSTD if opts.compression == "zstd"
-                                 else CompressionType.NONE)
-        self.writer.start(profile="ros2", library=LIBRARY)
-        self.info = md.FileInfo(path.name)
-        self.counts: dict[int, int] = {}
-        self.chunk_started = time.monotonic()
-
-
-class McapStorage:
-    """rosbags storage plugin (its ``StorageWriter`` protocol) on top of the mcap library."""
-
-    def __init__(self, path: Path, compression: CompressionMode, *, options: _Options) -> None:
-        self.folder = Path(path)
-        self.opts = options
-        if compression == CompressionMode.STORAGE:
-            self.opts.compression = "zstd"
-        self.schemas: dict[str, tuple[str, str]] = {}  # msgtype -> (encoding, text)
-        self.channels: list[tuple[Connection, dict[str, str]]] = []
-        self.files: list[_McapFile] = []
-        self.file: _McapFile | None = None
-        self._schema_ids: dict[str, int] = {}
-        self._channel_ids: dict[int, int] = {}  # connection id -> channel id in the current file
-        self._open_next()
-
-    # -- rosbags protocol ----------------------------------------------------------
-    def add_msgtype(self, connection: Connection) -> None:
-        enc = "ros2msg" if connection.msgdef.format.name == "MSG" else "ros2idl"
-        self.schemas[connection.msgtype] = (enc, connection.msgdef.data)
-        self._register_schema(connection.msgtype)
-
-    def add_connection(self, connection: Connection, offered_qos_profiles: str) -> None:
-        meta = {"offered_qos_profiles": offered_qos_profiles, "topic_type_hash": connection.digest}
-        self.channels.append((connection, meta))
-        self._register_channel(connection, meta)
-
-    def write(self, connection: Connection, timestamp: int, data: bytes | memoryview) -> None:
-        self.write_message(connection.id, timestamp, timestamp, data)
-
-    def close(self, version: int, metadata: str) -> None:  # pragma: no cover - BagWriter closes
-        raise NotImplementedError("BagWriter closes the storage with finish_file()")
-
-    def abort(self) -> None:
-        if self.file is not None:
-            self.file.stream.close()
-
-    # -- files -------------------------------------------------------------------
-    def _open_next(self) -> None:
-        path = self.folder / f"{self.folder.name}_{len(self.files)}.mcap"
-        self.file = _McapFile(path, self.opts)
-        self.files.append(self.file)
-        self._schema_ids.clear()
-        self._channel_ids.clear()
-        for msgtype in self.schemas:
-            self._register_schema(msgtype)
-        for conn, meta in self.channels:
-            self._register_channel(conn, meta)
-
-    def _register_schema(self, msgtype: str) -> None:
-        enc, text = self.schemas[msgtype]
-        self._schema_ids[msgtype] = self.file.writer.register_schema(msgtype, enc, text.encode())
-
-    def _register_channel(self, conn: Connection, meta: dict[str, str]) -> None:
-        cid = self.file.writer.register_channel(conn.topic, "cdr", self._schema_ids[conn.msgtype], meta)
-        self._channel_ids[conn.id] = cid
-        self.file.counts.setdefault(cid, 0)
-
-    def write_message(self, conn_id: int, log_time_ns: int, publish_time_ns: int, data) -> None:
-        f = self.file
-        cid = self._channel_ids[conn_id]
-        f.writer.add_message(cid, log_time_ns, data, publish_time_ns)
-        info = f.info
-        if info.count == 0:
-            info.start_ns = info.end_ns = log_time_ns
-        elif log_time_ns < info.start_ns:
-            info.start_ns = log_time_ns
-        elif log_time_ns > info.end_ns:
-            info.end_ns = log_time_ns
-        info.count += 1
-        f.counts[cid] += 1
-        now = time.monotonic()
-        if now - f.chunk_started >= self.opts.chunk_interval_s:
-            f.writer.flush()
-            f.chunk_started = now
-
-    def should_split(self) -> bool:
-        f = self.file
-        if f is None or f.info.count == 0:
-            return False
-        if self.opts.max_file_size and f.stream.pos >= self.opts.max_file_size:
-            return True
-        return bool(self.opts.max_file_duration_ns and
-                    f.info.end_ns - f.info.start_ns >= self.opts.max_file_duration_ns)
-
-    def finish_file(self, serialized_metadata: str) -> None:
-        f = self.file
-        f.writer.add_metadata("rosbag2", {"serialized_metadata": serialized_metadata})
-        f.writer.finish()
-        f.stream.close()
-        self.file = None
-
-    def split(self, serialized_metadata: str) -> None:
-        self.finish_file(serialized_metadata)
-        self._open_next()
+from .storage_mcap import McapStorage, StorageOptions
 
 
 class _Rosbag2Writer(Rosbag2Writer):
@@ -246,7 +89,7 @@ class BagWriter:
             raise BagError(f"chunk_size ({chunk_size}) and chunk_interval_s ({chunk_interval_s}) must be > 0")
         self.path = Path(path)
         self.types = types or MessageTypes()
-        self._opts = _Options(int(chunk_size), float(chunk_interval_s), compression, int(max_file_size),
+        self._opts = StorageOptions(int(chunk_size), float(chunk_interval_s), compression, int(max_file_size),
                               int(max_file_duration_s * 1e9))
         try:
             self._rb = _Rosbag2Writer(self.path, version=md.VERSION, storage_plugin=StoragePlugin.MCAP)
@@ -315,7 +158,7 @@ class BagWriter:
         """Close the open chunk now (its messages are then safe from a kill)."""
         self._check_open()
         try:
-            self._storage.file.writer.flush()
+            self._storage.flush_chunk()
         except OSError as err:
             self._fail(err)
 
@@ -371,7 +214,7 @@ class BagWriter:
     def _recount(self) -> None:
         st = self._storage
         for conn_id, t, _ in self._topics.values():
-            cid = st._channel_ids.get(conn_id, conn_id)
+            cid = st.channel_id(conn_id)
             t.count = sum(f.counts.get(cid, 0) for f in st.files)
 
     def _serialized(self) -> str:
@@ -398,10 +241,9 @@ class BagWriter:
         written = self.message_count + pending  # pending: the message whose write failed
         self._drop_reserve()
         note = ""
+        limit = None
         if f is not None:
-            f.stream.close()
-            st.file = None
-            limit = None
+            st.abandon_file()
             while True:
                 try:
                     result = repair_file(f.path, limit=limit)
@@ -457,4 +299,4 @@ def ignore_sigxfsz() -> None:
     signal.signal(signal.SIGXFSZ, signal.SIG_IGN)
 
 
-__all__ = ["BagWriter", "McapStorage", "LIBRARY", "ignore_sigxfsz"]
+__all__ = ["BagWriter", "ignore_sigxfsz"]
