@@ -26,7 +26,7 @@ from mcap.records import (Channel, Chunk, ChunkIndex, DataEnd, Footer, Header, M
 from mcap.stream_reader import get_chunk_data_stream
 
 from . import metadata as md
-from .errors import BagFormatError
+from .errors import BagFormatError, BagMetadataError
 
 MAGIC = b"\x89MCAP0\r\n"
 
@@ -310,11 +310,43 @@ def _file_index(p: Path) -> tuple[int, str]:
     return (int(tail) if tail.isdigit() else 1 << 30, p.name)
 
 
+#: the space a BagWriter holds in the bag folder while writing (see torsion.bag.writer); a killed writer leaves it
+RESERVE_NAME = ".reserve"
+
+
+def _metadata_problem(folder: Path, info: md.BagInfo) -> tuple[str, dict[str, Any] | None]:
+    """Why ``folder/metadata.yaml`` does not describe the files as scanned ('' when it does), and its content."""
+    try:
+        prev = md.load(folder)
+    except BagMetadataError as err:
+        return ("missing" if not (folder / "metadata.yaml").is_file() else str(err)), None
+    want = md.build(info)
+    for key in ("relative_file_paths", "message_count", "starting_time", "duration"):
+        if prev.get(key) != want[key]:
+            return f"its {key} differs from the files'", prev
+    if [(f.get("path"), f.get("message_count")) for f in prev.get("files") or []] != \
+            [(f["path"], f["message_count"]) for f in want["files"]]:
+        return "its files differ", prev
+    have = {(t["topic_metadata"]["name"], t["topic_metadata"]["type"], t.get("message_count"))
+            for t in prev.get("topics_with_message_count") or []}
+    if have != {(t["topic_metadata"]["name"], t["topic_metadata"]["type"], t["message_count"])
+                for t in want["topics_with_message_count"]}:
+        return "its topics or counts differ from the files'", prev
+    return "", prev
+
+
 def repair(bag: str | os.PathLike) -> dict[str, Any]:
     """Repair a bag folder (every .mcap, then metadata.yaml) or a lone .mcap file.
 
+    Complete files are left as they are; ``metadata.yaml`` is rebuilt from the
+    chunks only when it is missing, unreadable or does not match the files. A
+    ``.reserve`` file a killed writer left in the folder is removed.
+
     Returns a report: per file ``path``, ``was_complete``, ``problem``,
-    ``messages``, ``bytes_dropped``; and ``message_count``, ``metadata_written``.
+    ``messages``, ``bytes_dropped``; and ``message_count``, ``complete`` (every
+    file was complete and metadata.yaml matched: nothing was changed but a
+    leftover .reserve), ``metadata_written``, ``metadata_problem`` (why it was
+    rebuilt), ``reserve_removed``.
 
     Raises:
         BagFormatError: no MCAP files, or a file that is not MCAP.
@@ -339,21 +371,23 @@ def repair(bag: str | os.PathLike) -> dict[str, Any]:
                                 "messages": res.message_count,
                                 "bytes_dropped": 0 if before.complete else before.size - before.good_end})
     report["message_count"] = sum(s.message_count for s in scans)
-    report["metadata_written"] = False
+    report.update(metadata_written=False, metadata_problem="", reserve_removed=False)
     if folder is not None:
         info = bag_info_from_scans(scans, folder)
-        old = folder / "metadata.yaml"
-        if old.is_file():
-            try:
-                prev = md.load(folder)
+        problem, prev = _metadata_problem(folder, info)
+        if problem:
+            if prev is not None:
                 info.custom_data = dict(prev.get("custom_data") or {})
                 info.compression_format = prev.get("compression_format", "")
                 info.compression_mode = prev.get("compression_mode", "")
-            except Exception:  # noqa: BLE001 - a broken old metadata.yaml is replaced
-                pass
-        md.write(folder, info)
-        report["metadata_written"] = True
+            md.write(folder, info)
+            report.update(metadata_written=True, metadata_problem=problem)
+        reserve = folder / RESERVE_NAME
+        if reserve.is_file():
+            reserve.unlink()
+            report["reserve_removed"] = True
+    report["complete"] = all(f["was_complete"] for f in report["files"]) and not report["metadata_written"]
     return report
 
 
-__all__ = ["ScanResult", "scan", "repair_file", "repair", "bag_info_from_scans"]
+__all__ = ["ScanResult", "scan", "repair_file", "repair", "bag_info_from_scans", "RESERVE_NAME"]

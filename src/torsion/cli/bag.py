@@ -9,8 +9,11 @@
 
 ``repair`` rebuilds the summary of every MCAP file whose writer died (the
 partial last chunk is dropped) and metadata.yaml from the chunks, like
-``ros2 bag reindex``. JSON keys: bag, files (each path, was_complete, problem,
-messages, bytes_dropped), message_count, metadata_written.
+``ros2 bag reindex``; a complete bag whose metadata.yaml matches its files is
+left as it is (one line says so). A ``.reserve`` a killed writer left is
+removed. JSON keys: bag, files (each path, was_complete, problem, messages,
+bytes_dropped), message_count, complete, metadata_written, metadata_problem,
+reserve_removed.
 """
 from __future__ import annotations
 
@@ -71,10 +74,19 @@ def run_repair(args) -> int:
     if args.json:
         print(dump_json(res))
         return 0
+    reserve = "; removed the .reserve file a killed writer left" if res["reserve_removed"] else ""
+    if res["complete"]:
+        n = len(res["files"])
+        what = "the file" if n == 1 else f"{n} files"
+        what += " and metadata.yaml" if res["bag"] != res["files"][0]["path"] else ""
+        print(f"{res['bag']}: complete, {what} left as is: {res['message_count']} messages{reserve}")
+        return 0
     for f in res["files"]:
-        state = "complete, left as is" if f["was_complete"] else \
+        state = "complete" if f["was_complete"] else \
             f"repaired ({f['problem']}; {f['bytes_dropped']} bytes dropped)"
         print(f"{f['path']}: {state}; {f['messages']} messages")
     if res["metadata_written"]:
-        print(f"metadata.yaml rebuilt: {res['message_count']} messages")
+        print(f"metadata.yaml rebuilt ({res['metadata_problem']}): {res['message_count']} messages{reserve}")
+    elif reserve:
+        print(reserve[2:].capitalize())
     return 0
