@@ -73,7 +73,9 @@ def test_js_decodes_zstd_and_repaired_bags(js_reader, tmp_path):
         st = res["topics"]["/state"]
         assert st["sample_index"] == list(range(n))
         assert st["last"]["position"]["1"] == pytest.approx(0.5 * (n - 1))
-        assert st["publish_time_last"] == (n - 1) * 1_000_000  # header stamp
+        # none given: the log time, as rosbag2's writer (both are JS Numbers here: compare them, not digits)
+        assert st["publish_time_last"] == st["log_time_last"]
+        assert float(st["publish_time_last"]) == float(T0_NS + n - 1)
         assert res["topics"]["/command"]["last"]["value"] == pytest.approx(0.5 * (n - 1))
         assert st["topic_type_hash"] == types.rihs01("torsion_msgs/msg/State")
     # cut a copy short (a killed recorder), repair it: the JS reader opens it and decodes all that is left

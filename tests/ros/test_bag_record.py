@@ -17,7 +17,7 @@ import pytest
 ROOT = Path(__file__).resolve().parents[2]
 sys.path.insert(0, str(ROOT / "tests" / "core" / "bag"))
 
-from bagmsgs import executable, wait_for  # noqa: E402
+from bagmsgs import executable, file_order, wait_for  # noqa: E402
 
 pytestmark = pytest.mark.ros
 
@@ -118,7 +118,7 @@ def test_round_trip_all_topics_also_late_ones(spawn, ros_context, tmp_path):
         for (msg, stamp, t_pub), seen, (gcdr, gpub, glog, gtype) in zip(sent[topic], raw[topic], got[topic]):
             assert gcdr == seen                          # the bytes DDS delivered, untouched
             assert deserialize_message(gcdr, cls) == msg  # ... which are the published message
-            assert gpub == stamp                         # publish time = header stamp
+            assert t_pub <= gpub <= glog                 # publish time = DDS source timestamp (rosbag2)
             assert t_pub <= glog <= t_end                # log time = receive time
             assert gtype == msgtype
     with AnyReader([bag]) as r:
@@ -210,7 +210,14 @@ def test_lockstep_plant_run_loses_nothing(spawn, ros_context, tmp_path):
     k0 = 0 if received else min(int(k[0]), first_answered + 1)
     np.testing.assert_array_equal(np.unique(k), np.arange(k0, n))
     assert n - k0 <= counts["/state"] <= n - k0 + repeats, (counts, repeats, spawn.log(rec))
-    np.testing.assert_array_equal(st["publish_time_ns"], k * 1_000_000)  # stamp k*T
+    np.testing.assert_array_equal(st["header.stamp"], k * 1_000_000)  # stamp k*T, in the message
+    assert np.all(st["publish_time_ns"] <= st["log_time_ns"])  # publish time: DDS source timestamp (rosbag2)
+    # the file front to back (a sequential reader: rosbag2's, Foxglove's) is in log-time order across
+    # the two topics: the recorder drains one subscription after the other and puts them in order
+    logs = [log for _, log, _ in file_order(bag)]
+    assert len(logs) == counts["/state"] + counts["/command"]
+    assert all(b >= a for a, b in zip(logs, logs[1:])), max(a - b for a, b in zip(logs, logs[1:]))
+    assert "out_of_order=0" in spawn.log(rec), spawn.log(rec)
     cm = field_arrays(bag, "/command", ["state_index"])
     np.testing.assert_array_equal(cm["state_index"], np.array(sent))
     np.testing.assert_array_equal(np.unique(cm["state_index"]), np.arange(n))

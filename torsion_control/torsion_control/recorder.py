@@ -5,7 +5,8 @@
 ``topics`` empty records every topic it discovers, also ones that appear
 later (discovery every ``discovery_period_s``). Messages are taken raw (no
 deserialization) from a dedicated wait set, drained completely at each
-wake-up, with their receive time (log time) and source timestamp. On SIGINT
+wake-up, with their receive time (log time) and source timestamp (publish
+time), and written in log-time order across topics (torsion.bag.Recorder.drained). On SIGINT
 or SIGTERM the bag is closed (summary, metadata.yaml). On a full disk the
 bag is closed keeping every finished chunk, the error is logged and the node
 exits with code 3. Prints ``recorded_messages=N`` and ``cpu_s=...`` at exit.
@@ -147,28 +148,30 @@ class RecorderNode(Node):
                 if not self.context.ok():
                     break
                 raise
-            for i, (name, h, cls) in enumerate(self.subs):
-                if not ws.is_ready("subscription", i):
-                    continue
-                while True:
-                    with h:
-                        r = h.take_message(cls, True)
-                    if r is None:
-                        break
-                    info = r[1]
-                    try:
+            woke_ns = time.time_ns()  # the clock of received_timestamp
+            try:
+                for i, (name, h, cls) in enumerate(self.subs):
+                    if not ws.is_ready("subscription", i):
+                        continue
+                    while True:
+                        with h:
+                            r = h.take_message(cls, True)
+                        if r is None:
+                            break
+                        info = r[1]
                         rec.record(name, r[0], info["received_timestamp"], info["source_timestamp"])
-                    except BagWriteError as err:
-                        self.get_logger().error(f"{err}")
-                        self.exit_code, self.done = 3, True
-                        return
+                rec.drained(woke_ns)
+            except BagWriteError as err:
+                self.get_logger().error(f"{err}")
+                self.exit_code, self.done = 3, True
+                return
 
     def close(self) -> None:
         self.rec.close()
         ru = resource.getrusage(resource.RUSAGE_SELF)
         s = self.rec.stats
         print(f"recorded_messages={s.messages} recorded_bytes={s.bytes} cpu_s={ru.ru_utime + ru.ru_stime:.3f} "
-              f"max_rss_kib={ru.ru_maxrss} per_topic={dict(s.per_topic)}", flush=True)
+              f"max_rss_kib={ru.ru_maxrss} per_topic={dict(s.per_topic)} out_of_order={s.late}", flush=True)
 
 
 def main(args=None) -> int:

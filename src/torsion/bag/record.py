@@ -1,11 +1,25 @@
-"""What the recorder node does, without ROS: choose topics and QoS, write raw CDR.
+"""What the recorder node does, without ROS: choose topics and QoS, write raw CDR in log-time order.
 
 The node (``torsion_control/recorder.py``) discovers topics, asks
 :meth:`Recorder.wants` whether to record one and :meth:`Recorder.subscription_qos`
 how to subscribe (rosbag2's adaptation: reliable only if every publisher is
 reliable, transient-local only if every one is), then hands each taken
 message to :meth:`Recorder.record` with its receive time (the log time) and
-the DDS source timestamp (the publish time of messages without a header).
+the DDS source timestamp (the publish time, as rosbag2 Jazzy's recorder
+writes it), and after each wake-up of its wait set, once every ready
+subscription is drained, calls :meth:`Recorder.drained` with the time the wait
+returned.
+
+Order: the node drains one subscription after the other, so a topic drained
+later holds messages received before the last ones of the topic drained
+first; written as taken, log times would jump back between topics by as much
+as the recorder lagged (hundreds of ms under load). The writer holds the
+messages (``BagWriter(order_window_s=...)``) and :meth:`drained` releases, in
+log-time order, every message received more than ``hold_s`` before the wait
+returned: every subscription that had data then has been drained since, so
+nothing older can still come (``hold_s`` covers the time DDS takes from
+stamping a sample to offering it). ``order_window_s`` bounds what is held
+if ``drained`` is not called.
 """
 from __future__ import annotations
 
@@ -16,7 +30,7 @@ from typing import Any, Sequence
 
 from . import metadata as md
 from .errors import BagError, BagTypeError, BagWriteError
-from .msgdefs import MessageTypes, header_stamp_ns, normalize
+from .msgdefs import MessageTypes, normalize
 from .writer import BagWriter
 
 
@@ -30,9 +44,10 @@ class SubscriptionQos:
 
 @dataclass
 class RecorderStats:
-    messages: int = 0
-    bytes: int = 0
-    per_topic: dict[str, int] = field(default_factory=dict)
+    messages: int = 0          # written to the bag (not counting those held for ordering)
+    bytes: int = 0             # received
+    per_topic: dict[str, int] = field(default_factory=dict)   # written
+    late: int = 0              # written after a message with a later log time (order not kept)
     skipped_types: dict[str, str] = field(default_factory=dict)  # topic -> why
 
 
@@ -47,11 +62,14 @@ class Recorder:
             (nothing published before discovery is then missed).
         exclude: regular expression of topic names never recorded ('' = none).
         depth: subscription history depth (keep-last); large, so bursts are not dropped.
+        hold_s: what :meth:`drained` keeps back from the wait's return time, s (module docstring).
+        order_window_s: the writer's order window, s: the most a message is held without ``drained``.
         writer_options: passed to :class:`BagWriter` (chunk_size, compression, max_file_size, ...).
     """
 
     def __init__(self, path: str, topics: Sequence[str] = (), exclude: str = "", depth: int = 10000,
-                 types: MessageTypes | None = None, **writer_options: Any) -> None:
+                 types: MessageTypes | None = None, hold_s: float = 0.05, order_window_s: float = 1.0,
+                 **writer_options: Any) -> None:
         if depth <= 0:
             raise BagError(f"depth must be > 0, got {depth}")
         self.topics: set[str] = set()
@@ -72,9 +90,11 @@ class Recorder:
         self.types = types or MessageTypes()
         for name, msgtype in self.typed.items():
             self.types.ensure(msgtype)
-        self.writer = BagWriter(path, types=self.types, **writer_options)
+        if not 0 <= hold_s <= order_window_s:
+            raise BagError(f"hold_s ({hold_s}) must be within 0..order_window_s ({order_window_s})")
+        self.hold_ns = int(hold_s * 1e9)
+        self.writer = BagWriter(path, types=self.types, order_window_s=order_window_s, **writer_options)
         self.stats = RecorderStats()
-        self._header: dict[str, bool] = {}
         self.error: BagWriteError | None = None
 
     @staticmethod
@@ -111,30 +131,49 @@ class Recorder:
         name = self.absolute(name)
         msgtype = normalize(msgtype)
         self.writer.add_topic(name, msgtype, qos=list(offered) if offered else None)
-        self._header[name] = self.types.has_header(msgtype)
         self.stats.per_topic.setdefault(name, 0)
 
     def record(self, name: str, cdr: bytes, receive_time_ns: int, source_time_ns: int = 0) -> None:
-        """Write one message: log time = receive time; publish time = header stamp, else source time.
+        """Take one message: log time = receive time; publish time = the DDS source timestamp (as
+        rosbag2 writes it; the receive time where the middleware gives none). The header stamp, if the
+        type has one, stays in the message.
 
         Raises:
             BagWriteError: the disk is full (the bag is then closed; what was written is kept).
         """
         if not receive_time_ns:
             receive_time_ns = time.time_ns()
-        pub = header_stamp_ns(cdr) if self._header[name] else (source_time_ns or receive_time_ns)
+        self._do(self.writer.write, name, receive_time_ns, cdr, source_time_ns or receive_time_ns)
+        self.stats.bytes += len(cdr)
+
+    def drained(self, wait_returned_ns: int) -> None:
+        """Every subscription ready when the wait returned (system clock, ns) has been drained: write
+        what was received up to ``hold_s`` before (in log-time order).
+
+        Raises:
+            BagWriteError: the disk is full.
+        """
+        self._do(self.writer.release, int(wait_returned_ns) - self.hold_ns)
+        self._count()
+
+    def _do(self, fn, *args) -> None:
         try:
-            self.writer.write(name, receive_time_ns, cdr, pub)
+            fn(*args)
         except BagWriteError as err:
             self.error = err
+            self._count()
             raise
-        self.stats.messages += 1
-        self.stats.bytes += len(cdr)
-        self.stats.per_topic[name] += 1
+
+    def _count(self) -> None:
+        w = self.writer
+        self.stats.messages = w.message_count
+        self.stats.per_topic.update(w.counts())
+        self.stats.late = w.late_messages
 
     def close(self) -> None:
         if self.error is None:
             self.writer.close()
+        self._count()
 
 
 __all__ = ["Recorder", "RecorderStats", "SubscriptionQos"]

@@ -6,7 +6,7 @@ Usage (a node's callback, a script with arrays, a test)::
 
     with BagWriter("bags/run1") as bag:              # creates bags/run1/ (must not exist)
         bag.add_topic("state", "torsion_msgs/msg/State", qos=CONTROL_QOS)
-        bag.write("state", log_time_ns, cdr_bytes)   # publish time: header stamp, else log time
+        bag.write("state", log_time_ns, cdr_bytes)   # publish time = log time
         bag.write("state", log_time_ns, cdr_bytes, publish_time_ns=t_ns)
     # on close: summary + statistics in each .mcap, metadata.yaml written
 
@@ -20,8 +20,19 @@ Topics may be added at any time, also after messages were written.
 ``write(topic, log_time_ns, cdr, publish_time_ns=None)``: ``cdr`` is the
 serialized message exactly as it went over DDS (encapsulation header first).
 ``log_time_ns`` is the receive time (ns since the epoch, or simulated time);
-``publish_time_ns`` defaults to the header stamp of messages that start with a
-``std_msgs/Header``, else to ``log_time_ns``.
+``publish_time_ns`` is when it was sent (the recorder gives the DDS source
+timestamp, as rosbag2 does) and defaults to ``log_time_ns``, as in rosbag2's
+``Writer.write(topic, data, time)``. A header stamp stays in the message.
+
+Order: messages are written in the order given, and should be given in
+log-time order, so that a reader going front to back through a file sees log
+times that never decrease. A stream that is only nearly in order (several DDS
+subscriptions drained one after the other) is put in order with
+``order_window_s`` > 0: messages are then held and written in log-time order
+once ``release(until_ns)`` says nothing older will come, or once a message
+``order_window_s`` newer has arrived (checked each eighth of the window); ``flush()`` and ``close()`` write all that
+is held. A message older than one already written is still written (nothing
+is dropped) and counted in ``late_messages``.
 
 Options: ``chunk_size`` (bytes of uncompressed messages per MCAP chunk),
 ``chunk_interval_s`` (a chunk is closed at least this often, so a killed
@@ -29,7 +40,9 @@ writer loses at most that much), ``compression`` ('' or 'zstd': zstd chunks),
 ``max_file_size`` (bytes) and ``max_file_duration_s`` (split into
 ``<name>_1.mcap``, ...; 0 = never), ``custom_data`` (metadata.yaml's map), ``reserve_bytes`` (a file
 ``.reserve`` of this size is held in the bag folder while writing and deleted
-on a full disk, so that the summary and metadata.yaml still fit).
+on a full disk, so that the summary and metadata.yaml still fit; deleted on
+close too, and by ``torsion bag repair`` when a killed writer left it),
+``order_window_s`` (above).
 
 Layout (what ``ros2 bag info/play`` and Foxglove expect, docs/bag-format.md):
 folder ``<name>/`` with ``metadata.yaml`` and ``<name>_0.mcap`` (profile
@@ -44,7 +57,8 @@ rosbags' own: see there).
 
 Crash safety: the file is written with unbuffered ``os.write`` calls, one per
 record group, so what the kernel has is exactly the closed chunks plus at most
-a partial last one; ``torsion.bag.repair`` rebuilds the summary and
+a partial last one (and what was held for ordering); ``torsion.bag.repair``
+rebuilds the summary and
 metadata.yaml from the chunks. A failed write (disk full, file size limit)
 raises :class:`BagWriteError` after truncating the partial chunk and closing
 the file with a summary and metadata.yaml: every message of every closed chunk
@@ -52,6 +66,8 @@ is kept, and the error says how many were lost.
 """
 from __future__ import annotations
 
+import bisect
+import collections
 import errno
 import os
 import signal
@@ -67,7 +83,8 @@ from rosbags.rosbag2.errors import WriterError
 
 from . import metadata as md
 from .errors import BagError, BagTypeError, BagWriteError
-from .msgdefs import MessageTypes, header_stamp_ns
+from .msgdefs import MessageTypes
+from .repair import RESERVE_NAME, repair_file, scan
 from .storage_mcap import McapStorage, StorageOptions
 
 
@@ -82,15 +99,18 @@ class BagWriter:
                  chunk_interval_s: float = 1.0, compression: str = "",
                  max_file_size: int = 0, max_file_duration_s: float = 0.0,
                  custom_data: dict[str, str] | None = None,
-                 types: MessageTypes | None = None, reserve_bytes: int = 64 * 1024) -> None:
+                 types: MessageTypes | None = None, reserve_bytes: int = 64 * 1024,
+                 order_window_s: float = 0.0) -> None:
         if compression not in ("", "zstd"):
             raise BagError(f"compression {compression!r} is not one of '', 'zstd'")
         if chunk_size <= 0 or chunk_interval_s <= 0:
             raise BagError(f"chunk_size ({chunk_size}) and chunk_interval_s ({chunk_interval_s}) must be > 0")
         self.path = Path(path)
         self.types = types or MessageTypes()
+        if not order_window_s >= 0:
+            raise BagError(f"order_window_s ({order_window_s}) must be >= 0")
         self._opts = StorageOptions(int(chunk_size), float(chunk_interval_s), compression, int(max_file_size),
-                              int(max_file_duration_s * 1e9))
+                                    int(max_file_duration_s * 1e9))
         try:
             self._rb = _Rosbag2Writer(self.path, version=md.VERSION, storage_plugin=StoragePlugin.MCAP)
         except WriterError as err:
@@ -100,7 +120,18 @@ class BagWriter:
             self._rb.set_compression(CompressionMode.STORAGE, CompressionFormat.ZSTD)
         for k, v in (custom_data or {}).items():
             self._rb.set_custom_data(str(k), str(v))
-        self._topics: dict[str, tuple[int, md.TopicInfo, bool]] = {}
+        self._topics: dict[str, tuple[int, md.TopicInfo]] = {}
+        self._order_window_ns = int(order_window_s * 1e9)
+        # held for ordering, per connection, each queue in log-time order:
+        # (log, seq, connection id, topic info, publish time, cdr)
+        self._held: dict[int, collections.deque] = {}
+        self._n_held = 0
+        self._seq = 0
+        self._newest_ns = -(1 << 63)           # newest log time given while holding
+        self._window_check_ns = -(1 << 63)     # next newest log time at which the window is applied
+        self._last_ns = -(1 << 63)             # log time of the last message written
+        #: messages written although one with a later log time was already in the file
+        self.late_messages = 0
         self._storage: McapStorage | None = None
         self._closed = False
         self.error: BagWriteError | None = None
@@ -123,8 +154,7 @@ class BagWriter:
                                            offered_qos_profiles=profiles)
         except OSError as err:
             self._fail(err)
-        self._topics[name] = (conn.id, md.TopicInfo(name, msgtype, rihs01, profiles),
-                              self.types.has_header(msgtype))
+        self._topics[name] = (conn.id, md.TopicInfo(name, msgtype, rihs01, profiles))
 
     def has_topic(self, name: str) -> bool:
         return name in self._topics
@@ -133,18 +163,60 @@ class BagWriter:
               publish_time_ns: int | None = None) -> None:
         """Append one message (see module docstring). Raises BagWriteError when the disk is full."""
         try:
-            conn_id, tinfo, has_header = self._topics[topic]
+            conn_id, tinfo = self._topics[topic]
         except KeyError:
             self._check_open()
             raise BagTypeError(f"topic {topic!r} was not added (add_topic first)") from None
-        if publish_time_ns is None:
-            publish_time_ns = header_stamp_ns(cdr) if has_header else log_time_ns
+        log = int(log_time_ns)
+        pub = log if publish_time_ns is None else int(publish_time_ns)
+        if not self._order_window_ns and not self._n_held:
+            self._put(conn_id, tinfo, log, pub, cdr, 0)
+            return
+        self._check_open()
+        q = self._held.get(conn_id)
+        if q is None:
+            q = self._held[conn_id] = collections.deque()
+        entry = (log, self._seq, conn_id, tinfo, pub, cdr)
+        self._seq += 1
+        if q and log < q[-1][0]:  # out of order within its topic too (rare): keep the queue sorted
+            bisect.insort(q, entry)
+        else:
+            q.append(entry)
+        self._n_held += 1
+        if log > self._newest_ns:
+            self._newest_ns = log
+            if self._order_window_ns and log >= self._window_check_ns:
+                self._window_check_ns = log + self._order_window_ns // 8
+                self.release(log - self._order_window_ns)
+
+    def release(self, until_ns: int | None = None) -> None:
+        """Write every held message with log time <= ``until_ns`` (all of them: None), in log-time order."""
+        if not self._n_held:
+            return
+        out = []
+        for q in self._held.values():
+            while q and (until_ns is None or q[0][0] <= until_ns):
+                out.append(q.popleft())
+        if len(self._held) > 1:
+            out.sort()  # sorted runs, one per topic: about linear; (log, seq) decide, seq is unique
+        self._n_held -= len(out)
+        left = len(out)
+        for log, _, conn_id, tinfo, pub, cdr in out:
+            left -= 1
+            self._put(conn_id, tinfo, log, pub, cdr, left)
+
+    def _put(self, conn_id: int, tinfo: md.TopicInfo, log: int, pub: int, cdr: bytes | memoryview,
+             queued: int) -> None:
         st = self._storage
-        pending = 1  # until counted, a failure loses this message with its chunk
+        pending = 1 + queued + self._n_held  # until counted, a failure loses these (this one, the held)
         try:
-            st.write_message(conn_id, int(log_time_ns), int(publish_time_ns), cdr)
+            st.write_message(conn_id, log, pub, cdr)
             tinfo.count += 1
-            pending = 0
+            pending -= 1
+            if log < self._last_ns:
+                self.late_messages += 1
+            else:
+                self._last_ns = log
             if st.should_split():
                 st.split(self._serialized())
                 md.write(self.path, self.info())
@@ -155,8 +227,9 @@ class BagWriter:
             raise
 
     def flush(self) -> None:
-        """Close the open chunk now (its messages are then safe from a kill)."""
+        """Write what is held and close the open chunk now (its messages are then safe from a kill)."""
         self._check_open()
+        self.release()
         try:
             self._storage.flush_chunk()
         except OSError as err:
@@ -165,12 +238,27 @@ class BagWriter:
     def info(self) -> md.BagInfo:
         """What the bag holds so far (counts per topic and per file)."""
         files = [f.info for f in (self._storage.files if self._storage else [])]
-        return md.BagInfo(topics=[t for _, t, _ in self._topics.values()], files=files,
+        return md.BagInfo(topics=[t for _, t in self._topics.values()], files=files,
                           custom_data=dict(self._rb.custom_data))
 
     @property
     def message_count(self) -> int:
-        return sum(t.count for _, t, _ in self._topics.values())
+        """Messages written (not counting those held for ordering)."""
+        return sum(t.count for _, t in self._topics.values())
+
+    @property
+    def held_count(self) -> int:
+        """Messages held for ordering, not yet written."""
+        return self._n_held
+
+    @property
+    def oldest_held_ns(self) -> int | None:
+        """Log time of the oldest message held for ordering (None: none held)."""
+        return min((q[0][0] for q in self._held.values() if q), default=None)
+
+    def counts(self) -> dict[str, int]:
+        """Messages written per topic."""
+        return {name: t.count for name, (_, t) in self._topics.items()}
 
     @property
     def files(self) -> list[Path]:
@@ -180,8 +268,10 @@ class BagWriter:
         """Finish the open file (summary, statistics) and write metadata.yaml. Idempotent."""
         if self._closed:
             return
-        self._closed = True
         st = self._storage
+        if st is not None and st.file is not None:
+            self.release()
+        self._closed = True
         if st is None or st.file is None:
             return
         try:
@@ -213,7 +303,7 @@ class BagWriter:
 
     def _recount(self) -> None:
         st = self._storage
-        for conn_id, t, _ in self._topics.values():
+        for conn_id, t in self._topics.values():
             cid = st.channel_id(conn_id)
             t.count = sum(f.counts.get(cid, 0) for f in st.files)
 
@@ -234,8 +324,6 @@ class BagWriter:
         last chunk is dropped, then the one before, until they fit; the error
         says how many messages were lost in all.
         """
-        from .repair import repair_file, scan  # late: repair imports metadata only, but keep writer light
-
         st = self._storage
         f = st.file
         written = self.message_count + pending  # pending: the message whose write failed
@@ -272,7 +360,7 @@ class BagWriter:
     def _make_reserve(self, size: int) -> None:
         if size <= 0:
             return
-        path = self.path / ".reserve"
+        path = self.path / RESERVE_NAME
         fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o644)
         try:
             try:

@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -51,9 +52,22 @@ def clock_cdr(types: MessageTypes, t_ns: int) -> bytes:
     return bytes(types.typestore.serialize_cdr(msg, "rosgraph_msgs/msg/Clock"))
 
 
+def file_order(bag) -> list[tuple[int, int, int]]:
+    """(channel id, log time, publish time) of every message of a bag folder, in the order they stand in
+    its files: read front to back, record by record, as a sequential reader (rosbag2's, Foxglove's) does."""
+    from mcap.records import Message
+    from mcap.stream_reader import StreamReader
+
+    out = []
+    for f in sorted(Path(bag).glob("*.mcap"), key=lambda p: int(p.stem.rsplit("_", 1)[-1])):
+        with open(f, "rb") as fh:
+            out += [(r.channel_id, r.log_time, r.publish_time) for r in StreamReader(fh).records
+                    if isinstance(r, Message)]
+    return out
+
+
 # -- helpers for the ROS and JS bag tests: the shared ones (tests/torsion_testing.py) ----------
 import sys  # noqa: E402
-from pathlib import Path  # noqa: E402
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[2]))  # tests/ (also for subprocesses importing this)
 from torsion_testing import executable, wait_for  # noqa: E402,F401

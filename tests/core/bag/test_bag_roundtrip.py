@@ -27,7 +27,7 @@ def _write(types, path, **opts):
             log = T0_NS + k * 1_000_000 + 17
             c = state_cdr(types, k)
             bag.write("/state", log, c)
-            sent.append(("/state", log, k * 1_000_000, c))  # publish time = header stamp
+            sent.append(("/state", log, log, c))  # publish time = log time unless given (rosbag2's writer)
             if k == N // 2:  # a topic that appears mid-run
                 bag.add_topic("/clock", "rosgraph_msgs/msg/Clock")
             if k > N // 2:
@@ -126,7 +126,7 @@ def test_info_and_field_arrays(tmp_path, types):
     np.testing.assert_allclose(a["position[0]"], np.sin(np.arange(N) * 0.01), rtol=0, atol=0)
     np.testing.assert_allclose(a["position[-1]"], 0.5 * np.arange(N), rtol=0, atol=0)
     np.testing.assert_array_equal(a["header.stamp"], np.arange(N) * 1_000_000)
-    np.testing.assert_array_equal(a["publish_time_ns"], a["header.stamp"])
+    np.testing.assert_array_equal(a["publish_time_ns"], a["log_time_ns"])  # the stamp stays in the message
     np.testing.assert_array_equal(a["log_time_ns"], T0_NS + np.arange(N) * 1_000_000 + 17)
     c = field_arrays(path, "/command", ["state_index", "value"])
     np.testing.assert_array_equal(c["state_index"], np.arange(N))
