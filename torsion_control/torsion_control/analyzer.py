@@ -1,6 +1,6 @@
 """Frequency-response analyzer node: a stepped-sine sweep (torsion.fr.SweepMachine) wired to topics.
 
-Injection points (parameter ``injection``):
+Injection points (parameter ``injection``; the command and the response's pair are torsion.sim.Injection's):
   plant_input        open loop: answers every State k with Command(k) = excitation - weak PD loop
                      (torsion.fr.loop: keeps the free plant's double integrator from drifting; G = Y/U)
   reference          closed loop: publishes Reference(sample_index = k) for every State k; a controller
@@ -37,6 +37,7 @@ from torsion_msgs.msg import (Command, Excitation, FrequencyPoint, FrequencyResp
 from torsion import params as params_mod
 from torsion.cli._common import dump_json
 from torsion.fr import INJECTIONS, StabilizingLoop, SweepMachine, gains_for, plan_from_mapping
+from torsion.sim import CONTROLLER_OUTPUT, PLANT_INPUT, REFERENCE
 from torsion_plant.ros_io import (COMMAND_TOPIC, CONTROL_QOS, LATCHED_QOS, REFERENCE_TOPIC, STATE_TOPIC,
                                   ParamSchema, run, stamp_ns)
 
@@ -105,10 +106,9 @@ class Analyzer(Node):
             dt_s=p["control_period_s"], amplitude_schedule=_pairs(p["amplitude_schedule"]),
             frequencies_rad_s=tuple(float(w) for w in p["frequencies_rad_s"].split(",") if w.strip()),
             amplitude_max=p["amplitude_max"] or math.inf)
-        self.inj = p["injection"]
-        self.sweep = SweepMachine(plan, output_name=p["output"],
-                                  input_name="reference" if self.inj == "reference" else "command")
-        if self.inj == "plant_input":
+        self.inj = INJECTIONS[p["injection"]]       # torsion.sim.Injection: the command and the response's pair
+        self.sweep = SweepMachine(plan, output_name=p["output"], input_name=self.inj.input_name)
+        if self.inj is PLANT_INPUT:
             self.loop = (gains_for(params_mod.load(p["params"]), p["loop_w_rad_s"], p["loop_zeta"], p["input"])
                          if p["loop_w_rad_s"] > 0 else StabilizingLoop(p["loop_kp"], p["loop_kd"]))
         self.out_get = _output_getter(p["output"])
@@ -116,7 +116,7 @@ class Analyzer(Node):
         self.y_of: dict[int, float] = {}
         self.raw_of: dict[int, Command] = {}
         self.cmd = Command(mode=MODES[p["input"]])
-        self.exc = Excitation(injection=INJECTIONS[self.inj])
+        self.exc = Excitation(injection=self.inj.code)
         self.stamps = p["timebase"] == "stamps"
         if self.stamps:
             self.exc.header.frame_id = "timebase=stamps"     # offline recompute: the stamp estimator
@@ -127,10 +127,10 @@ class Analyzer(Node):
         self.prog_pub = self.create_publisher(SweepProgress, "sweep_progress", LATCHED_QOS)
         self.point_pub = self.create_publisher(FrequencyPoint, "frequency_point", CONTROL_QOS)
         self.result_pub = self.create_publisher(FrequencyResponse, "frequency_response", LATCHED_QOS)
-        self.ref_pub = self.create_publisher(Reference, REFERENCE_TOPIC, RECORDED_QOS) if self.inj == "reference" else None
+        self.ref_pub = self.create_publisher(Reference, REFERENCE_TOPIC, RECORDED_QOS) if self.inj is REFERENCE else None
         self.wait_for_subscribers([self.exc_pub, self.ref_pub if self.ref_pub else self.cmd_pub], p["wait_subscribers"])
         subs = [self.create_subscription(State, STATE_TOPIC, self.on_state, CONTROL_QOS)]
-        if self.inj == "controller_output":
+        if self.inj is CONTROLLER_OUTPUT:
             subs.append(self.create_subscription(Command, "command_raw", self.on_command_raw, CONTROL_QOS))
         self.hot_subscriptions = subs
         self.wall0 = time.monotonic()
@@ -139,7 +139,7 @@ class Analyzer(Node):
         self.held, self.held_wall = None, None
         self.create_timer(0.1, self.on_timer)
         self.get_logger().info(
-            f"sweep {self.inj}: {self.sweep.base_count} points {plan.grid()[0]:.4g}..{plan.grid()[-1]:.4g} rad/s, "
+            f"sweep {self.inj.name}: {self.sweep.base_count} points {plan.grid()[0]:.4g}..{plan.grid()[-1]:.4g} rad/s, "
             f"base grid {plan.duration_s():.1f} s simulated, output {p['output']}, dt {plan.dt_s:g} s, "
             f"timebase {p['timebase']}")
 
@@ -165,9 +165,9 @@ class Analyzer(Node):
             # for the last sample (a controller that joined late may have missed our reference;
             # a duplicate command is only counted as stale by the plant).
             if k == nxt - 1:
-                if self.inj == "reference":
+                if self.inj is REFERENCE:
                     self.ref_pub.publish(self.ref)
-                elif self.inj == "plant_input":
+                elif self.inj is PLANT_INPUT:
                     self.cmd_pub.publish(self.cmd)
                 self.get_logger().warning(f"State {k} republished by the plant: answer re-sent")
             return
@@ -183,16 +183,18 @@ class Analyzer(Node):
         y = self.out_get(s)
         r = self.sweep.excitation(k, t) if self.stamps else self.sweep.excitation(k)
         self.publish_excitation(s, k, r)      # before feed: feed may close the point
-        if self.inj == "plant_input":
+        inj = self.inj
+        if inj is PLANT_INPUT:
             u = self.loop.command(r, s.position[0], s.velocity[0]) if not self.sweep.finished else 0.0
-            self.sweep.feed(k, u, y, command=u, t_s=t)
+            self.sweep.feed(k, *inj.pair(r, y, u, None), command=u, t_s=t)
             self.publish_command(s, 0.0 if self.sweep.aborted else u)
-        elif self.inj == "reference":
-            self.sweep.feed(k, r, y, t_s=t)
-            ref = self.ref
+        elif inj is REFERENCE:
+            self.sweep.feed(k, *inj.pair(r, y, None, None), t_s=t)
+            sw, ref = self.sweep, self.ref
+            rr = inj.reference(r, sw.rate, sw.accel)
             ref.header.stamp = s.header.stamp
             ref.sample_index = k
-            ref.position, ref.velocity, ref.acceleration = r, self.sweep.rate, self.sweep.accel
+            ref.position, ref.velocity, ref.acceleration = rr.position, rr.velocity, rr.acceleration
             self.ref_pub.publish(ref)
         else:
             self.y_of[k] = y
@@ -207,10 +209,11 @@ class Analyzer(Node):
         """controller_output: State k and the controller's command for k both in: answer."""
         if k not in self.y_of or k not in self.raw_of:
             return
-        self.y_of.pop(k)
+        y = self.y_of.pop(k)
         c = self.raw_of.pop(k)
-        u = c.value + self.sweep.value
-        self.sweep.feed(k, u, -c.value, command=u)
+        r = self.sweep.value
+        u = self.inj.command(r, c.value)
+        self.sweep.feed(k, *self.inj.pair(r, y, u, c.value), command=u)
         st = self.cmd.header.stamp
         st.sec, st.nanosec = c.header.stamp.sec, c.header.stamp.nanosec
         self.cmd.state_index = k
@@ -277,7 +280,7 @@ class Analyzer(Node):
             f"{time.monotonic() - self.wall0:.1f} s wall")
         if self.p["result_file"]:
             with open(self.p["result_file"], "w") as fh:
-                fh.write(dump_json({**res.as_dict(), "injection": self.inj, "output": self.p["output"],
+                fh.write(dump_json({**res.as_dict(), "injection": self.inj.name, "output": self.p["output"],
                                     "wall_s": time.monotonic() - self.wall0}))
         if res.status != "complete":
             self.exit_code = 3
@@ -306,12 +309,12 @@ class Analyzer(Node):
             self.kicks += 1
             if self.ref_pub is not None and self.ref_pub.get_subscription_count() > 0:
                 self.ref_pub.publish(Reference(sample_index=0))
-            elif self.inj == "plant_input" and self.cmd_pub.get_subscription_count() > 0:
+            elif self.inj is PLANT_INPUT and self.cmd_pub.get_subscription_count() > 0:
                 self.cmd.state_index, self.cmd.value = 0, 0.0
                 self.cmd_pub.publish(self.cmd)
 
     def on_fatal(self, err) -> None:
-        if self.inj != "reference":
+        if self.inj.uses_command:
             self.cmd.value = 0.0
             self.cmd_pub.publish(self.cmd)
 

@@ -65,7 +65,6 @@ class PlantNode(Node):
         self.msg = State(units=self.units, dt_s=self.sim.T, current_measured=model.has_current,
                          motor_current=math.nan, motor_voltage=math.nan)
         self.msg.header.frame_id = ""
-        self.volts_per_unit = model.params.motor.supply_voltage if p["input"] == "duty" else 1.0
         self.clock = Clock()
         self.js = JointState(name=self.names, effort=[0.0] * self.m)
         self.last_valid_wall = self.wall_start = time.monotonic()
@@ -90,19 +89,18 @@ class PlantNode(Node):
     def publish_state(self) -> None:
         """State k (+ /clock, JointState); message objects are reused, only fields change."""
         sim, msg = self.sim, self.msg
-        y = sim.outputs()
-        m = self.m
+        meas = sim.measurement()
         t_ns = sim.t_ns
         st = msg.header.stamp
         st.sec, st.nanosec = t_ns // 1_000_000_000, t_ns % 1_000_000_000
         msg.sample_index = sim.k
-        msg.position = y[:m].tolist()
-        msg.velocity = y[m:2 * m].tolist()
-        msg.acceleration = y[2 * m:3 * m].tolist()
-        msg.torque = float(y[3 * m + 1])
+        msg.position = meas.position.tolist()
+        msg.velocity = meas.velocity.tolist()
+        msg.acceleration = meas.acceleration.tolist()
+        msg.torque = meas.torque
         if self.gate.input != "torque":
-            msg.motor_current = float(y[3 * m])
-            msg.motor_voltage = sim.u * self.volts_per_unit
+            msg.motor_current = meas.current
+            msg.motor_voltage = meas.voltage
         c = self.gate.counters
         msg.rejected_commands, msg.saturated_commands = c.rejected, c.saturated
         self.state_pub.publish(msg)  # first: the controller's critical path starts here

@@ -83,21 +83,27 @@ class LinearLoop:
         return u, y
 
 
+def loop_of(sl, output: str = "position[0]") -> LinearLoop:
+    """The response pair of a sampled closed loop (:func:`torsion.laws.closed_loop.sampled_loop`) as a
+    LinearLoop: its injection's pair (:meth:`torsion.sim.Injection.pair`) taken on the loop's rows
+    [state coefficients..., r coefficient] of the excitation, output, command and controller command."""
+    n = sl.A.shape[0]
+    row = lambda pr: np.append(pr[0], pr[1])  # noqa: E731
+    r = np.append(np.zeros(n), 1.0)
+    inp, out = sl.injection.pair(r, row(sl.output_row(output)), row(sl.command_row), row(sl.controller_row))
+    return LinearLoop(sl.A, sl.B, out[:n], cu=inp[:n], du=float(inp[n]), dy=float(out[n]))
+
+
 def open_loop_with_weak_loop(model, dt_s: float, loop) -> LinearLoop:
     """Plant driven by u = r - kp th_a - kd th_a' (the analyzer's weak loop); ratio y/u."""
-    d = model.discretize(dt_s)
-    m = model.params.m
-    K = np.zeros(model.n_states)
-    K[0], K[m] = loop.kp, loop.kd
-    return LinearLoop(d.Ad - np.outer(d.Bd, K), d.Bd, model.C[0], cu=-K, du=1.0)
+    from torsion.laws.closed_loop import sampled_loop
+    return loop_of(sampled_loop(model, loop, dt_s, "plant_input"))
 
 
 def reference_loop(model, law, dt_s: float, output: str = "position[0]") -> LinearLoop:
     """Closed loop of a linear law (torsion.laws) from reference.position r to the output; ratio y/r."""
     from torsion.laws.closed_loop import sampled_loop
-    sl = sampled_loop(model, law, dt_s)
-    c = np.concatenate([model.C[model.output_index(output)], np.zeros(sl.A.shape[0] - model.n_states)])
-    return LinearLoop(sl.A, sl.B, c, cu=None, du=1.0)
+    return loop_of(sampled_loop(model, law, dt_s, "reference"), output)
 
 
 def _change_at(loop: LinearLoop, spec: PointSpec, settle: int, period: int) -> float:

@@ -85,22 +85,23 @@ def h1_estimate(u: np.ndarray, y: np.ndarray, ms: Multisine) -> dict[str, np.nda
 
 def simulate_multisine(model, ms: Multisine, *, loop=None, settle_periods: int = 1, measure_periods: int = 4,
                        output: str = "position[0]") -> tuple[np.ndarray, np.ndarray]:
-    """Drive the core model (lockstep ZOH, as the plant node) with the multisine
-    through the weak loop; returns (u, y) over the measurement periods."""
+    """Drive the core model (:class:`torsion.sim.PlantSim`, lockstep ZOH, as the plant node) with the
+    multisine through the weak loop; returns (u, y) over the measurement periods."""
     from torsion.fr.loop import StabilizingLoop
+    from torsion.sim import PlantSim, signal_getter
     lp = loop or StabilizingLoop()
-    d = model.discretize(ms.dt_s)
-    cy = model.C[model.output_index(output)]
-    m = model.params.m
+    sim = PlantSim(model, ms.dt_s)
+    out_of = signal_getter(output)
+    model.output_index(output)
     total = (settle_periods + measure_periods) * ms.period_samples
-    x = np.zeros(model.n_states)
     u = np.empty(total)
     y = np.empty(total)
     sig = ms.signal
     for k in range(total):
-        y[k] = cy @ x
-        u[k] = lp.command(sig[k % sig.size], float(x[0]), float(x[m]))
-        x = d.Ad @ x + d.Bd * u[k]
+        meas = sim.measurement()
+        y[k] = out_of(meas)
+        u[k] = lp.command(sig[k % sig.size], meas.position[0], meas.velocity[0])
+        sim.step(u[k])
     s = settle_periods * ms.period_samples
     return u[s:], y[s:]
 

@@ -44,6 +44,13 @@ class StabilizingLoop:
     def command(self, r: float, position_rad: float, velocity_rad_s: float) -> float:
         return r - self.kp * position_rad - self.kd * velocity_rad_s
 
+    def lti(self, dt_s: float):
+        """The loop without its excitation, c = -kp th_a - kd th_a', as a static linear law (a
+        :class:`torsion.laws.base.LawLTI`), for the sampled closed loop excited at the plant input
+        (:func:`torsion.laws.closed_loop.sampled_loop`: u = c + r)."""
+        from torsion.laws.base import static_lti
+        return static_lti({"position[0]": -self.kp, "velocity[0]": -self.kd}, dt_s)
+
 
 def gains_for(params: DriveParams, w_rad_s: float, zeta: float = 1.0, input: str = "torque") -> StabilizingLoop:
     """Weak PD gains placing the rigid-body poles near w_rad_s (damping zeta).

@@ -6,11 +6,10 @@ w_rad_s, amplitude, value, measuring), ``command`` (torsion_msgs/Command:
 state_index, value) and ``state`` (torsion_msgs/State: sample_index, dt_s,
 and the output). For every point the samples flagged ``measuring`` form the
 window (a whole number of periods by construction) and the same
-:func:`torsion.fr.lockin.estimate_point` as the analyzer runs on
-
-    plant_input         u = command,        y = output       (G = Y/U)
-    reference           u = excitation,     y = output       (closed loop Y/R)
-    controller_output   u = command,        y = excitation - command (= -controller output; loop gain)
+:func:`torsion.fr.lockin.estimate_point` as the analyzer runs on the pair of
+the run's injection point, :meth:`torsion.sim.Injection.recorded_pair` (plant
+input: command and output; reference: excitation and output; controller
+output: command and excitation - command, minus the controller's command).
 
 A run with timebase ``stamps`` (the analyzer sets Excitation header.frame_id to
 "timebase=stamps"; a State dt_s that varies is taken as the same sign) is
@@ -30,9 +29,10 @@ import numpy as np
 from torsion.fr.errors import EstimateError
 from torsion.fr.lockin import estimate_point, estimate_point_t, unwrap_deg
 from torsion.fr.refine import locate
+from torsion.sim.injection import BY_CODE, PLANT_INPUT, Injection, injection as injection_point
 
 #: Excitation.injection constants -> plan injection names.
-INJECTION_NAMES = {0: "plant_input", 1: "reference", 2: "controller_output"}
+INJECTION_NAMES = {code: inj.name for code, inj in BY_CODE.items()}
 #: plant-model output name -> State field path.
 STATE_FIELDS = {"current": "motor_current", "torque": "torque"}
 #: Excitation header.frame_id of a stamp-timebase run.
@@ -51,7 +51,7 @@ def recompute(excitation: dict[str, np.ndarray], command: dict[str, np.ndarray],
     ek = np.asarray(excitation["sample_index"], np.int64)
     if ek.size == 0:
         raise EstimateError("no excitation samples recorded")
-    inj = INJECTION_NAMES.get(int(np.asarray(excitation["injection"])[0]), "plant_input")
+    inj = BY_CODE.get(int(np.asarray(excitation["injection"])[0]), PLANT_INPUT)
     sk = np.asarray(state["sample_index"], np.int64)
     yv = np.asarray(state[state_field(output)], float)
     dts = np.asarray(state.get("dt_s", []), float)
@@ -81,7 +81,7 @@ def recompute(excitation: dict[str, np.ndarray], command: dict[str, np.ndarray],
         sel, ks = sel[order], ks[order]
         w = float(w_all[sel[0]])
         gaps = int(np.sum(np.diff(ks) - 1)) if ks.size > 1 else 0
-        missing = [int(k) for k in ks if k not in y_of or (inj != "reference" and k not in cmd_of)]
+        missing = [int(k) for k in ks if k not in y_of or (inj.uses_command and k not in cmd_of)]
         if stamps:
             pt = _stamp_point(int(p), w, ks, sel, missing, y_of, cmd_of, val, amp, t_exc, inj)
             (points if "gain_db" in pt else skipped).append(pt)
@@ -113,7 +113,7 @@ def recompute(excitation: dict[str, np.ndarray], command: dict[str, np.ndarray],
     pk, dp = ext.get("peak"), ext.get("dip")
     if not points:
         raise EstimateError(f"no point could be recomputed: every measurement window has missing samples {skipped}")
-    return {"injection": inj, "dt_s": dt, "timebase": "stamps" if stamps else "samples", "output": output, "points": points, "skipped_points": skipped,
+    return {"injection": inj.name, "dt_s": dt, "timebase": "stamps" if stamps else "samples", "output": output, "points": points, "skipped_points": skipped,
             "w_r_rad_s": pk.w_rad_s if pk else math.nan, "w_ar_rad_s": dp.w_rad_s if dp else math.nan,
             "peak_db": pk.gain_db if pk else math.nan, "dip_db": dp.gain_db if dp else math.nan,
             "peak_to_dip_db": (pk.gain_db - dp.gain_db) if (pk and dp) else math.nan}
@@ -152,9 +152,9 @@ def read_bag_signals(bag: str | os.PathLike, *, output: str = "position[0]", pre
     exc = field_arrays(b, find("excitation"), ["sample_index", "injection", "point_index", "w_rad_s", "amplitude",
                                                "value", "measuring", "header.stamp", "header.frame_id"])
     st = field_arrays(b, find("state"), ["sample_index", "dt_s", state_field(output), "header.stamp"])
-    inj = INJECTION_NAMES.get(int(exc["injection"][0]), "plant_input") if exc["injection"].size else "plant_input"
+    inj = BY_CODE.get(int(exc["injection"][0]), PLANT_INPUT) if exc["injection"].size else PLANT_INPUT
     cmd = {}
-    if inj != "reference":
+    if inj.uses_command:
         cmd = field_arrays(b, find("command"), ["state_index", "value"])
     return exc, cmd, st
 
@@ -172,13 +172,12 @@ def write_recording_bag(rec, path: str | os.PathLike, *, dt_s: float, injection:
     state), serialized with the torsion_msgs definitions; no ROS needed.
     Only position[0] of the State is filled (the recorded output)."""
     from torsion.bag import BagWriter, MessageTypes
-    from torsion.fr.plan import INJECTIONS
     mt = MessageTypes()
     store = mt.typestore
     names = {t: mt.ensure(f"torsion_msgs/msg/{t}") for t in ("Excitation", "Command", "State")}
     T = store.types
     Header, Time = T["std_msgs/msg/Header"], T["builtin_interfaces/msg/Time"]
-    inj = INJECTIONS[injection]
+    inj = injection_point(injection).code
     with BagWriter(path) as bag:
         for topic, t in (("excitation", "Excitation"), ("command", "Command"), ("state", "State")):
             bag.add_topic(topic, names[t])
@@ -206,13 +205,9 @@ def write_recording_bag(rec, path: str | os.PathLike, *, dt_s: float, injection:
 __all__ = ["recompute", "recompute_bag", "read_bag_signals", "write_recording_bag", "INJECTION_NAMES", "state_field"]
 
 
-def _io_signals(inj: str, ks, e, y_of: dict, cmd_of: dict):
-    """Input and output of one window, by injection point: reference -> (excitation, output);
-    plant input -> (command, output); controller output -> (command, excitation - command)."""
+def _io_signals(inj: Injection, ks, e, y_of: dict, cmd_of: dict):
+    """Input and output of one window: the injection point's pair of the recorded excitation,
+    output and command (:meth:`torsion.sim.Injection.recorded_pair`)."""
     y = np.array([y_of[int(k)] for k in ks])
-    if inj == "reference":
-        return e, y
-    u = np.array([cmd_of[int(k)] for k in ks])
-    if inj == "controller_output":
-        y = e - u
-    return u, y
+    u = np.array([cmd_of[int(k)] for k in ks]) if inj.uses_command else None
+    return inj.recorded_pair(e, y, u)

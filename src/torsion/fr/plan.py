@@ -19,9 +19,7 @@ import numpy as np
 
 from torsion.checks import number
 from torsion.fr.errors import PlanError
-
-#: Injection points (docs/analyzer.md) and the matching Excitation.msg constants.
-INJECTIONS = {"plant_input": 0, "reference": 1, "controller_output": 2}
+from torsion.sim.injection import INJECTIONS   # the injection points (docs/analyzer.md), by name
 #: Sample timebases (see SweepPlan.timebase).
 TIMEBASES = ("samples", "stamps")
 

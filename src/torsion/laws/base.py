@@ -28,13 +28,17 @@ MODES = ("torque", "voltage", "duty")  # duty: the rig's MVP 2001 open-loop PWM,
 
 @dataclasses.dataclass(frozen=True)
 class Measurement:
-    """One sample of the drive: arrays index 0 = actuator; rad, rad/s, rad/s^2, A, V."""
+    """One sample of the drive: arrays index 0 = actuator; rad, rad/s, rad/s^2, A, V, torque units.
+
+    ``torsion.sim.PlantSim.measurement()`` gives the simulated plant's; ``torque`` (the drive
+    torque, what State.torque reports) is NaN where nothing reports it."""
 
     position: np.ndarray
     velocity: np.ndarray
     acceleration: np.ndarray
     current: float = math.nan
     voltage: float = math.nan
+    torque: float = math.nan
 
     @classmethod
     def of(cls, position: Sequence[float], velocity: Sequence[float] | None = None,

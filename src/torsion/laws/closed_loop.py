@@ -1,16 +1,26 @@
 """Sampled-data closed loop of a plant and a linear law, as the lockstep bench runs it.
 
-At sample k the law reads y_k = C x_k and the reference, computes u_k, and
+At sample k the law reads y_k = C x_k and the reference, computes c_k, and
 the plant holds u_k over [t_k, t_k + dt) (exact ZOH). With the law's
-realization (Ac, Bc, Cc, Dc) over its inputs v = Er r + Ey x:
+realization (Ac, Bc, Cc, Dc) over its inputs v = Er r + Ey x, an excitation r
+at the reference (``injection="reference"``, u = c):
 
     [x ]+   [Ad + Bd Dc Ey   Bd Cc] [x ]   [Bd Dc Er]
     [xc]  = [Bc Ey           Ac   ] [xc] + [Bc Er   ] r
 
-Only ``reference.position`` is driven by r; the law's other reference
-inputs (velocity, acceleration) are held at 0. Poles are given in z and as
-s = ln(z)/dt (1/s). Margins are those of the loop broken at the plant input,
-L(z) = -(controller from y) * plant, evaluated on the unit circle.
+or added to the command (``"plant_input"``, ``"controller_output"``: u = c + r,
+the law's reference 0): the same A, B = [Bd; 0]. Only ``reference.position``
+is driven by r; the law's other reference inputs (velocity, acceleration) are
+held at 0. The rows of the controller's command c and of the plant command u
+over [x; xc; r] give any signal of the loop (the response pair of the
+injection, :class:`torsion.sim.Injection`). This is the one assembly of a
+closed loop: the block simulation of sweeps (``torsion.fr.blocksim``) runs it,
+and the analyzer's weak loop of an open-loop sweep is a static law here too
+(``torsion.fr.loop.StabilizingLoop.lti``).
+
+Poles are given in z and as s = ln(z)/dt (1/s). Margins are those of the loop
+broken at the plant input, L(z) = -(controller from y) * plant, evaluated on
+the unit circle.
 """
 from __future__ import annotations
 
@@ -23,6 +33,7 @@ import numpy as np
 from torsion.errors import LawError
 from torsion.laws.base import LinearLaw
 from torsion.model import ChainModel
+from torsion.sim.injection import Injection, injection as injection_point
 
 
 @dataclasses.dataclass(frozen=True)
@@ -34,6 +45,16 @@ class SampledLoop:
     B: np.ndarray
     C_pos0: np.ndarray
     L: control.StateSpace            # loop gain broken at the plant input
+    injection: Injection             # where r enters
+    controller_row: tuple[np.ndarray, float]   # c = row . [x; xc] + d r
+    command_row: tuple[np.ndarray, float]      # u = row . [x; xc] + d r
+
+    def output_row(self, output: str = "position[0]") -> tuple[np.ndarray, float]:
+        """y = row . [x; xc] (+ 0 r) for a plant output without feedthrough."""
+        i = self.model.output_index(output)
+        if self.model.D[i, 0] != 0.0:
+            raise LawError(f"output {output!r} has feedthrough from the input; the sampled loop needs D = 0")
+        return np.concatenate([self.model.C[i], np.zeros(self.A.shape[0] - self.model.n_states)]), 0.0
 
     @property
     def poles_z(self) -> np.ndarray:
@@ -143,8 +164,9 @@ def _measurement_rows(model: ChainModel, names: tuple[str, ...]) -> tuple[np.nda
     return Ey, Er
 
 
-def sampled_loop(model: ChainModel, law: LinearLaw, dt_s: float) -> SampledLoop:
-    """The lockstep closed loop of ``model`` and ``law`` at period dt_s."""
+def sampled_loop(model: ChainModel, law: LinearLaw, dt_s: float, injection: str | Injection = "reference") -> SampledLoop:
+    """The lockstep closed loop of ``model`` and ``law`` at period dt_s, excited at ``injection``."""
+    inj = injection_point(injection)
     d = model.discretize(dt_s)
     k = law.lti(dt_s)
     Ey, Er = _measurement_rows(model, k.inputs)
@@ -155,7 +177,6 @@ def sampled_loop(model: ChainModel, law: LinearLaw, dt_s: float) -> SampledLoop:
     A[:n, n:] = Bd @ k.C
     A[n:, :n] = k.B @ Ey
     A[n:, n:] = k.A
-    B = np.concatenate([Bd @ k.D @ Er[:, None], k.B @ Er[:, None]])
     AL = np.zeros((n + nc, n + nc))
     AL[:n, :n] = d.Ad
     AL[n:, :n] = k.B @ Ey
@@ -163,8 +184,17 @@ def sampled_loop(model: ChainModel, law: LinearLaw, dt_s: float) -> SampledLoop:
     BL = np.concatenate([Bd, np.zeros((nc, 1))])
     CL = -np.concatenate([k.D @ Ey, k.C], axis=1)
     L = control.ss(AL, BL, CL, np.zeros((1, 1)), dt_s)
+    c_row = np.concatenate([k.D @ Ey, k.C], axis=1)[0]
+    if inj.drives_reference:
+        B = np.concatenate([Bd @ k.D @ Er[:, None], k.B @ Er[:, None]])
+        c_d = float((k.D @ Er)[0])
+        u_row = (c_row, c_d)
+    else:
+        B = BL
+        c_d = 0.0
+        u_row = (c_row, 1.0)
     c0 = np.concatenate([model.C[model.output_index("position[0]")], np.zeros(nc)])
-    return SampledLoop(model, law, float(dt_s), A, B, c0, L)
+    return SampledLoop(model, law, float(dt_s), A, B, c0, L, inj, (c_row, c_d), u_row)
 
 
 def continuous_loop_matrix(model: ChainModel, law: LinearLaw) -> tuple[np.ndarray, np.ndarray]:

@@ -3,74 +3,65 @@
 Pure logic with explicit time arguments (seconds on the emulator's clock);
 :mod:`torsion.rig.emulator` wires them to pseudo-terminals.
 
-The plant is the core :class:`~torsion.model.ChainModel` with ``input="duty"``
-(motor electrics, V = duty * supply) stepped by exact ZOH at ``step_s`` with
-the drive's duty held; the optional drive pole is the parameter set's
-``motor.drive_pole_rad_s``. While the drive is disabled the bridge is open:
-the motor current is held at zero (no torque, the chain coasts).
+The plant is a :class:`torsion.sim.PlantSim` of the core
+:class:`~torsion.model.ChainModel` with ``input="duty"`` (motor electrics,
+V = duty * supply) stepped by exact ZOH at ``step_s`` with the drive's duty
+held; the optional drive pole is the parameter set's
+``motor.drive_pole_rad_s``. While the drive is disabled the PlantSim is
+disabled: the bridge is open, the motor current is held at zero (no torque,
+the chain coasts).
 """
 from __future__ import annotations
 
 import dataclasses
 import math
 
-import numpy as np
-
 from torsion.model import ChainModel
 from torsion.params import DriveParams
 from torsion.rig import ad4, mvp
 from torsion.rig.encoder import EncoderGeometry
 from torsion.rig.errors import RigConfigError
+from torsion.sim import PlantSim
 
 
-class RigPlant:
-    """The chain under the drive, advanced lazily to the time it is asked about."""
+class RigPlant(PlantSim):
+    """The chain under the drive: a :class:`torsion.sim.PlantSim` (duty input, period ``step_s``,
+    disabled while the bridge is open), advanced lazily to the time it is asked about."""
 
     def __init__(self, params: DriveParams, step_s: float = 1e-4, t0_s: float = 0.0) -> None:
         if params.motor is None:
             raise RigConfigError("the rig emulator needs a parameter set with motor electrics ('motor' key)")
         if not (step_s > 0 and math.isfinite(step_s)):
             raise RigConfigError(f"emulator option 'step_s' must be > 0, got {step_s!r}")
-        self.model = ChainModel(params, input="duty")
-        self.m = params.m
-        self.disc = self.model.discretize(step_s)
-        self.step_s = step_s
-        self.x = np.zeros(self.model.n_states)
-        self.t_s = t0_s
-        self.duty = 0.0          # duty applied to the bridge (0 while disabled)
-        self.enabled = False
-        self._i_index = 2 * self.m
-        self.steps = 0
+        super().__init__(ChainModel(params, input="duty"), step_s, t0_s=t0_s)
+        self.step_s = self.T
+        self.hold(0.0, enabled=False)
+
+    @property
+    def duty(self) -> float:
+        """Duty applied to the bridge (0 while disabled)."""
+        return self.u
+
+    @property
+    def steps(self) -> int:
+        return self.k
 
     def advance_to(self, t_s: float) -> None:
-        n = int((t_s - self.t_s) / self.step_s)
-        if n <= 0:
-            return
-        Ad, Bd = self.disc.Ad, self.disc.Bd
-        x, u = self.x, self.duty
-        if self.enabled:
-            for _ in range(n):
-                x = Ad @ x + Bd * u
-        else:
-            for _ in range(n):
-                x = Ad @ x
-                x[self._i_index:] = 0.0  # open bridge: no current, drive lag discharged
-        self.x = x
-        self.t_s += n * self.step_s
-        self.steps += n
+        n = int((t_s - self.t_s) / self.T)
+        if n > 0:
+            self.advance(n)
 
     def set_duty(self, t_s: float, duty: float, enabled: bool) -> None:
         self.advance_to(t_s)
-        self.duty = float(duty) if enabled else 0.0
-        self.enabled = bool(enabled)
+        self.hold(duty, enabled)
 
     def angle_rad(self, t_s: float, index: int) -> float:
         self.advance_to(t_s)
-        return float(self.x[index])
+        return float(self.measurement().position[index])
 
     def velocity_rad_s(self, t_s: float, index: int) -> float:
         self.advance_to(t_s)
-        return float(self.x[self.m + index])
+        return float(self.measurement().velocity[index])
 
 
 class Ad4Device:

@@ -1,0 +1,17 @@
+"""The plant kernel, ROS-free: one stepper, one measurement, one command gate, the injection points.
+
+- :mod:`plant`: :class:`PlantSim`, the chain stepped by exact ZOH (enabled / disabled), and its
+  ``measurement()``; every simulation of the plant (the plant node, the lockstep loops of
+  ``torsion.laws.simulate`` and ``torsion.fr.simulate``, the multisine check, the rig emulator's
+  plant) is a PlantSim.
+- :mod:`gate`: :class:`CommandGate`, what of a command reaches the plant (the plant node's checks).
+- :mod:`injection`: :class:`Injection`, where a sweep's excitation enters and which signals its
+  response is (plant input, controller reference, controller output), for the core simulations,
+  the closed-loop matrix, the analyzer node and the offline recomputation.
+"""
+from torsion.sim.gate import MODE_OF_INPUT, UNIT_OF_INPUT, CommandGate, GateCounters, Verdict
+from torsion.sim.injection import CONTROLLER_OUTPUT, INJECTIONS, PLANT_INPUT, REFERENCE, Injection, injection
+from torsion.sim.plant import PlantSim, signal_getter
+
+__all__ = ["PlantSim", "signal_getter", "CommandGate", "GateCounters", "Verdict", "MODE_OF_INPUT", "UNIT_OF_INPUT",
+           "Injection", "INJECTIONS", "PLANT_INPUT", "REFERENCE", "CONTROLLER_OUTPUT", "injection"]

@@ -1,0 +1,71 @@
+"""The command gate: what of a command reaches the plant.
+
+Every command the plant node receives is checked here before
+:class:`torsion.sim.PlantSim` holds it: finite, the plant's input mode, the
+sample it answers (lockstep), within the limit. A rejected command applies 0
+(the safe state) and is counted; an out-of-limit one is saturated and counted.
+"""
+from __future__ import annotations
+
+import dataclasses
+import math
+
+from torsion.errors import ParameterError
+
+#: Command.mode values (torsion_msgs/Command), by the plant input they drive.
+MODE_OF_INPUT = {"torque": 0, "voltage": 1, "duty": 2}
+UNIT_OF_INPUT = {"torque": "torque units", "voltage": "V", "duty": "duty (-1..1)"}
+
+
+@dataclasses.dataclass
+class GateCounters:
+    rejected: int = 0
+    saturated: int = 0
+    stale: int = 0
+
+
+@dataclasses.dataclass(frozen=True)
+class Verdict:
+    accepted: bool
+    value: float          # what to apply (0.0 when rejected: the safe state)
+    reason: str = ""      # empty when applied unchanged
+    advance: bool = True  # whether this command answers the pending sample
+
+
+class CommandGate:
+    """Checks every command: finite, right mode, right sample index, within limits.
+
+    ``limit`` <= 0 means no limit (duty is always limited to 1).
+    """
+
+    def __init__(self, input: str, limit: float = 0.0) -> None:
+        if input not in MODE_OF_INPUT:
+            raise ParameterError(f"parameter 'input' must be one of {sorted(MODE_OF_INPUT)}, got {input!r}")
+        if not math.isfinite(limit) or limit < 0:
+            raise ParameterError(f"parameter 'command_limit' must be >= 0 and finite, got {limit!r}")
+        self.input, self.mode = input, MODE_OF_INPUT[input]
+        self.limit = min(limit, 1.0) if (input == "duty" and limit > 0) else (1.0 if input == "duty" else limit)
+        self.counters = GateCounters()
+
+    def check(self, mode: int, value: float, state_index: int, pending_index: int | None) -> Verdict:
+        c = self.counters
+        if pending_index is not None and state_index != pending_index:
+            if state_index < pending_index:
+                c.stale += 1
+                return Verdict(False, 0.0, f"stale command for sample {state_index} (plant is at {pending_index})", advance=False)
+            c.rejected += 1
+            return Verdict(False, 0.0, f"command for future sample {state_index} (plant is at {pending_index})", advance=False)
+        if mode != self.mode:
+            c.rejected += 1
+            return Verdict(False, 0.0, f"command mode {mode} but the plant input is {self.input} (mode {self.mode})", advance=False)
+        if not math.isfinite(value):
+            c.rejected += 1
+            return Verdict(False, 0.0, f"non-finite command {value!r} for sample {state_index}: applying 0 (safe state)")
+        if self.limit > 0 and abs(value) > self.limit:
+            c.saturated += 1
+            v = math.copysign(self.limit, value)
+            return Verdict(True, v, f"command {value:.6g} saturated to {v:.6g} {UNIT_OF_INPUT[self.input]}")
+        return Verdict(True, float(value))
+
+
+__all__ = ["MODE_OF_INPUT", "UNIT_OF_INPUT", "GateCounters", "Verdict", "CommandGate"]
