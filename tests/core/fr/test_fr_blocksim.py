@@ -42,3 +42,35 @@ def test_unstable_loop_refused(lofaro):
     _, model = lofaro
     with pytest.raises(EstimateError, match="unstable"):
         reference_loop(model, PLaw(kp=400.0), DT_S)
+
+
+def test_weak_loop_is_the_one_closed_loop_assembly(lofaro):
+    """The open-loop block simulation is sampled_loop of the weak loop as a static law, excited at the
+    plant input: the same matrices as Ad - Bd K, u = r - K x."""
+    p, model = lofaro
+    loop = gains_for(p, 20.0)
+    ll = open_loop_with_weak_loop(model, DT_S, loop)
+    d = model.discretize(DT_S)
+    K = np.zeros(model.n_states)
+    K[0], K[p.m] = loop.kp, loop.kd
+    assert np.array_equal(ll.A, d.Ad - np.outer(d.Bd, K)) and np.array_equal(ll.B, d.Bd)
+    assert np.array_equal(ll.cu, -K) and ll.du == 1.0 and np.array_equal(ll.cy, model.C[0])
+
+
+def test_controller_output_loop_block_equals_per_sample(lofaro):
+    """Loop gain L = -C/U by the block simulation (the injection's pair on the loop's rows) and by the
+    sample-by-sample sweep agree."""
+    from torsion.fr.blocksim import loop_of
+    from torsion.laws.closed_loop import sampled_loop
+    _, model = lofaro
+    law = PLaw(kp=2.0, kd=0.05)
+    plan = SweepPlan(dt_s=DT_S, w_min_rad_s=20.0, w_max_rad_s=800.0, points_per_decade=6, amplitude=0.01,
+                     injection="controller_output", refine=False)
+    per, _ = simulate_sweep(model, plan, controller=law)
+    blk = sweep_linear(loop_of(sampled_loop(model, law, DT_S, "controller_output")), plan)
+    assert per.status == blk.status == "complete"
+    assert np.max(np.abs(per.arrays()["gain_db"] - blk.arrays()["gain_db"])) < 1e-6
+    # and it is the loop broken at the plant input
+    sl = sampled_loop(model, law, DT_S)
+    L = sl.loop_response(blk.arrays()["w_rad_s"])
+    assert np.max(np.abs(20 * np.log10(np.abs(L)) - blk.arrays()["gain_db"])) < 0.02

@@ -68,3 +68,63 @@ def test_plant_sim_rejects_bad_steps():
         PlantSim(mdl, 1e-3, 3e-4)
     with pytest.raises(ParameterError, match="control_period_s"):
         PlantSim(mdl, 0.0)
+
+
+def test_measurement_is_c_x_plus_d_u_with_the_held_input():
+    """One measurement for every caller: positions and velocities of the state, accelerations and torque
+    with the input held over the last step, the terminal voltage applied (duty x supply)."""
+    p = params.load("lofaro2008")
+    sim = PlantSim(ChainModel(p, "duty"), 1e-3)
+    sim.step(0.5)
+    meas = sim.measurement()
+    y = sim.model.C @ sim.x + sim.model.D[:, 0] * 0.5
+    assert_allclose(np.concatenate([meas.position, meas.velocity, meas.acceleration]), y[:6], rtol=0, atol=0)
+    assert meas.current == y[6] and meas.current > 0 and meas.torque == y[7]
+    assert meas.voltage == 0.5 * p.motor.supply_voltage
+    tq = PlantSim(ChainModel(p, "torque"), 1e-3)
+    tq.step(0.01)
+    m = tq.measurement()
+    assert math.isnan(m.current) and math.isnan(m.voltage) and m.torque == 0.01
+    assert m.acceleration[0] == pytest.approx(tq.split(tq.outputs())["acceleration"][0], rel=0, abs=0)
+
+
+def test_disabled_plant_has_an_open_bridge_and_coasts():
+    """Disabled: no input reaches the chain and the motor current is held at zero; the mechanics
+    coast from where they are (the rig emulator's drive while not enabled)."""
+    p = params.load("lofaro2008")
+    model = ChainModel(p, "duty")
+    sim = PlantSim(model, 1e-4)
+    sim.hold(1.0)
+    sim.advance(200)                       # spin up
+    x0 = sim.x.copy()
+    sim.hold(1.0, enabled=False)
+    assert sim.u == 0.0 and not sim.enabled
+    sim.advance(1)
+    want = model.discretize(1e-4).Ad @ x0
+    want[2 * p.m:] = 0.0
+    assert_allclose(sim.x, want, rtol=0, atol=0)
+    assert sim.measurement().current == 0.0 and sim.k == 201
+    sim.step(1.0)                           # step ignores the input while disabled
+    assert sim.u == 0.0 and sim.measurement().current == 0.0
+    sim.hold(1.0, enabled=True)
+    sim.advance(1)
+    assert sim.measurement().current > 0.0
+
+
+def test_injection_points_form_the_command_and_the_pair():
+    from torsion.sim import CONTROLLER_OUTPUT, PLANT_INPUT, REFERENCE, injection
+    r, y, c = 0.3, 2.0, -0.7
+    assert PLANT_INPUT.reference(r).position == 0.0 and PLANT_INPUT.command(r, c) == c + r
+    assert PLANT_INPUT.pair(r, y, c + r, c) == (c + r, y)
+    ref = REFERENCE.reference(r, 1.0, -2.0)
+    assert (ref.position, ref.velocity, ref.acceleration) == (r, 1.0, -2.0) and REFERENCE.command(r, c) == c
+    assert REFERENCE.pair(r, y, c, c) == (r, y) and not REFERENCE.uses_command
+    assert CONTROLLER_OUTPUT.command(r, c) == c + r and CONTROLLER_OUTPUT.pair(r, y, c + r, c) == (c + r, -c)
+    # from a recording (excitation e and command u only): the controller's command is u - e, and
+    # minus it is exactly e - u
+    e, u = np.array([0.1, -0.25, 3e-7]), np.array([0.4, 1e-9, -2.0])
+    _, out = CONTROLLER_OUTPUT.recorded_pair(e, None, u)
+    assert np.array_equal(out, e - u)
+    assert [injection(n).code for n in ("plant_input", "reference", "controller_output")] == [0, 1, 2]
+    with pytest.raises(ParameterError, match="injection must be one of"):
+        injection("torque")
