@@ -20,6 +20,7 @@ import numpy as np
 from torsion.checks import number
 from torsion.fr.errors import PlanError
 from torsion.sim.injection import INJECTIONS   # the injection points (docs/analyzer.md), by name
+
 #: Sample timebases (see SweepPlan.timebase).
 TIMEBASES = ("samples", "stamps")
 
