@@ -15,16 +15,24 @@ least-squares estimator at the recorded sample times; the model's ZOH period is
 then the median achieved sample time. For a
 closed-loop bag (reference injection) the model curve is the open-loop plant,
 drawn for reference. Needs no ROS.
+
+w_ar, w_r and the peak-to-dip are given only where the recomputed points
+resolve them (the extremum's neighbours within 1 %: a refined sweep); where
+not, the summary, ``report.md`` and ``bode.json`` say why instead (``missing``:
+{key: reason}), e.g. a coarse unrefined grid, or a recording that ends inside a
+point (``unfinished``: the point, its frequency, whether it was measuring).
 """
 from __future__ import annotations
 
 import csv
 import math
+import re
 from pathlib import Path
 
 import numpy as np
 
 from torsion.cli._common import dump_json
+from torsion.errors import UsageError
 
 INPUT_OF_MODE = {0: "torque", 1: "voltage", 2: "duty"}
 
@@ -56,6 +64,12 @@ def analyse(bag: str, *, model_name: str | None = None, input: str | None = None
     from torsion.fr.offline import read_bag_signals, recompute
     exc, cmd, st = read_bag_signals(bag, output=output)
     res = recompute(exc, cmd, st, output=output)
+    last = int(np.max(exc["point_index"]))
+    if last not in {p["point_index"] for p in res["points"]}:
+        sel = np.asarray(exc["point_index"]) == last
+        res["unfinished"] = {"point_index": last, "w_rad_s": float(np.asarray(exc["w_rad_s"])[sel][0]),
+                             "measured": bool(np.any(np.asarray(exc["measuring"], bool)[sel]))}
+    res["missing"] = missing_figures(res)
     pts = res["points"]
     if model_name:
         from torsion.fr.compare import compare, model_response
@@ -117,6 +131,59 @@ def analyse(bag: str, *, model_name: str | None = None, input: str | None = None
                                     "points_compared": int(match.sum()),
                                     "max_gain_difference_db": float(diff.max()) if diff.size else math.nan}
     return res
+
+
+#: the resolution offline.recompute asks of an extremum (its neighbours within 1 %: a refined sweep)
+RESOLVED_WITHIN = 0.01
+
+
+def missing_figures(res: dict, min_prominence_db: float = 3.0) -> dict[str, str]:
+    """Why w_ar, w_r or the peak-to-dip are not given: {"w_ar_rad_s": reason, ...} for each one that is nan."""
+    from torsion.fr.refine import candidates
+    pts = res["points"]
+    w = np.array([p["w_rad_s"] for p in pts])
+    g = np.array([p["gain_db"] for p in pts])
+    tail = "; the sweep did not finish (below)" if res.get("unfinished") else ""
+    cand = candidates(w, g, min_prominence_db) if w.size >= 3 else {}
+    out = {}
+    for key, kind, word in (("w_ar_rad_s", "dip", "anti-resonance dip"), ("w_r_rad_s", "peak", "resonance peak")):
+        if math.isfinite(res.get(key, math.nan)):
+            continue
+        if w.size < 3:
+            out[key] = f"not located: {w.size} point(s) recomputed, 3 are needed" + tail
+        elif kind not in cand:
+            out[key] = (f"not located: no {word} stands out {min_prominence_db:g} dB from the trend of the "
+                        f"{w.size} points (dB against log w)" + tail)
+        else:
+            i = cand[kind]
+            out[key] = (f"not resolved: the {word} is near {w[i]:.4g} rad/s ({g[i]:.1f} dB) between points at "
+                        f"{w[i - 1]:.4g} and {w[i + 1]:.4g} rad/s, {100 * (w[i + 1] / w[i - 1] - 1):.0f} % apart; "
+                        f"refinement (analyzer refine: true) brackets it within {100 * RESOLVED_WITHIN:g} %" + tail)
+    if not math.isfinite(res.get("peak_to_dip_db", math.nan)):
+        need = [k.split("_rad_s")[0] for k in ("w_r_rad_s", "w_ar_rad_s") if k in out]
+        out["peak_to_dip_db"] = f"needs {' and '.join(need)}" if need else "not located"
+    return out
+
+
+def headline(res: dict) -> str:
+    """The one-line summary: figures where they exist, and why each missing one is missing."""
+    n = len(res["points"])
+    miss = res.get("missing", {})
+    parts, why = [], []
+    for key, name, unit, fmt in (("w_ar_rad_s", "w_ar", "rad/s", "{:.3f}"), ("w_r_rad_s", "w_r", "rad/s", "{:.3f}"),
+                                 ("peak_to_dip_db", "peak-to-dip", "dB", "{:.3f}")):
+        v = res.get(key, math.nan)
+        if math.isfinite(v):
+            parts.append(f"{name} = {fmt.format(v)} {unit}")
+        else:
+            parts.append(f"{name} not given")
+            if key != "peak_to_dip_db":
+                why.append(f"{name} {miss.get(key, 'not located')}")
+    u = res.get("unfinished")
+    if u:
+        why.append(f"the recording ends inside point {u['point_index']} ({u['w_rad_s']:.4g} rad/s, while "
+                   f"{'measuring' if u['measured'] else 'settling'}): the sweep did not finish")
+    return f"{n} points; " + ", ".join(parts) + "".join(f"\n  {line}" for line in why)
 
 
 def _has(bag, name) -> bool:
@@ -193,9 +260,14 @@ def summary_markdown(res: dict, title: str, bag: str) -> str:
 
     def f(v, fmt="{:.3f}"):
         return fmt.format(v) if isinstance(v, (int, float)) and math.isfinite(v) else "n/a"
-    lines.append(f"| w_ar (rad/s) | {f(res['w_ar_rad_s'], '{:.2f}')} | {f(m.get('w_ar_rad_s', math.nan), '{:.2f}')} |")
-    lines.append(f"| w_r (rad/s) | {f(res['w_r_rad_s'], '{:.2f}')} | {f(m.get('w_r_rad_s', math.nan), '{:.2f}')} |")
-    lines.append(f"| peak-to-dip (dB) | {f(res['peak_to_dip_db'])} | {f(pd.get('peak_to_dip_db', math.nan))} (continuous) |")
+    miss = res.get("missing", {})
+
+    def meas(key, fmt="{:.3f}"):
+        v = res.get(key, math.nan)
+        return fmt.format(v) if math.isfinite(v) else ("not resolved (below)" if key in miss else "n/a")
+    lines.append(f"| w_ar (rad/s) | {meas('w_ar_rad_s', '{:.2f}')} | {f(m.get('w_ar_rad_s', math.nan), '{:.2f}')} |")
+    lines.append(f"| w_r (rad/s) | {meas('w_r_rad_s', '{:.2f}')} | {f(m.get('w_r_rad_s', math.nan), '{:.2f}')} |")
+    lines.append(f"| peak-to-dip (dB) | {meas('peak_to_dip_db')} | {f(pd.get('peak_to_dip_db', math.nan))} (continuous) |")
     if pts:
         g = np.array([p["gain_db"] for p in pts])
         lines.append(f"| gain range (dB) | {g.min():.2f} .. {g.max():.2f} | |")
@@ -215,9 +287,18 @@ def summary_markdown(res: dict, title: str, bag: str) -> str:
                       f"plant `{m['name']}` ({m['input']} input), for reference only; no model comparison."]
         if res.get("model_note"):
             lines += ["", res["model_note"] + "."]
-    if res.get("skipped_points"):
-        lines += ["", f"**{len(res['skipped_points'])} point(s) not recomputed**: their measurement windows have samples "
-                  f"missing from the bag (the recorder fell behind): {res['skipped_points']}."]
+    for key, name in (("w_ar_rad_s", "w_ar"), ("w_r_rad_s", "w_r"), ("peak_to_dip_db", "peak-to-dip")):
+        if key in miss:
+            lines += ["", f"{name}: {miss[key]}."]
+    lossy = [sp for sp in res.get("skipped_points", []) if "cut_short_periods" not in sp]   # cut short: unfinished
+    u = res.get("unfinished")
+    if lossy:
+        lines += ["", f"**{len(lossy)} point(s) not recomputed**: their measurement windows have samples "
+                  f"missing from the bag (the recorder fell behind): {lossy}."]
+    if u:
+        lines += ["", f"**The recording ends inside point {u['point_index']}** ({u['w_rad_s']:.4g} rad/s, while "
+                  f"{'measuring' if u['measured'] else 'settling'}): the sweep did not finish (a killed recorder "
+                  f"or analyzer; a repaired bag); that point is not recomputed."]
     oc = res.get("online_comparison")
     if oc:
         lines += ["", f"Online analyzer points vs this offline recomputation: {oc['points_online']} online, "
@@ -227,12 +308,42 @@ def summary_markdown(res: dict, title: str, bag: str) -> str:
     return "\n".join(lines)
 
 
-def run(args) -> int:
+#: what --output may name: the State's per-inertia arrays (index) and its scalars
+OUTPUT_RE = re.compile(r"(position|velocity|acceleration)\[(\d+)\]|current|torque")
+
+
+def check_output(output: str) -> str:
+    """--output as a State signal name, or a one-line UsageError saying what is allowed."""
+    if OUTPUT_RE.fullmatch(output):
+        return output
+    base = output.split("[")[0]
+    hint = (f": {base} is one value per sample, write '{base}'" if base in ("current", "torque") else
+            f": {base} is one value per inertia, write '{base}[i]'" if base in ("position", "velocity", "acceleration")
+            else "")
+    raise UsageError(f"--output {output!r} is not a State signal{hint}; outputs: position[i], velocity[i], "
+                     f"acceleration[i] (i = 0 the actuator), current, torque")
+
+
+def output_folder(args) -> Path:
+    """--out (default: the bag's folder), which must be a folder or not exist yet."""
     out = Path(args.out or (args.bag if Path(args.bag).is_dir() else Path(args.bag).parent))
+    if out.exists() and not out.is_dir():
+        raise UsageError(f"--out {out} is a file, not a folder: give a folder for bode.png, bode.csv, ...")
+    return out
+
+
+def run(args) -> int:
+    out = output_folder(args)
+    check_output(args.output)
+    if args.online and not Path(args.online).is_file():
+        raise UsageError(f"--online {args.online}: no such file (the analyzer's result JSON, analyzer.json)")
     res = analyse(args.bag, model_name=args.model, input=args.input, output=args.output,
                   delay_samples=args.delay_samples, online=args.online, law=args.law, delay_s=args.delay_s)
-    files = write_outputs(res, out, args.title)
-    (out / "report.md").write_text(summary_markdown(res, args.title, args.bag))
+    try:
+        files = write_outputs(res, out, args.title)
+        (out / "report.md").write_text(summary_markdown(res, args.title, args.bag))
+    except OSError as err:
+        raise UsageError(f"cannot write the results to {out}: {err.strerror or err}") from err
     files.append(out / "report.md")
     summary = {k: v for k, v in res.items() if k not in ("points", "model_dense")}
     summary["points"] = len(res["points"])
@@ -240,8 +351,7 @@ def run(args) -> int:
     if args.json:
         print(dump_json(summary))
     else:
-        print(f"{len(res['points'])} points; w_ar = {res['w_ar_rad_s']:.3f} rad/s, w_r = {res['w_r_rad_s']:.3f} "
-              f"rad/s, peak-to-dip = {res['peak_to_dip_db']:.3f} dB")
+        print(headline(res))
         for f in files:
             print(f"wrote {f}")
     return 0

@@ -96,6 +96,10 @@ def recompute(excitation: dict[str, np.ndarray], command: dict[str, np.ndarray],
         periods_f = ks.size * w * dt / (2 * math.pi)
         periods = int(round(periods_f))
         if periods < 1 or abs(periods_f - periods) > 1e-6 * max(1.0, periods):
+            if int(p) == int(pidx[meas].max()):
+                # the recording ends inside this window (a killed recorder, a repaired bag): skip it
+                skipped.append({"point_index": int(p), "w_rad_s": w, "cut_short_periods": round(periods_f, 6)})
+                continue
             raise EstimateError(f"point {int(p)}: window of {ks.size} samples holds {periods_f:.6f} periods, "
                                 f"not a whole number")
         est = estimate_point(u, y, w, dt, periods)
