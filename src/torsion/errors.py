@@ -15,3 +15,7 @@ class ModelError(TorsionError, ValueError):
 
 class LawError(TorsionError, ValueError):
     """A control law got an invalid gain, period or input."""
+
+
+class UsageError(TorsionError, ValueError):
+    """A command-line argument is wrong (the message names it), or an output cannot be written there."""

@@ -211,6 +211,8 @@ def load(folder: Path) -> dict[str, Any]:
     """
     path = Path(folder) / "metadata.yaml"
     if not path.is_file():
+        if Path(folder).is_dir() and not any(Path(folder).glob("*.mcap")):
+            raise BagMetadataError(f"{folder} is not a bag folder: it holds neither metadata.yaml nor a .mcap file")
         raise BagMetadataError(f"{folder} is not a bag: it has no metadata.yaml "
                                f"(a folder from a killed recorder: run 'torsion bag repair {folder}')")
     try:

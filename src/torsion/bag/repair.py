@@ -358,7 +358,7 @@ def repair(bag: str | os.PathLike) -> dict[str, Any]:
         paths = sorted(bag.glob("*.mcap"), key=_file_index)
         folder = bag
         if not paths:
-            raise BagFormatError(f"{bag} holds no .mcap file; nothing to repair")
+            raise BagFormatError(f"{bag} is not a bag folder: it holds no .mcap file; nothing to repair")
     else:
         raise BagFormatError(f"{bag} does not exist")
     report: dict[str, Any] = {"bag": str(bag), "files": []}
