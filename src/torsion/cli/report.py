@@ -31,6 +31,7 @@ from pathlib import Path
 import numpy as np
 
 from torsion.cli._common import dump_json
+from torsion.figures import Measured, tr_metrics as metrics  # noqa: F401  (the report's names for them)
 
 #: Table 3 (RE): J_L:J_a -> TR mag dB, TR phase deg, closed-loop dB sep, open-loop dB sep, w_ar, w_r
 TABLE3 = {100: (12.53, 82.1, 0.0, 40.1, 15.5, 155.4), 10: (2.5, 18.2, 0.4, 20.8, 48.9, 162.2),
@@ -45,7 +46,6 @@ COLUMNS = ("tr_mag_change_db", "tr_phase_change_deg", "closed_loop_db_separation
 J_A = 0.0023
 RE_DT_S = 2e-6
 SMC_DT_S = 1e-4
-OL_DT_S = 1e-5
 
 
 def add_parser(sub) -> None:
@@ -60,34 +60,7 @@ def add_parser(sub) -> None:
     p.set_defaults(func=run)
 
 
-# --- measured responses --------------------------------------------------------------
-def _plan(dt_s: float, freqs, amplitude: float, **kw):
-    from torsion.fr import SweepPlan
-    return SweepPlan(dt_s=dt_s, frequencies_rad_s=tuple(float(w) for w in freqs), amplitude=amplitude,
-                     refine=False, **kw)
-
-
-def _measured(result) -> np.ndarray:
-    return np.array([p.estimate.response for p in sorted(result.points, key=lambda r: r.w_rad_s)])
-
-
-class Measured:
-    """response(w) -> complex, by sweeping the given loop at exactly those frequencies."""
-
-    def __init__(self, sweep_fn) -> None:
-        self.sweep_fn, self.sweeps, self.points = sweep_fn, 0, 0
-
-    def __call__(self, w) -> np.ndarray:
-        w = np.atleast_1d(np.asarray(w, float))
-        order = np.argsort(w)
-        res = self.sweep_fn(w[order])
-        if res.status != "complete":
-            raise RuntimeError(f"sweep aborted: {res.reason}")
-        g = np.empty(w.size, complex)
-        g[order] = _measured(res)
-        self.sweeps += 1
-        self.points += w.size
-        return g
+# --- measured responses (the computation is torsion.figures', shared with torsion campaign) ----
 
 
 def _params(jl: float):
@@ -96,96 +69,55 @@ def _params(jl: float):
 
 
 def open_loop_sweeper(jl: float):
-    from torsion.fr import gains_for
-    from torsion.fr.blocksim import open_loop_with_weak_loop, sweep_linear
-    from torsion.model import ChainModel
-    p = _params(jl)
-    model = ChainModel(p, "torque")
-    loop = gains_for(p, 0.05 * model.w_ar_rad_s)
-
-    def fn(w):
-        ll = open_loop_with_weak_loop(model, OL_DT_S, loop)
-        return sweep_linear(ll, _plan(OL_DT_S, w, 0.05, settle_s=max(3.0, 100.0 / (0.05 * model.w_ar_rad_s)),
-                                      max_settle_s=1e9))
-    return model, loop, fn
+    from torsion.figures import open_loop_sweeper as sweeper
+    return sweeper(_params(jl))
 
 
 def locate_open_loop(jl: float, ppd: float = 0.0) -> dict:
-    """Refined open-loop sweep around TR: located w_ar, w_r and peak-to-dip. The grid puts about
-    8 points between w_ar and w_r (however close they are) so that each extremum is bracketed."""
-    from torsion.fr import SweepPlan
-    from torsion.fr.blocksim import open_loop_with_weak_loop, sweep_linear
-    model, loop, _ = open_loop_sweeper(jl)
-    war, wr = model.w_ar_rad_s, model.w_r_rad_s
-    ppd = ppd or max(40.0, 8.0 / math.log10(wr / war))
-    plan = SweepPlan(dt_s=OL_DT_S, w_min_rad_s=0.85 * war, w_max_rad_s=1.15 * wr, points_per_decade=ppd,
-                     amplitude=0.05, settle_s=max(3.0, 100.0 / (0.05 * war)), max_settle_s=1e9)
-    res = sweep_linear(open_loop_with_weak_loop(model, OL_DT_S, loop), plan)
-    return {"w_ar_rad_s": res.w_ar_rad_s, "w_r_rad_s": res.w_r_rad_s, "peak_to_dip_db": res.peak_to_dip_db,
-            "points": len(res.points), "result": res}
+    from torsion.figures import locate_open_loop as locate
+    return locate(_params(jl), ppd)
+
+
+def re_law():
+    from torsion.laws.re import RELaw
+    return RELaw()
+
+
+def smc_law(jl: float):
+    from torsion.laws.smc import SMCLaw
+    p = _params(jl)
+    return SMCLaw(j_min=p.inertias[0], j_max=sum(p.inertias), eta=0.3, lam=30000.0)
 
 
 def re_sweeper(jl: float):
-    from torsion.fr.blocksim import reference_loop, sweep_linear
-    from torsion.laws.re import RELaw
-    from torsion.model import ChainModel
-    model = ChainModel(_params(jl), "voltage")
-    law = RELaw()
-
-    def fn(w):
-        return sweep_linear(reference_loop(model, law, RE_DT_S), _plan(RE_DT_S, w, 0.01, measure_periods=2,
-                                                                       settle_s=0.2, max_settle_s=1e9))
-    return fn
+    from torsion.figures import swept_sweeper
+    return swept_sweeper(_params(jl), re_law(), RE_DT_S)
 
 
 def smc_sweeper(jl: float):
-    from torsion.fr.simulate import simulate_sweep
-    from torsion.laws.smc import SMCLaw
-    from torsion.model import ChainModel
-    p = _params(jl)
-    model = ChainModel(p, "torque")
-    law = SMCLaw(j_min=p.inertias[0], j_max=sum(p.inertias), eta=0.3, lam=30000.0)
-
-    def fn(w):
-        res, _ = simulate_sweep(model, _plan(SMC_DT_S, w, 0.01, injection="reference", settle_periods=2.0,
-                                             settle_s=0.02, measure_periods=3, output_limit=100.0),
-                                controller=law)
-        return res
-    return fn
-
-
-def metrics(response, war: float, wr: float, points: int) -> dict:
-    """TR figures on ``points`` log-spaced band frequencies plus 40 within +-7 % of each of w_ar and
-    w_r (the open-loop ones, located by refinement): with a heavy load the closed-loop TR feature
-    is a narrow peak/dip pair at w_ar that an evenly spaced sparse sweep steps over (at J_L:J_a =
-    100, 25 band points gave 0.05 dB where the dense analytic loop has 12.6 dB)."""
-    from torsion.laws.closed_loop import resonance_metrics
-    w = np.union1d(np.geomspace(0.5 * war, 2.0 * wr, points),
-                   np.union1d(np.geomspace(0.93 * war, 1.07 * war, 40), np.geomspace(0.93 * wr, 1.07 * wr, 40)))
-    return resonance_metrics(response, war, wr, w_rad_s=w)
+    from torsion.figures import swept_sweeper
+    return swept_sweeper(_params(jl), smc_law(jl), SMC_DT_S)
 
 
 def row(ratio: float, kind: str, points: int, ol_cache: dict) -> dict:
+    """One Table 3 (kind re) or Table 4 (kind smc) row: torsion.figures' open-loop and closed-loop
+    figures, the same calls a ``torsion campaign`` member makes (campaigns/table3.yaml)."""
+    from torsion.figures import open_loop_figures, swept_response, tr_figures
     jl = round(ratio * J_A, 9)
     if jl not in ol_cache:
-        loc = locate_open_loop(jl)
-        model, _, fn = open_loop_sweeper(jl)
-        olm = metrics(Measured(fn), model.w_ar_rad_s, model.w_r_rad_s, 3)
-        ol_cache[jl] = {"w_ar_rad_s": loc["w_ar_rad_s"], "w_r_rad_s": loc["w_r_rad_s"],
-                        "open_loop_peak_to_dip_db": loc["peak_to_dip_db"],
-                        "open_loop_db_separation_db": olm["db_separation_db"],
-                        "model_w_ar_rad_s": model.w_ar_rad_s, "model_w_r_rad_s": model.w_r_rad_s}
+        ol_cache[jl] = open_loop_figures(_params(jl), "swept")
     ol = ol_cache[jl]
-    resp = Measured(re_sweeper(jl) if kind == "re" else smc_sweeper(jl))
-    m = metrics(resp, ol["model_w_ar_rad_s"], ol["model_w_r_rad_s"], points)
+    law, dt = (re_law(), RE_DT_S) if kind == "re" else (smc_law(jl), SMC_DT_S)
+    resp = swept_response(_params(jl), law, dt)
+    m = tr_figures(resp, ol, points)
     meas = {"tr_mag_change_db": m["tr_mag_change_db"], "tr_phase_change_deg": m["tr_phase_change_deg"],
-            "closed_loop_db_separation_db": m["db_separation_db"],
+            "closed_loop_db_separation_db": m["closed_loop_db_separation_db"],
             "open_loop_db_separation_db": ol["open_loop_db_separation_db"],
             "w_ar_rad_s": ol["w_ar_rad_s"], "w_r_rad_s": ol["w_r_rad_s"]}
     thesis = dict(zip(COLUMNS, (TABLE3 if kind == "re" else TABLE4)[ratio]))
     return {"ratio": ratio, "J_L": jl, "law": kind, "thesis": thesis, "measured": meas,
-            "difference": {c: meas[c] - thesis[c] for c in COLUMNS}, "closed_loop_slope_order": m["slope_order"],
-            "measured_points": resp.points}
+            "difference": {c: meas[c] - thesis[c] for c in COLUMNS}, "closed_loop_slope_order": m["closed_loop_slope_order"],
+            "measured_points": m["measured_points"]}
 
 
 # --- figures -------------------------------------------------------------------------
