@@ -20,7 +20,7 @@ period dt_s. Its figures, under the names ``torsion report thesis --json`` uses:
   ``phase_margin_deg``, ``phase_margin_w_rad_s``).
 * step response (:func:`step_figures`): a reference step of ``amplitude`` rad;
   ``settling_time_s`` (2 % band, python-control's step_info) of th_a, or of th_a' for a rate
-  loop (closed-loop slope order 1), ``overshoot_pct``, ``max_abs_command`` (in the law's
+  loop (a sampled pole at z = 1), ``overshoot_pct``, ``max_abs_command`` (in the law's
   command unit) and ``step_duration_s``.
 
 The law is built on the *nominal* plant (its defaults written as 0: notch centre, SMC bounds,
@@ -278,16 +278,15 @@ def _step_linear(params: DriveParams, law, dt_s: float, amplitude: float, output
     return {"t_s": kk * dt_s, "y": X @ cy, "u": X @ cu + du * amplitude}
 
 
-def step_figures(params: DriveParams, law, dt_s: float, *, amplitude: float = 0.1, slope_order: int = 0,
+def step_figures(params: DriveParams, law, dt_s: float, *, amplitude: float = 0.1, rate_loop: bool = False,
                  duration_s: float = 1.0, max_duration_s: float = 30.0) -> dict[str, Any]:
-    """Step-response figures (module docstring). Linear laws: exact samples of the sampled loop
-    over 12 time constants of its slowest pole (at most ``max_duration_s``); others: the lockstep
-    loop sample by sample (torsion.laws.simulate) over ``duration_s``."""
+    """Step-response figures (module docstring). ``rate_loop``: the loop integrates (a sampled pole
+    at z = 1, e.g. RE's rate loop driven by reference.position): th_a' settles, not th_a. Linear
+    laws: exact samples of the sampled loop over 12 time constants of its slowest decaying pole (at
+    most ``max_duration_s``); others: the lockstep loop sample by sample (torsion.laws.simulate)
+    over ``duration_s``."""
     import control
-    output = "velocity[0]" if slope_order == 1 else "position[0]"
-    if slope_order not in (0, 1):
-        return {"settling_time_s": math.nan, "overshoot_pct": math.nan, "max_abs_command": math.nan,
-                "step_duration_s": math.nan}
+    output = "velocity[0]" if rate_loop else "position[0]"
     if is_linear(law):
         r = _step_linear(params, law, dt_s, amplitude, output, max_duration_s)
         t, y, u = r["t_s"], r["y"], r["u"]
@@ -300,7 +299,7 @@ def step_figures(params: DriveParams, law, dt_s: float, *, amplitude: float = 0.
         sim = simulate(ChainModel(params, law.mode), law, dt_s, steps, lambda _t: ref)
         law.reset()
         t, u = sim["t_s"], sim["command"]
-        y = sim["velocity" if slope_order == 1 else "position"][:, 0]
+        y = sim["velocity" if rate_loop else "position"][:, 0]
         if t.size < steps or not np.all(np.isfinite(y)):
             raise Diverged(f"step response not finite after {t.size} of {steps} samples")
     info = control.step_info(y, t, final_output=float(y[-1]) if y[-1] != 0 else None)

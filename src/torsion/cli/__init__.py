@@ -23,6 +23,7 @@ COMMANDS = {
     "bag": "bag",
     "bench": "bench",
     "fit": "fit",
+    "campaign": "campaign",
 }
 
 
