@@ -177,10 +177,15 @@ def test_real_scheduler_and_two_worker_processes(reference, tmp_path):
             fh.close()
 
 
-def test_unreachable_scheduler_is_one_line(tmp_path):
-    r = subprocess.run([TORSION, "campaign", str(HERE / "missing.yaml"), "--out",
-                        str(tmp_path / "o")], capture_output=True, text=True)
+def test_missing_spec_is_one_line(tmp_path):
+    r = subprocess.run([TORSION, "campaign", str(HERE / "missing.yaml"), "--out", str(tmp_path / "o")],
+                       capture_output=True, text=True)
     assert r.returncode == 2 and r.stderr.count("\n") == 1 and "cannot read campaign spec" in r.stderr
+
+
+@pytest.mark.long
+def test_unreachable_scheduler_is_one_line(tmp_path):
+    """(long: the client tries for its 20 s connect timeout)"""
     spec = tmp_path / "s.yaml"
     spec.write_text(SMALL)
     r = subprocess.run([TORSION, "campaign", str(spec), "--out", str(tmp_path / "o"),
