@@ -47,6 +47,7 @@ import numpy as np
 import yaml
 
 from torsion import params as params_mod
+from torsion.checks import number
 from torsion.errors import TorsionError
 from torsion.figures import SweepSettings
 
@@ -202,18 +203,13 @@ class Spec:
 
 
 def _number(v: Any, key: str, *, positive: bool = False, integer: bool = False) -> float:
-    if isinstance(v, str):
-        try:
-            v = float(v)        # YAML 1.1 reads 1e-3 (no dot) as a string
-        except ValueError:
-            pass
-    if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(float(v)):
-        raise SpecError(f"{key}: must be a finite number, got {v!r}")
-    if integer and float(v) != int(v):
-        raise SpecError(f"{key}: must be an integer, got {v!r}")
-    if positive and v <= 0:
-        raise SpecError(f"{key}: must be > 0, got {v!r}")
-    return int(v) if integer else float(v)
+    """torsion.checks.number, the core's one number check (YAML strings like 1e-3 are numbers)."""
+    x = number(v, key, kind="key", error=SpecError, positive=positive)
+    if integer:
+        if x != int(x):
+            raise SpecError(f"key '{key}' must be an integer, got {v!r}")
+        return int(x)
+    return x
 
 
 def _keys(m: Any, allowed: set[str], where: str) -> Mapping[str, Any]:

@@ -54,10 +54,11 @@ def test_draws_depend_only_on_seed_and_path():
     (("inertias[1]:", "inertias[4]:"), "parameters.inertias[4]: the nominal set 'lofaro2008' has no such parameter"),
     (("seed: 1\n", ""), "seed: missing"),
     (("kd: [0.003, 0.01]", "kq: 1"), "laws[0].gains: unknown key 'kq'"),
-    (("kd: [0.003, 0.01]", "kd: fast"), "laws[0].gains {'kd': 'fast', 'kp': 0.3}: gain 'kd' must be a number"),
+    (("kd: [0.003, 0.01]", "kd: fast"), "laws[0].gains {'kd': 'fast', 'kp': 0.3}: "),
     (("law: p", "law: pid"), "laws[0].law"),
-    (("dt_s: 1.0e-3", "dt_s: 0"), "laws[0].dt_s: must be > 0"),
-    (("samples: 4", "samples: 2.5"), "samples: must be an integer"),
+    (("dt_s: 1.0e-3", "dt_s: 0"), "key 'laws[0].dt_s' must be > 0"),
+    (("samples: 4", "samples: 2.5"), "key 'samples' must be an integer"),
+    (("low: -20", "low: lots"), "key 'parameters.inertias[1].low' must be a number, got 'lots'"),
     (("laws:", "figures: {method: analytic}\nlaws:"), None),
 ])
 def test_errors_name_the_key(change, key):
