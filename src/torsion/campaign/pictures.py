@@ -3,8 +3,8 @@
 * ``maps/<law>.png`` (and .svg): per gain combination one panel of the map metric over the two map
   parameters (``maps.x``, ``maps.y``; default the first two varied): stable members coloured by the
   metric, unstable ones as red crosses, failed ones grey; the stable/unstable boundary is the 0.5
-  contour of the stable (1) / unstable (0) indicator interpolated linearly between members
-  (scipy.interpolate.griddata), so it is only as sharp as the sampling. One varied parameter:
+  contour of the share of stable members nearby (a Gaussian-kernel average of the stable (1) /
+  unstable (0) indicator, :func:`_stable_share`), so it is only as sharp as the sampling. One varied parameter:
   the metric over it.
 * ``summary.csv`` / ``summary.json``: per law and gain combination, members, stable, failed, and for
   each summary figure over the stable members: worst case, 5th, 50th and 95th percentile.
@@ -73,7 +73,6 @@ def _map(spec, le, groups, out: Path, metric: str, x: str, y: str | None) -> Pat
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-    from scipy.interpolate import griddata
     n = len(groups)
     cols = min(n, 3)
     rws = math.ceil(n / cols)
@@ -100,14 +99,10 @@ def _map(spec, le, groups, out: Path, metric: str, x: str, y: str | None) -> Pat
                 ax.scatter(xs[st & ~np.isfinite(mv)], ys[st & ~np.isfinite(mv)], facecolors="none",
                            edgecolors="k", s=22, label=f"stable, {metric} n/a")
             if st.any() and un.any() and len(sel) >= 4:
-                gx, gy = np.meshgrid(np.linspace(xs.min(), xs.max(), 120), np.linspace(ys.min(), ys.max(), 120))
-                try:
-                    z = griddata((xs, ys), st.astype(float), (gx, gy), method="linear")
-                    cs = ax.contour(gx, gy, z, levels=[0.5], colors="k", linestyles="--", linewidths=1.4)
-                    if cs.allsegs and any(len(s) for s in cs.allsegs[0]):
-                        ax.plot([], [], "k--", label="stable/unstable boundary (interpolated)")
-                except Exception:        # degenerate (collinear) member sets: no boundary drawn
-                    pass
+                gx, gy, z = _stable_share(xs, ys, st, un)
+                cs = ax.contour(gx, gy, z, levels=[0.5], colors="k", linestyles="--", linewidths=1.4)
+                if cs.allsegs and any(len(seg) for seg in cs.allsegs[0]):
+                    ax.plot([], [], "k--", label="stable/unstable boundary (estimated)")
             ax.set_ylabel(f"{y} ({_unit(spec, y)})")
         else:
             if good.any():
@@ -142,6 +137,23 @@ def _map(spec, le, groups, out: Path, metric: str, x: str, y: str | None) -> Pat
     fig.savefig(path.with_suffix(".svg"))
     plt.close(fig)
     return path
+
+
+def _stable_share(xs, ys, st, un, n: int = 150):
+    """The share of stable members near each point of a grid: a Gaussian-kernel average of the
+    stable (1) / unstable (0) indicator on axes scaled to [0, 1], bandwidth 1.2 / sqrt(members)
+    (about the members' spacing); masked farther than two bandwidths from every member. Its 0.5
+    contour is the boundary estimate: only as sharp as the sampling."""
+    known = st | un
+    x, y, v = xs[known], ys[known], st[known].astype(float)
+    sx, sy = (x.max() - x.min()) or 1.0, (y.max() - y.min()) or 1.0
+    gx, gy = np.meshgrid(np.linspace(xs.min(), xs.max(), n), np.linspace(ys.min(), ys.max(), n))
+    h = 1.2 / math.sqrt(x.size)
+    d2 = (((gx[..., None] - x) / sx) ** 2 + ((gy[..., None] - y) / sy) ** 2) / h ** 2
+    w = np.exp(-0.5 * d2)
+    z = (w * v).sum(-1) / np.maximum(w.sum(-1), 1e-300)
+    z[d2.min(-1) > 4.0] = np.nan
+    return gx, gy, z
 
 
 def _nominal(spec, path: str) -> float:
