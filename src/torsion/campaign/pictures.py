@@ -56,15 +56,17 @@ def _stats(spec, rows: list[dict]) -> list[dict]:
                  "unstable": sum(1 for r in sel if r["stable"] is False),
                  "failed_unknown": sum(1 for r in sel if r["stable"] is None),
                  "reasons": dict(Counter(r["reason"].split(":")[0] for r in sel if r["reason"])), "figures": {}}
+        cmd_unit = next((r["command_unit"] for r in sel if r.get("command_unit")), "")
         for f in SUMMARY:
-            v = np.array([r[f] for r in ok if r.get(f) is not None and math.isfinite(r[f])], float)
+            # inf is a value (no phase crossover: gain margin inf); percentiles without interpolation
+            v = np.array([r[f] for r in ok if r.get(f) is not None and not math.isnan(r[f])], float)
             worse = FIGURES[f][2]
             if v.size == 0:
                 entry["figures"][f] = None
                 continue
-            entry["figures"][f] = {"worst": float(v.max() if worse == "high" else v.min()),
-                                   "p5": float(np.percentile(v, 5)), "p50": float(np.percentile(v, 50)),
-                                   "p95": float(np.percentile(v, 95)), "n": int(v.size), "unit": unit_of(f)}
+            pct = {f"p{q}": float(np.percentile(v, q, method="nearest")) for q in (5, 50, 95)}
+            entry["figures"][f] = {"worst": float(v.max() if worse == "high" else v.min()), **pct, "n": int(v.size),
+                                   "unit": cmd_unit if f == "max_abs_command" else unit_of(f)}
         stats.append(entry)
     return stats
 
@@ -164,7 +166,7 @@ def _nominal(spec, path: str) -> float:
 
 
 def _fmt(v: Any, nd: int = 3) -> str:
-    if v is None or (isinstance(v, float) and not math.isfinite(v)):
+    if v is None or (isinstance(v, float) and not math.isfinite(v)):  # noqa: SIM102
         return "n/a" if v is None or math.isnan(v) else ("inf" if v > 0 else "-inf")
     return f"{v:.{nd}g}"
 
@@ -195,9 +197,10 @@ def write_pictures(spec, table, out: Path, *, wall_s: float, members_run: int, w
 
 
 def _markdown(spec, rows, stats, maps, out: Path, wall_s, members_run, workers) -> str:
+    planned = sum(len(le.combinations()) for le in spec.laws) * len(spec.plants())
     L = [f"# Campaign {spec.name}", "",
          f"Nominal plant `{spec.nominal.name}` ({spec.nominal.units}); {len(rows)} members finished of "
-         f"{sum(s['members'] for s in stats) if stats else 0} planned; this run computed {members_run} in "
+         f"{planned} planned; this run computed {members_run} in "
          f"{wall_s:.0f} s on {workers} workers. Results: `results.parquet` (one row per member).", ""]
     if spec.distributions:
         L += ["## Uncertain parameters", "", "| parameter | distribution | unit |", "|---|---|---|"]
@@ -220,13 +223,19 @@ def _markdown(spec, rows, stats, maps, out: Path, wall_s, members_run, workers) 
               + (f" (reasons: {', '.join(f'{k} {v}' for k, v in s['reasons'].items())})" if s["reasons"] else "")
               + ".", "", "| figure | unit | worst | p5 | p50 | p95 |", "|---|---|---|---|---|---|"]
         for name, v in s["figures"].items():
-            L.append(f"| {name} | {unit_of(name)} | " + (" | ".join(_fmt(v[k]) for k in ("worst", "p5", "p50", "p95"))
+            L.append(f"| {name} | {v['unit'] if v else unit_of(name)} | " + (" | ".join(_fmt(v[k]) for k in ("worst", "p5", "p50", "p95"))
                                                          if v else "n/a | n/a | n/a | n/a") + " |")
         L.append("")
-    L += ["## Gains stable on every plant", ""]
+    n_plants = len(spec.plants())
+    L += ["## Gains stable on every plant", "", f"(of the {n_plants} plants; a gain whose members have not all "
+          "finished is listed as pending)", ""]
     for le in spec.laws:
-        ok = [s for s in stats if s["law"] == le.name and s["members"] and s["stable"] == s["members"]]
-        L.append(f"- {le.name}: " + ("; ".join(_label(s["gains"]) for s in ok) if ok else "none of the gains tried"))
+        mine = [s for s in stats if s["law"] == le.name]
+        ok = [s for s in mine if s["members"] == n_plants and s["stable"] == n_plants]
+        pending = [s for s in mine if 0 < s["members"] < n_plants and s["stable"] == s["members"]]
+        L.append(f"- {le.name}: " + ("; ".join(_label(s["gains"]) for s in ok) if ok else "none of the gains tried")
+                 + ("".join(f"; pending: {_label(s['gains'])} ({s['members']} of {n_plants} finished, all stable)"
+                            for s in pending)))
     L.append("")
     if maps:
         L += ["## Robustness maps", ""] + [f"![{p.stem}]({p.relative_to(out)})" for p in maps] + [""]
