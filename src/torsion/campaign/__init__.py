@@ -46,8 +46,8 @@ def run(spec: Spec, out: str | Path, *, workers: int | None = None, scheduler: s
     from torsion.campaign.execute import Progress, execute
     from torsion.campaign.store import Store
     if through_nodes:
-        raise SpecError("--through-nodes needs composed runs of the nodes (issue 9), not yet on main: "
-                        "members run as core computations only")
+        raise SpecError("--through-nodes needs composed runs of the nodes (one container process per member), "
+                        "which this version does not have yet: members run as core computations only")
     todo_all = members(spec)
     store = Store(out, table_schema(spec))
     plan = {"name": spec.name, "members": len(todo_all), "laws": [le.name for le in spec.laws],
