@@ -5,7 +5,8 @@
 
 Runs the spec alternately on 1 and on 2 local workers (``--rounds`` each, interleaved), and
 prints each run's members per minute (members / wall seconds from the cluster being up to the
-last row: the cluster's start-up, a few seconds whatever the spec, is printed apart), the median
+last row: the cluster's start-up, a few seconds whatever the spec, is printed apart), how busy the
+workers were (the members' wall time over workers x run wall time), the median
 rate of each, their ratio, and the largest relative difference between any figure of the two
 tables (the results must be identical). Say the machine's load when quoting it (printed).
 """
@@ -61,6 +62,7 @@ def main(argv: list[str] | None = None) -> int:
     spec = campaign.loads(_spec_text(a.samples, a.laws.split(",")))
     n = len(campaign.members(spec))
     rates: dict[int, list[float]] = {1: [], 2: []}
+    busy: dict[int, list[float]] = {1: [], 2: []}
     startup: dict[int, list[float]] = {1: [], 2: []}
     tables: dict[int, list[dict]] = {}
     load0 = os.getloadavg()
@@ -71,11 +73,15 @@ def main(argv: list[str] | None = None) -> int:
                 res = campaign.run(spec, out, workers=w)
                 rates[w].append(60.0 * res["members_run"] / res["compute_wall_s"])
                 startup[w].append(res["startup_s"])
-                tables.setdefault(w, pq.read_table(out / "results.parquet").to_pylist())
+                rows = pq.read_table(out / "results.parquet").to_pylist()
+                # share of the workers' wall time spent inside members (1 = the scheduler keeps them fed)
+                busy[w].append(sum(r["compute_s"] for r in rows) / (w * res["compute_wall_s"]))
+                tables.setdefault(w, rows)
     med = {w: statistics.median(v) for w, v in rates.items()}
     doc = {"members": n, "rounds": a.rounds, "members_per_min_1_worker": med[1], "members_per_min_2_workers": med[2],
            "ratio_2_over_1": med[2] / med[1], "runs_members_per_min": {str(k): v for k, v in rates.items()},
            "startup_s": {str(k): v for k, v in startup.items()},
+           "busy_fraction": {str(k): v for k, v in busy.items()},
            "max_rel_difference": _max_rel_diff(tables[1], tables[2]), "cpu_count": os.cpu_count(),
            "loadavg_before": load0, "loadavg_after": os.getloadavg()}
     if a.json:
@@ -85,7 +91,7 @@ def main(argv: list[str] | None = None) -> int:
               f"{load0[0]:.2f} after {doc['loadavg_after'][0]:.2f}")
         for w in (1, 2):
             print(f"  {w} worker(s): median {med[w]:.1f} members/min (runs {', '.join(f'{v:.1f}' for v in rates[w])}; "
-                  f"start-up {statistics.median(startup[w]):.1f} s)")
+                  f"start-up {statistics.median(startup[w]):.1f} s; workers busy {statistics.median(busy[w]):.0%} of the time)")
         print(f"  ratio 2/1 workers: {doc['ratio_2_over_1']:.2f}; largest relative difference of any figure: "
               f"{doc['max_rel_difference']:.3g}")
     return 0
