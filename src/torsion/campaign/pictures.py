@@ -126,7 +126,8 @@ def _map(spec, le, groups, out: Path, metric: str, x: str, y: str | None) -> Pat
         ax.set_xlabel(f"{x} ({_unit(spec, x)})")
         ax.set_title(f"{_label(combo)}: {int(st.sum())}/{len(sel)} stable", fontsize=9)
         ax.grid(True, alpha=0.3)
-        ax.legend(fontsize=7, loc="best")
+        if ax.get_legend_handles_labels()[0]:
+            ax.legend(fontsize=7, loc="best")
     for ax in list(axes.flat)[n:]:
         ax.set_visible(False)
     if y and sc is not None:
