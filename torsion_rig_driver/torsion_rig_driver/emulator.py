@@ -1,12 +1,13 @@
 """Executable ``emulator``: the rig's three serial devices on pseudo-terminals.
 
 A thin entry point; the emulator lives in the ROS-free core
-(:mod:`torsion.rig.emulator`, options: ``emulator --help``). It prints the
+(:mod:`torsion.rig.emulator`, the command in :mod:`torsion.rig.emulator.cli`;
+options: ``emulator --help``). It prints the
 device paths and, with ``--ports-json FILE``, writes them to FILE.
 """
 import sys
 
-from torsion.rig.emulator import main as _main
+from torsion.rig.emulator.cli import main as _main
 
 
 def main(argv=None) -> int:

@@ -18,7 +18,6 @@ import textwrap
 from pathlib import Path
 
 import numpy as np
-import pytest
 from bagmsgs import T0_NS, clock_cdr, command_cdr, file_order, state_cdr, types  # noqa: F401 (types: fixture)
 
 from torsion.bag import BagWriter, Recorder, info, read_messages, repair

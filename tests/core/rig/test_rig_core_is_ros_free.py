@@ -9,7 +9,7 @@ ROS_MODULES = {"rclpy", "rcl_interfaces", "torsion_msgs", "sensor_msgs", "diagno
 
 
 def test_no_ros_imports_under_src_torsion_rig_and_bench_rig():
-    files = list(Path(torsion.rig.__file__).parent.glob("*.py"))
+    files = list(Path(torsion.rig.__file__).parent.rglob("*.py"))  # the driver and emulator packages too
     files.append(Path(torsion.rig.__file__).parents[1] / "bench" / "rig.py")
     assert len(files) >= 9
     for f in files:

@@ -1,0 +1,175 @@
+"""RigDriver: the rig's host side on three serial ports, two threads, none of them the ROS executor's.
+
+- :mod:`~torsion.rig.driver.config`: the options and the link budget (what the lines allow);
+- :mod:`~torsion.rig.driver.gate`: the command gate and watchdog (which duty the drive should have);
+- :mod:`~torsion.rig.driver.encoders`: the encoder cycle thread (both AD4-B at once, pipelined,
+  one sample a cycle);
+- :mod:`~torsion.rig.driver.drive`: the drive thread (MVP 2001: commands at once, status polled);
+- here: the ports and their faults, the threads, diagnostics (``health``).
+
+A lost port (I/O error, or ``lost_after_timeouts`` consecutive timeouts) is a
+fault: duty 0 and DI at once (as soon as the drive link allows), the port is
+reopened with exponential backoff, and every command answering a sample from
+before the reconnect is rejected as stale. A crash of either thread is
+reported as fatal, the drive gets W 0 and DI, and the loop stops. The rig
+has no current sensor: samples carry no current.
+"""
+from __future__ import annotations
+
+import dataclasses
+import os
+import threading
+import time
+from typing import Callable
+
+import numpy as np
+
+from torsion.rig.driver.config import DriverConfig
+from torsion.rig.driver.drive import DriveWorker
+from torsion.rig.driver.encoders import EncoderCycle
+from torsion.rig.driver.gate import CommandGate
+from torsion.rig.driver.samples import DriverCounters, RigSample
+from torsion.rig.link import SerialPort
+
+
+class RigDriver:
+    """Runs the rig: ``start()``, ``command(mode, value, state_index)``, ``stop()``."""
+
+    def __init__(self, cfg: DriverConfig, on_sample: Callable[[RigSample], None],
+                 on_event: Callable[[str, str], None] | None = None) -> None:
+        cfg.validate()
+        self.cfg = cfg
+        self.on_sample = on_sample
+        self.on_event = on_event or (lambda level, msg: None)
+        self.clock = time.monotonic
+        self.counters = DriverCounters()
+        self.lock = threading.Condition()
+        self.gate = CommandGate(cfg, self.counters, self.clock)
+        kw = dict(backoff_initial_s=cfg.backoff_initial_s, backoff_max_s=cfg.backoff_max_s)
+        self.ports = {
+            "motor_encoder": SerialPort("motor_encoder", cfg.motor_port, cfg.encoder_baud, **kw),
+            "load_encoder": SerialPort("load_encoder", cfg.load_port, cfg.encoder_baud, **kw),
+            "drive": SerialPort("drive", cfg.drive_port, cfg.drive_baud, **kw),
+        }
+        self.running = False
+        self.fatal = ""
+        self._threads: list[threading.Thread] = []
+        self.timeouts_in_row = {n: 0 for n in self.ports}
+        self._port_up = {n: False for n in self.ports}
+        self.drive_state = {"enabled_sent": None, "word_sent": None, "status_word": None, "configured": False}
+        self.wall_offset_ns = time.time_ns() - int(time.monotonic() * 1e9)
+        self.cycle = EncoderCycle(self)
+        self.drive = DriveWorker(self)
+
+    # --- public -------------------------------------------------------------------
+    def start(self) -> None:
+        self.running = True
+        self._threads.append(threading.Thread(target=self._guard, args=("drive worker", self.drive.run),
+                                              daemon=True, name="rig-drive"))
+        self._threads.append(threading.Thread(target=self._guard, args=("encoder cycle", self.cycle.run),
+                                              daemon=True, name="rig-cycle"))
+        for t in self._threads:
+            t.start()
+
+    def stop(self, timeout_s: float = 2.0) -> None:
+        """Stop the loop; the drive gets W 0 and DI first when it is reachable."""
+        with self.lock:
+            self.gate.fault("driver stopping")
+            self.lock.notify_all()
+        deadline = self.clock() + 0.5
+        while self.clock() < deadline and self.ports["drive"].is_open and self.drive_state["enabled_sent"] is not False:
+            time.sleep(0.01)
+        self.running = False
+        with self.lock:
+            self.lock.notify_all()
+        for t in self._threads:
+            t.join(timeout_s)
+        for p in self.ports.values():
+            p.close()
+
+    def _guard(self, what: str, body: Callable[[], None]) -> None:
+        """A driver thread never dies silently: a bug stops the loop and says why ("fatal")."""
+        if self.cfg.rt_priority > 0:
+            try:  # Linux: applies to the calling thread
+                os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(self.cfg.rt_priority))
+            except (OSError, AttributeError) as err:
+                self.on_event("warn", f"rt_priority {self.cfg.rt_priority} refused ({err}): normal scheduling")
+        try:
+            body()
+        except Exception as err:  # noqa: BLE001 - reported, then the driver stops
+            import traceback
+            self.fatal = f"{what} crashed: {type(err).__name__}: {err}"
+            with self.lock:
+                self.gate.fault(self.fatal)
+                self.lock.notify_all()
+            self.on_event("fatal", self.fatal + "\n" + traceback.format_exc())
+            self.running = False
+            try:  # best effort: leave the drive safe
+                self.drive.safe_stop()
+            except Exception:  # noqa: BLE001
+                pass
+
+    def command(self, mode: int, value: float, state_index: int) -> str:
+        """Apply a duty command (thread-safe, never blocks on I/O); returns '' or why it was refused."""
+        with self.lock:
+            why = self.gate.command(int(mode), float(value), int(state_index))
+            if not why:
+                self.lock.notify_all()
+            return why
+
+    def health(self) -> list[dict]:
+        """One status per port plus the loop: name, level (0 OK, 1 WARN, 2 ERROR), message, values."""
+        out = []
+        with self.lock:
+            faulted = self.gate.faulted
+            tripped = self.gate.watchdog_tripped
+        for name, p in self.ports.items():
+            level = 0 if p.is_open else 2
+            msg = "ok" if p.is_open else (p.last_error or "not open")
+            if p.is_open and (p.counters.timeouts or p.counters.bad_frames):
+                level, msg = 1, "ok (with timeouts or bad frames, counted)"
+            out.append({"name": f"rig/{name}", "level": level, "message": msg,
+                        "values": {"path": p.path, "baud": p.baud, **dataclasses.asdict(p.counters)}})
+        times = self.cycle.sample_times_s
+        per = np.diff(times[-500:]) if len(times) > 2 else np.array([])
+        rate = 1.0 / float(np.mean(per)) if per.size else 0.0
+        faulted = self.fatal or faulted
+        loop_level = 2 if faulted else (1 if tripped else 0)
+        loop_msg = (f"fault: {faulted}; duty 0, drive disabled" if faulted else
+                    "watchdog: no valid command; duty 0, drive disabled" if tripped else "ok")
+        out.append({"name": "rig/loop", "level": loop_level, "message": loop_msg,
+                    "values": {"rate_hz": round(rate, 2), "link_limit_hz": round(self.cfg.link_limit_hz(), 2),
+                               "current_sensor": "none (motor_current is NaN)",
+                               "drive_status_word": self.drive_state["status_word"],
+                               "drive_enabled": self.drive_state["enabled_sent"],
+                               **dataclasses.asdict(self.counters)}})
+        return out
+
+    # --- ports (called from the cycle and drive threads) ------------------------------------
+    def link_up(self, name: str) -> None:
+        """A port is open and its device answered."""
+        self.timeouts_in_row[name] = 0
+        with self.lock:
+            self._port_up[name] = True
+            if name != "drive":
+                self.cycle.port_reopened(name)
+            if all(self._port_up.values()) and self.gate.faulted:
+                self.gate.recovered()
+                self.on_event("info", f"{name} reconnected: all ports up; waiting for a fresh command "
+                                      f"(answering sample >= {self.gate.epoch_index})")
+            else:
+                self.on_event("info", f"{name} open ({self.ports[name].path})")
+            self.lock.notify_all()
+
+    def link_down(self, name: str, reason: str) -> None:
+        """A port was lost: fault (duty 0, drive disabled), reconnect with backoff."""
+        with self.lock:
+            self._port_up[name] = False
+            if name == "drive":
+                self.drive_state.update(enabled_sent=None, word_sent=None, configured=False)
+            self.gate.fault(reason)
+            self.lock.notify_all()
+        self.on_event("error", f"fault: {reason}; duty 0 and drive disabled, reconnecting with backoff")
+
+
+__all__ = ["RigDriver"]
