@@ -271,6 +271,34 @@ def test_port_vanishes_fault_published_reconnect_no_stale_command(spawn, ros_con
     assert n_before > 0
 
 
+def test_ports_that_do_not_exist_are_reported_on_the_console_and_diagnostics_say_no_data(spawn, ros_context,
+                                                                                           tmp_path):
+    """Started with serial ports that do not exist, the driver says why on its console (one line per
+    port), and its diagnostics say ERROR, no data, never ok, while no sample flows."""
+    ports = {k: str(tmp_path / f"no-such-{k}") for k in ("motor_port", "load_port", "drive_port")}
+    proc = spawn("torsion_rig_driver", "driver",
+                 ros_args=[a for k, v in {**ports, "diagnostics_period_s": 0.2}.items() for a in ("-p", f"{k}:={v}")])
+    client = Client(ros_context, lambda m: None)
+    loop = lambda: [s for d in client.diags for s in d.status if s.name == "rig/loop"]  # noqa: E731
+    try:
+        assert wait_for(lambda: len(loop()) >= 5 and all(f"cannot open {p}" in spawn.log(proc) for p in ports.values()),
+                        30, spin=lambda: client.spin(0.05)), spawn.log(proc)
+    finally:
+        client.close()
+    log = spawn.log(proc)
+    for name, path in zip(("motor_encoder", "load_encoder", "drive"), ports.values()):
+        lines = [ln for ln in log.splitlines() if f"cannot open {path}" in ln]
+        assert len(lines) == 1 and "[ERROR]" in lines[0] and f"{name}: " in lines[0], lines  # once, not every retry
+    assert not client.states and proc.poll() is None
+    assert all(s.level == b"\x02" and s.message.startswith("no data: waiting for motor_encoder, load_encoder, drive")
+               for s in loop()), [(s.level, s.message) for s in loop()]
+    rate = [kv.value for kv in loop()[-1].values if kv.key == "rate_hz"]
+    assert rate == ["0.0"]
+    per_port = {s.name: s for d in client.diags[-1:] for s in d.status}
+    assert all(per_port[f"rig/{n}"].level == b"\x02" and "cannot open" in per_port[f"rig/{n}"].message
+               for n in ("motor_encoder", "load_encoder", "drive"))
+
+
 @pytest.mark.parametrize("override,match", [
     ("nodee:=3", "unknown parameter"),
     ("node:=99", "'node' must be 1..63"),

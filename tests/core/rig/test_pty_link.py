@@ -159,6 +159,51 @@ def test_24_bit_wrap_over_a_long_constant_speed_run_gives_no_jump(tmp_path):
     assert counts[0, 1] < 0 < counts[-1, 1], "the load counter must have wrapped"
 
 
+def test_loop_diagnostics_say_ok_only_while_samples_arrive(tmp_path):
+    """rig/loop is ok while samples arrive (with commands answering them); when the devices stop
+    answering (the emulator process stopped with SIGSTOP) it is ERROR within a second, and ok again
+    once they answer and a fresh command came."""
+    import os
+    import signal
+
+    with EmulatorProcess("--encoder-baud", "38400", "--drive-baud", "115200", folder=tmp_path) as emu:
+        cfg = DriverConfig(motor_port=emu.info["motor_encoder"], load_port=emu.info["load_encoder"],
+                           drive_port=emu.info["drive"], encoder_baud=38400, drive_baud=115200,
+                           command_timeout_s=0.5)
+        samples = []
+        drv = RigDriver(cfg, samples.append)
+        loop = lambda: drv.health()[-1]  # noqa: E731
+        assert loop()["level"] == 2 and loop()["message"].startswith("no data")   # before start
+        drv.start()
+
+        def run(seconds, watch=None):
+            seen = []
+            end = time.monotonic() + seconds
+            while time.monotonic() < end:
+                if samples:
+                    drv.command(2, 0.2, samples[-1].index)
+                seen.append((time.monotonic(), loop()))
+                time.sleep(0.02)
+            return seen
+
+        before = run(1.5)
+        assert before[-1][1]["level"] == 0 and before[-1][1]["message"] == "ok"
+        assert before[-1][1]["values"]["rate_hz"] > 50
+        n = len(samples)
+        os.kill(emu.proc.pid, signal.SIGSTOP)
+        t_stop = time.monotonic()
+        try:
+            stopped = run(1.5)
+        finally:
+            os.kill(emu.proc.pid, signal.SIGCONT)
+        assert len(samples) <= n + 2, "no samples while the devices are stopped"
+        late = [h for t, h in stopped if t > t_stop + 1.0]
+        assert late and all(h["level"] == 2 and h["message"] != "ok" for h in late), late[-1]
+        after = run(4.0)
+        drv.stop()
+    assert len(samples) > n + 50 and after[-1][1]["message"] == "ok", after[-1][1]
+
+
 @pytest.mark.long
 def test_24_bit_wrap_real_bauds_from_zero_over_30_s(tmp_path):
     # 9600 baud, counters from 0: 30 s at 562 rad/s is 74e6 motor counts, 4.4 wraps of 2**24

@@ -22,14 +22,15 @@ import threading
 import time
 from typing import Callable
 
-import numpy as np
-
 from torsion.rig.driver.config import DriverConfig
 from torsion.rig.driver.drive import DriveWorker
 from torsion.rig.driver.encoders import EncoderCycle
 from torsion.rig.driver.gate import CommandGate
 from torsion.rig.driver.samples import DriverCounters, RigSample
 from torsion.rig.link import SerialPort
+
+#: diagnostics: the loop rate is counted over the samples of the last this many seconds
+RATE_WINDOW_S = 2.0
 
 
 class RigDriver:
@@ -55,7 +56,8 @@ class RigDriver:
         self.fatal = ""
         self._threads: list[threading.Thread] = []
         self.timeouts_in_row = {n: 0 for n in self.ports}
-        self._port_up = {n: False for n in self.ports}
+        self._port_up = {n: False for n in self.ports}    # open and the device answered
+        self._reported: dict[str, str] = {}                # port -> the open/answer failure last logged
         self.drive_state = {"enabled_sent": None, "word_sent": None, "status_word": None, "configured": False}
         self.wall_offset_ns = time.time_ns() - int(time.monotonic() * 1e9)
         self.cycle = EncoderCycle(self)
@@ -125,18 +127,30 @@ class RigDriver:
             tripped = self.gate.watchdog_tripped
         for name, p in self.ports.items():
             level = 0 if p.is_open else 2
-            msg = "ok" if p.is_open else (p.last_error or "not open")
+            msg = "ok" if p.is_open else (p.last_error or "not open yet")
             if p.is_open and (p.counters.timeouts or p.counters.bad_frames):
                 level, msg = 1, "ok (with timeouts or bad frames, counted)"
             out.append({"name": f"rig/{name}", "level": level, "message": msg,
                         "values": {"path": p.path, "baud": p.baud, **dataclasses.asdict(p.counters)}})
-        times = self.cycle.sample_times_s
-        per = np.diff(times[-500:]) if len(times) > 2 else np.array([])
-        rate = 1.0 / float(np.mean(per)) if per.size else 0.0
+        now = self.clock()
+        recent = [t for t in self.cycle.sample_times_s[-2000:] if t > now - RATE_WINDOW_S]
+        rate = (len(recent) - 1) / (recent[-1] - recent[0]) if len(recent) > 2 and recent[-1] > recent[0] else 0.0
         faulted = self.fatal or faulted
-        loop_level = 2 if faulted else (1 if tripped else 0)
-        loop_msg = (f"fault: {faulted}; duty 0, drive disabled" if faulted else
-                    "watchdog: no valid command; duty 0, drive disabled" if tripped else "ok")
+        down = [n for n in self.ports if not self._port_up[n]]
+        last = self.cycle.last_sample_s
+        if faulted:
+            loop_level, loop_msg = 2, f"fault: {faulted}; duty 0, drive disabled"
+        elif down:  # no data can flow: say so, and why (a port never opened is no fault, but not ok either)
+            loop_level = 2
+            loop_msg = f"no data: waiting for {', '.join(down)} (cannot open or no answer: see rig/<port>)"
+        elif last is None or now - last > self.stale_after_s():
+            loop_level = 2
+            loop_msg = ("no data: no sample yet" if last is None else
+                        f"no data: no sample for {now - last:.2f} s (missed cycles counted)")
+        elif tripped:
+            loop_level, loop_msg = 1, "watchdog: no valid command; duty 0, drive disabled"
+        else:
+            loop_level, loop_msg = 0, "ok"
         out.append({"name": "rig/loop", "level": loop_level, "message": loop_msg,
                     "values": {"rate_hz": round(rate, 2), "link_limit_hz": round(self.cfg.link_limit_hz(), 2),
                                "current_sensor": "none (motor_current is NaN)",
@@ -145,10 +159,35 @@ class RigDriver:
                                **dataclasses.asdict(self.counters)}})
         return out
 
+    def stale_after_s(self) -> float:
+        """How long without a sample before the loop reports no data: several reply timeouts, >= 0.5 s."""
+        return max(0.5, 5.0 * self.cfg.encoder_timeout_s(), 5.0 * self.cfg.nominal_period_s())
+
     # --- ports (called from the cycle and drive threads) ------------------------------------
+    def open_port(self, name: str) -> bool:
+        """Open a port if closed and its backoff allows; a failure is reported once per outage and reason."""
+        port = self.ports[name]
+        failures = port.counters.open_failures
+        if port.try_open():
+            return True
+        if port.counters.open_failures != failures:
+            self.port_failed(name)
+        return False
+
+    def port_failed(self, name: str) -> None:
+        """A port could not be opened, or its device did not answer: say why on the console (once per
+        outage and reason; diagnostics carry it all the time), keep retrying with backoff."""
+        reason = self.ports[name].last_error
+        if reason and reason != self._reported.get(name):
+            self._reported[name] = reason
+            what = reason if reason.startswith(name) else f"{name}: {reason}"
+            self.on_event("error", f"{what}; no data from the rig until it answers (retrying, backoff up "
+                                   f"to {self.cfg.backoff_max_s:g} s)")
+
     def link_up(self, name: str) -> None:
         """A port is open and its device answered."""
         self.timeouts_in_row[name] = 0
+        self._reported.pop(name, None)
         with self.lock:
             self._port_up[name] = True
             if name != "drive":

@@ -73,7 +73,7 @@ class DriveWorker:
         next_status_s = 0.0
         while d.running:
             if not port.is_open or not d.drive_state["configured"]:
-                if not port.try_open():
+                if not d.open_port("drive"):
                     time.sleep(0.01)
                     continue
                 try:

@@ -64,7 +64,7 @@ class EncoderCycle:
     # --- I/O ----------------------------------------------------------------------
     def _connect(self, name: str, port: SerialPort) -> bool:
         """Open (with backoff) and ping; True when the AD4-B answered."""
-        if not port.try_open():
+        if not self.d.open_port(name):
             return False
         try:  # an AD4-B answers a ping: proves the device and the baud
             port.discard_input()
@@ -72,8 +72,10 @@ class EncoderCycle:
             port.read_frame(lambda b: ad4.decode_reply(b, "ping"), self.d.cfg.encoder_timeout_s())
         except ReplyTimeout:
             port.lose(f"{name}: no answer to ping at {port.baud} baud")
+            self.d.port_failed(name)
             return False
         except LinkError:
+            self.d.port_failed(name)
             return False
         self.d.link_up(name)
         return True
