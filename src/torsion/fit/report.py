@@ -6,6 +6,7 @@ fit.json keys:
   drive_pole_rad_s       fitted drive pole p of p/(s + p), rad/s (null: not fitted)
   delay_s                fitted input delay, s (null: not fitted)
   w_ar_rad_s, w_r_rad_s  antiresonance / resonance of the fitted mechanics (undamped, the lowest pair), rad/s
+  w_ar_std_rad_s, w_r_std_rad_s   their standard errors (delta method on the parameters' covariance)
   residual_gain_db_rms, residual_phase_deg_rms   measured minus fitted, over the points
   converged              scipy least_squares reported convergence
   also: structure, input, units, dt_s, source, points, dropped_points, free, fixed, initial,
@@ -35,6 +36,7 @@ def summary(res: FitResult) -> dict:
         "drive_pole_rad_s": res.values.get(POLE) if sp.drive_pole else None,
         "delay_s": res.values.get(DELAY) if sp.delay else None,
         "w_ar_rad_s": float(ar[0]), "w_r_rad_s": float(modal[1]),
+        "w_ar_std_rad_s": res.std_of(lambda v: res.w_ar_w_r(v)[0]), "w_r_std_rad_s": res.std_of(lambda v: res.w_ar_w_r(v)[1]),
         "residual_gain_db_rms": res.residual_gain_db_rms, "residual_phase_deg_rms": res.residual_phase_deg_rms,
         "converged": res.converged,
         "structure": structure_name(res), "input": sp.input, "units": res.units, "dt_s": d.dt_s,

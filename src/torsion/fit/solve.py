@@ -62,6 +62,24 @@ class FitResult:
     residual_gain_db_rms: float
     residual_phase_deg_rms: float
     poorly_determined: tuple[str, ...] = ()
+    cov: np.ndarray | None = None     # covariance of the free parameters (physical units, order of ``free``)
+
+    def std_of(self, figure) -> float:
+        """Standard error of ``figure(values) -> float`` (e.g. w_r of the fitted set), by the delta method."""
+        if self.cov is None or not self.free:
+            return math.nan
+        f0 = figure(self.values)
+        g = np.empty(len(self.free))
+        for i, k in enumerate(self.free):
+            h = 1e-6 * (abs(self.values[k]) or math.sqrt(self.cov[i, i]) or 1e-12)
+            g[i] = (figure({**self.values, k: self.values[k] + h}) - f0) / h
+        return float(math.sqrt(max(g @ self.cov @ g, 0.0)))
+
+    def w_ar_w_r(self, values=None) -> tuple[float, float]:
+        """Lowest antiresonance and resonance of the mechanics (undamped), rad/s."""
+        mdl = ChainModel(self.space.drive_params(values or self.values, self.units))
+        lam = np.linalg.eigvals(np.linalg.solve(mdl.J[1:, 1:], mdl.K[1:, 1:])).real
+        return float(np.sqrt(np.min(lam))), float(mdl.modal_frequencies_rad_s()[1])
 
     @property
     def drive_params(self) -> DriveParams:
@@ -185,7 +203,8 @@ def _fit(data: FrequencyData, space: Space, *, units: str, fixed: Mapping[str, f
     return FitResult(space=space, units=units, values=values, std=std, free=free, initial=v0,
                      converged=bool(res.success), message=str(res.message), nfev=nfev, data=data,
                      residual_gain_db_rms=float(np.sqrt(np.mean((e.real * 20 / math.log(10)) ** 2))),
-                     residual_phase_deg_rms=float(np.sqrt(np.mean(np.degrees(e.imag) ** 2))), poorly_determined=poor)
+                     residual_phase_deg_rms=float(np.sqrt(np.mean(np.degrees(e.imag) ** 2))), poorly_determined=poor,
+                     cov=cov * np.outer(prob.scale, prob.scale))
 
 
 def _nonneg(space: Space, name: str) -> bool:

@@ -1,0 +1,81 @@
+"""Issue 11 floor: the emulated rig with a hidden drive pole at 70 rad/s, swept through the driver,
+identified by ``torsion fit``: the pole within 5 %, w_ar and w_r within 0.5 %.
+
+Emulator process (lofaro2008 + a 70 rad/s drive pole the fit is not told) <-serial-> rig driver node
+<-DDS-> analyzer node (duty at the plant input, timebase stamps, the weak PD loop, refinement of w_ar
+and w_r), recorded by the recorder node; then ``torsion fit BAG --input duty --motor lofaro2008
+--drive-pole --delay`` on the bag (recomputed offline with the stamp estimator, the model sampled
+through a ZOH at the median sample time with a fitted input delay: the host's command latency).
+Bauds raised (encoders 38400, drive 115200) and the loop capped at 4 ms, as in test_rig_sweep.py.
+"""
+from __future__ import annotations
+
+import json
+import time
+
+import pytest
+
+pytestmark = pytest.mark.ros
+
+from torsion.cli import main  # noqa: E402
+from torsion.model import ChainModel  # noqa: E402
+from torsion.params import load  # noqa: E402
+from torsion.rig.emulator import EmulatorProcess  # noqa: E402
+from torsion_testing import wait_for  # noqa: E402
+
+ENC_BAUD, DRIVE_BAUD, PERIOD_S = 38400, 115200, 0.004
+POLE_RAD_S = 70.0
+TOPICS = "state:torsion_msgs/msg/State,command:torsion_msgs/msg/Command,excitation:torsion_msgs/msg/Excitation"
+
+
+def _ros(**params) -> list[str]:
+    out = []
+    for k, v in params.items():
+        out += ["-p", f"{k}:={v}"]
+    return out
+
+
+def test_fit_finds_the_hidden_drive_pole_and_the_resonances(spawn, tmp_path, capsys):
+    emu = EmulatorProcess("--encoder-baud", str(ENC_BAUD), "--drive-baud", str(DRIVE_BAUD),
+                          "--drive-pole-rad-s", str(POLE_RAD_S), folder=tmp_path / "emu").__enter__()
+    bag, res_file = tmp_path / "sweep", tmp_path / "online.json"
+    t0 = time.monotonic()
+    try:
+        info = emu.info
+        drv = spawn("torsion_rig_driver", "driver", ros_args=_ros(
+            motor_port=info["motor_encoder"], load_port=info["load_encoder"], drive_port=info["drive"],
+            encoder_baud=ENC_BAUD, drive_baud=DRIVE_BAUD, period_s=PERIOD_S, command_timeout_s=1.0, rt_priority=5))
+        rec = spawn("torsion_control", "recorder", ros_args=_ros(bag=str(bag), topics=TOPICS))
+        an = spawn("torsion_control", "analyzer", ros_args=_ros(
+            injection="plant_input", input="duty", timebase="stamps", control_period_s=PERIOD_S,
+            w_min_rad_s=20.0, w_max_rad_s=400.0, points_per_decade=20.0, amplitude_schedule="20:0.03,100:0.05,400:0.1",
+            settle_s=0.5, settle_periods=2.0, measure_periods=8, refine="false",
+            params="lofaro2008", loop_w_rad_s=60.0, loop_zeta=1.0, command_limit=0.5, result_file=str(res_file),
+            wait_subscribers=1, start_delay_s=0.5))
+        assert wait_for(lambda: an.poll() is not None, 240), spawn.log(an)[-3000:] + spawn.log(drv)[-2000:]
+        assert an.returncode == 0, spawn.log(an)[-3000:]
+        time.sleep(0.3)
+        spawn.stop(rec)
+        spawn.stop(drv)
+    finally:
+        emu.__exit__(None, None, None)
+    sweep_s = time.monotonic() - t0
+    online = json.loads(res_file.read_text())
+    assert online["status"] == "complete", online["reason"]
+    out = tmp_path / "fit"
+    assert main(["fit", str(bag), "--structure", "two-inertia", "--input", "duty", "--motor", "lofaro2008",
+                 "--drive-pole", "--delay", "--out", str(out), "--json"]) == 0
+    doc = json.loads(capsys.readouterr().out)
+    truth = ChainModel(load("lofaro2008"))
+    pole = doc["drive_pole_rad_s"]
+    print(f"sweep {sweep_s:.0f} s, {doc['points']} points: pole {pole:.2f} +- {doc['std']['motor']['drive_pole_rad_s']:.2f} "
+          f"rad/s, delay {doc['delay_s'] * 1e3:.2f} ms, w_ar {doc['w_ar_rad_s']:.3f} (truth {truth.w_ar_rad_s:.3f}), "
+          f"w_r {doc['w_r_rad_s']:.3f} (truth {truth.w_r_rad_s:.3f}) rad/s, residual {doc['residual_gain_db_rms']:.3f} dB "
+          f"{doc['residual_phase_deg_rms']:.2f} deg")
+    assert doc["converged"]
+    assert abs(pole / POLE_RAD_S - 1) < 0.05
+    assert abs(doc["w_ar_rad_s"] / truth.w_ar_rad_s - 1) < 0.005
+    assert abs(doc["w_r_rad_s"] / truth.w_r_rad_s - 1) < 0.005
+    # the parameter file loads with the pole and the delay, as the emulator and the plant node load it
+    p = load(out / "fit.yaml")
+    assert p.motor.drive_pole_rad_s == pytest.approx(pole) and p.delay_s == pytest.approx(doc["delay_s"])
