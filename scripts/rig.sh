@@ -8,9 +8,15 @@
 #     CONTROLLER        torsion_control executable, e.g. p_controller (default: none = open loop,
 #                       the analyzer injects duty at the plant input, with its weak PD loop)
 #     --duration S      wall seconds to run at most (default 120; the sweep ends sooner)
-#     --freqs LIST      sweep frequencies, rad/s, comma-separated (default 10,15,25,40,60,100,150)
+#     --freqs LIST      sweep frequencies, rad/s, comma-separated (default 10,15,25,40,60,100,150;
+#                       "" = the analyzer's log grid, e.g. -a w_min_rad_s:=20.0 -a w_max_rad_s:=350.0)
 #     --amplitude A     excitation amplitude, duty (default 0.05)
-#     --pole P          emulator drive pole, rad/s (default 0 = none; the thesis found ~70)
+#     --pole P          emulator drive pole, rad/s (0 = none; default the parameter set's; the thesis found ~70)
+#     --emulator-params FILE   the emulator's plant: a parameter set (name or YAML) standing in for an
+#                       unknown rig (default lofaro2008); with --pole its drive pole
+#     --controller-config FILE controller YAML (e.g. from torsion design notch) instead of the shipped one
+#     -a key:=value     analyzer parameter override (repeatable), e.g. -a w_min_rad_s:=20.0
+#     -d key:=value     driver parameter override (repeatable), e.g. -d command_timeout_s:=1.0
 #     --encoder-baud B  (default 9600)   --drive-baud B (default 38400)
 #     --period S        driver minimum cycle period, s (default 0.007: the thesis' 142 Hz)
 #     --ports M,L,D     use these serial ports (the real rig) instead of the emulator
@@ -23,7 +29,8 @@ set -euo pipefail
 ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 CTL=none
 if [ $# -gt 0 ] && [[ $1 != -* ]]; then CTL=$1; shift; fi
-DURATION=120 FREQS=10,15,25,40,60,100,150 AMP=0.05 BAG=1 POLE=0 EBAUD=9600 DBAUD=38400 PERIOD=0.007 PORTS="" ANALYZER=1 OVR=()
+DURATION=120 FREQS=10,15,25,40,60,100,150 AMP=0.05 BAG=1 POLE="" EBAUD=9600 DBAUD=38400 PERIOD=0.007 PORTS="" ANALYZER=1 OVR=()
+EPARAMS=lofaro2008 CCFG="" AOVR=() DOVR=()
 while [ $# -gt 0 ]; do
   case $1 in
     --duration) DURATION=$2; shift 2;; --pole) POLE=$2; shift 2;;
@@ -32,7 +39,9 @@ while [ $# -gt 0 ]; do
     --no-analyzer) ANALYZER=0; shift;;
     --freqs) FREQS=$2; shift 2;; --amplitude) AMP=$2; shift 2;; --no-bag) BAG=0; shift;;
     -p) OVR+=(-p "$2"); shift 2;;
-    -h|--help) sed -n '2,21p' "$0"; exit 0;;
+    -a) AOVR+=(-p "$2"); shift 2;; -d) DOVR+=(-p "$2"); shift 2;;
+    --emulator-params) EPARAMS=$2; shift 2;; --controller-config) CCFG=$2; shift 2;;
+    -h|--help) sed -n '2,27p' "$0"; exit 0;;
     *) echo "unknown option $1" >&2; exit 2;;
   esac
 done
@@ -57,12 +66,13 @@ say() { printf '[rig.sh] %s\n' "$*"; }
 # 1. serial ports: the emulator, or the real rig's
 if [ -z "$PORTS" ]; then
   EMU="$LIB/torsion_rig_driver/lib/torsion_rig_driver/emulator"
+  EARGS=(--params "$EPARAMS"); [ -n "$POLE" ] && EARGS+=(--drive-pole-rad-s "$POLE")
   setsid "$EMU" --dir "$LOG_DIR/ports" --ports-json "$LOG_DIR/ports.json" --trace "$LOG_DIR/drive_trace.jsonl" \
-    --drive-pole-rad-s "$POLE" --encoder-baud "$EBAUD" --drive-baud "$DBAUD" >"$LOG_DIR/emulator.log" 2>&1 & pids+=($!)
+    "${EARGS[@]}" --encoder-baud "$EBAUD" --drive-baud "$DBAUD" >"$LOG_DIR/emulator.log" 2>&1 & pids+=($!)
   for _ in $(seq 300); do [ -f "$LOG_DIR/ports.json" ] && break; sleep 0.1; done
   [ -f "$LOG_DIR/ports.json" ] || { say "emulator did not start:"; cat "$LOG_DIR/emulator.log"; exit 1; }
   read -r M L D < <(python -c "import json,sys; j=json.load(open(sys.argv[1])); print(j['motor_encoder'], j['load_encoder'], j['drive'])" "$LOG_DIR/ports.json")
-  say "emulator up (drive pole ${POLE} rad/s): $M $L $D"
+  say "emulator up ($EPARAMS, drive pole ${POLE:-of the set} rad/s): $M $L $D"
 else
   IFS=, read -r M L D <<<"$PORTS"
   say "real rig ports: $M $L $D"
@@ -72,7 +82,7 @@ fi
 setsid "$LIB/torsion_rig_driver/lib/torsion_rig_driver/driver" --ros-args \
   --params-file "$LIB/torsion_rig_driver/share/torsion_rig_driver/config/driver.yaml" \
   -p "motor_port:=$M" -p "load_port:=$L" -p "drive_port:=$D" -p "encoder_baud:=$EBAUD" -p "drive_baud:=$DBAUD" \
-  -p "period_s:=$PERIOD" >"$LOG_DIR/driver.log" 2>&1 & pids+=($!)
+  -p "period_s:=$PERIOD" "${DOVR[@]}" >"$LOG_DIR/driver.log" 2>&1 & pids+=($!)
 say "driver started (period >= $PERIOD s)"
 
 # 3. a controller (duty-commanding) and 4. the analyzer, when installed
@@ -80,7 +90,7 @@ INJ=plant_input
 if [ "$CTL" != none ]; then
   EXE="$LIB/torsion_control/lib/torsion_control/$CTL"
   if [ -x "$EXE" ]; then
-    CFG="$LIB/torsion_control/share/torsion_control/config/${CTL%_controller}.yaml"
+    CFG=${CCFG:-$LIB/torsion_control/share/torsion_control/config/${CTL%_controller}.yaml}
     args=(--ros-args); [ -f "$CFG" ] && args+=(--params-file "$CFG")
     setsid "$EXE" "${args[@]}" "${OVR[@]}" >"$LOG_DIR/controller.log" 2>&1 & pids+=($!)
     INJ=reference
@@ -110,10 +120,10 @@ if [ $ANALYZER = 1 ]; then
     # plant_input: the weak PD loop in duty units (rigid-body pole ~30 rad/s design, ~5 rad/s real
     # with the back EMF) keeps the free chain from drifting.
     setsid "$EXE" --ros-args -p "injection:=$INJ" -p input:=duty -p timebase:=stamps -p "control_period_s:=$PERIOD" \
-      -p "frequencies_rad_s:=$FREQS" -p "amplitude:=$AMP" -p settle_s:=1.0 -p settle_periods:=2.0 \
+      ${FREQS:+-p "frequencies_rad_s:=$FREQS"} -p "amplitude:=$AMP" -p settle_s:=1.0 -p settle_periods:=2.0 \
       -p measure_periods:=4 -p refine:=false -p params:=lofaro2008 -p loop_w_rad_s:=30.0 -p command_limit:=0.9 \
       -p "wait_subscribers:=$WAIT_SUBS" -p start_delay_s:=0.5 \
-      -p "result_file:=$LOG_DIR/analyzer_result.json" >"$LOG_DIR/analyzer.log" 2>&1 & AN_PID=$!; pids+=($AN_PID)
+      -p "result_file:=$LOG_DIR/analyzer_result.json" "${AOVR[@]}" >"$LOG_DIR/analyzer.log" 2>&1 & AN_PID=$!; pids+=($AN_PID)
     say "analyzer started (injection $INJ, timebase stamps, duty amplitude $AMP, $FREQS rad/s)"
   else
     say "analyzer is not installed yet: skipped"
@@ -142,10 +152,14 @@ import json, sys
 r = json.load(open(sys.argv[1]))
 print(f"[rig.sh] sweep {r['status']}{': ' + r['reason'] if r['reason'] else ''}")
 for p in r["points"]:
-    print(f"[rig.sh]   w {p['w_rad_s']:8.3f} rad/s  gain {p['gain_db']:8.3f} dB  phase {p['phase_deg']:8.2f} deg  "
-          f"quality {p['quality_db']:6.1f} dB  coherence {p['coherence']:.4f}")
+    f = lambda k, fmt: format(p[k], fmt) if isinstance(p.get(k), (int, float)) else "   n/a"  # noqa: E731
+    print(f"[rig.sh]   w {p['w_rad_s']:8.3f} rad/s  gain {f('gain_db', '8.3f')} dB  phase {f('phase_deg', '8.2f')} deg  "
+          f"quality {f('quality_db', '6.1f')} dB  coherence {f('coherence', '.4f')}")
 PY
-  [ $BAG = 1 ] && say "bag: $LOG_DIR/bag   (offline: torsion bode $LOG_DIR/bag --model lofaro2008)"
+  if [ $BAG = 1 ]; then
+    say "bag: $LOG_DIR/bag   (offline: torsion bode $LOG_DIR/bag --model lofaro2008)"
+    [ "$INJ" = plant_input ] && say "identify: torsion fit $LOG_DIR/bag --structure two-inertia --input duty --motor lofaro2008 --drive-pole --delay"
+  fi
   [ "$AN_RC" = 0 ] || exit 3
 else
   [ $ANALYZER = 1 ] && { say "no analyzer result"; exit 3; }

@@ -65,7 +65,7 @@ def analyse(controller_file: str, params_spec: str | None = None, dt_s: float = 
     res = {"params": p.name, "units": p.units, "law": law.name, "input": law.mode, "dt_s": dt_s,
            "stability": loop.stability, "poles_z": complex_pairs(loop.poles_z), "poles_s": complex_pairs(ps),
            "rightmost_pole_s": [float(ps[np.argmax(ps.real)].real), float(abs(ps[np.argmax(ps.real)].imag))]}
-    if law.lti(dt_s).n_states == 0:
+    if law.lti(dt_s).n_states == 0 and not mdl.delay_s:     # (a delay has no continuous-pole form)
         A, _ = cl.continuous_loop_matrix(mdl, law)
         res["continuous_poles_s"] = complex_pairs(np.linalg.eigvals(A))
     res.update(loop.margins())

@@ -1,4 +1,5 @@
-"""``torsion design modal``: Whalley & Ebrahimi output-feedback gains for an m-inertia chain.
+"""``torsion design modal``: Whalley & Ebrahimi output-feedback gains for an m-inertia chain;
+``torsion design notch``: PD + notch at a parameter set's w_r, written as a controller config.
 
     torsion design modal --params whalley2000 --gamma -1,-3 --decay 0.5 --json
 
@@ -47,7 +48,7 @@ def _floats(text: str) -> list[float]:
 
 
 def add_parser(sub) -> None:
-    p = sub.add_parser("design", help="controller design (modal output feedback)")
+    p = sub.add_parser("design", help="controller design (modal output feedback, PD + notch)")
     dsub = p.add_subparsers(dest="design", metavar="LAW")
     dsub.required = True
     m = dsub.add_parser("modal", help="Whalley & Ebrahimi Eq. 6.4 gains for target natural frequencies and decay")
@@ -59,6 +60,25 @@ def add_parser(sub) -> None:
     m.add_argument("--decay", type=float, required=True, help="decay rate D = nu w_n, 1/s")
     m.add_argument("--json", action="store_true", help="print JSON (keys in the module docstring)")
     m.set_defaults(func=run)
+    n = dsub.add_parser("notch", help="PD + notch at a parameter set's w_r (e.g. a torsion fit result), "
+                                      "written as a controller config; the predicted closed loop printed")
+    n.add_argument("--params", required=True, help="parameter set: built-in name or YAML (e.g. fit/fit.yaml)")
+    n.add_argument("--mode", choices=("torque", "voltage", "duty"), default="torque",
+                   help="command the law outputs (the rig: duty)")
+    n.add_argument("--dt-s", type=float, default=1e-3, help="loop period, s (the rig: its cycle period)")
+    n.add_argument("--crossover-rad-s", type=float, default=0.0,
+                   help="loop gain crossover, rad/s (P + notch: the highest with the margin up to this; "
+                        "default w_ar/4 of the set)")
+    n.add_argument("--pd", action="store_true", help="PD + notch (velocity feedback, crossover exactly there); "
+                   "default P + notch, which needs no velocity reference")
+    n.add_argument("--phase-margin-deg", type=float, default=45.0, help="phase margin at the crossover, deg")
+    n.add_argument("--w0-rad-s", type=float, default=0.0, help="notch centre, rad/s (default the set's w_r)")
+    n.add_argument("--width", type=float, default=0.04, help="notch pole damping ratio (+-4 %% band)")
+    n.add_argument("--depth", type=float, default=0.0, help="notch zero damping ratio (0 = infinite)")
+    n.add_argument("--command-limit", type=float, default=0.0, help="clip |command| (command units; 0 = none)")
+    n.add_argument("--out", required=True, help="controller config to write (YAML, as torsion_control/config/)")
+    n.add_argument("--json", action="store_true", help="print the design and the predicted closed loop as JSON")
+    n.set_defaults(func=run_notch)
 
 
 def design(params_spec: str, gamma: list[float], decay_1_s: float) -> dict:
@@ -118,4 +138,65 @@ def run(args) -> int:
     print(f"  closed loop as built: {res['stability']}")
     if res["warning"]:
         print(f"  WARNING: {res['warning']}")
+    return 0
+
+
+def design_notch_file(params_spec: str, out: str, *, mode: str = "torque", dt_s: float = 1e-3,
+                      crossover_rad_s: float = 0.0, phase_margin_deg: float = 45.0, w0_rad_s: float = 0.0,
+                      width: float = 0.04, depth: float = 0.0, command_limit: float = 0.0, pd: bool = False) -> dict:
+    """Design PD + notch (torsion.laws.notch.design_notch) for a parameter set, write the controller
+    config ``out`` and return its predicted sampled closed loop (``torsion closed-loop``'s figures)."""
+    from pathlib import Path
+
+    import yaml
+
+    from torsion.cli.closed_loop import analyse
+    from torsion.laws.config import NODE_KEYS
+    from torsion.laws.notch import design_notch
+    from torsion.model import ChainModel
+    p = params_mod.load(params_spec)
+    mdl = ChainModel(p, mode)
+    lam = np.linalg.eigvals(np.linalg.solve(mdl.J[1:, 1:], mdl.K[1:, 1:])).real
+    w_ar = float(np.sqrt(np.min(lam)))
+    wc = crossover_rad_s or w_ar / 4
+    law = design_notch(mdl, dt_s, crossover_rad_s=wc, phase_margin_deg=phase_margin_deg, w0_rad_s=w0_rad_s or None,
+                       width=width, depth=depth, velocity=pd)
+    spec = str(Path(params_spec).resolve()) if Path(params_spec).is_file() else params_spec
+    keys = {k: v for k, (v, _) in NODE_KEYS.items()}
+    keys.update(law="notch", params=spec, kp=law.kp, kd=law.kd, notch_w_rad_s=law.w0_rad_s, notch_width=width,
+                notch_depth=depth, mode=mode, command_limit=float(command_limit))
+    path = Path(out)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(yaml.safe_dump({"/**": {"ros__parameters": keys}}, sort_keys=False))
+    res = analyse(str(path), None, dt_s)
+    if res["stability"] != "stable":
+        path.unlink()
+        raise LawError(f"the PD + notch designed for {p.name} (kp {law.kp:.4g}, kd {law.kd:.4g}) is {res['reason']} "
+                       f"Not written: choose a lower --crossover-rad-s")
+    head = (f"# torsion design notch --params {params_spec} --mode {mode} --dt-s {dt_s:g}{' --pd' if pd else ''}: {'PD' if pd else 'P'} + notch at w0 = "
+            f"{law.w0_rad_s:.4f} rad/s (+-{100 * width:g} %), {'PD' if pd else 'P'} with {phase_margin_deg:g} deg of "
+            f"phase margin asked at {'' if pd else 'up to '}{wc:.4g} rad/s.\n# Predicted at dt {dt_s:g} s (torsion closed-loop --controller {path.name} --dt-s {dt_s:g}): "
+            f"{res['stability']}, phase margin {res['phase_margin_deg']:.3g} deg at {res['phase_margin_w_rad_s']:.4g} "
+            f"rad/s, gain margin {res['gain_margin_db']:.3g} dB\n")
+    path.write_text(head + path.read_text())
+    return {"params": p.name, "mode": mode, "dt_s": dt_s, "crossover_rad_s": res["phase_margin_w_rad_s"],
+            "phase_margin_target_deg": phase_margin_deg,
+            "kp": law.kp, "kd": law.kd, "notch_w_rad_s": law.w0_rad_s, "notch_width": width, "notch_depth": depth,
+            "file": str(path), "closed_loop": res}
+
+
+def run_notch(args) -> int:
+    res = design_notch_file(args.params, args.out, mode=args.mode, dt_s=args.dt_s, crossover_rad_s=args.crossover_rad_s,
+                            phase_margin_deg=args.phase_margin_deg, w0_rad_s=args.w0_rad_s, width=args.width,
+                            depth=args.depth, command_limit=args.command_limit, pd=args.pd)
+    if args.json:
+        print(dump_json(res))
+        return 0
+    cl = res["closed_loop"]
+    print(f"{'PD' if res['kd'] else 'P'} + notch for {res['params']} ({res['mode']}, dt {res['dt_s']:g} s): kp {res['kp']:.6g} per rad, "
+          f"kd {res['kd']:.6g} per rad/s, notch {res['notch_w_rad_s']:.4f} rad/s +-{100 * res['notch_width']:g} %")
+    print(f"  predicted: {cl['stability']}, phase margin {cl['phase_margin_deg']:.3g} deg at "
+          f"{cl['phase_margin_w_rad_s']:.4g} rad/s, gain margin {cl['gain_margin_db']:.3g} dB at "
+          f"{cl['gain_margin_w_rad_s']:.4g} rad/s, resonant peak {cl.get('resonant_peak_db', float('nan')):.2f} dB")
+    print(f"wrote {res['file']}")
     return 0

@@ -54,7 +54,8 @@ class SampledLoop:
         i = self.model.output_index(output)
         if self.model.D[i, 0] != 0.0:
             raise LawError(f"output {output!r} has feedthrough from the input; the sampled loop needs D = 0")
-        return np.concatenate([self.model.C[i], np.zeros(self.A.shape[0] - self.model.n_states)]), 0.0
+        c = self.model.sampled(self.dt_s).C[i]       # the plant's state with its delayed commands
+        return np.concatenate([c, np.zeros(self.A.shape[0] - c.size)]), 0.0
 
     @property
     def poles_z(self) -> np.ndarray:
@@ -78,9 +79,7 @@ class SampledLoop:
 
     def response(self, w_rad_s, output: str = "position[0]") -> np.ndarray:
         """Closed-loop response r -> output at z = exp(j w dt)."""
-        i = self.model.output_index(output)
-        c = np.concatenate([self.model.C[i], np.zeros(self.A.shape[0] - self.model.n_states)])
-        return _evaluate(self.A, self.B[:, 0], c, w_rad_s, self.dt_s)
+        return _evaluate(self.A, self.B[:, 0], self.output_row(output)[0], w_rad_s, self.dt_s)
 
     def loop_response(self, w_rad_s) -> np.ndarray:
         """L(exp(j w dt)) of the loop broken at the plant input (negative-feedback convention)."""
@@ -148,9 +147,11 @@ def _evaluate(A: np.ndarray, b: np.ndarray, c: np.ndarray, w_rad_s, dt_s: float,
     return out
 
 
-def _measurement_rows(model: ChainModel, names: tuple[str, ...]) -> tuple[np.ndarray, np.ndarray]:
-    n = model.n_states
-    Ey, Er = np.zeros((len(names), n)), np.zeros(len(names))
+def _measurement_rows(model: ChainModel, names: tuple[str, ...], C: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """Rows of the law's inputs over the plant state (``C``: the model's output rows, or those of
+    its sampled form with the delayed commands as states)."""
+    C = model.C if C is None else C
+    Ey, Er = np.zeros((len(names), C.shape[1])), np.zeros(len(names))
     for j, name in enumerate(names):
         if name.startswith("reference."):
             Er[j] = 1.0 if name == "reference.position" else 0.0
@@ -160,25 +161,27 @@ def _measurement_rows(model: ChainModel, names: tuple[str, ...]) -> tuple[np.nda
             raise LawError(f"signal {name!r} has feedthrough from the input; the sampled analysis needs D = 0")
         if name == "current" and not model.has_current:
             raise LawError("the law reads the motor current: the plant must be voltage-driven")
-        Ey[j] = model.C[i]
+        Ey[j] = C[i]
     return Ey, Er
 
 
 def sampled_loop(model: ChainModel, law: LinearLaw, dt_s: float, injection: str | Injection = "reference") -> SampledLoop:
-    """The lockstep closed loop of ``model`` and ``law`` at period dt_s, excited at ``injection``."""
+    """The lockstep closed loop of ``model`` and ``law`` at period dt_s, excited at ``injection``.
+    The plant is ``model.sampled(dt_s)``: the exact ZOH, and the parameter set's input delay
+    (``delay_s``) with the delayed commands as states (without a delay, x alone)."""
     inj = injection_point(injection)
-    d = model.discretize(dt_s)
+    d = model.sampled(dt_s)
     k = law.lti(dt_s)
-    Ey, Er = _measurement_rows(model, k.inputs)
-    n, nc = model.n_states, k.n_states
-    Bd = d.Bd.reshape(n, 1)
+    Ey, Er = _measurement_rows(model, k.inputs, d.C)
+    n, nc = d.A.shape[0], k.n_states
+    Bd = d.B.reshape(n, 1)
     A = np.zeros((n + nc, n + nc))
-    A[:n, :n] = d.Ad + Bd @ k.D @ Ey
+    A[:n, :n] = d.A + Bd @ k.D @ Ey
     A[:n, n:] = Bd @ k.C
     A[n:, :n] = k.B @ Ey
     A[n:, n:] = k.A
     AL = np.zeros((n + nc, n + nc))
-    AL[:n, :n] = d.Ad
+    AL[:n, :n] = d.A
     AL[n:, :n] = k.B @ Ey
     AL[n:, n:] = k.A
     BL = np.concatenate([Bd, np.zeros((nc, 1))])
@@ -193,7 +196,7 @@ def sampled_loop(model: ChainModel, law: LinearLaw, dt_s: float, injection: str 
         B = BL
         c_d = 0.0
         u_row = (c_row, 1.0)
-    c0 = np.concatenate([model.C[model.output_index("position[0]")], np.zeros(nc)])
+    c0 = np.concatenate([d.C[model.output_index("position[0]")], np.zeros(nc)])
     return SampledLoop(model, law, float(dt_s), A, B, c0, L, inj, (c_row, c_d), u_row)
 
 

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from torsion.errors import LawError
 from torsion.laws import _filters
 from torsion.laws.base import LawLTI, LinearLaw, check_gain, check_mode, series
 
@@ -34,3 +35,47 @@ class NotchLaw(LinearLaw):
     def _design(self, dt_s: float) -> LawLTI:
         f = _filters.notch(self.w0_rad_s, self.width, self.depth, dt_s)
         return series(f, np.array([[self.kp, -self.kp] + ([self.kd, -self.kd] if self.kd else [])]), self.needs, dt_s)
+
+
+def design_notch(model, dt_s: float, *, crossover_rad_s: float, phase_margin_deg: float = 45.0,
+                 w0_rad_s: float | None = None, width: float = 0.04, depth: float = 0.0,
+                 velocity: bool = False) -> NotchLaw:
+    """PD + notch for a plant model (``model.input`` is the command): notch at w0 (default the
+    model's w_r, its first flexible mode), and the loop L = N(z) (kp P_th + kd P_w) broken at the
+    plant input (P_th, P_w: the sampled responses of th_a and th_a' to the command, with the ZOH
+    and the set's delay) crossing 0 dB with the phase margin asked.
+
+    ``velocity=False`` (P + notch, kd = 0: the law then needs no velocity reference): the
+    crossover is the highest frequency up to ``crossover_rad_s`` where P alone has the margin,
+    kp = 1 / |N P_th| there. ``velocity=True``: the crossover is ``crossover_rad_s`` and
+
+        kp a + kd b = exp(j (-180 + PM) deg),   a = N P_th(w_c),  b = N P_w(w_c)
+
+    one complex equation for the two real gains. Raises LawError when no gains give the margin."""
+    w0 = float(w0_rad_s if w0_rad_s else model.modal_frequencies_rad_s()[1])
+    plant = model.sampled(dt_s)
+    filt = [np.atleast_2d(np.asarray(x, float)) for x in _filters.notch(w0, width, depth, dt_s)]
+
+    def loop_parts(w):
+        z = np.exp(1j * w * dt_s)
+        fa, fb, fc, fd = filt
+        n = complex((fc @ np.linalg.solve(z * np.eye(fa.shape[0]) - fa, fb) + fd)[0, 0])
+        return (n * plant.response([w], model.output_index("position[0]"))[0],
+                n * plant.response([w], model.output_index("velocity[0]"))[0])
+
+    def margin(a):
+        return (180.0 + np.degrees(np.angle(a))) % 360.0
+    if not velocity:
+        for wc in np.geomspace(crossover_rad_s, crossover_rad_s / 100, 400):
+            a, _ = loop_parts(wc)
+            if phase_margin_deg <= margin(a) < 180.0:
+                return NotchLaw(kp=1.0 / abs(a), w0_rad_s=w0, width=width, depth=depth, mode=model.input)
+        raise LawError(f"P + notch has {phase_margin_deg:g} deg of phase margin nowhere below {crossover_rad_s:g} rad/s "
+                       f"(a torque-driven plant is a double integrator): add velocity feedback (PD)")
+    a, b = loop_parts(crossover_rad_s)
+    t = np.exp(1j * np.radians(-180.0 + phase_margin_deg))
+    kp, kd = np.linalg.solve(np.array([[a.real, b.real], [a.imag, b.imag]]), np.array([t.real, t.imag]))
+    if kp <= 0 or kd < 0:
+        raise LawError(f"no PD gains give {phase_margin_deg:g} deg of phase margin at {crossover_rad_s:g} rad/s "
+                       f"(kp {kp:.3g}, kd {kd:.3g}): choose another crossover")
+    return NotchLaw(kp=float(kp), w0_rad_s=w0, width=width, depth=depth, mode=model.input, kd=float(kd))

@@ -23,6 +23,11 @@ velocities, accelerations, the motor current (NaN without motor electrics),
 the terminal voltage applied over the last step (NaN for a torque input; V =
 duty x supply for a duty input) and the drive torque.
 
+A parameter set with an input delay (``delay_s``) is stepped on its sampled form
+(``ChainModel.sampled``: the exact ZOH with the delayed inputs as states, the
+modified z-transform), so u acts on the plant ``delay_s`` after it is held; the
+measurement's feedthrough and voltage are then those of the input acting.
+
 Because the model is linear and the input held, one exact ZOH step of
 ``control_period_s`` equals any number of ZOH sub-steps of
 ``integration_step_s``; the sub-step only sets the granularity of
@@ -57,6 +62,8 @@ class PlantSim:
         self.x = np.zeros(model.n_states)
         self.u = 0.0
         self.k = 0
+        self._delayed = model.sampled(self.T) if model.delay_s else None
+        self._past = np.zeros(0 if self._delayed is None else self._delayed.A.shape[0] - model.n_states)
         self.enabled = True
         self._electrical = 2 * self.m        # first electrical state (current, drive lag), if any
         mot = model.params.motor
@@ -85,6 +92,9 @@ class PlantSim:
 
     def advance(self, n: int) -> None:
         """n steps with the held input (see the module docstring)."""
+        if self._delayed is not None:
+            self._advance_delayed(n)
+            return
         Ad, Bd, x, u = self.d.Ad, self.d.Bd, self.x, self.u
         if self.enabled:
             for _ in range(n):
@@ -97,8 +107,27 @@ class PlantSim:
         self.x = x
         self.k += n
 
+    def _advance_delayed(self, n: int) -> None:
+        s, nx = self._delayed, self.model.n_states
+        z = np.concatenate([self.x, self._past])
+        u = self.u if self.enabled else 0.0
+        for _ in range(n):
+            z = s.A @ z + s.B * u
+            if not self.enabled:           # open bridge: nothing queued reaches the plant
+                z[self._electrical:nx] = 0.0
+                z[nx:] = 0.0
+        self.x, self._past = z[:nx], z[nx:]
+        self.k += n
+
+    @property
+    def acting(self) -> float:
+        """The input acting on the plant at sample k (u, or with a delay the queued one)."""
+        return float(self._past[-1]) if self._past.size else self.u
+
     def substates(self, u: float) -> np.ndarray:
         """The states at the integration sub-steps of the next period (not advancing)."""
+        if self._delayed is not None:
+            raise ParameterError("substates of a plant with an input delay (delay_s) are not available")
         sub = PlantSim(self.model, self.h)
         sub.x, sub.enabled = self.x, self.enabled
         out = []
@@ -110,11 +139,12 @@ class PlantSim:
     def reset(self) -> None:
         self.x = np.zeros(self.model.n_states)
         self.u, self.k = 0.0, 0
+        self._past = np.zeros_like(self._past)
 
     # --- what it measures ------------------------------------------------------
     def outputs(self) -> np.ndarray:
         """y_k = C x_k + D u (accelerations and torque with the input held over the last step)."""
-        return self.model.C @ self.x + self.model.D[:, 0] * self.u
+        return self.model.C @ self.x + self.model.D[:, 0] * self.acting
 
     def measurement(self) -> Measurement:
         """The plant's signals at sample k (see the module docstring)."""
@@ -122,7 +152,7 @@ class PlantSim:
         m = self.m
         return Measurement(y[:m], y[m:2 * m], y[2 * m:3 * m],
                            float(y[3 * m]) if self.model.has_current else math.nan,
-                           self.u * self._volts_per_unit, float(y[3 * m + 1]))
+                           self.acting * self._volts_per_unit, float(y[3 * m + 1]))
 
     def split(self, y: np.ndarray) -> dict:
         m = self.m

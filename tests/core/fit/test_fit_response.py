@@ -76,3 +76,44 @@ def test_delay_is_a_parameter_key():
     assert "delay_s" not in to_mapping(load("lofaro2008"))
     with pytest.raises(ParameterError, match="delay_s"):
         from_mapping({**m, "delay_s": -1.0})
+
+
+def test_plant_sim_applies_the_delay(duty_model):
+    """PlantSim of a delayed set at dt equals the undelayed plant stepped 20x finer with the
+    commands shifted by the delay (held over [t_k + tau, t_(k+1) + tau)), sample for sample."""
+    from torsion.sim import PlantSim
+    dt, sub, lag = 4e-3, 20, 23                 # tau = 23 x 0.2 ms = 4.6 ms (1 sample + 3 fine steps)
+    fast = PlantSim(duty_model, dt / sub)
+    slow = PlantSim(delayed(duty_model, lag * dt / sub), dt)
+    u = np.sin(np.arange(200) * 0.37) * 0.1
+    for k in range(u.size):
+        assert abs(slow.measurement().position[0] - fast.measurement().position[0]) < 1e-12 + 1e-9 * abs(
+            fast.measurement().position[0]), k
+        slow.step(u[k])
+        for j in range(sub):
+            i_cmd = (k * sub + j - lag) // sub
+            fast.step(u[i_cmd] if i_cmd >= 0 else 0.0)
+    assert slow.measurement().voltage == pytest.approx(u[(u.size * sub - lag) // sub] * duty_model.params.motor.supply_voltage)
+
+
+@pytest.mark.parametrize("delay_s", [4e-3, 2.6e-3])
+def test_closed_loop_of_a_delayed_plant(duty_model, delay_s):
+    """torsion closed-loop's sampled loop of a set with delay_s, against python-control: the plant
+    z^-1-delayed (one whole sample) / its modified-z response (fractional), closed around the law's
+    LTI, T = P K_r / (1 - P K_y), evaluated at z = exp(j w dt)."""
+    import control
+    from torsion.laws.closed_loop import sampled_loop
+    from torsion.laws.notch import NotchLaw
+    dt = 4e-3
+    law = NotchLaw(kp=0.02, w0_rad_s=201.4, mode="duty")
+    loop = sampled_loop(delayed(duty_model, delay_s), law, dt)
+    w = np.logspace(0.5, 2.7, 30)
+    P = sampled_response(delayed(duty_model, delay_s), w, dt)
+    k = law.lti(dt)
+    K = control.ss(k.A, k.B, k.C, k.D, dt) if k.n_states else None
+    Kw = np.array([np.asarray(K(np.exp(1j * x * dt))).reshape(-1) for x in w])   # [from reference, from th_a]
+    T = P * Kw[:, 0] / (1 - P * Kw[:, 1])
+    assert np.max(np.abs(loop.response(w) / T - 1)) < 1e-8
+    if delay_s == 4e-3:     # one whole sample: the plain ZOH plant times z^-1
+        P1 = model_response(duty_model, w, dt_s=dt) * np.exp(-1j * w * dt)
+        assert np.max(np.abs(P / P1 - 1)) < 1e-9
