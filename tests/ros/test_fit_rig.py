@@ -15,7 +15,7 @@ import time
 
 import pytest
 
-pytestmark = pytest.mark.ros
+pytestmark = [pytest.mark.ros, pytest.mark.long]
 
 from torsion.cli import main  # noqa: E402
 from torsion.model import ChainModel  # noqa: E402
@@ -35,42 +35,61 @@ def _ros(**params) -> list[str]:
     return out
 
 
+def renice(pid: int, nice: int) -> None:
+    """Every thread of a process at this niceness (as a control PC runs its loop ahead of other work)."""
+    import os
+    from pathlib import Path
+    for task in Path(f"/proc/{pid}/task").iterdir():
+        try:
+            os.setpriority(os.PRIO_PROCESS, int(task.name), nice)
+        except OSError:
+            pass
+
+
 def test_fit_finds_the_hidden_drive_pole_and_the_resonances(spawn, tmp_path, capsys):
     emu = EmulatorProcess("--encoder-baud", str(ENC_BAUD), "--drive-baud", str(DRIVE_BAUD),
                           "--drive-pole-rad-s", str(POLE_RAD_S), folder=tmp_path / "emu").__enter__()
-    bag, res_file = tmp_path / "sweep", tmp_path / "online.json"
+    bags = []
     t0 = time.monotonic()
     try:
         info = emu.info
         drv = spawn("torsion_rig_driver", "driver", ros_args=_ros(
             motor_port=info["motor_encoder"], load_port=info["load_encoder"], drive_port=info["drive"],
             encoder_baud=ENC_BAUD, drive_baud=DRIVE_BAUD, period_s=PERIOD_S, command_timeout_s=1.0, rt_priority=5))
-        rec = spawn("torsion_control", "recorder", ros_args=_ros(bag=str(bag), topics=TOPICS))
-        an = spawn("torsion_control", "analyzer", ros_args=_ros(
-            injection="plant_input", input="duty", timebase="stamps", control_period_s=PERIOD_S,
-            w_min_rad_s=20.0, w_max_rad_s=400.0, points_per_decade=20.0, amplitude_schedule="20:0.03,100:0.05,400:0.1",
-            settle_s=0.5, settle_periods=2.0, measure_periods=8, refine="false",
-            params="lofaro2008", loop_w_rad_s=60.0, loop_zeta=1.0, command_limit=0.5, result_file=str(res_file),
-            wait_subscribers=1, start_delay_s=0.5))
-        assert wait_for(lambda: an.poll() is not None, 240), spawn.log(an)[-3000:] + spawn.log(drv)[-2000:]
-        assert an.returncode == 0, spawn.log(an)[-3000:]
-        time.sleep(0.3)
-        spawn.stop(rec)
+        # two bands: below w_ar a few periods per point; above it many (the host's sample-time
+        # jitter is a position error of w x jitter: averaged over more periods there)
+        for name, lo, hi, periods in (("low", 20.0, 110.0, 6), ("high", 110.0, 400.0, 40)):
+            bag, res_file = tmp_path / name, tmp_path / f"{name}.json"
+            rec = spawn("torsion_control", "recorder", ros_args=_ros(bag=str(bag), topics=TOPICS))
+            an = spawn("torsion_control", "analyzer", ros_args=_ros(
+                injection="plant_input", input="duty", timebase="stamps", control_period_s=PERIOD_S,
+                w_min_rad_s=lo, w_max_rad_s=hi, points_per_decade=20.0, amplitude_schedule="20:0.03,100:0.05,400:0.1",
+                settle_s=0.5, settle_periods=2.0, measure_periods=periods, refine="false", params="lofaro2008",
+                loop_w_rad_s=30.0, loop_zeta=1.0, command_limit=0.5, result_file=str(res_file), wait_subscribers=1,
+                start_delay_s=0.5))
+            time.sleep(1.0)
+            for proc in (drv, an):
+                renice(proc.pid, -10)
+            assert wait_for(lambda: an.poll() is not None, 240), spawn.log(an)[-3000:] + spawn.log(drv)[-2000:]
+            assert an.returncode == 0, spawn.log(an)[-3000:]
+            time.sleep(0.3)
+            spawn.stop(rec)
+            online = json.loads(res_file.read_text())
+            assert online["status"] == "complete", online["reason"]
+            bags.append(bag)
         spawn.stop(drv)
     finally:
         emu.__exit__(None, None, None)
     sweep_s = time.monotonic() - t0
-    online = json.loads(res_file.read_text())
-    assert online["status"] == "complete", online["reason"]
     out = tmp_path / "fit"
-    assert main(["fit", str(bag), "--structure", "two-inertia", "--input", "duty", "--motor", "lofaro2008",
+    assert main(["fit", *map(str, bags), "--structure", "two-inertia", "--input", "duty", "--motor", "lofaro2008",
                  "--drive-pole", "--delay", "--out", str(out), "--json"]) == 0
     doc = json.loads(capsys.readouterr().out)
     truth = ChainModel(load("lofaro2008"))
     pole = doc["drive_pole_rad_s"]
     print(f"sweep {sweep_s:.0f} s, {doc['points']} points: pole {pole:.2f} +- {doc['std']['motor']['drive_pole_rad_s']:.2f} "
           f"rad/s, delay {doc['delay_s'] * 1e3:.2f} ms, w_ar {doc['w_ar_rad_s']:.3f} (truth {truth.w_ar_rad_s:.3f}), "
-          f"w_r {doc['w_r_rad_s']:.3f} (truth {truth.w_r_rad_s:.3f}) rad/s, residual {doc['residual_gain_db_rms']:.3f} dB "
+          f"w_r {doc['w_r_rad_s']:.3f} +- {doc['w_r_std_rad_s']:.3f} (truth {truth.w_r_rad_s:.3f}) rad/s, residual {doc['residual_gain_db_rms']:.3f} dB "
           f"{doc['residual_phase_deg_rms']:.2f} deg")
     assert doc["converged"]
     assert abs(pole / POLE_RAD_S - 1) < 0.05

@@ -1,6 +1,7 @@
 """``torsion fit SOURCE --structure STRUCT``: identify the drive's physical parameters from a sweep.
 
     torsion fit bags/open_loop --structure two-inertia --out out/fit
+    torsion fit low/bag high/bag --structure two-inertia --input duty --motor lofaro2008 --drive-pole --delay
     torsion fit rig/bode.json --structure two-inertia --input duty --motor lofaro2008 --drive-pole --delay
 
 SOURCE is a bag folder (recomputed from its raw signals as ``torsion bode``
@@ -32,7 +33,8 @@ from torsion.cli._common import dump_json
 def add_parser(sub) -> None:
     p = sub.add_parser("fit", help="fit a two-inertia / chain model (and drive pole, delay) to a measured response",
                        description=__doc__.split("\n\n")[1])
-    p.add_argument("source", help="bag folder (or .mcap) of a sweep, or a bode.json")
+    p.add_argument("source", nargs="+", help="bag folder (or .mcap) of a sweep, or a bode.json; several: their "
+                   "points together (one plant, one input; e.g. a low band and a high band)")
     p.add_argument("--structure", required=True, help="two-inertia | chain:M (M inertias)")
     p.add_argument("--input", choices=("torque", "voltage", "duty"),
                    help="plant input of the data (default: the data's, else torque)")
@@ -68,12 +70,13 @@ def prepare(args):
     """Data, space, units and fixed values from the command line (errors name what is wrong)."""
     from torsion import params as params_mod
     from torsion.fit import FitError, Space, load, parse_structure
+    from torsion.fit.data import merge
     from torsion.fit.space import MOTOR_KEYS
     m = parse_structure(args.structure)
-    data = load(args.source)
+    data = merge([load(s) for s in args.source])
     inp = args.input or data.input or "torque"
     if args.input and data.input and args.input != data.input:
-        raise FitError(f"--input {args.input} but {args.source} was swept with {data.input} input")
+        raise FitError(f"--input {args.input} but {data.source} was swept with {data.input} input")
     if args.drive_pole and inp == "torque":
         raise FitError("--drive-pole needs --input voltage or duty: the parameter file keeps the drive pole in the "
                        "motor electrics")
@@ -96,9 +99,9 @@ def prepare(args):
             raise FitError(f"--input {inp} needs the motor electrics, which the response cannot separate from the "
                            f"inertias: give --motor SET or --fix for {', '.join(missing)}")
     if units is None:
-        raise FitError(f"{args.source} does not say its units: give --units SI or --units oz-in")
+        raise FitError(f"{data.source} does not say its units: give --units SI or --units oz-in")
     if data.units and args.units and args.units != data.units:
-        raise FitError(f"--units {args.units} but {args.source} is in {data.units}")
+        raise FitError(f"--units {args.units} but {data.source} is in {data.units}")
     return data, space, units, fixed
 
 
@@ -107,7 +110,7 @@ def run(args) -> int:
     from torsion.fit.report import summary, write_outputs
     data, space, units, fixed = prepare(args)
     res = fit(data, space, units=units, fixed=fixed, free_extra=tuple(args.free))
-    src = Path(args.source)
+    src = Path(args.source[0])
     out = Path(args.out) if args.out else (src if src.is_dir() else src.parent) / "fit"
     files = write_outputs(res, out)
     if args.json:

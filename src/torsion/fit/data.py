@@ -81,10 +81,8 @@ def from_points(w, gain_db, phase_deg, *, coherence=None, quality_db=None, dt_s=
         raise FitError(f"{source}: dt_s must be > 0 and finite, got {dt_s!r}")
     if dt_s is not None and np.any(w[ok] >= math.pi / dt_s):
         raise FitError(f"{source}: points at or above Nyquist pi/dt_s = {math.pi / dt_s:.4g} rad/s")
-    order = np.argsort(w[ok])
+    order = np.argsort(w[ok], kind="stable")      # repeated frequencies are repeated measurements
     w, g, p, coh, q = (a[ok][order] for a in (w, g, p, coh, q))
-    if np.any(np.diff(w) <= 0):
-        raise FitError(f"{source}: two points at the same frequency")
     G = 10 ** (g / 20) * np.exp(1j * np.radians(p))
     c = np.where(np.isfinite(coh), np.clip(coh, 1e-6, 1.0), 1.0)
     var = SIGMA_FLOOR ** 2 + np.where(np.isfinite(q), 10 ** (-np.clip(q, -300, 300) / 10), 0.0) + (1 - c) / c
@@ -112,6 +110,38 @@ def load(source: str | Path) -> FrequencyData:
     except (UnicodeDecodeError, json.JSONDecodeError) as err:
         raise FitError(f"{source}: not a JSON file ({err})") from None
     return from_json(doc, source=str(source))
+
+
+def merge(parts: list[FrequencyData]) -> FrequencyData:
+    """Several measurements of one plant as one data set (e.g. a survey and a zoom on the resonances,
+    or a low band with few periods and a high band with many): the same input, output and units,
+    sample periods within 2 % (their point-weighted mean is the model's ZOH period)."""
+    if len(parts) == 1:
+        return parts[0]
+    first = parts[0]
+    for d in parts[1:]:
+        for key in ("input", "output", "units"):
+            a, b = getattr(first, key), getattr(d, key)
+            if a and b and a != b:
+                raise FitError(f"{d.source}: {key} {b!r} differs from {first.source}'s {a!r}: one fit takes one plant "
+                               f"measured one way")
+    dts = [d.dt_s for d in parts]
+    if any(x is None for x in dts) and not all(x is None for x in dts):
+        raise FitError("some sources give dt_s and some do not: cannot tell the sample period of the model")
+    dt = None
+    if dts[0] is not None:
+        n = np.array([d.w_rad_s.size for d in parts], float)
+        dt = float(np.sum(n * np.array(dts)) / n.sum())
+        if max(dts) / min(dts) > 1.02:
+            raise FitError(f"the sources' sample periods {[f'{x:.6g}' for x in dts]} s differ by more than 2 %: "
+                           f"one ZOH model cannot fit them")
+    cat = lambda k: np.concatenate([getattr(d, k) for d in parts])  # noqa: E731
+    w = cat("w_rad_s")
+    order = np.argsort(w, kind="stable")
+    pick = lambda k: next((getattr(d, k) for d in parts if getattr(d, k)), None)  # noqa: E731
+    return FrequencyData(w[order], cat("response")[order], cat("sigma")[order], cat("coherence")[order], dt,
+                         pick("input"), first.output, pick("units"), " + ".join(d.source for d in parts),
+                         sum(d.dropped for d in parts))
 
 
 def from_json(doc, *, source: str = "bode.json") -> FrequencyData:
@@ -161,4 +191,4 @@ def _from_bag(path: Path) -> FrequencyData:
                        dt_s=res["dt_s"], input=mode, output=res["output"], units=units or None, source=str(path))
 
 
-__all__ = ["FrequencyData", "from_points", "from_json", "load", "SIGMA_FLOOR"]
+__all__ = ["FrequencyData", "from_points", "from_json", "load", "merge", "SIGMA_FLOOR"]

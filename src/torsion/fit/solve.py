@@ -8,7 +8,8 @@ with G_model the sampled response of :mod:`torsion.fit.response` (ZOH at the
 data's dt_s, the drive pole and delay when fitted) and sigma_i from the
 coherence / quality (:mod:`torsion.fit.data`). The solver is
 ``scipy.optimize.least_squares`` (trust-region reflective, bounds keep inertias,
-stiffnesses, the pole and the electrics > 0 and dampings and the delay >= 0),
+stiffnesses, the pole and the electrics > 0, dampings >= 0 and the delay in
+[0, 2 pi / w_max]: beyond a turn of phase at the top frequency a delay is ambiguous),
 over the free parameters divided by their starting values. A second pass
 reweights the gain and phase parts by their own residual scatter (a feasible
 generalized least squares: e.g. 0.1 dB of gain noise beside 1 deg of phase noise).
@@ -172,11 +173,13 @@ def _fit(data: FrequencyData, space: Space, *, units: str, fixed: Mapping[str, f
     prob = Problem(data, space, units, {k: v for k, v in fixed.items() if k not in free}, free)
     v0 = start_values(prob, {k: fixed[k] for k in extra})
     prob.fixed = {k: v for k, v in v0.items() if k not in free}
-    prob.scale = np.array([abs(v0[k]) or 1.0 for k in free])
-    x0 = np.ones(len(free))
+    typical = {DELAY: data.dt_s or 1e-3}          # the scale of a parameter that starts at 0
+    prob.scale = np.array([abs(v0[k]) or typical.get(k, 1e-6) for k in free])
+    x0 = np.array([v0[k] for k in free]) / prob.scale
     lb = np.array([0.0 if _nonneg(space, k) else _POSITIVE_FLOOR for k in free])
+    ub = np.array([max_delay_s(data) / prob.scale[i] if k == DELAY else np.inf for i, k in enumerate(free)])
     _check_rank(scipy.optimize.approx_fprime(x0, prob.residual, 1e-6), free, "at the starting values")
-    res = scipy.optimize.least_squares(prob.residual, x0, bounds=(lb, np.inf), method="trf", x_scale="jac",
+    res = scipy.optimize.least_squares(prob.residual, x0, bounds=(lb, ub), method="trf", x_scale="jac",
                                        max_nfev=max_nfev, xtol=1e-12, ftol=1e-12, gtol=1e-12)
     nfev = res.nfev
     if res.status > 0:
@@ -184,7 +187,7 @@ def _fit(data: FrequencyData, space: Space, *, units: str, fixed: Mapping[str, f
         ng = data.w_rad_s.size
         prob.part_scale = (max(float(np.sqrt(np.mean(r[:ng] ** 2))), 1e-9),
                            max(float(np.sqrt(np.mean(r[ng:] ** 2))), 1e-9))
-        res = scipy.optimize.least_squares(prob.residual, res.x, bounds=(lb, np.inf), method="trf", x_scale="jac",
+        res = scipy.optimize.least_squares(prob.residual, res.x, bounds=(lb, ub), method="trf", x_scale="jac",
                                            max_nfev=max_nfev, xtol=1e-12, ftol=1e-12, gtol=1e-12)
         nfev += res.nfev
     if res.status <= 0:
@@ -192,6 +195,7 @@ def _fit(data: FrequencyData, space: Space, *, units: str, fixed: Mapping[str, f
                        f"the features of the structure, or some parameters are poorly determined (--fix them)")
     _check_rank(res.jac, free, "at the solution")
     values = prob.values(res.x)
+    _check_features_in_band(space, values, units, data)
     dof = max(2 * n - len(free), 1)
     s2 = float(res.fun @ res.fun) / dof
     cov = np.linalg.pinv(res.jac.T @ res.jac) * s2
@@ -205,6 +209,27 @@ def _fit(data: FrequencyData, space: Space, *, units: str, fixed: Mapping[str, f
                      residual_gain_db_rms=float(np.sqrt(np.mean((e.real * 20 / math.log(10)) ** 2))),
                      residual_phase_deg_rms=float(np.sqrt(np.mean(np.degrees(e.imag) ** 2))), poorly_determined=poor,
                      cov=cov * np.outer(prob.scale, prob.scale))
+
+
+def _check_features_in_band(space: Space, values, units: str, data: FrequencyData) -> None:
+    """The fitted antiresonances and resonances must lie where the data are (within a factor 1.5 of the
+    band): a fit that moved one outside has no data holding it."""
+    mdl = ChainModel(space.drive_params(values, units))
+    lam = np.linalg.eigvals(np.linalg.solve(mdl.J[1:, 1:], mdl.K[1:, 1:])).real
+    lo, hi = data.w_rad_s[0] / 1.5, data.w_rad_s[-1] * 1.5
+    for kind, ws in (("antiresonance", np.sqrt(np.sort(np.clip(lam, 0, None)))),
+                     ("resonance", mdl.modal_frequencies_rad_s()[1:])):
+        out = [w for w in ws if not lo <= w <= hi]
+        if out:
+            raise FitError(f"the fit put a{'n' if kind[0] == 'a' else ''} {kind} at {out[0]:.4g} rad/s, outside the band "
+                           f"{data.w_rad_s[0]:.4g}..{data.w_rad_s[-1]:.4g} rad/s: the data do not hold it (too noisy, "
+                           f"or the structure does not fit them)")
+
+
+def max_delay_s(data: FrequencyData) -> float:
+    """The largest delay a fit considers: one turn of phase at the top frequency (beyond it the
+    data cannot tell a delay from one a whole turn shorter)."""
+    return 2 * math.pi / float(data.w_rad_s[-1])
 
 
 def _nonneg(space: Space, name: str) -> bool:
@@ -257,7 +282,8 @@ def start_values(prob: Problem, given: Mapping[str, float] | None = None) -> dic
                 v = cands[int(np.argmin(costs))]
                 if space.delay and DELAY not in user:
                     g_mod = predict(space, v, prob.units, d.w_rad_s, d.dt_s, d.output)
-                    v[DELAY] = max(0.0, v[DELAY] + initial.phase_slope_delay(d.w_rad_s, d.response, g_mod, d.sigma))
+                    v[DELAY] = float(np.clip(v[DELAY] + initial.phase_slope_delay(d.w_rad_s, d.response, g_mod, d.sigma),
+                                             0.0, 0.5 * max_delay_s(d)))
         except FitError as err:
             last_err = err
             continue
