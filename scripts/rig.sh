@@ -48,6 +48,7 @@ done
 # shellcheck disable=SC1091
 . "$ROOT/scripts/env.sh" >/dev/null
 LOG_DIR=${LOG_DIR:-$(mktemp -d /tmp/rig.XXXX)}
+mkdir -p "$LOG_DIR"
 LIB="$ROOT/install"
 pids=()
 # stop in reverse order (analyzer, controller, driver, then the emulator), so the driver
