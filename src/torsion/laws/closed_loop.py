@@ -11,9 +11,11 @@ at the reference (``injection="reference"``, u = c):
 or added to the command (``"plant_input"``, ``"controller_output"``: u = c + r,
 the law's reference 0): the same A, B = [Bd; 0]. Only ``reference.position``
 is driven by r; the law's other reference inputs (velocity, acceleration) are
-held at 0. The rows of the controller's command c and of the plant command u
-over [x; xc; r] give any signal of the loop (the response pair of the
-injection, :class:`torsion.sim.Injection`). This is the one assembly of a
+held at 0, unless ``response(..., derivatives=True)`` drives them with r's
+exact derivatives (the analyzer's reference injection). The rows of the
+controller's command c and of the plant command u over [x; xc; r] give any
+signal of the loop (the response pair of the injection,
+:class:`torsion.sim.Injection`). This is the one assembly of a
 closed loop: the block simulation of sweeps (``torsion.fr.blocksim``) runs it,
 and the analyzer's weak loop of an open-loop sweep is a static law here too
 (``torsion.fr.loop.StabilizingLoop.lti``).
@@ -48,6 +50,7 @@ class SampledLoop:
     injection: Injection             # where r enters
     controller_row: tuple[np.ndarray, float]   # c = row . [x; xc] + d r
     command_row: tuple[np.ndarray, float]      # u = row . [x; xc] + d r
+    B_derivatives: np.ndarray | None = None    # reference injection: the input columns of r' and r''
 
     def output_row(self, output: str = "position[0]") -> tuple[np.ndarray, float]:
         """y = row . [x; xc] (+ 0 r) for a plant output without feedthrough."""
@@ -77,9 +80,23 @@ class SampledLoop:
         r = float(np.max(np.abs(self.poles_z)))
         return "stable" if r < 1.0 - 1e-9 else ("marginal" if r <= 1.0 + 1e-9 else "unstable")
 
-    def response(self, w_rad_s, output: str = "position[0]") -> np.ndarray:
-        """Closed-loop response r -> output at z = exp(j w dt)."""
-        return _evaluate(self.A, self.B[:, 0], self.output_row(output)[0], w_rad_s, self.dt_s)
+    def response(self, w_rad_s, output: str = "position[0]", *, derivatives: bool = False) -> np.ndarray:
+        """Closed-loop response r -> output at z = exp(j w dt).
+
+        ``derivatives``: the reference carries its exact derivatives r' = j w r and r'' = -w^2 r
+        at every sample, as the analyzer's reference injection sends them (a sine and its
+        analytic rate and acceleration); without, only reference.position is driven.
+        """
+        c = self.output_row(output)[0]
+        out = _evaluate(self.A, self.B[:, 0], c, w_rad_s, self.dt_s)
+        if derivatives and self.B_derivatives is not None:
+            w = np.atleast_1d(np.asarray(w_rad_s, float))
+            bv, ba = self.B_derivatives[:, 0], self.B_derivatives[:, 1]
+            if np.any(bv):
+                out = out + 1j * w * _evaluate(self.A, bv, c, w, self.dt_s)
+            if np.any(ba):
+                out = out - w * w * _evaluate(self.A, ba, c, w, self.dt_s)
+        return out
 
     def loop_response(self, w_rad_s) -> np.ndarray:
         """L(exp(j w dt)) of the loop broken at the plant input (negative-feedback convention)."""
@@ -188,8 +205,11 @@ def sampled_loop(model: ChainModel, law: LinearLaw, dt_s: float, injection: str 
     CL = -np.concatenate([k.D @ Ey, k.C], axis=1)
     L = control.ss(AL, BL, CL, np.zeros((1, 1)), dt_s)
     c_row = np.concatenate([k.D @ Ey, k.C], axis=1)[0]
+    B_der = None
     if inj.drives_reference:
         B = np.concatenate([Bd @ k.D @ Er[:, None], k.B @ Er[:, None]])
+        Erd = np.array([[1.0 * (nm == f"reference.{q}") for q in ("velocity", "acceleration")] for nm in k.inputs])
+        B_der = np.concatenate([Bd @ k.D @ Erd, k.B @ Erd]) if Erd.size else None
         c_d = float((k.D @ Er)[0])
         u_row = (c_row, c_d)
     else:
@@ -197,7 +217,7 @@ def sampled_loop(model: ChainModel, law: LinearLaw, dt_s: float, injection: str 
         c_d = 0.0
         u_row = (c_row, 1.0)
     c0 = np.concatenate([d.C[model.output_index("position[0]")], np.zeros(nc)])
-    return SampledLoop(model, law, float(dt_s), A, B, c0, L, inj, (c_row, c_d), u_row)
+    return SampledLoop(model, law, float(dt_s), A, B, c0, L, inj, (c_row, c_d), u_row, B_der)
 
 
 def continuous_loop_matrix(model: ChainModel, law: LinearLaw) -> tuple[np.ndarray, np.ndarray]:

@@ -31,6 +31,17 @@ dt -> 0, where it is the law above):
   sampled loop over b in [b_min, b_max]; phi_eff is reported in ``diagnostics``.
 
 Inside the boundary layer the tracking error is bounded by phi_eff / lambda_d.
+
+Small-signal linearization (:meth:`SMCLaw.linearized`): inside the boundary layer
+sat(s/phi_eff) = s/phi_eff, and as the signals go to zero Q -> Q0 = b_hat^-1 beta eta
+(|u_hat| -> 0, F -> 0), so the sampled law becomes the static linear law
+
+    u = ff + ((u_hat - ff) - (Q0 / phi_eff) s) / (1 + lambda_d dt / 2)
+
+whose sampled closed loop (torsion.laws.closed_loop) is the predicted closed loop of a
+small-amplitude sweep. At a finite amplitude the (beta - 1) |u_hat| term of Q adds
+switching gain that this prediction leaves out (at the main job's 0.01 rad on lofaro2008:
+0.25 dB of the TR dip at 141 rad/s).
 """
 from __future__ import annotations
 
@@ -40,7 +51,7 @@ import math
 import numpy as np
 
 from torsion.errors import LawError
-from torsion.laws.base import Law, check_dt, check_gain, check_mode
+from torsion.laws.base import Law, LawLTI, LinearLaw, check_dt, check_gain, check_mode, static_lti
 
 
 @dataclasses.dataclass(frozen=True)
@@ -117,3 +128,29 @@ class SMCLaw(Law):
         u = ff + ((u_hat - ff) - Q * sat) / sd.predict
         self.diagnostics = {"s": s, "phi_eff": phi_eff, "u_hat": u_hat, "Q": Q, "error_rad": -e}
         return u
+
+    def linearized(self) -> "SMCSmallSignal":
+        """The law inside its boundary layer, as the signals go to zero (see the module docstring)."""
+        return SMCSmallSignal(self)
+
+
+class SMCSmallSignal(LinearLaw):
+    """Static linear law: :class:`SMCLaw` with sat(s/phi_eff) = s/phi_eff and Q = Q0 = b_hat^-1 beta eta."""
+
+    name = "smc (small-signal, boundary layer)"
+    mode = "torque"
+
+    def __init__(self, law: SMCLaw) -> None:
+        super().__init__()
+        self.smc = law
+        self.needs = law.needs
+
+    def _design(self, dt_s: float) -> LawLTI:
+        law, sd = self.smc, self.smc.sampled(dt_s)
+        q0 = law.j_hat * law.beta * law.eta
+        k = q0 / max(law.phi, dt_s * q0 / law.j_hat / sd.reach_fraction)
+        L, P, jh = sd.lambda_d, sd.predict, law.j_hat
+        # u = jh (x_d'' + R_ave th') + (-jh L (th' - x_d') - k ((th' - x_d') + L (th - x_d))) / P
+        return static_lti({"reference.position": k * L / P, "reference.velocity": (jh * L + k) / P,
+                           "reference.acceleration": jh, "position[0]": -k * L / P,
+                           "velocity[0]": jh * law.r_ave - (jh * L + k) / P}, dt_s)
