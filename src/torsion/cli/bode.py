@@ -72,51 +72,7 @@ def analyse(bag: str, *, model_name: str | None = None, input: str | None = None
     res["missing"] = missing_figures(res)
     pts = res["points"]
     if model_name:
-        from torsion.fr.compare import compare, model_response
-        from torsion.model import ChainModel
-        from torsion.params import load
-        if input is None:
-            from torsion.bag import field_arrays
-            modes = field_arrays(bag, _topic(bag, "command"), ["mode"])["mode"] if _has(bag, "command") else []
-            input = INPUT_OF_MODE.get(int(modes[0]), "torque") if len(modes) else "torque"
-        params = load(model_name)
-        lin = None
-        if law:
-            from torsion.laws import LinearLaw, build_law, read_node_yaml
-            cfg = read_node_yaml(law)
-            cfg["params"] = model_name
-            lin = build_law(cfg)
-            input = lin.mode
-            if not isinstance(lin, LinearLaw):
-                lin = "nonlinear"
-        model = ChainModel(params, input)
-        w = np.array([p["w_rad_s"] for p in pts])
-        if lin == "nonlinear":
-            res["model_note"] = f"law in {law} is nonlinear: no analytic closed-loop model, plant drawn for reference"
-            lin = None
-        if lin is not None:
-            from torsion.laws.closed_loop import sampled_loop
-            sl = sampled_loop(model, lin, res["dt_s"])
-            resp_fn = lambda ww: sl.response(ww, output) * np.exp(-1j * ww * res["dt_s"] * delay_samples)  # noqa: E731
-        else:
-            resp_fn = lambda ww: model_response(model, ww, output=output, dt_s=res["dt_s"],  # noqa: E731
-                                                delay_samples=delay_samples)
-        if delay_s:
-            base_fn = resp_fn
-            resp_fn = lambda ww: base_fn(ww) * np.exp(-1j * np.asarray(ww, float) * delay_s)  # noqa: E731
-        mr = resp_fn(w)
-        c = compare(w, [p["gain_db"] for p in pts], [p["phase_deg"] for p in pts], mr)
-        mp = np.array([p["phase_deg"] for p in pts]) - c["phase_error_deg"]   # model phase on the measured branch
-        for p, g, ph, ge, pe in zip(pts, c["model_gain_db"], mp, c["gain_error_db"], c["phase_error_deg"]):
-            p.update(model_gain_db=float(g), model_phase_deg=float(ph), gain_error_db=float(ge),
-                     phase_error_deg=float(pe))
-        res["model"] = {"name": params.name + (f" + {lin.name} law ({law})" if lin is not None else ""),
-                        "closed_loop": lin is not None, "input": input, "output": output, "dt_s": res["dt_s"],
-                        "delay_samples": delay_samples, "delay_s": delay_s, "zoh": True}
-        if params.m == 2:
-            res["model"].update(w_ar_rad_s=model.w_ar_rad_s, w_r_rad_s=model.w_r_rad_s,
-                                peak_dip=model.peak_dip(output) if output == "position[0]" else None)
-        res["model_dense"] = _dense(resp_fn, w, pts) if pts else None
+        _model_columns(res, bag, model_name, input, output, law, delay_samples, delay_s)
     if online:
         import json
         on = json.loads(Path(online).read_text())
@@ -133,6 +89,69 @@ def analyse(bag: str, *, model_name: str | None = None, input: str | None = None
     return res
 
 
+def _model_columns(res: dict, bag: str, model_name: str, input: str | None, output: str, law: str | None,
+                   delay_samples: int, delay_s: float) -> None:
+    """What the points are compared with: the ZOH plant (open loop), or the predicted closed loop of
+    ``law`` (its sampled loop; SMC: linearized in its boundary layer), and the plant for reference."""
+    from torsion.fr.compare import compare, model_response
+    from torsion.model import ChainModel
+    from torsion.params import load
+    pts, dt, inj = res["points"], res["dt_s"], res["injection"]
+    if input is None:
+        from torsion.bag import field_arrays
+        modes = field_arrays(bag, _topic(bag, "command"), ["mode"])["mode"] if _has(bag, "command") else []
+        input = INPUT_OF_MODE.get(int(modes[0]), "torque") if len(modes) else "torque"
+    params = load(model_name)
+    pred, law_name, how = None, None, "ZOH plant"
+    if law:
+        from torsion.laws import LinearLaw, build_law, read_node_yaml
+        cfg = read_node_yaml(law)
+        cfg["params"] = model_name
+        built = build_law(cfg)
+        input, law_name = built.mode, built.name
+        if isinstance(built, LinearLaw):
+            pred, how = built, "sampled closed loop"
+        elif hasattr(built, "linearized"):
+            pred, how = built.linearized(), "sampled closed loop, the law linearized in its boundary layer"
+        else:
+            res["model_note"] = f"law {law_name} ({Path(law).name}) is nonlinear with no linearization: no prediction"
+    model = ChainModel(params, input)
+    delay = lambda ww: np.exp(-1j * np.asarray(ww, float) * (dt * delay_samples + delay_s))  # noqa: E731
+
+    def plant_fn(ww):
+        return model_response(model, ww, output=output, dt_s=dt) * delay(ww)
+    closed = inj != "plant_input"
+    if closed and pred is not None:
+        from torsion.laws.closed_loop import sampled_loop
+        sl = sampled_loop(model, pred, dt, injection=inj)
+        if inj == "controller_output":
+            resp_fn = lambda ww: sl.loop_response(ww) * delay(ww)  # noqa: E731
+        else:
+            resp_fn = lambda ww: sl.response(ww, output, derivatives=True) * delay(ww)  # noqa: E731
+    elif not closed:
+        resp_fn = plant_fn
+    else:
+        resp_fn = None
+        res.setdefault("model_note", "a closed-loop run without --law: no predicted closed loop to compare with; "
+                                     "the open-loop plant is drawn in its own panel, for reference")
+    w = np.array([p["w_rad_s"] for p in pts])
+    if resp_fn is not None and pts:
+        c = compare(w, [p["gain_db"] for p in pts], [p["phase_deg"] for p in pts], resp_fn(w))
+        mp = np.array([p["phase_deg"] for p in pts]) - c["phase_error_deg"]   # model phase on the measured branch
+        for p, g, ph, ge, pe in zip(pts, c["model_gain_db"], mp, c["gain_error_db"], c["phase_error_deg"]):
+            p.update(model_gain_db=float(g), model_phase_deg=float(ph), gain_error_db=float(ge),
+                     phase_error_deg=float(pe))
+    res["model"] = {"name": params.name + (f" + {law_name} law ({Path(law).name})" if law_name else ""),
+                    "closed_loop": closed and pred is not None, "prediction": how if resp_fn is not None else None,
+                    "input": input, "output": output, "dt_s": dt, "delay_samples": delay_samples,
+                    "delay_s": delay_s, "zoh": True, "units": params.units}
+    if params.m == 2:
+        res["model"].update(w_ar_rad_s=model.w_ar_rad_s, w_r_rad_s=model.w_r_rad_s,
+                            peak_dip=model.peak_dip(output) if output == "position[0]" else None)
+    res["model_dense"] = _dense(resp_fn, w, pts) if (pts and resp_fn is not None) else None
+    res["plant_dense"] = _dense(plant_fn, w, None) if (pts and closed) else None
+
+
 #: the resolution offline.recompute asks of an extremum (its neighbours within 1 %: a refined sweep)
 RESOLVED_WITHIN = 0.01
 
@@ -140,6 +159,8 @@ RESOLVED_WITHIN = 0.01
 def missing_figures(res: dict, min_prominence_db: float = 3.0) -> dict[str, str]:
     """Why w_ar, w_r or the peak-to-dip are not given: {"w_ar_rad_s": reason, ...} for each one that is nan."""
     from torsion.fr.refine import candidates
+    if res["injection"] != "plant_input":
+        return {}            # w_ar, w_r are the open loop's; a closed loop is judged against its prediction
     pts = res["points"]
     w = np.array([p["w_rad_s"] for p in pts])
     g = np.array([p["gain_db"] for p in pts])
@@ -166,8 +187,26 @@ def missing_figures(res: dict, min_prominence_db: float = 3.0) -> dict[str, str]
 
 
 def headline(res: dict) -> str:
-    """The one-line summary: figures where they exist, and why each missing one is missing."""
+    """The summary line: figures where they exist, and why each missing one is missing; for a closed
+    loop its gain and phase ranges and how far they are from the predicted closed loop."""
     n = len(res["points"])
+    if res["injection"] != "plant_input" and res["points"]:
+        g = np.array([p["gain_db"] for p in res["points"]])
+        ph = np.array([p["phase_deg"] for p in res["points"]])
+        text = (f"{n} points, {res['injection']} -> {res['output']}: gain {g.min():.3f} .. {g.max():.3f} dB, "
+                f"phase {ph.min():.2f} .. {ph.max():.2f} deg")
+        m = res.get("model") or {}
+        if "gain_error_db" in res["points"][0]:
+            ge = max(abs(p["gain_error_db"]) for p in res["points"])
+            pe = max(abs(p["phase_error_deg"]) for p in res["points"])
+            text += f"\n  against the predicted closed loop ({m.get('prediction')}): max |gain error| {ge:.3f} dB, " \
+                    f"max |phase error| {pe:.2f} deg"
+        elif res.get("model_note"):
+            text += f"\n  {res['model_note']}"
+        if res.get("unfinished"):
+            u = res["unfinished"]
+            text += f"\n  the recording ends inside point {u['point_index']} ({u['w_rad_s']:.4g} rad/s): the sweep did not finish"
+        return text
     miss = res.get("missing", {})
     parts, why = [], []
     for key, name, unit, fmt in (("w_ar_rad_s", "w_ar", "rad/s", "{:.3f}"), ("w_r_rad_s", "w_r", "rad/s", "{:.3f}"),
@@ -208,29 +247,48 @@ def _dense(resp_fn, w, pts):
     wd = np.union1d(np.logspace(math.log10(lo), math.log10(hi), 600), w)
     mr = resp_fn(wd)
     ph = np.degrees(np.unwrap(np.angle(mr)))
-    # put the dense phase on the measured branch at the lowest point
-    i0 = int(np.argmin(np.abs(wd - pts[0]["w_rad_s"])))
-    ph += 360.0 * round((pts[0]["model_phase_deg"] - ph[i0]) / 360.0)
+    if pts:      # put the dense phase on the measured branch at the lowest point
+        i0 = int(np.argmin(np.abs(wd - pts[0]["w_rad_s"])))
+        ph += 360.0 * round((pts[0]["model_phase_deg"] - ph[i0]) / 360.0)
     return {"w_rad_s": wd, "gain_db": 20 * np.log10(np.abs(mr)), "phase_deg": ph}
 
 
+def _input_unit(input: str, units: str) -> str:
+    """Unit of a plant input: torque in the parameter set's system, V, or duty (1 = 100 %)."""
+    return {"torque": "oz-in" if units == "oz-in" else "N m", "voltage": "V", "duty": "duty"}.get(input, input)
+
+
 def write_outputs(res: dict, out: Path, title: str = "") -> list[Path]:
-    from torsion.plots import Curve, save_bode
+    from torsion.plots import Curve, save_bode, transfer_unit
     out.mkdir(parents=True, exist_ok=True)
     pts = res["points"]
+    m = res.get("model") or {}
     curves = [Curve(np.array([p["w_rad_s"] for p in pts]), np.array([p["gain_db"] for p in pts]),
-                    np.array([p["phase_deg"] for p in pts]), "measured (recomputed from bag)", marker="o", line="")]
+                    np.array([p["phase_deg"] for p in pts]), "measured (recomputed from the bag)", marker="o", line="")]
     dense = res.get("model_dense")
     if dense is not None:
-        ref_only = res["injection"] != "plant_input" and not res["model"].get("closed_loop")
         curves.append(Curve(dense["w_rad_s"], dense["gain_db"], dense["phase_deg"],
-                            ("open-loop plant, for reference: " if ref_only else "") +
-                            f"model {res['model']['name']} ({res['model']['input']}), "
-                            f"{'sampled loop' if res['model'].get('closed_loop') else 'ZOH'} dt = {res['dt_s']:g} s"))
-    marks = {"w_ar": res["w_ar_rad_s"], "w_r": res["w_r_rad_s"]}
-    if not any(math.isfinite(v) for v in marks.values()) and res.get("model", {}).get("w_r_rad_s"):
-        marks = {"model w_ar": res["model"]["w_ar_rad_s"], "model w_r": res["model"]["w_r_rad_s"]}
-    files = save_bode(out / "bode", curves, title=title or f"{res['injection']}: {res['output']}", marks=marks)
+                            f"predicted: {m['prediction']}, {m['name']}, {m['input']} input, dt {res['dt_s']:g} s"
+                            + (f", delay {m['delay_samples']} samples" if m.get("delay_samples") else "")
+                            + (f" + {m['delay_s'] * 1e3:g} ms" if m.get("delay_s") else "")))
+    plant = res.get("plant_dense")
+    reference = []
+    if plant is not None:
+        reference = [Curve(plant["w_rad_s"], plant["gain_db"], plant["phase_deg"],
+                           f"open-loop plant {m['name'].split(' + ')[0]} ({m['input']} input, ZOH), for reference")]
+    closed = res["injection"] != "plant_input"
+    marks = {} if closed else {"w_ar": res["w_ar_rad_s"], "w_r": res["w_r_rad_s"]}
+    if not any(math.isfinite(v) for v in marks.values()) and m.get("w_r_rad_s"):
+        marks = {"w_ar": m["w_ar_rad_s"], "w_r": m["w_r_rad_s"]}    # the plant's (the model's)
+    in_unit = _input_unit(m.get("input", "torque"), m.get("units", ""))
+    gain_unit = {"reference": transfer_unit(res["output"], "rad"), "controller_output": "1"
+                 }.get(res["injection"], transfer_unit(res["output"], in_unit))
+    what = {"plant_input": "open loop", "reference": "closed loop, reference ->",
+            "controller_output": "loop gain at the controller output,"}[res["injection"]]
+    files = save_bode(out / "bode", curves, title=title or f"{what} {res['output']}", marks=marks,
+                      gain_unit=gain_unit, reference=reference,
+                      reference_title="open-loop plant, for reference (its own dB axis)" if reference else "",
+                      reference_unit=transfer_unit(res["output"], in_unit))
     cols = ["w_rad_s", "gain_db", "phase_deg", "quality_db", "coherence", "thd", "periods", "amplitude"]
     if pts and "model_gain_db" in pts[0]:
         cols += ["model_gain_db", "model_phase_deg", "gain_error_db", "phase_error_deg"]
@@ -239,7 +297,7 @@ def write_outputs(res: dict, out: Path, title: str = "") -> list[Path]:
         wr.writerow(cols)
         for p in pts:
             wr.writerow([p[c] for c in cols])
-    doc = {k: v for k, v in res.items() if k not in ("points", "model_dense")}
+    doc = {k: v for k, v in res.items() if k not in ("points", "model_dense", "plant_dense")}
     doc["points"] = [{**{k: p[k] for k in cols}, "quality": p["quality_db"]} for p in pts]
     (out / "bode.json").write_text(dump_json(doc))
     files += [out / "bode.csv", out / "bode.json"]
@@ -265,28 +323,32 @@ def summary_markdown(res: dict, title: str, bag: str) -> str:
     def meas(key, fmt="{:.3f}"):
         v = res.get(key, math.nan)
         return fmt.format(v) if math.isfinite(v) else ("not resolved (below)" if key in miss else "n/a")
-    lines.append(f"| w_ar (rad/s) | {meas('w_ar_rad_s', '{:.2f}')} | {f(m.get('w_ar_rad_s', math.nan), '{:.2f}')} |")
-    lines.append(f"| w_r (rad/s) | {meas('w_r_rad_s', '{:.2f}')} | {f(m.get('w_r_rad_s', math.nan), '{:.2f}')} |")
-    lines.append(f"| peak-to-dip (dB) | {meas('peak_to_dip_db')} | {f(pd.get('peak_to_dip_db', math.nan))} (continuous) |")
+    if res["injection"] == "plant_input":
+        lines.append(f"| w_ar (rad/s) | {meas('w_ar_rad_s', '{:.2f}')} | {f(m.get('w_ar_rad_s', math.nan), '{:.2f}')} |")
+        lines.append(f"| w_r (rad/s) | {meas('w_r_rad_s', '{:.2f}')} | {f(m.get('w_r_rad_s', math.nan), '{:.2f}')} |")
+        lines.append(f"| peak-to-dip (dB) | {meas('peak_to_dip_db')} | {f(pd.get('peak_to_dip_db', math.nan))} "
+                     f"(continuous) |")
+    elif m.get("w_r_rad_s"):
+        lines.append(f"| plant w_ar, w_r (rad/s) | (open-loop figures) | {m['w_ar_rad_s']:.2f}, {m['w_r_rad_s']:.2f} |")
     if pts:
         g = np.array([p["gain_db"] for p in pts])
+        ph = np.array([p["phase_deg"] for p in pts])
         lines.append(f"| gain range (dB) | {g.min():.2f} .. {g.max():.2f} | |")
+        lines.append(f"| phase range (deg) | {ph.min():.2f} .. {ph.max():.2f} | |")
         lines.append(f"| min quality (dB) / min coherence | {min(p['quality_db'] for p in pts):.1f} / "
                      f"{min(p['coherence'] for p in pts):.6f} | |")
         lines.append(f"| max THD | {max(p['thd'] for p in pts):.2e} | |")
     if pts and "gain_error_db" in pts[0]:
         ge = np.array([abs(p["gain_error_db"]) for p in pts])
         pe = np.array([abs(p["phase_error_deg"]) for p in pts])
-        if res["injection"] == "plant_input" or m.get("closed_loop"):
-            lines += ["", f"Against the {'sampled closed-loop' if m.get('closed_loop') else 'ZOH'} model "
-                      f"(`{m['name']}`, {m['input']} input, delay {m['delay_samples']} samples"
-                      f"{' + ' + format(m.get('delay_s', 0.0) * 1e3, 'g') + ' ms' if m.get('delay_s') else ''}): max |gain error| "
-                      f"{ge.max():.4f} dB, max |phase error| {pe.max():.3f} deg."]
-        else:
-            lines += ["", f"A closed-loop bag without a linear closed-loop model: the curve drawn is the open-loop "
-                      f"plant `{m['name']}` ({m['input']} input), for reference only; no model comparison."]
-        if res.get("model_note"):
-            lines += ["", res["model_note"] + "."]
+        lines += ["", f"Against the predicted response ({m['prediction']}: `{m['name']}`, {m['input']} input, "
+                  f"delay {m['delay_samples']} samples"
+                  f"{' + ' + format(m.get('delay_s', 0.0) * 1e3, 'g') + ' ms' if m.get('delay_s') else ''}): "
+                  f"max |gain error| {ge.max():.4f} dB, max |phase error| {pe.max():.3f} deg."]
+    if res.get("model_note"):
+        lines += ["", res["model_note"] + "."]
+    if res.get("plant_dense") is not None and not res.get("model_note"):
+        lines += ["", "The open-loop plant is drawn in its own panel, on its own dB axis, for reference."]
     for key, name in (("w_ar_rad_s", "w_ar"), ("w_r_rad_s", "w_r"), ("peak_to_dip_db", "peak-to-dip")):
         if key in miss:
             lines += ["", f"{name}: {miss[key]}."]
@@ -345,7 +407,7 @@ def run(args) -> int:
     except OSError as err:
         raise UsageError(f"cannot write the results to {out}: {err.strerror or err}") from err
     files.append(out / "report.md")
-    summary = {k: v for k, v in res.items() if k not in ("points", "model_dense")}
+    summary = {k: v for k, v in res.items() if k not in ("points", "model_dense", "plant_dense")}
     summary["points"] = len(res["points"])
     summary["files"] = [str(f) for f in files]
     if args.json:
