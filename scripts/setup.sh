@@ -75,7 +75,7 @@ if ! command -v socat >/dev/null 2>&1 && [ "$(id -u)" = 0 ] && command -v apt-ge
 fi
 
 # 4. colcon build ------------------------------------------------------------
-PKGS="torsion_msgs torsion_plant torsion_control torsion_rig_driver"
+PKGS="torsion_msgs torsion_ros torsion_plant torsion_control torsion_rig_driver"
 want_build="$(find $PKGS colcon.meta -type f -not -path '*/__pycache__/*' -print0 | sort -z | xargs -0 sha256sum | sha256sum | cut -c1-16)-$want_venv"
 if [ ! -f install/local_setup.bash ] || [ "$(cat install/.torsion-stamp 2>/dev/null)" != "$want_build" ]; then
   log "colcon build ($PKGS)"; mkdir -p log

@@ -7,6 +7,7 @@
   <maintainer email="bench@torsion-bench.org">torsion bench developers</maintainer>
   <license>Apache-2.0</license>
   <exec_depend>rclpy</exec_depend>
+  <exec_depend>torsion_ros</exec_depend>
   <exec_depend>torsion_msgs</exec_depend>
   <exec_depend>sensor_msgs</exec_depend>
   <exec_depend>std_msgs</exec_depend>

@@ -156,7 +156,7 @@ def test_core_imports_without_rclpy():
     code = ("import sys, importlib, pkgutil\n"
             "class Block:\n"
             "  def find_spec(self, name, path=None, target=None):\n"
-            "    if name.split('.')[0] in ('rclpy', 'rosidl_runtime_py', 'torsion_msgs'): raise ImportError('blocked ' + name)\n"
+            "    if name.split('.')[0] in ('rclpy', 'rosidl_runtime_py', 'torsion_msgs', 'torsion_ros'): raise ImportError('blocked ' + name)\n"
             "sys.meta_path.insert(0, Block())\n"
             "import torsion\n"
             "for m in pkgutil.walk_packages(torsion.__path__, 'torsion.'):\n"

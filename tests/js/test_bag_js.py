@@ -102,7 +102,7 @@ def test_js_decodes_every_message_the_recorder_wrote(js_reader, spawn, ros_conte
     from torsion_msgs.msg import Command, State
 
     from torsion.bag import info
-    from torsion_plant.ros_io import CONTROL_QOS, time_msg
+    from torsion_ros import CONTROL_QOS, time_msg
 
     bag = tmp_path / "rec"
     rec = spawn("torsion_control", "recorder",

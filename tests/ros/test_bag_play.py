@@ -109,7 +109,7 @@ def test_recorded_sweep_replayed_gives_the_live_frequency_response(spawn, ros_co
     from torsion_msgs.msg import Command, Excitation, State
 
     from torsion.fr.offline import recompute, recompute_bag
-    from torsion_plant.ros_io import CONTROL_QOS
+    from torsion_ros import CONTROL_QOS
 
     T = 1e-3
     amp = 0.02

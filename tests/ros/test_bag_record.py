@@ -54,7 +54,7 @@ def test_round_trip_all_topics_also_late_ones(spawn, ros_context, tmp_path):
     from torsion_msgs.msg import State
 
     from torsion.bag import field_arrays, read_messages
-    from torsion_plant.ros_io import CONTROL_QOS, time_msg
+    from torsion_ros import CONTROL_QOS, time_msg
     from rosbags.highlevel import AnyReader
 
     bag = tmp_path / "all"
@@ -147,7 +147,7 @@ def test_lockstep_plant_run_loses_nothing(spawn, ros_context, tmp_path):
     from torsion_msgs.msg import Command, State
 
     from torsion.bag import field_arrays, info
-    from torsion_plant.ros_io import CONTROL_QOS
+    from torsion_ros import CONTROL_QOS
 
     bag = tmp_path / "lockstep"
     n = 4000

@@ -40,7 +40,7 @@ class Recorder:
 
         from rclpy.qos import QoSProfile, ReliabilityPolicy
 
-        from torsion_plant.ros_io import LATCHED_QOS
+        from torsion_ros import LATCHED_QOS
         # a deep reader history: the test spins slower than the lockstep loop runs
         CONTROL_QOS = QoSProfile(depth=100_000, reliability=ReliabilityPolicy.RELIABLE)
         self.node = rclpy.create_node("test_recorder", context=ctx)
@@ -66,7 +66,7 @@ class Recorder:
         self.commands.setdefault(m.state_index, m)
 
     def open_gate(self):
-        from torsion_plant.ros_io import CONTROL_QOS
+        from torsion_ros import CONTROL_QOS
         self.relay_pub = self.node.create_publisher(self.Command, "command", CONTROL_QOS)
 
     def drain(self, complete, quiet_s=0.5, timeout=10.0):
@@ -252,7 +252,7 @@ def test_non_finite_state_and_reference_give_zero_command(spawn, ros_context):
     """The test plays the plant: a NaN state and a NaN reference are answered with exactly 0, and FAULT."""
     from torsion_msgs.msg import Reference, State
 
-    from torsion_plant.ros_io import CONTROL_QOS
+    from torsion_ros import CONTROL_QOS
     for bad in ("state", "reference"):
         proc = spawn("torsion_control", "p_controller", ros_args=["--params-file", str(config_file("p"))])
         rec = Recorder(ros_context)
@@ -310,7 +310,7 @@ def test_enable_switch_at_run_time(spawn, ros_context):
     from rclpy.parameter_client import AsyncParameterClient
     from torsion_msgs.msg import Reference, State
 
-    from torsion_plant.ros_io import CONTROL_QOS
+    from torsion_ros import CONTROL_QOS
     proc = spawn("torsion_control", "p_controller", ros_args=["--params-file", str(config_file("p"))])
     rec = Recorder(ros_context)
     spub = rec.node.create_publisher(State, "state", CONTROL_QOS)

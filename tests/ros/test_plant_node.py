@@ -29,7 +29,7 @@ class Driver:
         from rclpy.executors import SingleThreadedExecutor
         from torsion_msgs.msg import Command, State
 
-        from torsion_plant.ros_io import CONTROL_QOS
+        from torsion_ros import CONTROL_QOS
         self.node = rclpy.create_node("test_driver", context=ctx)
         self.pub = self.node.create_publisher(Command, "command", CONTROL_QOS)
         self.states: list = []

@@ -42,7 +42,7 @@ class Client:
     def __init__(self, ctx, policy):
         from diagnostic_msgs.msg import DiagnosticArray
         from torsion_msgs.msg import Command, State
-        from torsion_plant.ros_io import COMMAND_TOPIC, CONTROL_QOS, STATE_TOPIC
+        from torsion_ros import COMMAND_TOPIC, CONTROL_QOS, STATE_TOPIC
 
         self.node = rclpy.create_node("rig_test_client", context=ctx)
         self.ex = SingleThreadedExecutor(context=ctx)

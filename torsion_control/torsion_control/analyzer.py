@@ -30,21 +30,15 @@ import math
 import time
 
 from rclpy.node import Node
-from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from torsion_msgs.msg import (Command, Excitation, FrequencyPoint, FrequencyResponse, Reference, State,
                               SweepProgress)
 
 from torsion import params as params_mod
-from torsion.cli._common import dump_json
 from torsion.fr import INJECTIONS, StabilizingLoop, SweepMachine, gains_for, plan_from_mapping
-from torsion.sim import CONTROLLER_OUTPUT, PLANT_INPUT, REFERENCE
-from torsion_plant.ros_io import (COMMAND_TOPIC, CONTROL_QOS, LATCHED_QOS, REFERENCE_TOPIC, STATE_TOPIC,
-                                  ParamSchema, run, stamp_ns)
-
-#: Publishers of per-sample signals keep a deep history, so a recorder that falls behind for a
-#: while still receives every sample (reliable delivery from the writer's history).
-RECORDED_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=20000, reliability=ReliabilityPolicy.RELIABLE,
-                          durability=DurabilityPolicy.VOLATILE)
+from torsion.jsonio import dump_json
+from torsion.sim import CONTROLLER_OUTPUT, PLANT_INPUT, REFERENCE, signal_getter
+from torsion_ros import (COMMAND_TOPIC, CONTROL_QOS, LATCHED_QOS, RECORDED_QOS, REFERENCE_TOPIC, STATE_TOPIC,
+                         ParamSchema, measurement, run, stamp_ns)
 
 MODES = {"torque": Command.MODE_TORQUE, "voltage": Command.MODE_VOLTAGE, "duty": Command.MODE_DUTY}
 
@@ -111,7 +105,7 @@ class Analyzer(Node):
         if self.inj is PLANT_INPUT:
             self.loop = (gains_for(params_mod.load(p["params"]), p["loop_w_rad_s"], p["loop_zeta"], p["input"])
                          if p["loop_w_rad_s"] > 0 else StabilizingLoop(p["loop_kp"], p["loop_kd"]))
-        self.out_get = _output_getter(p["output"])
+        self.out_get = signal_getter(p["output"])      # of torsion_ros.measurement(State)
         self.done, self.exit_code, self.finished_wall = False, 0, None
         self.y_of: dict[int, float] = {}
         self.raw_of: dict[int, Command] = {}
@@ -180,12 +174,13 @@ class Analyzer(Node):
             self.seen_state = True
             if not self.stamps and abs(s.dt_s - self.sweep.plan.dt_s) > 1e-9 * self.sweep.plan.dt_s:
                 self.sweep.abort(f"State.dt_s = {s.dt_s:g} s but control_period_s = {self.sweep.plan.dt_s:g} s")
-        y = self.out_get(s)
+        meas = measurement(s)
+        y = self.out_get(meas)
         r = self.sweep.excitation(k, t) if self.stamps else self.sweep.excitation(k)
         self.publish_excitation(s, k, r)      # before feed: feed may close the point
         inj = self.inj
         if inj is PLANT_INPUT:
-            u = self.loop.command(r, s.position[0], s.velocity[0]) if not self.sweep.finished else 0.0
+            u = self.loop.command(r, meas.position[0], meas.velocity[0]) if not self.sweep.finished else 0.0
             self.sweep.feed(k, *inj.pair(r, y, u, None), command=u, t_s=t)
             self.publish_command(s, 0.0 if self.sweep.aborted else u)
         elif inj is REFERENCE:
@@ -317,16 +312,6 @@ class Analyzer(Node):
         if self.inj.uses_command:
             self.cmd.value = 0.0
             self.cmd_pub.publish(self.cmd)
-
-
-def _output_getter(name: str):
-    base, _, idx = name.partition("[")
-    if name == "current":
-        return lambda s: s.motor_current
-    if base in ("position", "velocity", "acceleration") and idx.endswith("]"):
-        i = int(idx[:-1])
-        return lambda s: getattr(s, base)[i]
-    raise ValueError(f"parameter 'output' must be position[i], velocity[i], acceleration[i] or current, got {name!r}")
 
 
 def main(args=None) -> int:

@@ -21,7 +21,8 @@ from torsion_msgs.msg import Command, ControllerStatus, Reference, State
 from torsion.errors import TorsionError
 from torsion.laws.config import LAW_KEYS, NODE_KEYS
 from torsion.laws.supervisor import Decision, Supervisor
-from torsion_plant.ros_io import COMMAND_TOPIC, CONTROL_QOS, LATCHED_QOS, REFERENCE_TOPIC, STATE_TOPIC, ParamSchema, run
+from torsion_ros import (COMMAND_TOPIC, CONTROL_QOS, LATCHED_QOS, REFERENCE_TOPIC, STATE_TOPIC, ParamSchema,
+                         measurement, run)
 
 STATUS_TOPIC = "controller_status"
 MODE = {"torque": Command.MODE_TORQUE, "voltage": Command.MODE_VOLTAGE, "duty": Command.MODE_DUTY}
@@ -51,8 +52,7 @@ class ControllerNode(Node):
                                f"reference_lockstep {self.sup.reference_lockstep}")
 
     def on_state(self, s: State) -> None:
-        d = self.sup.on_state(s.sample_index, s.dt_s, s.position, s.velocity, s.acceleration, s.motor_current,
-                              s.motor_voltage, s.current_measured)
+        d = self.sup.on_measurement(s.sample_index, s.dt_s, measurement(s))
         if d is None:
             self.pending_stamp = s.header.stamp
         else:

@@ -12,16 +12,14 @@ topic (and /clock) has a subscriber before starting. Exits 0 when done (prints
 """
 from __future__ import annotations
 
-import importlib
 import time
 
 from rclpy.duration import Duration
 from rclpy.node import Node
-from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
 
 from torsion.bag import BagError, Player
-from torsion_plant.ros_io import CLOCK_QOS, ParamSchema, run, time_msg
+from torsion_ros import CLOCK_QOS, ParamSchema, message_class, rclpy_qos, run, stop_requested, time_msg
 
 SCHEMA = ParamSchema({
     "bag": ("", "bag folder or lone .mcap to play"),
@@ -37,11 +35,6 @@ SCHEMA = ParamSchema({
                             "of every DDS match finish)"),
     "ack_timeout_s": (5.0, "at the end, wait up to this long for reliable subscribers to acknowledge everything, s"),
 })
-
-
-def message_class(msgtype: str):
-    pkg, _, name = msgtype.split("/")
-    return getattr(importlib.import_module(f"{pkg}.msg"), name)
 
 
 class PlayerNode(Node):
@@ -67,12 +60,7 @@ class PlayerNode(Node):
         for t in self.player.topics:
             q = t.qos[0]
             # as fast as possible: keep-all, so a reliable subscriber gets every message (back-pressure)
-            qos = QoSProfile(history=HistoryPolicy.KEEP_ALL if p["rate"] <= 0 else HistoryPolicy.KEEP_LAST,
-                             depth=max(q.depth, 100),
-                             reliability=ReliabilityPolicy.BEST_EFFORT if q.reliability.name == "BEST_EFFORT"
-                             else ReliabilityPolicy.RELIABLE,
-                             durability=DurabilityPolicy.TRANSIENT_LOCAL if q.durability.name == "TRANSIENT_LOCAL"
-                             else DurabilityPolicy.VOLATILE)
+            qos = rclpy_qos(q, depth=max(q.depth, 100), keep_all=p["rate"] <= 0)
             try:
                 self.pubs[t.out_name] = self.create_publisher(message_class(t.msgtype), t.out_name, qos)
             except (ImportError, AttributeError, ValueError) as err:
@@ -88,19 +76,22 @@ class PlayerNode(Node):
             return
         end = time.monotonic() + self.p["wait_for_subscribers_s"]
         waiting = list(self.pubs.values()) + ([self.clock_pub] if self.clock_pub is not None else [])
-        while time.monotonic() < end and not all(pub.get_subscription_count() for pub in waiting):
+        while (time.monotonic() < end and not stop_requested()
+               and not all(pub.get_subscription_count() for pub in waiting)):
             time.sleep(0.02)
-        time.sleep(self.p["start_delay_s"])
+        t_go = time.monotonic() + self.p["start_delay_s"]
+        while time.monotonic() < t_go and not stop_requested():
+            time.sleep(0.02)
         clock = Clock()
         n = 0
         t0 = time.monotonic()
         for ev in self.player.events():
-            if not self.context.ok():
+            if stop_requested():
                 break
             # sleep only when ahead by more than 1 ms: bursts of at most 1 ms keep the average rate
             # exact at high rates, where a sleep per message would be longer than the gap
             due = t0 + ev.wall_s
-            while (delay := due - time.monotonic()) > 1e-3 and self.context.ok():
+            while (delay := due - time.monotonic()) > 1e-3 and not stop_requested():
                 time.sleep(min(delay, 0.1))
             if ev.kind == "clock":
                 clock.clock = time_msg(ev.bag_time_ns)
@@ -110,8 +101,9 @@ class PlayerNode(Node):
                 n += 1
         wall = time.monotonic() - t0
         # reliable subscribers get what is still in flight before this process ends
-        unacked = [name for name, pub in self.pubs.items()
-                   if not pub.wait_for_all_acked(Duration(seconds=self.p["ack_timeout_s"]))]
+        ack = Duration(seconds=self.p["ack_timeout_s"])
+        unacked = [] if stop_requested() else [
+            name for name, pub in self.pubs.items() if not pub.wait_for_all_acked(ack)]
         if unacked:
             self.get_logger().warn(f"not acknowledged by every subscriber within {self.p['ack_timeout_s']:g} s: {unacked}")
         print(f"played_messages={n} wall_s={wall:.3f}", flush=True)

@@ -4,27 +4,22 @@
 
 ``topics`` empty records every topic it discovers, also ones that appear
 later (discovery every ``discovery_period_s``). Messages are taken raw (no
-deserialization) from a dedicated wait set, drained completely at each
-wake-up, with their receive time (log time) and source timestamp (publish
-time), and written in log-time order across topics (torsion.bag.Recorder.drained). On SIGINT
-or SIGTERM the bag is closed (summary, metadata.yaml). On a full disk the
-bag is closed keeping every finished chunk, the error is logged and the node
-exits with code 3. Prints ``recorded_messages=N`` and ``cpu_s=...`` at exit.
+deserialization) by the hot loop (torsion_ros.loop: every subscription drained
+at each pass), with their receive time (log time) and source timestamp (publish
+time), and written in log-time order across topics (torsion.bag.Recorder.drained,
+called by the loop after each pass). On SIGINT or SIGTERM what the subscriptions
+still hold is taken and the bag is closed (summary, metadata.yaml). On a full disk the bag is closed keeping
+every finished chunk, the error is logged and the node exits with code 3. Prints ``recorded_messages=N`` and ``cpu_s=...`` at exit.
 """
 from __future__ import annotations
 
-import importlib
 import resource
-import sys
 import time
 
-import rclpy
-from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.node import Node
-from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 from torsion.bag import BagError, BagWriteError, Recorder
-from torsion_plant.ros_io import ParamSchema
+from torsion_ros import Every, Hot, ParamSchema, message_class, rclpy_qos, run
 
 SCHEMA = ParamSchema({
     "bag": ("", "bag folder to create (must not exist); '' = bags/run_<UTC time>"),
@@ -51,11 +46,6 @@ def renice_all_threads(niceness: int) -> None:
         os.setpriority(os.PRIO_PROCESS, int(tid), niceness)
 
 
-def message_class(msgtype: str):
-    pkg, _, name = msgtype.split("/")
-    return getattr(importlib.import_module(f"{pkg}.msg"), name)
-
-
 class RecorderNode(Node):
     def __init__(self) -> None:
         super().__init__("recorder", automatically_declare_parameters_from_overrides=False)
@@ -76,13 +66,20 @@ class RecorderNode(Node):
                 renice_all_threads(int(p["niceness"]))
             except OSError as err:
                 raise ValueError(f"parameter 'niceness' {p['niceness']}: {err.strerror}") from err
-        self.subs: list[tuple[str, object, object]] = []  # (topic, handle, msg class)
+        self.hot_subscriptions: list[Hot] = []            # raw, taken with their message info by the hot loop
         self.matched: dict[str, tuple[object, int]] = {}  # topic -> (subscription, publishers matched)
+        self.hot_periodic = [Every(p["discovery_period_s"], self.discover)]
+        if p["stats_period_s"] > 0:
+            self.hot_periodic.append(Every(p["stats_period_s"], self.log_stats))
+        self.stats_t0, self.stats_n0 = time.monotonic(), 0
+        self.taken, self.released_wall = 0, time.monotonic()
         self.get_logger().info(f"recording {p['topics'] or 'all topics'} into {path}")
+        self.discover()
 
     def discover(self) -> None:
+        """Subscribe to the topics not recorded yet (typed ones at once), then report matches."""
         found = self.get_topic_names_and_types()
-        if not self.subs:  # first call: typed topics are subscribed without waiting for a publisher
+        if not self.matched:  # first call: typed topics are subscribed without waiting for a publisher
             found = [(n, [t]) for n, t in self.rec.typed.items()] + found
         for name, types in found:
             msgtype = self.rec.wants(name, types)
@@ -94,10 +91,7 @@ class RecorderNode(Node):
                 continue
             offered = [i.qos_profile for i in self.get_publishers_info_by_topic(name)]
             q = self.rec.subscription_qos(offered)
-            qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=q.depth,
-                             reliability=ReliabilityPolicy.RELIABLE if q.reliable else ReliabilityPolicy.BEST_EFFORT,
-                             durability=DurabilityPolicy.TRANSIENT_LOCAL if q.transient_local
-                             else DurabilityPolicy.VOLATILE)
+            qos = rclpy_qos(q)
             try:
                 cls = message_class(msgtype)
             except (ImportError, AttributeError) as err:
@@ -106,10 +100,11 @@ class RecorderNode(Node):
                 continue
             self.rec.add_topic(name, msgtype, offered)
             sub = self.create_subscription(cls, name, lambda _m: None, qos, raw=True)
-            self.subs.append((name, sub.handle, cls))
+            self.hot_subscriptions.append(Hot(sub, self._writer_for(name), with_info=True))
             self.matched[name] = (sub, 0)
             self.get_logger().info(f"recording {name} [{msgtype}] ({'reliable' if q.reliable else 'best effort'}, "
                                    f"{'transient local' if q.transient_local else 'volatile'}, depth {q.depth})")
+        self.report_matches()
 
     def report_matches(self) -> None:
         """Log when a subscription's number of matched publishers changes (tests wait for it)."""
@@ -119,54 +114,53 @@ class RecorderNode(Node):
                 self.matched[name] = (sub, now)
                 self.get_logger().info(f"matched {name}: {now} publisher(s)")
 
-    def spin(self) -> None:
-        """Dedicated wait set over the subscriptions; every ready one is drained."""
-        rec = self.rec
-        next_discovery = next_stats = time.monotonic()
-        t0, n0 = time.monotonic(), 0
-        ws = None
-        while self.context.ok() and not self.done:
-            now = time.monotonic()
-            if now >= next_discovery:
-                self.discover()
-                self.report_matches()
-                next_discovery = now + self.p["discovery_period_s"]
-                ws = _rclpy.WaitSet(len(self.subs), 0, 0, 0, 0, 0, self.context.handle) if self.subs else None
-            if self.p["stats_period_s"] > 0 and now >= next_stats:
-                n = rec.stats.messages
-                self.get_logger().info(f"recorded {n} messages ({(n - n0) / max(now - t0, 1e-9):.0f}/s)")
-                t0, n0, next_stats = now, n, now + self.p["stats_period_s"]
-            if ws is None:
-                time.sleep(0.05)
-                continue
-            ws.clear_entities()
-            for _, h, _ in self.subs:
-                ws.add_subscription(h)
-            try:
-                ws.wait(50_000_000)
-            except Exception:  # noqa: BLE001 - the context was shut down (SIGINT/SIGTERM) during the wait
-                if not self.context.ok():
-                    break
-                raise
-            woke_ns = time.time_ns()  # the clock of received_timestamp
-            try:
-                for i, (name, h, cls) in enumerate(self.subs):
-                    if not ws.is_ready("subscription", i):
-                        continue
-                    while True:
-                        with h:
-                            r = h.take_message(cls, True)
-                        if r is None:
-                            break
-                        info = r[1]
-                        rec.record(name, r[0], info["received_timestamp"], info["source_timestamp"])
-                rec.drained(woke_ns)
-            except BagWriteError as err:
-                self.get_logger().error(f"{err}")
-                self.exit_code, self.done = 3, True
+    def _writer_for(self, name: str):
+        record = self.rec.record
+
+        def write(cdr: bytes, info: dict) -> None:
+            if self.done:
                 return
+            self.taken += 1
+            try:
+                record(name, cdr, info["received_timestamp"], info["source_timestamp"])
+            except BagWriteError as err:
+                self.full(err)
+        return write
+
+    def hot_drained(self, wake_ns: int) -> None:
+        """After a pass of the loop: release what is old enough to be written in log-time order
+        (after takes, and at least every 0.1 s so the last messages do not wait for new ones)."""
+        if self.done or not (self.taken or time.monotonic() - self.released_wall > 0.1):
+            return
+        self.taken, self.released_wall = 0, time.monotonic()
+        try:
+            self.rec.drained(wake_ns)
+        except BagWriteError as err:
+            self.full(err)
+
+    def full(self, err: BagWriteError) -> None:
+        self.get_logger().error(f"{err}")
+        self.exit_code, self.done = 3, True
+
+    def log_stats(self) -> None:
+        now, n = time.monotonic(), self.rec.stats.messages
+        self.get_logger().info(f"recorded {n} messages ({(n - self.stats_n0) / max(now - self.stats_t0, 1e-9):.0f}/s)")
+        self.stats_t0, self.stats_n0 = now, n
+
+    def drain(self) -> None:
+        """Take what the subscriptions still hold (a stop arrived while messages were queued)."""
+        for h in self.hot_subscriptions:
+            sub = h.subscription
+            while not self.done:
+                with sub.handle:
+                    r = sub.handle.take_message(sub.msg_type, True)
+                if r is None:
+                    break
+                h.callback(r[0], r[1])
 
     def close(self) -> None:
+        if self.context.ok():
+            self.drain()
         self.rec.close()
         ru = resource.getrusage(resource.RUSAGE_SELF)
         s = self.rec.stats
@@ -175,24 +169,7 @@ class RecorderNode(Node):
 
 
 def main(args=None) -> int:
-    rclpy.init(args=args if args is not None else sys.argv)
-    node = None
-    try:
-        try:
-            node = RecorderNode()
-        except ValueError as err:
-            print(f"[FATAL] {err}", file=sys.stderr, flush=True)
-            return 2
-        try:
-            node.spin()
-        except KeyboardInterrupt:
-            pass
-        return node.exit_code
-    finally:
-        if node is not None:
-            node.close()
-            node.destroy_node()
-        rclpy.try_shutdown()
+    return run(RecorderNode, args)
 
 
 if __name__ == "__main__":

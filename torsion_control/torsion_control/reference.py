@@ -16,7 +16,7 @@ from torsion_msgs.msg import Reference, State
 
 from torsion.errors import TorsionError
 from torsion.laws.trajectory import Trajectory
-from torsion_plant.ros_io import CONTROL_QOS, REFERENCE_TOPIC, STATE_TOPIC, ParamSchema, run, stamp_ns
+from torsion_ros import CONTROL_QOS, REFERENCE_TOPIC, STATE_TOPIC, ParamSchema, run, stamp_ns
 
 SCHEMA = ParamSchema({
     "kind": ("step", "step | sine"),

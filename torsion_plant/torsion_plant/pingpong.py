@@ -1,21 +1,22 @@
 """Naive rclpy ping-pong, the baseline of `torsion bench lockstep`.
 
-With ``hot:=true`` both sides use ``ros_io.spin_hot`` instead: the same
-messages without the executor's overhead, i.e. the transport's own floor.
+With ``hot:=true`` both sides are served by the hot loop (torsion_ros.loop)
+instead: the same messages without the executor's overhead, i.e. the
+transport's own floor.
 
 Two processes: ``pingpong --ros-args -p role:=ping -p count:=N`` publishes
 std_msgs/Float64 on ``ping`` and waits for the answer on ``pong`` before the
-next; ``role:=pong`` answers each. Plain ``rclpy.spin``, default QoS: the
+next; ``role:=pong`` answers each. The plain executor (what ``rclpy.spin`` does), default QoS: the
 "naive code" figure of docs/ros-setup.md. Ping prints ``round_trips_per_s=...``.
 """
 from __future__ import annotations
 
-import sys
 import time
 
-import rclpy
 from rclpy.node import Node
 from std_msgs.msg import Float64
+
+from torsion_ros import run
 
 
 class PingPong(Node):
@@ -23,8 +24,8 @@ class PingPong(Node):
         super().__init__("pingpong")
         self.role = self.declare_parameter("role", "pong").value
         self.count = self.declare_parameter("count", 5000).value
-        self.hot = self.declare_parameter("hot", False).value  # serve ping/pong from ros_io.spin_hot
-        self.n = 0
+        self.hot = self.declare_parameter("hot", False).value  # serve ping/pong from the hot loop
+        self.n, self.done = 0, False
         if self.role == "ping":
             self.pub = self.create_publisher(Float64, "ping", 10)
             self.sub = self.create_subscription(Float64, "pong", self.on_pong, 10)
@@ -32,6 +33,8 @@ class PingPong(Node):
         else:
             self.pub = self.create_publisher(Float64, "pong", 10)
             self.sub = self.create_subscription(Float64, "ping", self.pub.publish, 10)
+        if self.hot:
+            self.hot_subscriptions = [self.sub]
 
     def kick(self) -> None:
         if self.pub.get_subscription_count() and self.count_publishers("pong"):
@@ -44,29 +47,14 @@ class PingPong(Node):
         if self.n >= self.count:
             dt = time.monotonic() - self.t0
             print(f"round_trips_per_s={self.n / dt:.1f}", flush=True)
-            raise SystemExit(0)
+            self.done = True
+            return
         self.pub.publish(Float64(data=float(self.n)))
 
 
 def main(args=None) -> int:
-    rclpy.init(args=args if args is not None else sys.argv)
-    node = PingPong()
-    try:
-        if node.hot:
-            from rclpy.executors import SingleThreadedExecutor
-
-            from torsion_plant.ros_io import spin_hot
-            ex = SingleThreadedExecutor()
-            ex.add_node(node)
-            spin_hot(node, ex, [node.sub])
-        else:
-            rclpy.spin(node)
-    except (SystemExit, KeyboardInterrupt):
-        pass
-    finally:
-        node.destroy_node()
-        rclpy.try_shutdown()
-    return 0
+    # hot false: no hot subscription, so the loop is plain executor.spin_once (what rclpy.spin does)
+    return run(PingPong, args)
 
 
 if __name__ == "__main__":

@@ -24,8 +24,8 @@ from torsion_msgs.msg import Command, State
 from torsion import params as params_mod
 from torsion.model import ChainModel
 from torsion.sim import CommandGate, PlantSim
-from torsion_plant.ros_io import (CLOCK_QOS, COMMAND_TOPIC, CONTROL_QOS, JOINT_STATES_TOPIC, STATE_TOPIC,
-                                  ParamSchema, joint_names, run)
+from torsion_ros import (CLOCK_QOS, COMMAND_TOPIC, CONTROL_QOS, JOINT_STATES_TOPIC, STATE_TOPIC, Every, ParamSchema,
+                         fill_state, joint_names, run, set_stamp)
 
 SCHEMA = ParamSchema({
     "params": ("lofaro2008", "parameter set: built-in name or YAML file (see `torsion model --help`)"),
@@ -74,8 +74,8 @@ class PlantNode(Node):
         if p["mode"] == "lockstep":
             self.create_timer(0.05, self.watch_lockstep)
         else:
-            # Absolute-deadline ticks from ros_io.spin_hot (TORSION_HOT_LOOP=0: a plain rclpy timer).
-            self.hot_periodic = (self.sim.T, self.tick_realtime)
+            # Absolute-deadline ticks from the hot loop (TORSION_HOT_LOOP=0: a plain rclpy timer).
+            self.hot_periodic = [Every(self.sim.T, self.tick_realtime)]
             if os.environ.get("TORSION_HOT_LOOP", "1") == "0":
                 self.create_timer(self.sim.T, self.tick_realtime)
             n = max(1, min(int(self.k_end if math.isfinite(self.k_end) else 600_000), 600_000))
@@ -92,15 +92,9 @@ class PlantNode(Node):
         meas = sim.measurement()
         t_ns = sim.t_ns
         st = msg.header.stamp
-        st.sec, st.nanosec = t_ns // 1_000_000_000, t_ns % 1_000_000_000
+        set_stamp(st, t_ns)
         msg.sample_index = sim.k
-        msg.position = meas.position.tolist()
-        msg.velocity = meas.velocity.tolist()
-        msg.acceleration = meas.acceleration.tolist()
-        msg.torque = meas.torque
-        if self.gate.input != "torque":
-            msg.motor_current = meas.current
-            msg.motor_voltage = meas.voltage
+        fill_state(msg, meas, electrics=self.gate.input != "torque")
         c = self.gate.counters
         msg.rejected_commands, msg.saturated_commands = c.rejected, c.saturated
         self.state_pub.publish(msg)  # first: the controller's critical path starts here

@@ -8,7 +8,7 @@ from __future__ import annotations
 from rclpy.node import Node
 from torsion_msgs.msg import Command, State
 
-from torsion_plant.ros_io import COMMAND_TOPIC, CONTROL_QOS, STATE_TOPIC, ParamSchema, run
+from torsion_ros import COMMAND_TOPIC, CONTROL_QOS, STATE_TOPIC, ParamSchema, run
 
 SCHEMA = ParamSchema({
     "kp": (0.0, "position gain, command units per rad"),

@@ -1,7 +1,7 @@
 """``torsion bench realtime``: free-running plant at 1 kHz for 10 s with a trivial controller.
 
 Prints the plant's tick-period jitter |t_k - t_{k-1} - T| (p50, p99, max, in
-microseconds; ticks on absolute monotonic deadlines in ros_io.spin_hot), the
+microseconds; ticks on absolute monotonic deadlines in the torsion_ros hot loop), the
 same figures for a plain rclpy timer (``--variants``), and the plant node's
 resident memory (RSS, MB) sampled during the run.
 """

@@ -1,33 +1,9 @@
-"""Helpers shared by the CLI modules."""
+"""Helpers shared by the CLI modules (the JSON helpers are public in torsion.jsonio)."""
 from __future__ import annotations
-
-import json
-import math
-from typing import Any
 
 import numpy as np
 
-
-def jsonable(obj: Any) -> Any:
-    """numpy scalars/arrays and complex numbers to plain JSON (complex -> [re, im])."""
-    if isinstance(obj, dict):
-        return {str(k): jsonable(v) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple)):
-        return [jsonable(v) for v in obj]
-    if isinstance(obj, np.ndarray):
-        return jsonable(obj.tolist())
-    if isinstance(obj, (complex, np.complexfloating)):
-        return [float(obj.real), float(obj.imag)]
-    if isinstance(obj, (np.floating, float)):
-        v = float(obj)
-        return v if math.isfinite(v) else None
-    if isinstance(obj, np.integer):
-        return int(obj)
-    return obj
-
-
-def dump_json(obj: Any) -> str:
-    return json.dumps(jsonable(obj), indent=2)
+from torsion.jsonio import dump_json, jsonable  # noqa: F401  (re-exported for the CLI modules)
 
 
 def complex_pairs(values) -> list[list[float]]:

@@ -10,7 +10,7 @@ import importlib
 import pkgutil
 
 import torsion.bench
-from torsion.cli._common import dump_json
+from torsion.jsonio import dump_json
 
 
 def _names() -> list[str]:

@@ -90,18 +90,23 @@ class Supervisor:
         ``current_measured`` false (State.current_measured: no sensor, or a torque-driven plant) makes the
         current NaN, so a law that needs it faults instead of running on a fake value."""
         cur = float(current) if current_measured else math.nan
-        args = (int(sample_index), float(dt_s), position, velocity, acceleration, cur, float(voltage))
+        meas = Measurement(position, velocity, acceleration, cur, float(voltage))
+        return self.on_measurement(sample_index, dt_s, meas)
+
+    def on_measurement(self, sample_index: int, dt_s: float, meas: Measurement) -> Decision | None:
+        """``on_state`` for a sample already converted (a node's torsion_ros.measurement of a State)."""
+        args = (int(sample_index), float(dt_s), meas)
         if self.reference_lockstep and self.state == RUNNING and self.ref_index < sample_index:
             self.pending = args
             return None
         return self._decide(*args)
 
     # --- the decision -----------------------------------------------------------
-    def _decide(self, k, dt_s, position, velocity, acceleration, current, voltage) -> Decision:
+    def _decide(self, k: int, dt_s: float, meas: Measurement) -> Decision:
         self.steps += 1
         if self.state != RUNNING:
             return self._out(k, 0.0, False, False)
-        meas = Measurement(position, velocity, acceleration, current, voltage)
+        position = meas.position
         ref = self.ref
         if not (math.isfinite(ref.position) and math.isfinite(ref.velocity) and math.isfinite(ref.acceleration)):
             bad_ref = [n for n in ("position", "velocity", "acceleration") if not math.isfinite(getattr(ref, n))]

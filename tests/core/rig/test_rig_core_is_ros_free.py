@@ -5,7 +5,7 @@ from pathlib import Path
 import torsion.rig
 
 ROS_MODULES = {"rclpy", "rcl_interfaces", "torsion_msgs", "sensor_msgs", "diagnostic_msgs", "std_msgs",
-               "builtin_interfaces", "torsion_plant"}
+               "builtin_interfaces", "torsion_plant", "torsion_control", "torsion_rig_driver", "torsion_ros"}
 
 
 def test_no_ros_imports_under_src_torsion_rig_and_bench_rig():

@@ -1,0 +1,40 @@
+"""JSON output of the bench's figures: numpy scalars and arrays, complex numbers, non-finite values.
+
+``dump_json(obj)`` is what every ``--json`` output and result file of the bench is written
+with (the CLI, the analyzer's ``result_file``, the benchmarks): numpy values become plain
+numbers and lists, a complex number ``[re, im]``, and a NaN or infinity ``null`` (JSON has
+neither; a missing figure is null, never a number).
+"""
+from __future__ import annotations
+
+import json
+import math
+from typing import Any
+
+import numpy as np
+
+
+def jsonable(obj: Any) -> Any:
+    """numpy scalars/arrays and complex numbers to plain JSON (complex -> [re, im], nan/inf -> None)."""
+    if isinstance(obj, dict):
+        return {str(k): jsonable(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [jsonable(v) for v in obj]
+    if isinstance(obj, np.ndarray):
+        return jsonable(obj.tolist())
+    if isinstance(obj, (complex, np.complexfloating)):
+        return [float(obj.real), float(obj.imag)]
+    if isinstance(obj, (np.floating, float)):
+        v = float(obj)
+        return v if math.isfinite(v) else None
+    if isinstance(obj, np.integer):
+        return int(obj)
+    return obj
+
+
+def dump_json(obj: Any) -> str:
+    """``obj`` as indented JSON text (see ``jsonable``)."""
+    return json.dumps(jsonable(obj), indent=2)
+
+
+__all__ = ["dump_json", "jsonable"]

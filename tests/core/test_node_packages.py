@@ -1,0 +1,45 @@
+"""The node packages are thin and separate: each imports the core (torsion), the shared wiring
+(torsion_ros), ROS libraries and itself, never another node package's modules."""
+import ast
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[2]
+NODE_PACKAGES = ("torsion_plant", "torsion_control", "torsion_rig_driver", "torsion_ros")
+
+
+def _imports(path: Path):
+    for node in ast.walk(ast.parse(path.read_text())):
+        if isinstance(node, ast.Import):
+            yield from (a.name for a in node.names)
+        elif isinstance(node, ast.ImportFrom) and node.module and node.level == 0:
+            yield node.module
+
+
+def test_no_node_package_imports_another():
+    seen = 0
+    for pkg in NODE_PACKAGES:
+        files = sorted((ROOT / pkg / pkg).glob("*.py"))
+        assert files, pkg
+        for f in files:
+            for name in _imports(f):
+                top = name.split(".")[0]
+                assert top == pkg or top not in NODE_PACKAGES or top == "torsion_ros", \
+                    f"{pkg}/{f.name} imports {name}"
+                seen += 1
+    assert seen > 20
+
+
+def test_node_packages_declare_torsion_ros():
+    """Every node package that imports torsion_ros says so in its package.xml (colcon orders builds by it)."""
+    for pkg in NODE_PACKAGES[:-1]:
+        uses = any(n.split(".")[0] == "torsion_ros" for f in (ROOT / pkg / pkg).glob("*.py") for n in _imports(f))
+        assert uses, pkg
+        assert "<exec_depend>torsion_ros</exec_depend>" in (ROOT / pkg / "package.xml").read_text(), pkg
+
+
+def test_torsion_ros_holds_no_physics():
+    """The shared wiring imports nothing from the core but the Measurement type."""
+    for f in (ROOT / "torsion_ros" / "torsion_ros").glob("*.py"):
+        for name in _imports(f):
+            if name.split(".")[0] == "torsion":
+                assert name == "torsion.laws.base", f"torsion_ros/{f.name} imports {name}"

@@ -1,0 +1,34 @@
+"""ament_python package torsion_ros.
+
+Every module of the package that defines ``main()`` becomes an executable of
+the same name in ``<prefix>/lib/torsion_ros/``, where ``ros2 run torsion_ros <name>``
+looks (see setup.cfg).
+"""
+from pathlib import Path
+
+from setuptools import setup
+
+PACKAGE = "torsion_ros"
+HERE = Path(__file__).resolve().parent
+EXECUTABLES = sorted(
+    p.stem for p in (HERE / PACKAGE).glob("*.py")
+    if p.stem != "__init__" and "\ndef main(" in p.read_text()
+)
+
+setup(
+    name=PACKAGE,
+    version="0.1.0",
+    packages=[PACKAGE],
+    data_files=[
+        ("share/ament_index/resource_index/packages", [f"resource/{PACKAGE}"]),
+        (f"share/{PACKAGE}", ["package.xml"]),
+        (f"share/{PACKAGE}/config", [str(p.relative_to(HERE)) for p in sorted((HERE / "config").glob("*.yaml"))]),
+    ],
+    install_requires=["setuptools"],
+    zip_safe=True,
+    maintainer="torsion bench developers",
+    maintainer_email="bench@torsion-bench.org",
+    description=(HERE / "package.xml").read_text().split("<description>")[1].split("</description>")[0],
+    license="Apache-2.0",
+    entry_points={"console_scripts": [f"{m} = {PACKAGE}.{m}:main" for m in EXECUTABLES]},
+)

@@ -1,0 +1,149 @@
+"""The standard node main: ``run(NodeClass)``.
+
+init -> build -> one hot loop -> clean shutdown, with exit codes a script can rely on:
+
+- 0: done (a node set ``done``), or stopped by SIGINT/SIGTERM: a clean stop is quiet;
+- 2: a node's constructor raised ``ValueError`` (a bad parameter): one ``[FATAL]`` line;
+- 1: an exception escaped a callback: traceback, ``[FATAL] node: reason``, the node's
+  ``on_fatal(err)`` (command zero, disable the drive) is called;
+- a node's ``exit_code`` otherwise (e.g. the analyzer's 3 for an aborted sweep).
+
+Signals: rclpy's own SIGINT/SIGTERM handler shuts the context down from another thread,
+whenever the signal lands, so a callback that was publishing at that moment dies with
+``RCLError: ... context is not valid`` and the node exits 1. Here the process keeps its
+context until it has stopped: the first SIGINT or SIGTERM only asks the loop to stop (it
+notices within one slow-path period, 20 ms), the nodes' ``close()`` runs with the context
+still valid (a recorder drains and closes its bag, the plant waits for its readers'
+acknowledgements), then the context is shut down. A signal while the nodes are still being
+built, or a second signal, stops at once (still exit 0). ``stop_requested()`` tells long
+callbacks (the player's playback) to return.
+"""
+from __future__ import annotations
+
+import os
+import signal
+import sys
+from typing import Callable, Sequence
+
+import rclpy
+from rclpy.node import Node
+from rclpy.signals import SignalHandlerOptions
+
+from torsion_ros.loop import HotLoop
+
+
+class _Stop:
+    requested = False
+    signum: int | None = None
+    unwind = True          # raise KeyboardInterrupt at the signal (nothing to stop cleanly yet)
+
+
+_STOP = _Stop()
+
+
+def stop_requested() -> bool:
+    """True once SIGINT or SIGTERM asked this process to stop."""
+    return _STOP.requested
+
+
+def _on_signal(signum, frame) -> None:
+    again = _STOP.requested
+    _STOP.requested, _STOP.signum = True, signum
+    if _STOP.unwind or again:
+        raise KeyboardInterrupt
+
+
+def install_signal_handlers() -> None:
+    """SIGINT and SIGTERM ask for a clean stop (see the module docstring)."""
+    _STOP.requested, _STOP.signum, _STOP.unwind = False, None, True
+    signal.signal(signal.SIGINT, _on_signal)
+    signal.signal(signal.SIGTERM, _on_signal)
+
+
+def _executor(nodes, kind: str):
+    kind = next((getattr(n, "executor_kind", None) for n in nodes if getattr(n, "executor_kind", None)), None) \
+        or os.environ.get("TORSION_EXECUTOR") or kind
+    if kind == "events":
+        from rclpy.experimental import EventsExecutor
+        return EventsExecutor()
+    from rclpy.executors import SingleThreadedExecutor
+    return SingleThreadedExecutor()
+
+
+def run(node_factory: Callable[[], Node], args: list[str] | None = None, *, executor: str = "single") -> int:
+    """Standard main of one node (see the module docstring)."""
+    return run_nodes([node_factory], args, executor=executor)
+
+
+def run_nodes(factories: Sequence[Callable[[], Node]], args: list[str] | None = None, *,
+              executor: str = "single", until: Callable[[list], bool] | None = None) -> int:
+    """Build the nodes in order and serve them all from one hot loop in this process.
+
+    ``until(nodes)`` ends the run (default: every node is ``done``); a stop signal always does.
+    """
+    install_signal_handlers()
+    rclpy.init(args=args if args is not None else sys.argv,
+               signal_handler_options=SignalHandlerOptions.NO)
+    nodes: list[Node] = []
+    code = 0
+    try:
+        try:
+            for make in factories:
+                nodes.append(make())
+        except ValueError as err:
+            print(f"[FATAL] {err}", file=sys.stderr, flush=True)
+            return 2
+        except KeyboardInterrupt:
+            return 0
+        _STOP.unwind = False
+        ex = _executor(nodes, executor)
+        for n in nodes:
+            ex.add_node(n)
+        finished = until or (lambda ns: all(getattr(n, "done", False) for n in ns))
+
+        def stop() -> bool:
+            return _STOP.requested or finished(nodes)
+        try:
+            if os.environ.get("TORSION_HOT_LOOP", "1") != "0":
+                loop = HotLoop(ex, nodes[0].context)
+                for n in nodes:
+                    loop.add(n)
+                loop.spin(stop)
+            else:
+                while not stop():
+                    ex.spin_once(timeout_sec=0.02)
+        except KeyboardInterrupt:
+            pass
+        except Exception as err:  # a node never dies silently: say why, go safe, exit non-zero
+            import traceback
+            traceback.print_exc()
+            who = ", ".join(n.get_name() for n in nodes)
+            print(f"[FATAL] {who}: {type(err).__name__}: {err}", file=sys.stderr, flush=True)
+            for n in nodes:
+                safe = getattr(n, "on_fatal", None)
+                if safe is not None:
+                    try:
+                        safe(err)
+                    except Exception as err2:  # noqa: BLE001 - going safe must not hide the fault
+                        print(f"[FATAL] {n.get_name()}: on_fatal: {err2}", file=sys.stderr, flush=True)
+            return 1
+        codes = [int(getattr(n, "exit_code", 0) or 0) for n in nodes]
+        code = next((c for c in codes if c), 0)
+    finally:
+        _close(nodes)
+        rclpy.try_shutdown()
+    return code
+
+
+def _close(nodes) -> None:
+    for n in reversed(nodes):
+        try:
+            closer = getattr(n, "close", None)
+            if closer is not None:
+                closer()
+        except KeyboardInterrupt:      # a second signal while closing: stop closing this one
+            pass
+        try:
+            n.destroy_node()
+        except KeyboardInterrupt:
+            pass
