@@ -78,7 +78,7 @@ def _map(spec, le, groups, out: Path, metric: str, x: str, y: str | None) -> Pat
     n = len(groups)
     cols = min(n, 3)
     rws = math.ceil(n / cols)
-    fig, axes = plt.subplots(rws, cols, figsize=(5.4 * cols, 4.4 * rws), squeeze=False, layout="constrained")
+    fig, axes = plt.subplots(rws, cols, figsize=(max(5.4 * cols, 8.0), 4.4 * rws), squeeze=False, layout="constrained")
     vals = [r[metric] for _, _, sel in groups for r in sel if r["stable"] and r.get(metric) is not None]
     vmin, vmax = (min(vals), max(vals)) if vals else (0.0, 1.0)
     sc = None
@@ -132,8 +132,10 @@ def _map(spec, le, groups, out: Path, metric: str, x: str, y: str | None) -> Pat
         ax.set_visible(False)
     if y and sc is not None:
         fig.colorbar(sc, ax=axes.ravel().tolist(), label=f"{metric} ({unit_of(metric)})")
-    fig.suptitle(f"{spec.name}: {le.name} ({le.law}, dt {le.dt_s:g} s), {metric} over "
-                 f"{x}{' and ' + y if y else ''} (dotted: nominal)", fontsize=10)
+    import textwrap
+    fig.suptitle(textwrap.fill(f"{spec.name}: {le.name} ({le.law}, dt {le.dt_s:g} s), {metric} over "
+                               f"{x}{' and ' + y if y else ''} (dotted: nominal)", 60 * max(cols, 2) // 2 + 40),
+                 fontsize=10)
     path = out / "maps" / f"{re.sub(r'[^A-Za-z0-9_.-]', '_', le.name)}.png"
     path.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path, dpi=110)
