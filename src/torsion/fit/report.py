@@ -93,13 +93,15 @@ def plot(res: FitResult, path: Path) -> Path:
     for ax, v in ((ar, e.real * 20 / math.log(10)), (ar2, np.degrees(e.imag))):   # both zeros on the same line
         lim = 1.15 * float(np.max(np.abs(v))) or 1.0
         ax.set_ylim(-lim, lim)
-    for k, x in (("w_ar", res.antiresonances_rad_s), ("w_r", res.modal_frequencies_rad_s[1:])):
-        for j, wx in enumerate(x):
+    ar_w, r_w = res.antiresonances_rad_s, res.modal_frequencies_rad_s[1:]
+    for ws, style in ((ar_w, ":"), (r_w, "--")):
+        for wx in ws:
             for ax in (ag, ap, ar):
-                ax.axvline(wx, color="0.4", ls=":", lw=1)
-            ag.annotate(f"{k}{j + 1 if len(x) > 1 else ''} = {wx:.2f} rad/s", xy=(wx, 0.03 if k == "w_r" else 0.10),
-                        xycoords=("data", "axes fraction"), xytext=(3, 0), textcoords="offset points", fontsize=8,
-                        color="0.25")
+                ax.axvline(wx, color="0.4", ls=style, lw=0.9)
+    fmt = lambda ws: ", ".join(f"{x:.2f}" for x in ws)  # noqa: E731
+    ag.text(0.99, 0.97, f"fitted w_ar (dotted): {fmt(ar_w)} rad/s\nfitted w_r (dashed): {fmt(r_w)} rad/s",
+            transform=ag.transAxes, ha="right", va="top", fontsize=8, color="0.2",
+            bbox=dict(boxstyle="round", fc="white", ec="0.8", alpha=0.9))
     ag.set_ylabel("gain (dB)")
     ap.set_ylabel("phase (deg)")
     ar.set_ylabel("gain residual (dB)", color="C0")
