@@ -26,15 +26,38 @@ feature: about 3 bins across the resonance's half-power width 2 zeta w_r.
 """
 from __future__ import annotations
 
+import dataclasses
 import math
+import time
+from typing import Any, Callable
 
 import numpy as np
 
-from torsion.fr.broadband import Multisine
-from torsion.fr.errors import PlanError
+from torsion.fr.broadband import Multisine, h1_estimate
+from torsion.fr.errors import EstimateError, PlanError, SweepStateError
+
+#: Excitation header.frame_id of a chirp run starts with this (the offline recompute reads the rest).
+CHIRP_MARK = "excitation=chirp"
 
 
-def log_chirp(dt_s: float, w_min_rad_s: float, w_max_rad_s: float, period_s: float, amplitude: float) -> Multisine:
+@dataclasses.dataclass(frozen=True)
+class Chirp(Multisine):
+    """One period of the periodic log chirp: a periodic broadband excitation (``signal``, the
+    excited DFT ``bins``, ``dt_s``: what :func:`torsion.fr.broadband.h1_estimate` and
+    ``simulate_multisine`` take) with its instantaneous frequency (rad/s) and phase at each sample."""
+
+    w_inst: np.ndarray
+    phi: np.ndarray
+    amplitude: float
+
+    def derivatives(self, n: int) -> tuple[float, float, float]:
+        """Value, rate (/s) and acceleration (/s^2) of the excitation at sample n of the period."""
+        a, w, ph = self.amplitude, float(self.w_inst[n]), float(self.phi[n])
+        dw = w * math.log(self.w_inst[-1] / self.w_inst[0]) / (self.period_samples * self.dt_s)
+        return a * math.sin(ph), a * w * math.cos(ph), a * (dw * math.cos(ph) - w * w * math.sin(ph))
+
+
+def log_chirp(dt_s: float, w_min_rad_s: float, w_max_rad_s: float, period_s: float, amplitude: float) -> Chirp:
     """One period of the periodic log chirp (see the module docstring) as a periodic broadband
     excitation: its samples, the DFT bins it excites in [w_min, w_max], dt."""
     if not (dt_s > 0 and amplitude > 0 and period_s > 0):
@@ -54,7 +77,7 @@ def log_chirp(dt_s: float, w_min_rad_s: float, w_max_rad_s: float, period_s: flo
     w *= round(turns) / turns                     # a whole number of turns per period
     phi = np.concatenate([[0.0], np.cumsum(w[:-1]) * dt_s])
     k = np.arange(int(math.ceil(w_min_rad_s / res)), int(math.floor(w_max_rad_s / res)) + 1)
-    return Multisine(signal=amplitude * np.sin(phi), bins=k, dt_s=float(dt_s))
+    return Chirp(signal=amplitude * np.sin(phi), bins=k, dt_s=float(dt_s), w_inst=w, phi=phi, amplitude=float(amplitude))
 
 
 def period_for(w_min_rad_s: float, features_width_rad_s: float, bins_across: float = 3.0) -> float:
@@ -63,4 +86,278 @@ def period_for(w_min_rad_s: float, features_width_rad_s: float, bins_across: flo
     return max(2 * math.pi * bins_across / features_width_rad_s, 8 * math.pi / w_min_rad_s)
 
 
-__all__ = ["log_chirp", "period_for"]
+@dataclasses.dataclass(frozen=True)
+class ChirpPlan:
+    """A chirp survey: ``measure_periods`` sweeps from w_min to w_max estimated after
+    ``settle_periods`` sweeps; the period resolves ``resolution_rad_s`` (the bins' spacing, so the
+    period is 2 pi / resolution). Units as :class:`torsion.fr.plan.SweepPlan`; the guards likewise
+    (0 = off). Only the ``samples`` timebase: the DFT needs evenly spaced samples (the rig's
+    stamped samples take the stepped sine)."""
+
+    dt_s: float
+    w_min_rad_s: float = 20.0
+    w_max_rad_s: float = 1000.0
+    amplitude: float = 0.05
+    resolution_rad_s: float = 2.0
+    settle_periods: int = 1
+    measure_periods: int = 2
+    injection: str = "plant_input"
+    output_limit: float = 0.0
+    command_limit: float = 0.0
+    timebase: str = "samples"
+
+    def __post_init__(self) -> None:
+        from torsion.fr.plan import INJECTIONS
+        if self.timebase != "samples":
+            raise PlanError(f"chirp: timebase {self.timebase!r}: the chirp's DFT needs evenly spaced samples "
+                            f"(timebase samples); sweep a stamped plant (the rig) with the stepped sine")
+        if self.injection not in INJECTIONS:
+            raise PlanError(f"chirp: injection must be one of {sorted(INJECTIONS)}, got {self.injection!r}")
+        for name in ("settle_periods", "measure_periods"):
+            v = getattr(self, name)
+            if not isinstance(v, (int, np.integer)) or isinstance(v, bool) or v < (1 if name == "settle_periods" else 2):
+                raise PlanError(f"chirp: {name} must be an integer >= {1 if name == 'settle_periods' else 2} "
+                                f"(coherence needs two measured sweeps), got {v!r}")
+        if not self.resolution_rad_s > 0:
+            raise PlanError(f"chirp: resolution_rad_s must be > 0, got {self.resolution_rad_s!r}")
+        self.chirp()      # validates the band, the period and the amplitude
+
+    @property
+    def period_s(self) -> float:
+        return 2 * math.pi / self.resolution_rad_s
+
+    def chirp(self) -> Chirp:
+        return log_chirp(self.dt_s, self.w_min_rad_s, self.w_max_rad_s, self.period_s, self.amplitude)
+
+    def grid(self) -> np.ndarray:
+        """The frequencies estimated: the DFT bins of the period in the band, rad/s."""
+        return self.chirp().w_rad_s
+
+    def duration_s(self) -> float:
+        return (self.settle_periods + self.measure_periods) * self.chirp().period_samples * self.dt_s
+
+    def frame_id(self) -> str:
+        """What the Excitation messages carry so that an offline recompute rebuilds the same chirp."""
+        return (f"{CHIRP_MARK} w_min_rad_s={self.w_min_rad_s!r} w_max_rad_s={self.w_max_rad_s!r} "
+                f"resolution_rad_s={self.resolution_rad_s!r} amplitude={self.amplitude!r} "
+                f"settle_periods={self.settle_periods} measure_periods={self.measure_periods}")
+
+    @staticmethod
+    def from_frame_id(text: str, dt_s: float, injection: str = "plant_input") -> "ChirpPlan":
+        if not text.startswith(CHIRP_MARK):
+            raise EstimateError(f"not a chirp run: Excitation frame_id {text!r}")
+        kv = dict(item.split("=", 1) for item in text[len(CHIRP_MARK):].split())
+        try:
+            return ChirpPlan(dt_s=dt_s, w_min_rad_s=float(kv["w_min_rad_s"]), w_max_rad_s=float(kv["w_max_rad_s"]),
+                             resolution_rad_s=float(kv["resolution_rad_s"]), amplitude=float(kv["amplitude"]),
+                             settle_periods=int(kv["settle_periods"]), measure_periods=int(kv["measure_periods"]),
+                             injection=injection)
+        except (KeyError, ValueError) as err:
+            raise EstimateError(f"chirp run: Excitation frame_id {text!r} lacks {err}") from None
+
+
+def chirp_result(h: dict, chirp: Chirp, plan: ChirpPlan, elapsed_s: float, status: str = "complete",
+                 reason: str = ""):
+    """A :class:`torsion.fr.SweepResult` of the chirp's bins (one point per bin, phase unwrapped
+    along the bins; quality_db is the signal-to-noise ratio the coherence implies,
+    10 log10(coh / (1 - coh)); THD is not measured: NaN), the resonance and anti-resonance located
+    on the bins (torsion.fr.refine.locate)."""
+    from torsion.fr import PointResult, PointSpec, SweepResult
+    from torsion.fr.lockin import PointEstimate, unwrap_deg
+    from torsion.fr.refine import locate
+    n = chirp.period_samples
+    w, H, coh = h["w_rad_s"], h["response"], h["coherence"]
+    ph = unwrap_deg(np.degrees(np.angle(H)))
+    pts = []
+    for j in range(w.size):
+        c = float(coh[j])
+        q = 10 * math.log10(c / (1 - c)) if 0 < c < 1 else (300.0 if c >= 1 else -300.0)
+        spec = PointSpec(index=j, w_rad_s=float(w[j]), w_target_rad_s=float(w[j]), amplitude=plan.amplitude,
+                         settle_samples=plan.settle_periods * n, measure_samples=plan.measure_periods * n,
+                         periods=plan.measure_periods, dt_s=plan.dt_s)
+        est = PointEstimate(w_rad_s=float(w[j]), response=complex(H[j]), gain_db=float(h["gain_db"][j]),
+                            phase_deg=float(np.degrees(np.angle(H[j]))), input_amplitude=math.nan,
+                            output_amplitude=math.nan, quality_db=min(q, 300.0), coherence=c, thd=math.nan,
+                            periods=plan.measure_periods, samples=plan.measure_periods * n)
+        pts.append(PointResult(spec, est, float(ph[j]), False))
+    ext = locate(w, h["gain_db"], 3.0) if w.size >= 3 else {}
+    return SweepResult(status, reason, 0 if status == "complete" else -1, pts, ext.get("peak"), ext.get("dip"),
+                       elapsed_s)
+
+
+class ChirpMachine:
+    """The chirp survey driven one sample at a time, with the analyzer's interface of
+    :class:`torsion.fr.SweepMachine`: ``excitation(k)``, ``feed(k, input, output, command=)``,
+    ``current`` / ``measuring`` (the sweep number as the point, the instantaneous frequency),
+    ``value`` / ``rate`` / ``accel``, ``events`` / ``pop_events`` (progress at each sweep, done),
+    ``result`` (a SweepResult of the bins)."""
+
+    def __init__(self, plan: ChirpPlan, *, output_name: str = "position[0]", input_name: str | None = None,
+                 clock: Callable[[], float] = time.monotonic, progress_every_s: float = 10.0, **_ignored) -> None:
+        from torsion.sim.injection import injection
+        self.plan, self.output_name = plan, output_name
+        self.input_name = input_name or injection(plan.injection).input_name
+        self.chirp = plan.chirp()
+        self.n = self.chirp.period_samples
+        self.total = (plan.settle_periods + plan.measure_periods) * self.n
+        m = plan.measure_periods * self.n
+        self.u, self.y = np.empty(m), np.empty(m)
+        self.events: list[tuple[str, Any]] = []
+        self.result = None
+        self._k0: int | None = None
+        self._fed = 0
+        self._spec = None
+        self.value = self.rate = self.accel = 0.0
+        self._clock = clock
+
+    # --- what the node asks ----------------------------------------------------
+    @property
+    def finished(self) -> bool:
+        return self.result is not None
+
+    @property
+    def aborted(self) -> bool:
+        return self.result is not None and self.result.status == "aborted"
+
+    @property
+    def next_sample(self) -> int | None:
+        return None if self._k0 is None else self._k0 + self._fed
+
+    @property
+    def base_count(self) -> int:
+        return int(self.chirp.bins.size)
+
+    @property
+    def sweep_index(self) -> int:
+        return self._fed // self.n
+
+    @property
+    def measuring(self) -> bool:
+        return not self.finished and self.sweep_index >= self.plan.settle_periods
+
+    @property
+    def current(self):
+        return None if self.finished else self._spec
+
+    def pop_events(self) -> list[tuple[str, Any]]:
+        ev, self.events = self.events, []
+        return ev
+
+    def heartbeat(self, k: int | None = None) -> bool:
+        return False          # a sweep is a few seconds: each one reports when it starts
+
+    # --- per sample --------------------------------------------------------------
+    def excitation(self, k: int, t_s: float | None = None) -> float:
+        if self.finished:
+            self.value = self.rate = self.accel = 0.0
+            return 0.0
+        if self._k0 is None:
+            self._k0 = int(k)
+        if k != self.next_sample:
+            raise SweepStateError(f"chirp: excitation asked for sample {k}, expected {self.next_sample}")
+        i = self._fed % self.n
+        self.value, self.rate, self.accel = self.chirp.derivatives(i)
+        from torsion.fr.plan import PointSpec
+        p = self.plan
+        self._spec = PointSpec(index=self.sweep_index, w_rad_s=float(self.chirp.w_inst[i]),
+                               w_target_rad_s=float(self.chirp.w_inst[i]), amplitude=p.amplitude,
+                               settle_samples=p.settle_periods * self.n, measure_samples=p.measure_periods * self.n,
+                               periods=p.measure_periods, dt_s=p.dt_s)
+        if i == 0:
+            self._progress("measuring" if self.measuring else "settling")
+        return self.value
+
+    def feed(self, k: int, input_value: float, output_value: float, command: float | None = None,
+             t_s: float | None = None) -> None:
+        if self.finished:
+            return
+        if k != self.next_sample:
+            raise SweepStateError(f"chirp: fed sample {k}, expected {self.next_sample}")
+        p = self.plan
+        cmd = input_value if command is None else command
+        why = ""
+        if not (math.isfinite(input_value) and math.isfinite(output_value) and math.isfinite(cmd)):
+            why = f"non-finite sample (input {input_value!r}, output {output_value!r})"
+        elif p.output_limit and abs(output_value) > p.output_limit:
+            why = f"|{self.output_name}| = {abs(output_value):.5g} exceeds output_limit {p.output_limit:g}"
+        elif p.command_limit and abs(cmd) > p.command_limit:
+            why = f"command |u| = {abs(cmd):.5g} exceeds command_limit {p.command_limit:g}"
+        if why:
+            self.abort(why, k)
+            return
+        j = self._fed - p.settle_periods * self.n
+        if j >= 0:
+            self.u[j], self.y[j] = input_value, output_value
+        self._fed += 1
+        if self._fed == self.total:
+            h = h1_estimate(self.u, self.y, self.chirp)
+            self.result = chirp_result(h, self.chirp, p, self.total * p.dt_s)
+            self._progress("done")
+            self.events.append(("done", self.result))
+
+    def abort(self, why: str, k: int | None = None) -> None:
+        if self.finished:
+            return
+        from torsion.fr import SweepResult
+        w = float(self.chirp.w_inst[self._fed % self.n])
+        reason = f"sweep {self.sweep_index} of the chirp (w = {w:.5g} rad/s): {why}"
+        self.result = SweepResult("aborted", reason, self.sweep_index, [], None, None, self._fed * self.plan.dt_s)
+        self._progress("aborted")
+        self.events.append(("done", self.result))
+
+    def _progress(self, phase: str) -> None:
+        from torsion.fr import Progress
+        left = (self.total - self._fed) * self.plan.dt_s
+        w = float(self.chirp.w_inst[self._fed % self.n]) if self._fed < self.total else self.plan.w_max_rad_s
+        self.events.append(("progress", Progress(point_index=self.sweep_index, point_count=self.plan.settle_periods
+                                                 + self.plan.measure_periods, w_rad_s=w, phase=phase,
+                                                 eta_s=left, elapsed_s=self._fed * self.plan.dt_s)))
+
+
+def recompute_chirp(excitation: dict, command: dict, state: dict, *, output: str = "position[0]",
+                    injection: str = "plant_input") -> dict:
+    """A chirp run recomputed from its raw signals (torsion bode's path): the measured sweeps'
+    input (plant_input: the command; reference: the excitation) and output, the same H1 on the
+    same chirp (rebuilt from the Excitation frame_id). Returns what fr.offline.recompute returns."""
+    from torsion.fr.offline import state_field
+    ek = np.asarray(excitation["sample_index"], np.int64)
+    frames = [str(f) for f in np.asarray(excitation["header.frame_id"]).tolist()]
+    dts = np.asarray(state.get("dt_s", []), float)
+    dts = dts[np.isfinite(dts) & (dts > 0)]
+    if dts.size == 0:
+        raise EstimateError("no State dt_s recorded: cannot tell the sample period")
+    dt = float(np.median(dts))
+    plan = ChirpPlan.from_frame_id(next(f for f in frames if f.startswith(CHIRP_MARK)), dt, injection)
+    ch = plan.chirp()
+    meas = np.asarray(excitation["measuring"], bool)
+    ks = np.sort(ek[meas])
+    need = plan.measure_periods * ch.period_samples
+    if ks.size < need or np.any(np.diff(ks[:need]) != 1):
+        raise EstimateError(f"chirp run: {ks.size} measured samples recorded (contiguous: "
+                            f"{bool(ks.size and np.all(np.diff(ks) == 1))}), {need} needed: the recording is "
+                            f"incomplete or lost samples")
+    ks = ks[:need]
+    y_of = dict(zip(np.asarray(state["sample_index"], np.int64).tolist(),
+                    np.asarray(state[state_field(output)], float).tolist()))
+    if injection == "reference":
+        v_of = dict(zip(ek.tolist(), np.asarray(excitation["value"], float).tolist()))
+    else:
+        v_of = dict(zip(np.asarray(command["state_index"], np.int64).tolist(),
+                        np.asarray(command["value"], float).tolist()))
+    missing = [int(k) for k in ks if k not in y_of or k not in v_of]
+    if missing:
+        raise EstimateError(f"chirp run: {len(missing)} measured samples without State or input in the bag")
+    u = np.array([v_of[int(k)] for k in ks])
+    y = np.array([y_of[int(k)] for k in ks])
+    if injection == "controller_output":
+        raise EstimateError("chirp run: controller_output injection is not recomputed offline")
+    res = chirp_result(h1_estimate(u, y, ch), ch, plan, (plan.settle_periods + plan.measure_periods) * ch.period_samples * dt)
+    pts = [{**p.as_dict(), "response": p.estimate.response} for p in res.points]
+    return {"injection": injection, "dt_s": dt, "timebase": "samples", "excitation": "chirp", "output": output,
+            "points": pts, "skipped_points": [], "w_r_rad_s": res.w_r_rad_s, "w_ar_rad_s": res.w_ar_rad_s,
+            "peak_db": res.peak.gain_db if res.peak else math.nan, "dip_db": res.dip.gain_db if res.dip else math.nan,
+            "peak_to_dip_db": res.peak_to_dip_db}
+
+
+__all__ = ["log_chirp", "period_for", "Chirp", "ChirpPlan", "ChirpMachine", "chirp_result", "recompute_chirp",
+           "CHIRP_MARK"]
