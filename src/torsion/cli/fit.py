@@ -27,7 +27,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from torsion.cli._common import dump_json
+from torsion.jsonio import dump_json
 
 
 def add_parser(sub) -> None:

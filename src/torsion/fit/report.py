@@ -159,7 +159,7 @@ def markdown(res: FitResult, files: list[Path]) -> str:
 
 
 def write_outputs(res: FitResult, out: Path, stem: str = "fit") -> list[Path]:
-    from torsion.cli._common import dump_json
+    from torsion.jsonio import dump_json
     out.mkdir(parents=True, exist_ok=True)
     files = [write_yaml(res, out / f"{stem}.yaml"), out / "fit.json", plot(res, out / "fit.png"), out / "report.md"]
     (out / "fit.json").write_text(dump_json(summary(res)))
