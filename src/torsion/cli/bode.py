@@ -3,7 +3,7 @@
 Recomputes every point from the raw recorded signals (Excitation, Command and
 State topics) with the analyzer's own estimator (torsion.fr.offline), not by
 re-plotting the analyzer's points, and writes ``bode.png``, ``bode.svg``,
-``bode.csv``, ``bode.json`` (``points``: ``w_rad_s``, ``gain_db``,
+``bode.csv``, ``bode.json`` (``units``, ``input``; ``points``: ``w_rad_s``, ``gain_db``,
 ``phase_deg``, ``quality``, and with ``--model`` ``model_gain_db``,
 ``model_phase_deg``) and a short ``report.md``. With ``--model`` the analytic
 response of that parameter set's plant (input from the bag's Command mode,
@@ -64,8 +64,9 @@ def analyse(bag: str, *, model_name: str | None = None, input: str | None = None
     from torsion.fr.offline import read_bag_signals, recompute
     exc, cmd, st = read_bag_signals(bag, output=output)
     res = recompute(exc, cmd, st, output=output)
+    res.update(_units_and_input(bag))
     last = int(np.max(exc["point_index"]))
-    if last not in {p["point_index"] for p in res["points"]}:
+    if res.get("excitation") != "chirp" and last not in {p["point_index"] for p in res["points"]}:
         sel = np.asarray(exc["point_index"]) == last
         res["unfinished"] = {"point_index": last, "w_rad_s": float(np.asarray(exc["w_rad_s"])[sel][0]),
                              "measured": bool(np.any(np.asarray(exc["measuring"], bool)[sel]))}
@@ -98,9 +99,7 @@ def _model_columns(res: dict, bag: str, model_name: str, input: str | None, outp
     from torsion.params import load
     pts, dt, inj = res["points"], res["dt_s"], res["injection"]
     if input is None:
-        from torsion.bag import field_arrays
-        modes = field_arrays(bag, _topic(bag, "command"), ["mode"])["mode"] if _has(bag, "command") else []
-        input = INPUT_OF_MODE.get(int(modes[0]), "torque") if len(modes) else "torque"
+        input = res.get("input") or "torque"       # the bag's Command mode (_units_and_input)
     params = load(model_name)
     pred, law_name, how = None, None, "ZOH plant"
     if law:
@@ -225,17 +224,18 @@ def headline(res: dict) -> str:
     return f"{n} points; " + ", ".join(parts) + "".join(f"\n  {line}" for line in why)
 
 
-def _has(bag, name) -> bool:
+def _units_and_input(bag) -> dict:
+    """The run's unit system (State.units) and plant input (Command.mode), from their first messages
+    (bode.json's ``units`` and ``input``: what torsion fit reads)."""
     from torsion.bag import Bag
-    return any(t.lstrip("/") == name for t in Bag(bag).topics())
-
-
-def _topic(bag, name) -> str:
-    from torsion.bag import Bag
-    for t in Bag(bag).topics():
-        if t.lstrip("/") == name:
-            return t
-    return name
+    b = Bag(bag)
+    topics = {t.lstrip("/"): t for t in b.topics()}
+    out = {}
+    for name, key, conv in (("state", "units", str), ("command", "mode", lambda v: INPUT_OF_MODE.get(int(v)))):
+        first = next(iter(b.messages(topics[name])), None) if name in topics else None
+        if first is not None:
+            out["units" if key == "units" else "input"] = conv(getattr(first.message, key)) or None
+    return out
 
 
 def _dense(resp_fn, w, pts):

@@ -17,6 +17,10 @@ recomputed with :func:`torsion.fr.lockin.estimate_point_t` at the recorded heade
 stamps of the window's samples (the window is P periods in seconds, not a whole
 number of samples); a window with up to 5 % of its samples missing from the
 recording is still estimated (the count is reported in the point).
+
+A chirp survey (Excitation header.frame_id "excitation=chirp ...", which names the
+chirp) is recomputed by :func:`torsion.fr.chirp.recompute_chirp`: the same H1 over
+its measured sweeps, one point per DFT bin.
 """
 from __future__ import annotations
 
@@ -26,6 +30,7 @@ from typing import Any
 
 import numpy as np
 
+from torsion.fr.chirp import CHIRP_MARK
 from torsion.fr.errors import EstimateError
 from torsion.fr.lockin import estimate_point, estimate_point_t, unwrap_deg
 from torsion.fr.refine import locate
@@ -52,6 +57,10 @@ def recompute(excitation: dict[str, np.ndarray], command: dict[str, np.ndarray],
     if ek.size == 0:
         raise EstimateError("no excitation samples recorded")
     inj = BY_CODE.get(int(np.asarray(excitation["injection"])[0]), PLANT_INPUT)
+    frames = excitation.get("header.frame_id")
+    if frames is not None and len(frames) and str(np.asarray(frames)[0]).startswith(CHIRP_MARK):
+        from torsion.fr.chirp import recompute_chirp      # a chirp survey: H1 over its measured sweeps
+        return recompute_chirp(excitation, command, state, output=output, injection=inj.name)
     sk = np.asarray(state["sample_index"], np.int64)
     yv = np.asarray(state[state_field(output)], float)
     dts = np.asarray(state.get("dt_s", []), float)
@@ -170,7 +179,7 @@ def recompute_bag(bag: str | os.PathLike, *, output: str = "position[0]", prefix
 
 
 def write_recording_bag(rec, path: str | os.PathLike, *, dt_s: float, injection: str = "plant_input",
-                        units: str = "oz-in", m: int = 2) -> None:
+                        units: str = "oz-in", m: int = 2, frame_id: str = "") -> None:
     """Write a simulated sweep's raw signals (:class:`torsion.fr.simulate.Recording`)
     as a bag with the analyzer's and the plant's topics (excitation, command,
     state), serialized with the torsion_msgs definitions; no ROS needed.
@@ -189,13 +198,14 @@ def write_recording_bag(rec, path: str | os.PathLike, *, dt_s: float, injection:
             k = int(rec.k[i])
             t_ns = int(round(k * dt_s * 1e9))
             hdr = Header(stamp=Time(sec=t_ns // 1_000_000_000, nanosec=t_ns % 1_000_000_000), frame_id="")
+            ehdr = Header(stamp=hdr.stamp, frame_id=frame_id)      # the analyzer's Excitation frame_id
             pos = np.zeros(m)
             pos[0] = rec.output[i]
             st = T[names["State"]](header=hdr, sample_index=k, dt_s=float(dt_s), units=units, position=pos,
                                    velocity=np.zeros(m), acceleration=np.zeros(m), torque=float(rec.command[i]),
                                    motor_current=math.nan, motor_voltage=math.nan, current_measured=False,
                                    rejected_commands=0, saturated_commands=0)
-            ex = T[names["Excitation"]](header=hdr, sample_index=k, injection=inj,
+            ex = T[names["Excitation"]](header=ehdr, sample_index=k, injection=inj,
                                         point_index=max(0, int(rec.point_index[i])),
                                         w_rad_s=float(rec.w_rad_s[i]) if math.isfinite(rec.w_rad_s[i]) else 0.0,
                                         amplitude=0.0, value=float(rec.excitation[i]),

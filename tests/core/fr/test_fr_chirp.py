@@ -79,3 +79,69 @@ def test_chirp_with_noise_against_the_stepped_sine(lofaro_runs):
     # the coherence says where the noise takes over: where the output is smallest (the top of the band,
     # |G| ~ 1/(J_a w^2)), never at the low end where the output is large
     assert coh[w > 900].min() < 0.99 and coh[w < 0.5 * m.w_ar_rad_s].min() > 0.999
+
+
+def run_chirp_machine(model, plan, loop):
+    """The analyzer's per-sample protocol on a ChirpMachine, against PlantSim; the raw signals as a
+    Recording (what a bag of the run holds)."""
+    from torsion.fr.chirp import ChirpMachine
+    from torsion.fr.simulate import Recording
+    from torsion.sim import PlantSim
+    mach, sim = ChirpMachine(plan), PlantSim(model, plan.dt_s)
+    rows = []
+    k = 0
+    while not mach.finished:
+        meas = sim.measurement()
+        r = mach.excitation(k)
+        cur, measuring = mach.current, mach.measuring
+        u = loop.command(r, meas.position[0], meas.velocity[0])
+        mach.feed(k, u, meas.position[0], command=u)
+        rows.append((k, r, u, meas.position[0], cur.index, measuring, cur.w_rad_s))
+        sim.step(u)
+        k += 1
+    cols = list(zip(*rows))
+    rec = Recording(*(np.asarray(c) for c in cols))
+    return mach, rec
+
+
+def test_chirp_machine_through_a_bag_torsion_bode_and_torsion_fit(tmp_path, capsys):
+    """The chirp as the analyzer runs it (ChirpMachine, sample by sample), its raw signals written as a
+    bag with the analyzer's Excitation frame_id: torsion bode recomputes the same bins, torsion fit
+    gives back lofaro2008 from them."""
+    import json
+    from torsion.cli import main
+    from torsion.fr.chirp import ChirpPlan
+    from torsion.fr.offline import recompute_bag, write_recording_bag
+    p = load("lofaro2008")
+    m = ChainModel(p)
+    plan = ChirpPlan(dt_s=DT, w_min_rad_s=20.0, w_max_rad_s=1000.0, amplitude=0.05, resolution_rad_s=2.0)
+    mach, rec = run_chirp_machine(m, plan, gains_for(p, 20.0))
+    res = mach.result
+    assert res.status == "complete" and len(res.points) == plan.chirp().bins.size
+    assert abs(res.w_r_rad_s / m.w_r_rad_s - 1) < 2e-3 and abs(res.w_ar_rad_s / m.w_ar_rad_s - 1) < 2e-3
+    write_recording_bag(rec, tmp_path / "chirp", dt_s=DT, frame_id=plan.frame_id())
+    off = recompute_bag(tmp_path / "chirp")
+    assert off["excitation"] == "chirp"
+    np.testing.assert_allclose([q["gain_db"] for q in off["points"]], res.arrays()["gain_db"], atol=1e-9)
+    assert main(["bode", str(tmp_path / "chirp"), "--model", "lofaro2008", "--out", str(tmp_path / "bode")]) == 0
+    doc = json.loads((tmp_path / "bode" / "bode.json").read_text())
+    assert max(abs(q["gain_error_db"]) for q in doc["points"]) < 1e-4
+    capsys.readouterr()
+    assert main(["fit", str(tmp_path / "bode" / "bode.json"), "--structure", "two-inertia",
+                 "--fix", "B_a=0", "--fix", "B_L=0", "--json"]) == 0
+    fitted = json.loads(capsys.readouterr().out)["params"]
+    assert fitted["inertias"] == pytest.approx([0.0023, 0.0033], rel=1e-4)
+    assert fitted["couplers"][0]["stiffness"] == pytest.approx(55.0, rel=1e-4)
+
+
+def test_chirp_machine_guards_and_plans():
+    from torsion.fr.chirp import ChirpMachine, ChirpPlan
+    with pytest.raises(PlanError, match="evenly spaced samples"):
+        ChirpPlan(dt_s=DT, timebase="stamps")
+    with pytest.raises(PlanError, match="two measured sweeps"):
+        ChirpPlan(dt_s=DT, measure_periods=1)
+    mach = ChirpMachine(ChirpPlan(dt_s=DT, command_limit=0.01))
+    mach.excitation(0)
+    mach.feed(0, 0.02, 0.0, command=0.02)
+    assert mach.aborted and "command |u| = 0.02 exceeds command_limit 0.01" in mach.result.reason
+    assert mach.excitation(1) == 0.0
