@@ -3,11 +3,12 @@
 Subpackages and modules (each importable without rclpy):
 
 - ``torsion.params``  parameter files (YAML with a ``units`` key), built-in sets
+- ``torsion.checks``  the one check of a number entering the core (files, gains, plans)
 - ``torsion.model``   the m-inertia chain with optional DC-motor electrics
 - ``torsion.laws``    control laws (P, notch, low-pass, RE, SMC, modal)
 - ``torsion.fr``      frequency-response estimators and sweep plans
 - ``torsion.bag``     rosbag2/MCAP writing, reading, repair
-- ``torsion.rig``     AD4-B and MVP 2001 serial protocols and the rig emulator core
+- ``torsion.rig``     AD4-B and MVP 2001 serial protocols, the rig driver and the rig emulator
 - ``torsion.cli``     the ``torsion`` command
 
 Angular frequencies are rad/s everywhere; time is seconds (``_s``) or integer
