@@ -107,7 +107,13 @@ class ChirpPlan:
     timebase: str = "samples"
 
     def __post_init__(self) -> None:
+        from torsion.checks import number
         from torsion.fr.plan import INJECTIONS
+        for name, sign in (("dt_s", "positive"), ("w_min_rad_s", "positive"), ("w_max_rad_s", "positive"),
+                           ("amplitude", "positive"), ("resolution_rad_s", "positive"), ("output_limit", "nonneg"),
+                           ("command_limit", "nonneg")):
+            object.__setattr__(self, name, number(getattr(self, name), name, kind="chirp plan field", error=PlanError,
+                                                  **{sign: True}))
         if self.timebase != "samples":
             raise PlanError(f"chirp: timebase {self.timebase!r}: the chirp's DFT needs evenly spaced samples "
                             f"(timebase samples); sweep a stamped plant (the rig) with the stepped sine")
@@ -118,8 +124,6 @@ class ChirpPlan:
             if not isinstance(v, (int, np.integer)) or isinstance(v, bool) or v < (1 if name == "settle_periods" else 2):
                 raise PlanError(f"chirp: {name} must be an integer >= {1 if name == 'settle_periods' else 2} "
                                 f"(coherence needs two measured sweeps), got {v!r}")
-        if not self.resolution_rad_s > 0:
-            raise PlanError(f"chirp: resolution_rad_s must be > 0, got {self.resolution_rad_s!r}")
         self.chirp()      # validates the band, the period and the amplitude
 
     @property
