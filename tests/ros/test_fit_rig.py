@@ -68,7 +68,7 @@ def test_fit_finds_the_hidden_drive_pole_and_the_resonances(spawn, tmp_path, cap
                 loop_w_rad_s=30.0, loop_zeta=1.0, command_limit=0.5, result_file=str(res_file), wait_subscribers=1,
                 start_delay_s=0.5))
             time.sleep(1.0)
-            for proc in (drv, an):
+            for proc in (drv, an, rec):
                 renice(proc.pid, -10)
             assert wait_for(lambda: an.poll() is not None, 240), spawn.log(an)[-3000:] + spawn.log(drv)[-2000:]
             assert an.returncode == 0, spawn.log(an)[-3000:]

@@ -15,10 +15,15 @@
 
 Each point's weight is 1/sigma with the relative uncertainty
 
-    sigma^2 = SIGMA_FLOOR^2 + 10^(-quality_db/10) + (1 - coherence) / coherence
+    sigma^2 = SIGMA_FLOOR^2 + (1 - coherence) / coherence      (coherence given)
+    sigma^2 = SIGMA_FLOOR^2 + 10^(-quality_db/10)              (only the quality given)
 
-(each term dimensionless, relative to |G|; only the ratios between points matter:
-the standard errors are scaled by the residuals, see torsion.fit.solve).
+(dimensionless, relative to |G|; only the ratios between points matter: the
+standard errors are scaled by the residuals, see torsion.fit.solve). The
+coherence measures the scatter of the point's per-period (or per-sweep)
+estimates, which is the point's error; the quality also counts what does not
+bias the fundamental (harmonics, slow drift over a long window: on the rig a
+40-period window has a worse quality than a 6-period one, and a better estimate).
 """
 from __future__ import annotations
 
@@ -84,8 +89,9 @@ def from_points(w, gain_db, phase_deg, *, coherence=None, quality_db=None, dt_s=
     order = np.argsort(w[ok], kind="stable")      # repeated frequencies are repeated measurements
     w, g, p, coh, q = (a[ok][order] for a in (w, g, p, coh, q))
     G = 10 ** (g / 20) * np.exp(1j * np.radians(p))
-    c = np.where(np.isfinite(coh), np.clip(coh, 1e-6, 1.0), 1.0)
-    var = SIGMA_FLOOR ** 2 + np.where(np.isfinite(q), 10 ** (-np.clip(q, -300, 300) / 10), 0.0) + (1 - c) / c
+    c = np.clip(coh, 1e-6, 1.0)
+    var = SIGMA_FLOOR ** 2 + np.where(np.isfinite(coh), (1 - c) / c,
+                                      np.where(np.isfinite(q), 10 ** (-np.clip(q, -300, 300) / 10), 0.0))
     return FrequencyData(w, G, np.sqrt(var), coh, dt_s, input, output, units, source, int(n - ok.sum()))
 
 
