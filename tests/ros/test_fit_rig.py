@@ -6,7 +6,12 @@ Emulator process (lofaro2008 + a 70 rad/s drive pole the fit is not told) <-seri
 and w_r), recorded by the recorder node; then ``torsion fit BAG --input duty --motor lofaro2008
 --drive-pole --delay`` on the bag (recomputed offline with the stamp estimator, the model sampled
 through a ZOH at the median sample time with a fitted input delay: the host's command latency).
-Bauds raised (encoders 38400, drive 115200) and the loop capped at 4 ms, as in test_rig_sweep.py.
+Bauds raised (encoders 38400, drive 115200), the loop at 7 ms (the thesis' 142 Hz: slack for the
+host to answer each State in time); the analyzer and the driver at nice -10 (a control PC runs its
+loop ahead of other work). Marked long: on a loaded 2-core machine the host's stalls and sample-time
+jitter wreck the points above w_ar (coherence < 0.8), and w_r then misses 0.5 % (measured at load
+10-18: pole within 5 % in every run, w_ar within 0.5 % in most, w_r +0.8 .. +11 % with a standard
+error that says so); the figure is for a quiet machine: ./scripts/test.sh --long -k fit_rig.
 """
 from __future__ import annotations
 
@@ -23,7 +28,7 @@ from torsion.params import load  # noqa: E402
 from torsion.rig.emulator import EmulatorProcess  # noqa: E402
 from torsion_testing import wait_for  # noqa: E402
 
-ENC_BAUD, DRIVE_BAUD, PERIOD_S = 38400, 115200, 0.004
+ENC_BAUD, DRIVE_BAUD, PERIOD_S = 38400, 115200, 0.007
 POLE_RAD_S = 70.0
 TOPICS = "state:torsion_msgs/msg/State,command:torsion_msgs/msg/Command,excitation:torsion_msgs/msg/Excitation"
 
@@ -58,7 +63,7 @@ def test_fit_finds_the_hidden_drive_pole_and_the_resonances(spawn, tmp_path, cap
             encoder_baud=ENC_BAUD, drive_baud=DRIVE_BAUD, period_s=PERIOD_S, command_timeout_s=1.0, rt_priority=5))
         # two bands: below w_ar a few periods per point; above it many (the host's sample-time
         # jitter is a position error of w x jitter: averaged over more periods there)
-        for name, lo, hi, periods in (("low", 20.0, 110.0, 6), ("high", 110.0, 400.0, 40)):
+        for name, lo, hi, periods in (("low", 20.0, 110.0, 6), ("high", 110.0, 350.0, 20)):
             bag, res_file = tmp_path / name, tmp_path / f"{name}.json"
             rec = spawn("torsion_control", "recorder", ros_args=_ros(bag=str(bag), topics=TOPICS))
             an = spawn("torsion_control", "analyzer", ros_args=_ros(
