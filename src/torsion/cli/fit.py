@@ -10,7 +10,7 @@ does) or a ``bode.json`` (keys read: ``points[].w_rad_s``, ``gain_db``,
 ``input``, ``output``, ``injection``, ``units`` at the top level when present).
 STRUCT is ``two-inertia`` or ``chain:M``. The model is sampled through a ZOH at
 the data's dt_s. Weighted least squares (scipy least_squares) on the log
-response, weights from coherence/quality; starting values from the measured
+response, weights from the coherence (or the quality); starting values from the measured
 w_ar, w_r and the low-frequency asymptote.
 
 --input voltage|duty adds the motor electrics, which the response cannot
@@ -31,8 +31,9 @@ from torsion.jsonio import dump_json
 
 
 def add_parser(sub) -> None:
+    import argparse
     p = sub.add_parser("fit", help="fit a two-inertia / chain model (and drive pole, delay) to a measured response",
-                       description=__doc__.split("\n\n")[1])
+                       description=__doc__.split("\n", 1)[1], formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("source", nargs="+", help="bag folder (or .mcap) of a sweep, or a bode.json; several: their "
                    "points together (one plant, one input; e.g. a low band and a high band)")
     p.add_argument("--structure", required=True, help="two-inertia | chain:M (M inertias)")

@@ -149,11 +149,13 @@ def markdown(res: FitResult, files: list[Path]) -> str:
                   + ", ".join(f"`{k}`" for k in res.poorly_determined)
                   + ". The band does not show them; hold them with `--fix NAME=VALUE` or widen the band"
                   " (ground damping shows below the rigid-body corner B/J_t)."]
-    lines += ["", "| figure | rad/s |", "|---|---|"]
+    lines += ["", "| figure (fitted mechanics, undamped) | rad/s |", "|---|---|"]
     for i, x in enumerate(s["antiresonances_rad_s"]):
-        lines.append(f"| antiresonance {i + 1} (w_ar) | {x:.3f} |")
+        std = f" +- {s['w_ar_std_rad_s']:.3g}" if i == 0 and math.isfinite(s["w_ar_std_rad_s"]) else ""
+        lines.append(f"| antiresonance {i + 1} (w_ar) | {x:.3f}{std} |")
     for i, x in enumerate(s["modal_frequencies_rad_s"]):
-        lines.append(f"| resonance {i + 1} (w_r) | {x:.3f} |")
+        std = f" +- {s['w_r_std_rad_s']:.3g}" if i == 0 and math.isfinite(s["w_r_std_rad_s"]) else ""
+        lines.append(f"| resonance {i + 1} (w_r) | {x:.3f}{std} |")
     lines += ["", "Files: " + ", ".join(f"`{Path(f).name}`" for f in files) + ".", ""]
     return "\n".join(lines)
 
