@@ -50,6 +50,7 @@ from torsion.laws.modal import ModalLaw, design_modal
 from torsion.laws.notch import NotchLaw
 from torsion.laws.p import PLaw
 from torsion.laws.re import RELaw
+from torsion.laws.re_digital import REDigitalLaw
 from torsion.laws.smc import SMCLaw
 from torsion.model import ChainModel
 from torsion.params import DriveParams
@@ -188,6 +189,29 @@ register_law("re", {
     "input_gain": (200.0, "gain from the rate-loop input to V (200 reproduces the thesis' Eq. 37)"),
     "kp": (0.0, "outer position gain; 0 = rate loop driven by reference.position directly"),
 }, lambda c, p: RELaw(c["velocity_gain"], c["current_gain"], c["input_gain"], c["kp"]))
+register_law("re_digital", {
+    "mode": ("voltage", "command: voltage | duty (the rig's PWM duty, -1..1)"),
+    "period_s": (0.0, "design period, s; 0 = the period of each State (dt_s); the rig: its nominal cycle"),
+    "delay_s": (0.0, "the command acts this long after its State (computation + transport), s; designed for; "
+                     "0 = the params' delay_s"),
+    "observer": ("auto", "auto: estimate current and velocities from the encoder angles when the State has no "
+                         "current (current_measured false); on: always; off: never"),
+    "velocity_gain": (20.0, "the continuous RE matched: actuator-velocity gain, V per rad/s"),
+    "current_gain": (-0.2, "the continuous RE matched: motor-current gain, V per A"),
+    "input_gain": (200.0, "the continuous RE matched: rate-loop input gain, V per unit of v_in"),
+    "kp": (0.0, "outer position gain; 0 = rate loop driven by reference.position directly"),
+    "drive_pole_rad_s": (0.0, "drive lag pole of the design model, rad/s; 0 = the params' (if any)"),
+    "encoder_resolution_rad": ([2.27e-4, 6.28e-4], "observer: encoder resolution per inertia, rad (the rig: "
+                                                  "1024 CPR x4 x 6.75 gear, 2500 CPR x4)"),
+    "observer_input_noise": (0.01, "observer: rms command noise per sample, command units"),
+    "observer_torque_noise": (0.01, "observer: rms torque disturbance per sample on each inertia, torque units"),
+}, lambda c, p: REDigitalLaw(p, mode=c["mode"], delay_s=c["delay_s"], period_s=c["period_s"],
+                             observer=c["observer"], velocity_gain=c["velocity_gain"],
+                             current_gain=c["current_gain"], input_gain=c["input_gain"], kp=c["kp"],
+                             encoder_resolution_rad=tuple(c["encoder_resolution_rad"]),
+                             observer_input_noise=c["observer_input_noise"],
+                             observer_torque_noise=c["observer_torque_noise"],
+                             drive_pole_rad_s=c["drive_pole_rad_s"]))
 register_law("smc", {
     "eta": (0.3, "sliding-condition margin eta, rad/s^2"),
     "lam": (30000.0, "sliding-surface slope lambda, 1/s"),

@@ -54,6 +54,7 @@ class Supervisor:
         self.steps = self.saturated = 0
         self.last_command = 0.0
         self.error = 0.0
+        self.current_measured: bool | None = None
 
     # --- inputs -------------------------------------------------------------
     def enable(self, on: bool) -> bool:
@@ -91,10 +92,18 @@ class Supervisor:
         current NaN, so a law that needs it faults instead of running on a fake value."""
         cur = float(current) if current_measured else math.nan
         meas = Measurement(position, velocity, acceleration, cur, float(voltage))
-        return self.on_measurement(sample_index, dt_s, meas)
+        return self.on_measurement(sample_index, dt_s, meas, current_measured)
 
-    def on_measurement(self, sample_index: int, dt_s: float, meas: Measurement) -> Decision | None:
-        """``on_state`` for a sample already converted (a node's torsion_ros.measurement of a State)."""
+    def on_measurement(self, sample_index: int, dt_s: float, meas: Measurement,
+                       current_measured: bool | None = None) -> Decision | None:
+        """``on_state`` for a sample already converted (a node's torsion_ros.measurement of a State);
+        ``current_measured``: the State's flag (None: not known), told to a law that can estimate
+        what is not measured (re_digital's observer)."""
+        if current_measured is not None and current_measured != self.current_measured:
+            self.current_measured = bool(current_measured)
+            sensors = getattr(self.law, "sensors", None)
+            if sensors is not None:
+                sensors(self.current_measured)
         args = (int(sample_index), float(dt_s), meas)
         if self.reference_lockstep and self.state == RUNNING and self.ref_index < sample_index:
             self.pending = args
@@ -133,6 +142,9 @@ class Supervisor:
         if sat:
             u = math.copysign(self.limit, u)
             self.saturated += 1
+            applied = getattr(self.law, "applied", None)
+            if applied is not None:     # an estimator in the law predicts with what is applied
+                applied(u)
         return self._out(k, u, sat, False)
 
     def _out(self, k: int, u: float, sat: bool, changed: bool, log: bool = False) -> Decision:
