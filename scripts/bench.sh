@@ -4,7 +4,7 @@
 # write its Bode plot and report beside it:
 #
 #   bags/open_loop/   plant (torque) + analyzer answering each State (th_a/T, thesis Figure 6)
-#   bags/re/          plant (voltage, dt 2e-6 s) + re_controller + analyzer on the reference
+#   bags/re/          plant (voltage, dt 1e-4 s) + re_digital_controller + analyzer on the reference
 #   bags/smc/         plant (torque, dt 1e-4 s) + smc_controller + analyzer on the reference
 #
 # each with the recorder node; every run folder holds metadata.yaml + <run>_0.mcap (the bag),
@@ -122,15 +122,17 @@ for run in $RUNS; do
          -p w_max_rad_s:=1000.0 -p points_per_decade:=$PPD.0 -p amplitude:=0.05 -p settle_s:=0.4 \
          -p refine:=$REFINE -p loop_w_rad_s:=20.0" || FAILED=1 ;;
     re)
-      # RE is stable sampled only at dt <~ 2e-6 s (its 7.9 krad/s mode, torsion closed-loop): a
-      # lockstep node sweep there costs ~500k samples per low-frequency point, so the node run
-      # measures a few points around TR; `torsion report thesis` sweeps the full band in the core.
-      run_sweep re "lofaro2008 + resonance equalization (thesis Figure 30 band), lockstep, dt 2 us" \
-        "-p params:=lofaro2008 -p input:=voltage -p control_period_s:=0.000002" re_controller \
-        "--params-file $ROOT/install/torsion_control/share/torsion_control/config/re.yaml -p reference_lockstep:=true" \
-        "-p injection:=reference -p control_period_s:=0.000002 -p frequencies_rad_s:=129.1,201.4 \
-         -p amplitude:=0.01 -p settle_periods:=1.5 -p settle_s:=0.0 -p measure_periods:=2 -p refine:=false \
-         -p settle_tol:=0.0 -p output_limit:=100.0" "$ROOT/torsion_control/config/re.yaml" || FAILED=1 ;;
+      # Digital RE (torsion.laws.re_digital): the continuous RE's closed-loop poles matched at the
+      # loop's own 0.1 ms period (the continuous law itself is stable sampled only at ~2 us).
+      # Its equalized th_a/v_in falls monotonically (-20 dB/dec): no extremum for the refinement
+      # to find, so the grid alone carries the 40+ points.
+      run_sweep re "lofaro2008 + digital resonance equalization (thesis Figure 30), lockstep, dt 0.1 ms" \
+        "-p params:=lofaro2008 -p input:=voltage -p control_period_s:=0.0001" re_digital_controller \
+        "--params-file $ROOT/install/torsion_control/share/torsion_control/config/re_digital.yaml -p reference_lockstep:=true" \
+        "-p injection:=reference -p control_period_s:=0.0001 -p w_min_rad_s:=20.0 -p w_max_rad_s:=1000.0 \
+         -p points_per_decade:=$(( PPD * 6 / 5 )).0 -p amplitude:=0.01 -p settle_periods:=2.0 -p settle_s:=0.05 \
+         -p measure_periods:=3 -p refine:=$REFINE -p output_limit:=100.0" \
+        "$ROOT/torsion_control/config/re_digital.yaml" || FAILED=1 ;;
     smc)
       run_sweep smc "lofaro2008 + sliding-mode control eta 0.3 lambda 30000 (thesis Figure 35), lockstep, dt 0.1 ms" \
         "-p params:=lofaro2008 -p input:=torque -p control_period_s:=0.0001" smc_controller \

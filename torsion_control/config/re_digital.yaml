@@ -25,6 +25,7 @@
     encoder_resolution_rad: [2.27e-4, 6.28e-4]   # rad per count, actuator and load (observer)
     observer_input_noise: 0.01  # command units rms per sample (observer)
     observer_torque_noise: 0.01 # torque units rms per sample (observer)
+    min_damping: 0.0            # floor on the matched poles' damping ratio (0 = the continuous RE's)
     enabled: true
     command_limit: 0.0          # command units; 0 = none
     divergence_position_rad: 1000.0

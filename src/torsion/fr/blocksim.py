@@ -56,29 +56,30 @@ class LinearLoop:
         self.x = np.zeros(n)
 
     def run_point(self, w_rad_s: float, amp: float, dt_s: float, start: int, stop: int,
-                  total: int) -> tuple[np.ndarray, np.ndarray]:
-        """(u, y) at samples start..stop-1 of a point of ``total`` samples; the state then
-        advances to the point's end."""
+                  total: int, stride: int = 1) -> tuple[np.ndarray, np.ndarray]:
+        """(u, y) at samples start, start + stride, .. < stop of a point of ``total`` samples; the
+        state then advances to the point's end (closed form: any subset of samples costs only its size)."""
         n = self.A.shape[0]
         z = np.exp(1j * w_rad_s * dt_s)
         X = np.linalg.solve(z * np.eye(n) - self.A, self.B * amp)
         d0 = self.Vi @ (self.x - X.imag)
         ay, au = (self.cy @ self.V) * d0, (self.cu @ self.V) * d0
         py, pu = self.cy @ X, self.cu @ X
-        u = np.empty(stop - start)
-        y = np.empty(stop - start)
+        count = len(range(start, stop, stride))
+        u = np.empty(count)
+        y = np.empty(count)
         use_u = bool(np.any(self.cu))
         logmag, ang = np.log(np.abs(self.lam) + 1e-300), np.angle(self.lam)
-        for a in range(start, stop, _CHUNK):
-            j = np.arange(a, min(stop, a + _CHUNK))
+        for i0 in range(0, count, _CHUNK):
+            j = start + stride * np.arange(i0, min(count, i0 + _CHUNK))
             # lambda^j as |lambda|^j e^{i j arg lambda} (cheaper and as exact as complex power)
             jm = j[:, None].astype(float)
             P = np.exp(jm * logmag[None, :]) * np.exp(1j * (jm * ang[None, :]))
             ph = w_rad_s * dt_s * j
             zj = np.exp(1j * ph)
             r = amp * np.sin(ph)
-            y[a - start:a - start + j.size] = (P @ ay).real + (py * zj).imag + self.dy * r
-            u[a - start:a - start + j.size] = ((P @ au).real + (pu * zj).imag if use_u else 0.0) + self.du * r
+            y[i0:i0 + j.size] = (P @ ay).real + (py * zj).imag + self.dy * r
+            u[i0:i0 + j.size] = ((P @ au).real + (pu * zj).imag if use_u else 0.0) + self.du * r
         self.x = (self.V @ (np.power(self.lam, total) * d0)).real + (X * z ** total).imag
         return u, y
 
@@ -112,14 +113,14 @@ def _change_at(loop: LinearLoop, spec: PointSpec, settle: int, period: int) -> f
     of a sinusoid plus offset is exact on any subset of its samples)."""
     x0 = loop.x.copy()
     stride = max(1, period // 2000)
-    u, y = loop.run_point(spec.w_rad_s, spec.amplitude, spec.dt_s, settle - 2 * period, settle, settle)
-    loop.x = x0
-    t = (np.arange(2 * period) + settle - 2 * period) * spec.dt_s
     g = []
-    for seg in (slice(0, period, stride), slice(period, 2 * period, stride)):
-        M = np.column_stack([np.ones(t[seg].size), np.cos(spec.w_rad_s * t[seg]), np.sin(spec.w_rad_s * t[seg])])
-        cu = np.linalg.lstsq(M, u[seg], rcond=None)[0]
-        cy = np.linalg.lstsq(M, y[seg], rcond=None)[0]
+    for start in (settle - 2 * period, settle - period):
+        u, y = loop.run_point(spec.w_rad_s, spec.amplitude, spec.dt_s, start, start + period, settle, stride)
+        loop.x = x0
+        t = (start + np.arange(0, period, stride)) * spec.dt_s
+        M = np.column_stack([np.ones(t.size), np.cos(spec.w_rad_s * t), np.sin(spec.w_rad_s * t)])
+        cu = np.linalg.lstsq(M, u, rcond=None)[0]
+        cy = np.linalg.lstsq(M, y, rcond=None)[0]
         U, Y = complex(cu[1], -cu[2]), complex(cy[1], -cy[2])
         g.append(Y / U if U != 0 else complex("nan"))
     return abs(g[1] - g[0]) / abs(g[1]) if abs(g[1]) > 0 else math.inf

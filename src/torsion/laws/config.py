@@ -205,13 +205,15 @@ register_law("re_digital", {
                                                   "1024 CPR x4 x 6.75 gear, 2500 CPR x4)"),
     "observer_input_noise": (0.01, "observer: rms command noise per sample, command units"),
     "observer_torque_noise": (0.01, "observer: rms torque disturbance per sample on each inertia, torque units"),
+    "min_damping": (0.0, "floor on the damping ratio of the matched poles; 0 = the continuous RE's (slow "
+                         "jittery loops: e.g. 0.1, robust but shallower equalization)"),
 }, lambda c, p: REDigitalLaw(p, mode=c["mode"], delay_s=c["delay_s"], period_s=c["period_s"],
                              observer=c["observer"], velocity_gain=c["velocity_gain"],
                              current_gain=c["current_gain"], input_gain=c["input_gain"], kp=c["kp"],
                              encoder_resolution_rad=tuple(c["encoder_resolution_rad"]),
                              observer_input_noise=c["observer_input_noise"],
                              observer_torque_noise=c["observer_torque_noise"],
-                             drive_pole_rad_s=c["drive_pole_rad_s"]))
+                             drive_pole_rad_s=c["drive_pole_rad_s"], min_damping=c["min_damping"]))
 register_law("smc", {
     "eta": (0.3, "sliding-condition margin eta, rad/s^2"),
     "lam": (30000.0, "sliding-surface slope lambda, 1/s"),

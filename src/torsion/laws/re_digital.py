@@ -22,6 +22,12 @@ n_d the ZOH plant numerator (zeros ~ e^(z_i T)): the continuous response in the
 TR band, up to the hold's half-sample delay. The rigid-body pole stays at z = 1
 (the design uses relative angles only: it is a rate loop, as RE is).
 
+Robustness: the torsional pair is matched with the continuous loop's damping (~0.006), so it
+cancels the lightly damped anti-resonance zeros; the continuous RE does that robustly with a
+high loop gain, a slow digital loop only by model: at a 4 ms period a 10 % error in the delay
+brings back 10-20 dB of TR. ``min_damping`` raises the matched poles' damping ratio (e.g. 0.1:
+robust to +-50 % of delay, at the price of a shallower equalization).
+
 Poles out of reach at T: a continuous pole with |p| T > ``REACH_RAD`` (the fast
 pair once T > 0.13 ms), and the states the continuous RE does not have (drive
 lag, delay), are placed on the real axis at z = exp(-REACH_RAD (1 + j/2)), j =
@@ -136,16 +142,31 @@ def _voltage_model(params: DriveParams) -> ChainModel:
     return ChainModel(params.with_motor(dataclasses.replace(params.motor, drive_pole_rad_s=None)), "voltage")
 
 
+def _damped(p: np.ndarray, zeta: float) -> np.ndarray:
+    """The poles with their damping ratio raised to at least zeta (natural frequency kept)."""
+    out = []
+    for q in p:
+        wn = abs(q)
+        if q.imag != 0 and -q.real / wn < zeta:
+            q = complex(-zeta * wn, math.copysign(wn * math.sqrt(1.0 - zeta * zeta), q.imag))
+        out.append(q)
+    return np.array(out)
+
+
 def design(params: DriveParams, dt_s: float, *, input: str = "voltage", velocity_gain: float = 20.0,
-           current_gain: float = -0.2, input_gain: float = 200.0) -> Design:
+           current_gain: float = -0.2, input_gain: float = 200.0, min_damping: float = 0.0) -> Design:
     """The digital RE for ``params`` at period dt_s (see the module docstring); the parameter
-    set's ``delay_s`` (the command acting that long after its sample) is designed for."""
+    set's ``delay_s`` (the command acting that long after its sample) is designed for.
+    ``min_damping`` > 0 raises the damping ratio of the matched poles to at least that (a robust
+    variant for slow, jittery loops; 0 = the continuous RE's own poles)."""
     dt = check_dt(dt_s)
     if params.motor is None:
         raise LawError("digital RE needs a parameter set with motor electrics ('motor' key)")
+    if not (0.0 <= min_damping < 1.0):
+        raise LawError(f"min_damping must be in [0, 1), got {min_damping!r}")
     model = ChainModel(params, input)
     m = params.m
-    pc = reference_loop_poles(params, velocity_gain, current_gain, input_gain)
+    pc = _damped(reference_loop_poles(params, velocity_gain, current_gain, input_gain), min_damping)
     smp = model.sampled(dt)
     A, B, n_x = smp.A, smp.B.reshape(-1, 1), smp.n_plant
     P, Q = _reduction(model, A.shape[0] - n_x)
@@ -179,7 +200,8 @@ class REDigitalLaw(LinearLaw):
                  period_s: float = 0.0, observer: str = "auto", velocity_gain: float = 20.0,
                  current_gain: float = -0.2, input_gain: float = 200.0, kp: float = 0.0,
                  encoder_resolution_rad: tuple[float, ...] = (2.27e-4, 6.28e-4), observer_input_noise: float = 0.01,
-                 observer_torque_noise: float = 0.01, drive_pole_rad_s: float = 0.0) -> None:
+                 observer_torque_noise: float = 0.01, drive_pole_rad_s: float = 0.0,
+                 min_damping: float = 0.0) -> None:
         super().__init__()
         p = params_mod.load(params) if isinstance(params, str) else params
         if p.motor is None:
@@ -198,6 +220,9 @@ class REDigitalLaw(LinearLaw):
         self.gains = (check_gain(velocity_gain, "velocity_gain"), check_gain(current_gain, "current_gain"),
                       check_gain(input_gain, "input_gain"))
         self.kp = check_gain(kp, "kp", nonneg=True)
+        self.min_damping = check_gain(min_damping, "min_damping", nonneg=True)
+        if self.min_damping >= 1.0:
+            raise LawError(f"parameter 'min_damping' must be < 1, got {min_damping!r}")
         self.resolution = tuple(check_gain(r, "encoder_resolution_rad", positive=True)
                                 for r in encoder_resolution_rad)
         if len(self.resolution) != p.m:
@@ -234,11 +259,12 @@ class REDigitalLaw(LinearLaw):
     def design(self, dt_s: float) -> Design:
         T = self.period_s or check_dt(dt_s)
         return design(self.params, T, input=self.mode, velocity_gain=self.gains[0], current_gain=self.gains[1],
-                      input_gain=self.gains[2])
+                      input_gain=self.gains[2], min_damping=self.min_damping)
 
     def estimator(self, dt_s: float) -> CurrentEstimator:
         T = self.period_s or check_dt(dt_s)
-        return kalman_estimator(ChainModel(self.params.replace(delay_s=0.0), self.mode), T, measured=range(self.params.m),
+        return kalman_estimator(ChainModel(self.params.replace(delay_s=0.0), self.mode), T,
+                                measured=range(self.params.m),
                                 resolution_rad=self.resolution, input_noise=self.noise[0],
                                 torque_noise=self.noise[1])
 

@@ -12,6 +12,7 @@ CONFIGS = {
     "notch": {"law": "notch", "kp": 0.3},
     "lowpass": {"law": "lowpass", "kp": 0.3},
     "re": {"law": "re"},
+    "re_digital": {"law": "re_digital"},
     "smc": {"law": "smc"},
     "modal": {"law": "modal", "params": "whalley2000"},
 }
@@ -100,6 +101,9 @@ WHOLE = {
     "notch": {"law": "notch", "kp": 1, "kd": 0, "notch_w_rad_s": 400, "notch_width": "4e-2", "notch_depth": 0},
     "lowpass": {"law": "lowpass", "kp": 1, "kd": 0, "cutoff_w_rad_s": 200},
     "re": {"law": "re", "velocity_gain": 20, "current_gain": 0, "input_gain": 200, "kp": 0},
+    "re_digital": {"law": "re_digital", "period_s": 0, "delay_s": 0, "velocity_gain": 20, "current_gain": 0,
+                   "input_gain": 200, "kp": 0, "drive_pole_rad_s": 0, "encoder_resolution_rad": [1, 1],
+                   "observer_input_noise": 1, "observer_torque_noise": 1, "min_damping": 0},
     "smc": {"law": "smc", "eta": 1, "lam": 30000, "phi": 1, "j_min": 0, "j_max": 0, "damping": 0},
     "modal": {"law": "modal", "params": "whalley2000", "gamma": [-1, -3], "decay_1_s": 1},
     "modal_h": {"law": "modal", "params": "whalley2000", "design": False, "H": [2, 1], "input_gain": 100,
