@@ -256,6 +256,11 @@ class REDigitalLaw(LinearLaw):
             self.reset()
 
     # --- design ----------------------------------------------------------------------
+    def lti(self, dt_s: float) -> LawLTI:
+        """The law at period dt_s; with ``period_s`` set, the one design at that period whatever dt
+        the State says (the rig's measured dt_s changes every sample)."""
+        return super().lti(self.period_s or dt_s)
+
     def design(self, dt_s: float) -> Design:
         T = self.period_s or check_dt(dt_s)
         return design(self.params, T, input=self.mode, velocity_gain=self.gains[0], current_gain=self.gains[1],

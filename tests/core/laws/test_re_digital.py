@@ -224,3 +224,13 @@ def test_auto_observer_follows_the_state_flag():
     assert math.isfinite(u)
     law.sensors(current_measured=True)
     assert not law.estimating
+
+
+def test_a_fixed_design_period_is_designed_once_whatever_dt_the_state_says():
+    """On the rig dt_s is measured and differs every sample: with period_s set the law designs once."""
+    law = REDigitalLaw(params_mod.load("lofaro2008"), mode="duty", period_s=4e-3, observer="on")
+    rng = np.random.default_rng(0)
+    for k in range(50):
+        u = law.step(Measurement.of([0.0, 0.0]), Reference(position=0.1), 4e-3 * (1 + 0.2 * rng.random()))
+        assert math.isfinite(u) and u != 0.0
+    assert len(law._cache) == 1

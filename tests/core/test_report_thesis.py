@@ -1,0 +1,87 @@
+"""torsion report thesis: Table 3 swept with refinement equals the exact analytic figures; the rows
+carry the keys the issue lists; Table 4's continuous column passes its halving check."""
+import json
+import math
+import subprocess
+import sys
+
+import pytest
+
+from torsion.cli import report as R
+from torsion.laws.closed_loop import continuous_response, sampled_loop
+from torsion.laws.re import RELaw
+from torsion.model import ChainModel
+
+KEYS = ("tr_mag_change_db", "tr_phase_change_deg")
+
+
+def _band(jl):
+    m = ChainModel(R._params(jl))
+    return m.w_ar_rad_s, m.w_r_rad_s
+
+
+@pytest.mark.parametrize("ratio", [10])
+def test_refined_digital_sweep_is_the_exact_figure(ratio):
+    """The digital RE at 1e-4 s swept (grid + golden-section refinement on the measured extrema)
+    against its exact sampled closed loop: within 0.1 dB (and 0.5 deg)."""
+    jl = round(ratio * R.J_A, 9)
+    war, wr = _band(jl)
+    fn = R.re_digital_sweeper(jl)
+    meas = R.Measured(fn)
+    swept = R.tr_figures(meas, war, wr, 25, R.RE_REFINE_TOL, R.RE_CLUSTER)
+    sl = sampled_loop(fn.model, fn.law, R.RE_DIGITAL_DT_S)
+    exact = R.exact_tr_figures(sl.response, war, wr)
+    print(f"ratio {ratio}: swept {swept['tr_mag_change_db']:.4f} dB {swept['tr_phase_change_deg']:.3f} deg, "
+          f"exact {exact['tr_mag_change_db']:.4f} dB {exact['tr_phase_change_deg']:.3f} deg, "
+          f"{meas.points} points ({swept['refined_points']} refined)")
+    assert swept["refined_points"] > 0
+    assert abs(swept["tr_mag_change_db"] - exact["tr_mag_change_db"]) < 0.1
+    assert abs(swept["tr_phase_change_deg"] - exact["tr_phase_change_deg"]) < 0.5
+
+
+def test_exact_figures_polish_the_grid():
+    """exact_tr_figures on a coarse grid reaches the dense grid's value (the narrow ratio-100 pair)."""
+    jl = round(100 * R.J_A, 9)
+    war, wr = _band(jl)
+    volt = ChainModel(R._params(jl), "voltage")
+    f = lambda w: continuous_response(volt, RELaw(), w)  # noqa: E731
+    coarse, dense = R.exact_tr_figures(f, war, wr, points=2001), R.exact_tr_figures(f, war, wr, points=50001)
+    assert abs(coarse["tr_mag_change_db"] - dense["tr_mag_change_db"]) < 0.01
+    assert dense["tr_mag_change_db"] == pytest.approx(13.58, abs=0.01)
+
+
+@pytest.mark.long
+@pytest.mark.parametrize("ratio", list(R.TABLE3))
+def test_table3_row_swept_equals_exact(ratio):
+    """Every Table 3 row: the continuous RE swept and refined within 0.1 dB of its exact analytic
+    figure; the digital RE at 1e-4 s stable and within 1 dB / 5 deg of the continuous RE."""
+    row = R.re_row(ratio, 25, {})
+    m, a, d = row["measured"], row["analytic"], row["digital"]
+    print(f"ratio {ratio}: swept {m['tr_mag_change_db']:.3f} / {m['tr_phase_change_deg']:.2f}, exact "
+          f"{a['tr_mag_change_db']:.3f} / {a['tr_phase_change_deg']:.2f}, digital {d['tr_mag_change_db']:.3f} / "
+          f"{d['tr_phase_change_deg']:.2f} (stable {d['stable']})")
+    assert abs(m["tr_mag_change_db"] - a["tr_mag_change_db"]) < 0.1
+    assert d["stable"] is True
+    assert abs(d["tr_mag_change_db"] - a["tr_mag_change_db"]) < 1.0
+    assert abs(d["tr_phase_change_deg"] - a["tr_phase_change_deg"]) < 5.0
+
+
+@pytest.mark.long
+def test_report_json_keys_and_the_halving_check(tmp_path):
+    """``torsion report thesis --ratios 0.5 --json``: the keys of issue 10; the continuous SMC column
+    converged (halving its event grid moves the figures by <= 0.01 dB / deg)."""
+    code = "import sys; from torsion.cli import main; sys.exit(main(sys.argv[1:]))"
+    out = subprocess.run([sys.executable, "-c", code, "report", "thesis", "--ratios", "0.5", "--json",
+                          "--out", str(tmp_path)], capture_output=True, text=True, timeout=3600)
+    assert out.returncode == 0, out.stderr[-3000:]
+    doc = json.loads((tmp_path / "thesis.json").read_text())
+    (t3,), (t4,) = doc["table3"], doc["table4"]
+    assert t3["ratio"] == 0.5 and t4["ratio"] == 0.5
+    for col in ("measured", "digital"):
+        assert all(math.isfinite(t3[col][k]) for k in KEYS)
+    assert isinstance(t3["digital"]["stable"], bool)
+    for col in ("thesis", "continuous", "sampled"):
+        assert all(math.isfinite(t4[col][k]) for k in KEYS)
+    ch = t4["continuous_check"]
+    assert ch["tr_mag_change_moved_db"] <= 0.01 and ch["tr_phase_change_moved_deg"] <= 0.01
+    assert "apparent inertia" in doc["table4_why"]

@@ -1,0 +1,119 @@
+"""RE on the emulated rig: the digital RE controller node (duty, observer on the encoder angles: the
+rig has no current sensor) closes the loop through the rig driver and the emulator (drive pole at
+70 rad/s), the analyzer sweeps its reference with timebase stamps. The loop is stable and the
+measured closed loop matches the predicted sampled closed loop (drive pole, the measured period
+and command latency) within 1 dB / 10 deg where the analyzer rates the points clean.
+
+Bauds raised as in test_rig_sweep.py (encoders 38400, drive 115200), the driver's cycle 4 ms. At
+that rate the design is the robust variant (min_damping 0.2: the torsional pair cannot cancel the
+anti-resonance robustly with a delay of about a period; see docs/re-smc.md), with a small outer
+position loop (kp 2) so the rate loop does not drift.
+
+Marked long: on a loaded 2-core machine (load 10-14) the driver's cycle and the command latency
+jitter by several ms (latency 3.5-8 ms measured), which keeps the load ringing at w_ar and the
+points below the analyzer's clean threshold.
+"""
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+import time
+
+import numpy as np
+import pytest
+
+pytestmark = [pytest.mark.ros, pytest.mark.long]   # timing-sensitive: needs a quiet machine (see the docstring)
+
+from torsion import params as params_mod  # noqa: E402
+from torsion.laws.closed_loop import sampled_loop  # noqa: E402
+from torsion.laws.config import build_law  # noqa: E402
+from torsion.model import ChainModel  # noqa: E402
+from torsion.rig.emulator import EmulatorProcess  # noqa: E402
+from test_rig_sweep import command_latency_s  # noqa: E402
+from torsion_testing import wait_for  # noqa: E402
+
+ENC_BAUD, DRIVE_BAUD, PERIOD_S, POLE = 38400, 115200, 0.004, 70.0
+DESIGN_DELAY_S = 6e-3
+FREQS_RAD_S = (20.0, 40.0, 80.0, 160.0, 240.0)
+LAW = {"law": "re_digital", "params": "lofaro2008", "mode": "duty", "period_s": PERIOD_S,
+       "delay_s": DESIGN_DELAY_S, "drive_pole_rad_s": POLE, "min_damping": 0.2, "kp": 2.0, "observer": "auto",
+       "observer_input_noise": 0.05}
+TOPICS = ("state:torsion_msgs/msg/State,command:torsion_msgs/msg/Command,"
+          "excitation:torsion_msgs/msg/Excitation,controller_status:torsion_msgs/msg/ControllerStatus")
+
+
+def _ros(**params) -> list[str]:
+    out = []
+    for k, v in params.items():
+        out += ["-p", f"{k}:={v}"]
+    return out
+
+
+def test_digital_re_on_the_emulated_rig_matches_its_predicted_closed_loop(spawn, tmp_path):
+    from torsion.bag import field_arrays
+    emu = EmulatorProcess("--encoder-baud", str(ENC_BAUD), "--drive-baud", str(DRIVE_BAUD),
+                          "--drive-pole-rad-s", str(POLE), folder=tmp_path / "emu").__enter__()
+    bag, res_file = tmp_path / "sweep", tmp_path / "online.json"
+    offset_ns = time.time_ns() - time.monotonic_ns()      # header stamps are system time
+    try:
+        info = emu.info
+        drv = spawn("torsion_rig_driver", "driver", ros_args=_ros(
+            motor_port=info["motor_encoder"], load_port=info["load_encoder"], drive_port=info["drive"],
+            encoder_baud=ENC_BAUD, drive_baud=DRIVE_BAUD, period_s=PERIOD_S, command_timeout_s=1.0,
+            rt_priority=5))
+        ctl = spawn("torsion_control", "re_digital_controller", ros_args=_ros(
+            **{k: v for k, v in LAW.items() if k != "law"}, law="re_digital", command_limit=0.9,
+            reference_lockstep="false"))
+        rec = spawn("torsion_control", "recorder", ros_args=_ros(bag=str(bag), topics=TOPICS))
+        an = spawn("torsion_control", "analyzer", ros_args=_ros(
+            injection="reference", input="duty", timebase="stamps", control_period_s=PERIOD_S,
+            frequencies_rad_s=",".join(str(w) for w in FREQS_RAD_S), amplitude=0.3, settle_s=1.5,
+            settle_periods=4.0, measure_periods=6, refine="false", params="lofaro2008", output_limit=5.0,
+            result_file=str(res_file), wait_subscribers=1, start_delay_s=1.0))
+        assert wait_for(lambda: an.poll() is not None, 120), spawn.log(an)[-3000:] + spawn.log(ctl)[-2000:]
+        assert an.returncode == 0, spawn.log(an)[-3000:] + spawn.log(ctl)[-2000:]
+        time.sleep(0.3)
+        spawn.stop(rec)
+        spawn.stop(ctl)
+        spawn.stop(drv)
+    finally:
+        emu.__exit__(None, None, None)
+    assert "FAULT" not in spawn.log(ctl), spawn.log(ctl)[-2000:]
+    online = json.loads(res_file.read_text())
+    assert online["status"] == "complete", online["reason"]
+    pts = online["points"]
+    assert len(pts) == len(FREQS_RAD_S)
+
+    st = field_arrays(bag, "state", ["sample_index", "header.stamp", "current_measured"])
+    cm = field_arrays(bag, "command", ["state_index", "value"])
+    ex = field_arrays(bag, "excitation", ["sample_index", "point_index", "measuring"])
+    assert not st["current_measured"].any()                 # the rig: the law ran on its observer
+    t_of = dict(zip(st["sample_index"].tolist(), ((st["header.stamp"] - offset_ns) * 1e-9).tolist()))
+    u_of = dict(zip(cm["state_index"].tolist(), cm["value"].tolist()))
+    t0m = emu.info["t0_monotonic_s"]
+    changes = np.array([(r["t_s"] + t0m, r["duty"]) for r in emu.trace()
+                        if r.get("port") == "drive" and r.get("duty") is not None])
+    base = params_mod.load("lofaro2008")
+    plant = base.with_motor(dataclasses.replace(base.motor, drive_pole_rad_s=POLE))
+    law = build_law(LAW)
+    good = 0
+    for p in pts:
+        sel = (ex["point_index"] == p["point_index"]) & ex["measuring"].astype(bool)
+        ks = [k for k in ex["sample_index"][sel].tolist() if k in t_of and k in u_of]
+        t = np.array([t_of[k] for k in ks])
+        u = np.array([u_of[k] for k in ks])
+        dt = float(np.mean(np.diff(t)))
+        lat = command_latency_s(changes, t, u, t[0], t[-1])
+        pred = sampled_loop(ChainModel(plant.replace(delay_s=lat), "duty"), law, dt).response([p["w_rad_s"]])[0]
+        meas = 10 ** (p["gain_db"] / 20) * np.exp(1j * math.radians(p["phase_deg"]))
+        r = meas / pred
+        g, ph = 20 * math.log10(abs(r)), math.degrees(np.angle(r))
+        clean = p["quality_db"] >= 20 and p["coherence"] >= 0.99
+        print(f"w {p['w_rad_s']:g} rad/s: measured {p['gain_db']:.2f} dB {p['phase_deg']:.1f} deg (quality "
+              f"{p['quality_db']:.1f} dB, coherence {p['coherence']:.4f}); vs predicted (dt {dt * 1e3:.2f} ms, "
+              f"latency {lat * 1e3:.2f} ms): {g:+.2f} dB {ph:+.1f} deg{'' if clean else ' (not clean: not compared)'}")
+        if clean:
+            good += 1
+            assert abs(g) < 1.0 and abs(ph) < 10.0, (p["w_rad_s"], g, ph)
+    assert good >= len(pts) / 2, f"only {good} of {len(pts)} points clean"
