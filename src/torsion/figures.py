@@ -54,16 +54,22 @@ class SweepSettings:
     measure_periods: int | None = None
     max_settle_s: float | None = None
     output_limit: float | None = None
+    settle_tol: float | None = None
 
 
 #: Defaults per law kind. Linear laws: the closed-form sampled simulation (torsion.fr.blocksim),
-#: so long settling costs nothing; nonlinear laws: sample by sample (torsion.fr.simulate), with
-#: the reference and its derivatives, guarded by an output limit (rad).
+#: so long settling costs nothing: settle_s None = 10 time constants of the loop's slowest
+#: decaying mode, then the adaptive check to 1e-5; nonlinear laws: sample by sample
+#: (torsion.fr.simulate), with the reference and its derivatives, guarded by an output limit
+#: (rad), settling to 1e-5 for at most 15 s (SMC's load mode rings with 2 J_L / B_c ~ 1.3 s).
+#: ``refine_tol``/``cluster``: the closed-loop refinement of :func:`tr_figures` (relative bracket
+#: width; base-grid points within +-7 % of each of w_ar and w_r).
 SWEEP_DEFAULTS = {
-    "linear": {"amplitude": 0.01, "settle_s": 0.2, "settle_periods": 4.0, "measure_periods": 2,
-               "max_settle_s": 1e9, "output_limit": 0.0},
+    "linear": {"amplitude": 0.01, "settle_s": None, "settle_periods": 4.0, "measure_periods": 2,
+               "max_settle_s": 1e9, "output_limit": 0.0, "settle_tol": 1e-5, "refine_tol": 2e-5, "cluster": 20},
     "nonlinear": {"amplitude": 0.01, "settle_s": 0.02, "settle_periods": 2.0, "measure_periods": 3,
-                  "max_settle_s": 5.0, "output_limit": 100.0},
+                  "max_settle_s": 15.0, "output_limit": 100.0, "settle_tol": 1e-5, "refine_tol": 1e-3,
+                  "cluster": 10},
 }
 
 
@@ -87,22 +93,38 @@ def _measured(result) -> np.ndarray:
 
 
 class Measured:
-    """response(w) -> complex, by sweeping the given loop at exactly those frequencies."""
+    """response(w) -> complex, by sweeping the given loop at exactly those frequencies; each
+    frequency is measured once (later calls are answered from what was measured). ``points``
+    counts the measured ones; ``refine_tol`` and ``cluster`` say how :func:`tr_figures` refines
+    this response (0: no refinement)."""
 
-    def __init__(self, sweep_fn: Callable) -> None:
+    def __init__(self, sweep_fn: Callable, refine_tol: float = 0.0, cluster: int = 40) -> None:
         self.sweep_fn, self.sweeps, self.points = sweep_fn, 0, 0
+        self.refine_tol, self.cluster = refine_tol, cluster
+        self.values: dict[float, complex] = {}
 
-    def __call__(self, w) -> np.ndarray:
+    def __call__(self, w, snap_tol: float = 0.0) -> np.ndarray:
+        """``snap_tol``: relative frequency snap of the new points (0: the plan's default, the best
+        of a few period counts; the refinement asks for tighter)."""
         w = np.atleast_1d(np.asarray(w, float))
-        order = np.argsort(w)
-        res = self.sweep_fn(w[order])
-        if res.status != "complete":
-            raise SweepAborted(f"sweep aborted: {res.reason}")
-        g = np.empty(w.size, complex)
-        g[order] = _measured(res)
-        self.sweeps += 1
-        self.points += w.size
-        return g
+        new = np.array(sorted({float(x) for x in w} - set(self.values)))
+        if new.size:
+            res = self.sweep_fn(new, snap_tol=snap_tol) if snap_tol else self.sweep_fn(new)
+            if res.status != "complete":
+                raise SweepAborted(f"sweep aborted: {res.reason}")
+            pts = sorted(res.points, key=lambda r: r.w_rad_s)
+            if len(pts) != new.size:
+                raise SweepAborted(f"sweep returned {len(pts)} points for {new.size} frequencies")
+            for wk, pt in zip(new, pts):
+                self.values[float(wk)] = complex(pt.estimate.response)
+            self.sweeps += 1
+            self.points += new.size
+        return np.array([self.values[float(x)] for x in w])
+
+    @property
+    def frequencies(self) -> np.ndarray:
+        """Every frequency measured so far (the asked ones), sorted."""
+        return np.array(sorted(self.values))
 
 
 class SweepAborted(RuntimeError):
@@ -113,6 +135,18 @@ def _plan(dt_s: float, freqs, amplitude: float, **kw):
     from torsion.fr import SweepPlan
     return SweepPlan(dt_s=dt_s, frequencies_rad_s=tuple(float(w) for w in freqs), amplitude=amplitude,
                      refine=False, **kw)
+
+
+def settle_free_s(loop, dt_s: float) -> float:
+    """Settling of a closed-form sweep: 10 time constants of the loop's slowest decaying mode (an
+    integrator, |z| = 1, excluded: it only offsets the output). Free in closed form; the transient
+    left is e^-10 (< 0.001 dB), so the adaptive check confirms it at once instead of scanning
+    period by period (at most 1e4 s)."""
+    mag = np.abs(loop.lam)
+    mag = mag[mag < 1.0 - 1e-9]
+    if not mag.size:
+        return 0.2
+    return float(min(10.0 * dt_s / -math.log(float(mag.max())), 1e4))
 
 
 def swept_sweeper(params: DriveParams, law, dt_s: float, settings: SweepSettings | None = None) -> Callable:
@@ -126,25 +160,32 @@ def swept_sweeper(params: DriveParams, law, dt_s: float, settings: SweepSettings
     if is_linear(law):
         from torsion.fr.blocksim import reference_loop, sweep_linear
 
-        def fn(w):
-            return sweep_linear(reference_loop(model, law, dt_s),
-                                _plan(dt_s, w, s["amplitude"], measure_periods=s["measure_periods"],
-                                      settle_s=s["settle_s"], settle_periods=s["settle_periods"],
-                                      max_settle_s=s["max_settle_s"], output_limit=s["output_limit"]))
+        def fn(w, snap_tol=0.0):
+            loop = reference_loop(model, law, dt_s)
+            settle = settle_free_s(loop, dt_s) if s["settle_s"] is None else s["settle_s"]
+            return sweep_linear(loop, _plan(dt_s, w, s["amplitude"], measure_periods=s["measure_periods"],
+                                            settle_s=settle, settle_periods=s["settle_periods"],
+                                            max_settle_s=s["max_settle_s"], output_limit=s["output_limit"],
+                                            settle_tol=s["settle_tol"], snap_tol=snap_tol))
         return fn
     from torsion.fr.simulate import simulate_sweep
 
-    def fn_nl(w):
-        res, _ = simulate_sweep(model, _plan(dt_s, w, s["amplitude"], injection="reference",
-                                             settle_periods=s["settle_periods"], settle_s=s["settle_s"],
-                                             measure_periods=s["measure_periods"], max_settle_s=s["max_settle_s"],
-                                             output_limit=s["output_limit"]), controller=law)
+    def fn_nl(w, snap_tol=0.0):
+        res, _ = simulate_sweep(model, nonlinear_plan(dt_s, w, s, snap_tol), controller=law)
         return res
     return fn_nl
 
 
+def nonlinear_plan(dt_s: float, w, s: dict[str, Any], snap_tol: float = 0.0):
+    """The reference sweep plan of a law simulated sample by sample (``s``: :func:`sweep_defaults`)."""
+    return _plan(dt_s, w, s["amplitude"], injection="reference", settle_periods=s["settle_periods"],
+                 settle_s=s["settle_s"], measure_periods=s["measure_periods"], max_settle_s=s["max_settle_s"],
+                 output_limit=s["output_limit"], settle_tol=s["settle_tol"], snap_tol=snap_tol)
+
+
 def swept_response(params: DriveParams, law, dt_s: float, settings: SweepSettings | None = None) -> Measured:
-    return Measured(swept_sweeper(params, law, dt_s, settings))
+    s = sweep_defaults(law, settings)
+    return Measured(swept_sweeper(params, law, dt_s, settings), s["refine_tol"], s["cluster"])
 
 
 def analytic_response(params: DriveParams, law, dt_s: float) -> Callable:
@@ -161,10 +202,10 @@ def open_loop_sweeper(params: DriveParams):
     model = ChainModel(params, "torque")
     loop = gains_for(params, 0.05 * model.w_ar_rad_s)
 
-    def fn(w):
+    def fn(w, snap_tol=0.0):
         ll = open_loop_with_weak_loop(model, OL_DT_S, loop)
         return sweep_linear(ll, _plan(OL_DT_S, w, 0.05, settle_s=max(3.0, 100.0 / (0.05 * model.w_ar_rad_s)),
-                                      max_settle_s=1e9))
+                                      max_settle_s=1e9, snap_tol=snap_tol))
     return model, loop, fn
 
 
@@ -190,8 +231,11 @@ def open_loop_figures(params: DriveParams, method: str = "swept") -> dict[str, f
     model = ChainModel(params, "torque")
     if method == "swept":
         loc = locate_open_loop(params)
+        from torsion.laws.closed_loop import resonance_metrics
         _, _, fn = open_loop_sweeper(params)
-        olm = tr_metrics(Measured(fn), model.w_ar_rad_s, model.w_r_rad_s, 3)
+        # only the dB separation is used: the band's ends and the asymptote points suffice
+        olm = resonance_metrics(Measured(fn), model.w_ar_rad_s, model.w_r_rad_s,
+                                w_rad_s=[0.5 * model.w_ar_rad_s, 2.0 * model.w_r_rad_s])
         w_ar, w_r, p2d = loc["w_ar_rad_s"], loc["w_r_rad_s"], loc["peak_to_dip_db"]
     elif method == "analytic":
         from torsion.laws.closed_loop import resonance_metrics
@@ -219,11 +263,107 @@ def tr_metrics(response, war: float, wr: float, points: int) -> dict:
 
 def tr_figures(response, ol: dict, points: int) -> dict[str, Any]:
     """Closed-loop TR figures of ``response`` (a callable w -> complex) in the band of ``ol``
-    (:func:`open_loop_figures`), under the report's names."""
-    m = tr_metrics(response, ol["model_w_ar_rad_s"], ol["model_w_r_rad_s"], points)
+    (:func:`open_loop_figures`), under the report's names. A :class:`Measured` response with a
+    ``refine_tol`` is refined on its measured extrema (:func:`refined_metrics`)."""
+    war, wr = ol["model_w_ar_rad_s"], ol["model_w_r_rad_s"]
+    if isinstance(response, Measured) and response.refine_tol > 0:
+        m = refined_metrics(response, war, wr, points)
+    else:
+        m = tr_metrics(response, war, wr, points)
     return {"tr_mag_change_db": m["tr_mag_change_db"], "tr_phase_change_deg": m["tr_phase_change_deg"],
             "closed_loop_db_separation_db": m["db_separation_db"], "closed_loop_slope_order": m["slope_order"],
-            "measured_points": getattr(response, "points", 0)}
+            "measured_points": getattr(response, "points", 0), "refined_points": m.get("refined_points", 0)}
+
+
+def detrended(w: np.ndarray, g: np.ndarray, lo: float, hi: float, g_lo: complex,
+              g_hi: complex) -> tuple[np.ndarray, np.ndarray]:
+    """Gain (dB) and unwrapped phase (deg) of g at the sorted w inside [lo, hi], minus the straight
+    lines (in log w) through the band's end points g_lo, g_hi (docs/thesis-tables.md)."""
+    x = (np.log10(w) - math.log10(lo)) / (math.log10(hi) - math.log10(lo))
+    db = 20 * np.log10(np.abs(g))
+    ph = np.degrees(np.unwrap(np.angle(np.concatenate([[g_lo], g, [g_hi]]))))
+    db_lo, db_hi = 20 * math.log10(abs(g_lo)), 20 * math.log10(abs(g_hi))
+    return db - (db_lo + (db_hi - db_lo) * x), ph[1:-1] - (ph[0] + (ph[-1] - ph[0]) * x)
+
+
+def refined_metrics(meas: Measured, war: float, wr: float, points: int) -> dict:
+    """TR figures of a measured closed loop that stop depending on the grid.
+
+    Base grid: ``points`` log-spaced over the band [w_ar/2, 2 w_r] plus ``meas.cluster`` within
+    +-7 % of each of w_ar and w_r (a heavy load's closed-loop TR feature is a narrow peak/dip pair
+    at w_ar). Then, as the analyzer refines an open loop's peak and dip, each of the four extrema
+    the figures are made of (largest and smallest detrended gain, largest and smallest detrended
+    phase) is bracketed by its measured neighbours and narrowed by golden-section search, one
+    measured point per step (snapped to 1/8 of the tolerance), until the bracket is narrower than
+    ``meas.refine_tol`` (relative): the figures are then the measured extrema. Returns
+    torsion.laws.closed_loop.resonance_metrics on every measured point, plus ``refined_points``."""
+    from torsion.fr.refine import golden_search
+    from torsion.laws.closed_loop import resonance_metrics
+    lo, hi, c, tol = 0.5 * war, 2.0 * wr, meas.cluster, meas.refine_tol
+    base = np.union1d(np.geomspace(lo, hi, points), np.union1d(np.geomspace(0.93 * war, 1.07 * war, c),
+                                                               np.geomspace(0.93 * wr, 1.07 * wr, c)))
+    meas(base[(base >= lo) & (base <= hi)])
+    g_lo, g_hi = meas([lo, hi])
+    n0 = meas.points
+    for which in (0, 1):                       # 0 gain, 1 phase
+        for kind in ("peak", "dip"):
+            w = meas.frequencies
+            w = w[(w > lo) & (w < hi)]
+            q = detrended(w, meas(w), lo, hi, g_lo, g_hi)[which]
+            i = int(np.argmax(q) if kind == "peak" else np.argmin(q))
+            if i == 0 or i == w.size - 1:
+                continue                        # at the band's first/last inner point: nothing to bracket
+            gen = golden_search(kind, (w[i - 1], q[i - 1]), (w[i], q[i]), (w[i + 1], q[i + 1]), tol)
+            try:
+                wn = next(gen)
+                while True:
+                    meas([wn], snap_tol=tol / 8)
+                    ww = meas.frequencies
+                    ww = ww[(ww > lo) & (ww < hi)]
+                    qq = detrended(ww, meas(ww), lo, hi, g_lo, g_hi)[which]
+                    wn = gen.send((wn, float(qq[np.searchsorted(ww, wn)])))
+            except StopIteration:
+                pass
+    m = resonance_metrics(meas, war, wr, w_rad_s=meas.frequencies)
+    m["refined_points"] = meas.points - n0
+    return m
+
+
+def exact_tr_figures(response, war: float, wr: float, points: int = 20001) -> dict[str, float]:
+    """The TR magnitude and phase changes of an analytic response, exactly: a dense log grid, then
+    each extremum polished by bounded scalar minimization (scipy) between its grid neighbours."""
+    import scipy.optimize
+    lo, hi = 0.5 * war, 2.0 * wr
+    w = np.geomspace(lo, hi, points)
+    g = response(w)
+    db = 20 * np.log10(np.abs(g))
+    ph = np.degrees(np.unwrap(np.angle(g)))
+    span = math.log10(hi) - math.log10(lo)
+
+    def q(wx: float, which: int) -> float:
+        gx = complex(response(np.array([wx]))[0])
+        xx = (math.log10(wx) - math.log10(lo)) / span
+        if which == 0:
+            return 20 * math.log10(abs(gx)) - (db[0] + (db[-1] - db[0]) * xx)
+        p = math.degrees(np.angle(gx))
+        p += 360.0 * round((float(np.interp(math.log10(wx), np.log10(w), ph)) - p) / 360.0)
+        return p - (ph[0] + (ph[-1] - ph[0]) * xx)
+
+    x = (np.log10(w) - math.log10(lo)) / span
+    out = {}
+    for which, key, y in ((0, "tr_mag_change_db", db), (1, "tr_phase_change_deg", ph)):
+        arr = y - (y[0] + (y[-1] - y[0]) * x)
+        ext = []
+        for sgn in (1.0, -1.0):
+            i = int(np.argmax(sgn * arr))
+            best = sgn * arr[i]
+            if 0 < i < w.size - 1:
+                r = scipy.optimize.minimize_scalar(lambda wx: -sgn * q(wx, which), bounds=(w[i - 1], w[i + 1]),
+                                                   method="bounded", options={"xatol": 1e-9 * w[i]})
+                best = max(best, -float(r.fun))
+            ext.append(sgn * best)
+        out[key] = float(ext[0] - ext[1])
+    return out
 
 
 def stability_figures(params: DriveParams, law, dt_s: float) -> dict[str, Any]:
@@ -313,4 +453,5 @@ class Diverged(RuntimeError):
 
 __all__ = ["SweepSettings", "SWEEP_DEFAULTS", "Measured", "SweepAborted", "Diverged", "sweep_defaults",
            "swept_sweeper", "swept_response", "analytic_response", "open_loop_sweeper", "locate_open_loop",
-           "open_loop_figures", "tr_metrics", "tr_figures", "stability_figures", "step_figures", "OL_DT_S"]
+           "open_loop_figures", "tr_metrics", "tr_figures", "refined_metrics", "exact_tr_figures", "detrended",
+           "settle_free_s", "nonlinear_plan", "stability_figures", "step_figures", "OL_DT_S"]

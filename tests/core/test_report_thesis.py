@@ -7,6 +7,7 @@ import sys
 
 import pytest
 
+from torsion import figures as F
 from torsion.cli import report as R
 from torsion.laws.closed_loop import continuous_response, sampled_loop
 from torsion.laws.re import RELaw
@@ -15,9 +16,8 @@ from torsion.model import ChainModel
 KEYS = ("tr_mag_change_db", "tr_phase_change_deg")
 
 
-def _band(jl):
-    m = ChainModel(R._params(jl))
-    return m.w_ar_rad_s, m.w_r_rad_s
+def _ol(jl):
+    return F.open_loop_figures(R._params(jl), "analytic")
 
 
 @pytest.mark.parametrize("ratio", [10])
@@ -25,15 +25,14 @@ def test_refined_digital_sweep_is_the_exact_figure(ratio):
     """The digital RE at 1e-4 s swept (grid + golden-section refinement on the measured extrema)
     against its exact sampled closed loop: within 0.1 dB (and 0.5 deg)."""
     jl = round(ratio * R.J_A, 9)
-    war, wr = _band(jl)
-    fn = R.re_digital_sweeper(jl)
-    meas = R.Measured(fn)
-    swept = R.tr_figures(meas, war, wr, 25, R.RE_REFINE_TOL, R.RE_CLUSTER)
-    sl = sampled_loop(fn.model, fn.law, R.RE_DIGITAL_DT_S)
-    exact = R.exact_tr_figures(sl.response, war, wr)
+    p, law, ol = R._params(jl), R.re_digital_law(jl), _ol(jl)
+    resp = F.swept_response(p, law, R.RE_DIGITAL_DT_S)
+    swept = F.tr_figures(resp, ol, 25)
+    exact = F.exact_tr_figures(sampled_loop(ChainModel(p, "voltage"), law, R.RE_DIGITAL_DT_S).response,
+                               ol["model_w_ar_rad_s"], ol["model_w_r_rad_s"])
     print(f"ratio {ratio}: swept {swept['tr_mag_change_db']:.4f} dB {swept['tr_phase_change_deg']:.3f} deg, "
           f"exact {exact['tr_mag_change_db']:.4f} dB {exact['tr_phase_change_deg']:.3f} deg, "
-          f"{meas.points} points ({swept['refined_points']} refined)")
+          f"{swept['measured_points']} points ({swept['refined_points']} refined)")
     assert swept["refined_points"] > 0
     assert abs(swept["tr_mag_change_db"] - exact["tr_mag_change_db"]) < 0.1
     assert abs(swept["tr_phase_change_deg"] - exact["tr_phase_change_deg"]) < 0.5
@@ -42,10 +41,11 @@ def test_refined_digital_sweep_is_the_exact_figure(ratio):
 def test_exact_figures_polish_the_grid():
     """exact_tr_figures on a coarse grid reaches the dense grid's value (the narrow ratio-100 pair)."""
     jl = round(100 * R.J_A, 9)
-    war, wr = _band(jl)
+    ol = _ol(jl)
+    war, wr = ol["model_w_ar_rad_s"], ol["model_w_r_rad_s"]
     volt = ChainModel(R._params(jl), "voltage")
     f = lambda w: continuous_response(volt, RELaw(), w)  # noqa: E731
-    coarse, dense = R.exact_tr_figures(f, war, wr, points=2001), R.exact_tr_figures(f, war, wr, points=50001)
+    coarse, dense = F.exact_tr_figures(f, war, wr, points=2001), F.exact_tr_figures(f, war, wr, points=50001)
     assert abs(coarse["tr_mag_change_db"] - dense["tr_mag_change_db"]) < 0.01
     assert dense["tr_mag_change_db"] == pytest.approx(13.58, abs=0.01)
 
@@ -61,6 +61,7 @@ def test_table3_row_swept_equals_exact(ratio):
           f"{a['tr_mag_change_db']:.3f} / {a['tr_phase_change_deg']:.2f}, digital {d['tr_mag_change_db']:.3f} / "
           f"{d['tr_phase_change_deg']:.2f} (stable {d['stable']})")
     assert abs(m["tr_mag_change_db"] - a["tr_mag_change_db"]) < 0.1
+    assert abs(d["tr_mag_change_db"] - d["analytic"]["tr_mag_change_db"]) < 0.1
     assert d["stable"] is True
     assert abs(d["tr_mag_change_db"] - a["tr_mag_change_db"]) < 1.0
     assert abs(d["tr_phase_change_deg"] - a["tr_phase_change_deg"]) < 5.0

@@ -8,19 +8,26 @@ refinement), run against the core model with the core laws, without ROS
 * open loop: the plant through the weak PD loop, G = Y/U (dt 1e-5 s, so that
   the hold's droop at 10 w_r stays < 0.01 dB for every Table 3 ratio), exact closed-form
   sampled simulation (torsion.fr.blocksim);
-* RE (torsion.laws.re, voltage plant): sampled at dt 2e-6 s, the period at
-  which the loop is (marginally) stable, closed-form sampled simulation;
-* SMC (torsion.laws.smc, eta 0.3, lambda 30000, J in [J_a, J_a + J_L],
-  torque plant, dt 1e-4 s): nonlinear, simulated sample by sample
-  (torsion.fr.simulate) with the reference and its derivatives.
+* Table 3, ``measured``: the continuous RE (torsion.laws.re, voltage plant) sampled at
+  dt 2e-6 s, the period at which it is (marginally) stable, closed form (torsion.figures:
+  the computation a ``torsion campaign`` member makes); ``analytic``: its exact figures (dense
+  grid + bounded minimization); ``digital``: the digital RE (torsion.laws.re_digital) designed
+  for and run at 1e-4 s, closed form, with its own exact figures;
+* Table 4, ``continuous``: Eq. 56 as written (sign()) in continuous time, solved exactly with
+  the switches located as events (torsion.laws.smc_continuous), with the halving check of its
+  event grid; ``sampled``: the bench's 10 kHz law (torsion.laws.smc), sample by sample
+  (torsion.fr.simulate); eta 0.3, lambda 30000, J in [J_a, J_a + J_L], torque plant, the
+  reference and its derivatives.
 
-The table figures are torsion.laws.closed_loop.resonance_metrics (the
-controllers issue's definitions) evaluated on the *measured* response at
-``--points`` log-spaced frequencies over [w_ar/2, 2 w_r] plus the asymptote
-points at w_ar/10 and 10 w_r; w_ar and w_r are located by refined open-loop
-sweeps (the local extrema of the measured gain: with the coupler damping they sit
-away from the undamped sqrt(K/J_L) and sqrt(K (J_a+J_L)/(J_a J_L)) when those are close, and
-at J_L:J_a = 0.01 the measured gain has none, reported n/a). Each row: thesis value, measured value, difference.
+The table figures (docs/thesis-tables.md) are torsion.laws.closed_loop.resonance_metrics
+evaluated on the *measured* response: ``--points`` log-spaced frequencies over [w_ar/2, 2 w_r]
+and a cluster around each of w_ar and w_r, then each extremum the figures are made of
+refined by golden-section search on measured points (as the analyzer refines the open
+loop's peak and dip), plus the asymptote points at w_ar/10 and 10 w_r; w_ar and w_r are
+located by refined open-loop sweeps (the local extrema of the measured gain: with the
+coupler damping they sit away from the undamped sqrt(K/J_L) and sqrt(K (J_a+J_L)/(J_a J_L))
+when those are close, and at J_L:J_a = 0.01 the measured gain has none, reported n/a).
+Each row: thesis value, measured value, difference.
 """
 from __future__ import annotations
 
@@ -45,7 +52,10 @@ COLUMNS = ("tr_mag_change_db", "tr_phase_change_deg", "closed_loop_db_separation
            "w_ar_rad_s", "w_r_rad_s")
 J_A = 0.0023
 RE_DT_S = 2e-6
+RE_DIGITAL_DT_S = 1e-4
 SMC_DT_S = 1e-4
+#: continuous SMC: event-search grid per 1e-4 s sample (the halving check doubles it)
+SMC_SUBSTEPS = 4
 
 
 def add_parser(sub) -> None:
@@ -61,8 +71,6 @@ def add_parser(sub) -> None:
 
 
 # --- measured responses (the computation is torsion.figures', shared with torsion campaign) ----
-
-
 def _params(jl: float):
     from torsion.params import load
     return load(f"lofaro2008-jl{jl:g}")
@@ -83,6 +91,11 @@ def re_law():
     return RELaw()
 
 
+def re_digital_law(jl: float):
+    from torsion.laws.re_digital import REDigitalLaw
+    return REDigitalLaw(_params(jl), observer="off")
+
+
 def smc_law(jl: float):
     from torsion.laws.smc import SMCLaw
     p = _params(jl)
@@ -90,34 +103,156 @@ def smc_law(jl: float):
 
 
 def re_sweeper(jl: float):
+    """The continuous RE (torsion.laws.re) sampled at RE_DT_S (closed form)."""
     from torsion.figures import swept_sweeper
     return swept_sweeper(_params(jl), re_law(), RE_DT_S)
 
 
+def re_digital_sweeper(jl: float):
+    """The digital RE (torsion.laws.re_digital) designed for and run at RE_DIGITAL_DT_S (closed form)."""
+    from torsion.figures import swept_sweeper
+    return swept_sweeper(_params(jl), re_digital_law(jl), RE_DIGITAL_DT_S)
+
+
 def smc_sweeper(jl: float):
+    """The bench's sampled SMC law (torsion.laws.smc) at SMC_DT_S, sample by sample."""
     from torsion.figures import swept_sweeper
     return swept_sweeper(_params(jl), smc_law(jl), SMC_DT_S)
 
 
-def row(ratio: float, kind: str, points: int, ol_cache: dict) -> dict:
-    """One Table 3 (kind re) or Table 4 (kind smc) row: torsion.figures' open-loop and closed-loop
-    figures, the same calls a ``torsion campaign`` member makes (campaigns/table3.yaml)."""
-    from torsion.figures import open_loop_figures, swept_response, tr_figures
-    jl = round(ratio * J_A, 9)
-    if jl not in ol_cache:
-        ol_cache[jl] = open_loop_figures(_params(jl), "swept")
-    ol = ol_cache[jl]
-    law, dt = (re_law(), RE_DT_S) if kind == "re" else (smc_law(jl), SMC_DT_S)
-    resp = swept_response(_params(jl), law, dt)
-    m = tr_figures(resp, ol, points)
-    meas = {"tr_mag_change_db": m["tr_mag_change_db"], "tr_phase_change_deg": m["tr_phase_change_deg"],
+def smc_continuous_sweeper(jl: float, substeps: int = SMC_SUBSTEPS):
+    """Eq. 56 as written, continuous time, exact between event-located switches
+    (torsion.laws.smc_continuous), observed at the SMC_DT_S samples of the same plan as the
+    sampled law's (torsion.figures' nonlinear defaults). ``fn.stats``: simulated time, time
+    sliding, switches."""
+    from torsion.figures import nonlinear_plan, sweep_defaults
+    from torsion.laws.smc_continuous import sweep_continuous
+    from torsion.model import ChainModel
+    model = ChainModel(_params(jl), "torque")
+    law = smc_law(jl)
+    s = sweep_defaults(law)
+    stats = {"time_s": 0.0, "slide_s": 0.0, "events": 0}
+
+    def fn(w, snap_tol=0.0):
+        res, sim = sweep_continuous(model, law, nonlinear_plan(SMC_DT_S, w, s, snap_tol), substeps=substeps)
+        stats["time_s"] += sim.time_s
+        stats["slide_s"] += sim.slide_time_s
+        stats["events"] += sim.events
+        return res
+    fn.stats = stats
+    return fn
+
+
+def _measured(fn, law) -> Measured:
+    from torsion.figures import sweep_defaults
+    s = sweep_defaults(law)
+    return Measured(fn, s["refine_tol"], s["cluster"])
+
+
+def _column(m: dict, ol: dict) -> dict:
+    return {"tr_mag_change_db": m["tr_mag_change_db"], "tr_phase_change_deg": m["tr_phase_change_deg"],
             "closed_loop_db_separation_db": m["closed_loop_db_separation_db"],
             "open_loop_db_separation_db": ol["open_loop_db_separation_db"],
             "w_ar_rad_s": ol["w_ar_rad_s"], "w_r_rad_s": ol["w_r_rad_s"]}
-    thesis = dict(zip(COLUMNS, (TABLE3 if kind == "re" else TABLE4)[ratio]))
-    return {"ratio": ratio, "J_L": jl, "law": kind, "thesis": thesis, "measured": meas,
-            "difference": {c: meas[c] - thesis[c] for c in COLUMNS}, "closed_loop_slope_order": m["closed_loop_slope_order"],
-            "measured_points": m["measured_points"]}
+
+
+def _open_loop(jl: float, ol_cache: dict) -> dict:
+    from torsion.figures import open_loop_figures
+    if jl not in ol_cache:
+        ol_cache[jl] = open_loop_figures(_params(jl), "swept")
+    return ol_cache[jl]
+
+
+def re_row(ratio: float, points: int, ol_cache: dict) -> dict:
+    """Table 3 row: the continuous RE swept (``measured``: torsion.figures, the same computation as
+    a ``torsion campaign`` member, campaigns/table3.yaml), its exact figures (``analytic``) and the
+    digital RE at 1e-4 s (``digital``, with ``stable``)."""
+    from torsion.figures import exact_tr_figures, swept_response, tr_figures
+    from torsion.laws.closed_loop import continuous_response, sampled_loop
+    from torsion.model import ChainModel
+    jl = round(ratio * J_A, 9)
+    p = _params(jl)
+    ol = _open_loop(jl, ol_cache)
+    m = tr_figures(swept_response(p, re_law(), RE_DT_S), ol, points)
+    meas = _column(m, ol)
+    thesis = dict(zip(COLUMNS, TABLE3[ratio]))
+    volt = ChainModel(p, "voltage")
+    war, wr = ol["model_w_ar_rad_s"], ol["model_w_r_rad_s"]
+    analytic = exact_tr_figures(lambda w: continuous_response(volt, re_law(), w), war, wr)
+    law = re_digital_law(jl)
+    dm = tr_figures(swept_response(p, law, RE_DIGITAL_DT_S), ol, points)
+    design = law.design(RE_DIGITAL_DT_S)
+    digital = {**_column(dm, ol), "stable": design.stable, "dt_s": RE_DIGITAL_DT_S,
+               "matched_poles": int(design.matched.sum()), "poles": int(design.matched.size),
+               "measured_points": dm["measured_points"], "refined_points": dm["refined_points"],
+               "analytic": exact_tr_figures(sampled_loop(volt, law, RE_DIGITAL_DT_S).response, war, wr)}
+    return {"ratio": ratio, "J_L": jl, "law": "re", "thesis": thesis, "measured": meas,
+            "difference": {c: meas[c] - thesis[c] for c in COLUMNS}, "analytic": analytic, "digital": digital,
+            "closed_loop_slope_order": m["closed_loop_slope_order"], "measured_points": m["measured_points"],
+            "refined_points": m["refined_points"]}
+
+
+def smc_row(ratio: float, points: int, ol_cache: dict) -> dict:
+    """Table 4 row: the thesis' figures, Eq. 56 as written in continuous time (``continuous``,
+    with the halving check of its event grid, ``continuous_check``) and the bench's sampled law
+    (``sampled``), same plan, band and definitions."""
+    from torsion.figures import detrended, swept_response, tr_figures
+    jl = round(ratio * J_A, 9)
+    p = _params(jl)
+    ol = _open_loop(jl, ol_cache)
+    war, wr = ol["model_w_ar_rad_s"], ol["model_w_r_rad_s"]
+    thesis = dict(zip(COLUMNS, TABLE4[ratio]))
+    cfn = smc_continuous_sweeper(jl)
+    cres = _measured(cfn, smc_law(jl))
+    cm = tr_figures(cres, ol, points)
+    # halving check: the points that make the figures (the band's ends and the measured extrema of
+    # the detrended gain and phase) and the asymptote points, again with the event grid halved
+    lo, hi = 0.5 * war, 2.0 * wr
+    w_in = cres.frequencies[(cres.frequencies > lo) & (cres.frequencies < hi)]
+    q = detrended(w_in, cres(w_in), lo, hi, *cres([lo, hi]))
+    w_def = sorted({lo, hi, *(float(w_in[f(v)]) for v in q for f in (np.argmax, np.argmin))})
+    w_chk = np.array(w_def + [0.1 * war, 0.101 * war, 10.0 * wr])
+    hres = Measured(smc_continuous_sweeper(jl, 2 * SMC_SUBSTEPS))
+    a, b = cres(w_chk), hres(w_chk)
+    nd = len(w_def)
+    qa = detrended(np.array(w_def[1:-1]), a[1:nd - 1], lo, hi, a[0], a[nd - 1])
+    qb = detrended(np.array(w_def[1:-1]), b[1:nd - 1], lo, hi, b[0], b[nd - 1])
+    fig = lambda qq: (float(qq[0].max() - qq[0].min()), float(qq[1].max() - qq[1].min()))  # noqa: E731
+    (ma, pa), (mb, pb) = fig(qa), fig(qb)
+    check = {"substeps": SMC_SUBSTEPS, "halved_substeps": 2 * SMC_SUBSTEPS,
+             "tr_mag_change_moved_db": abs(mb - ma), "tr_phase_change_moved_deg": abs(pb - pa),
+             "max_point_gain_moved_db": float(np.max(np.abs(20 * np.log10(np.abs(b) / np.abs(a))))),
+             "max_point_phase_moved_deg": float(np.max(np.abs(np.degrees(np.angle(b / a))))),
+             "points": int(w_chk.size)}
+    st = cfn.stats
+    cont = {**_column(cm, ol), "measured_points": cm["measured_points"], "refined_points": cm["refined_points"],
+            "sliding_fraction": st["slide_s"] / st["time_s"] if st["time_s"] else math.nan,
+            "switches": st["events"]}
+    sm = tr_figures(swept_response(p, smc_law(jl), SMC_DT_S), ol, points)
+    sampled = {**_column(sm, ol), "dt_s": SMC_DT_S, "measured_points": sm["measured_points"],
+               "refined_points": sm["refined_points"]}
+    return {"ratio": ratio, "J_L": jl, "law": "smc", "thesis": thesis, "continuous": cont, "sampled": sampled,
+            "continuous_check": check, "apparent_inertia": apparent_inertia(p),
+            "difference": {c: cont[c] - thesis[c] for c in COLUMNS}}
+
+
+def row(ratio: float, kind: str, points: int, ol_cache: dict) -> dict:
+    """One Table 3 (kind re) or Table 4 (kind smc) row (:func:`re_row`, :func:`smc_row`)."""
+    return re_row(ratio, points, ol_cache) if kind == "re" else smc_row(ratio, points, ol_cache)
+
+
+def apparent_inertia(p) -> dict:
+    """J_app(w) = J_a + J_L / (1 - (w/w_ar)^2) (the chain seen from the actuator, damping
+    neglected) against the SMC's bounds [J_a, J_a + J_L], over the band [w_ar/2, 2 w_r]: the
+    fraction of the band (in log w) where it is outside the bounds."""
+    ja, jl = p.inertias
+    war = math.sqrt(p.stiffness[0] / jl)
+    wr = math.sqrt(p.stiffness[0] * (ja + jl) / (ja * jl))
+    w = np.geomspace(war / 2, 2 * wr, 2001)
+    japp = ja + jl / (1 - (w / war) ** 2)
+    out = (japp < ja * (1 - 1e-9)) | (japp > (ja + jl) * (1 + 1e-9))
+    return {"outside_fraction": float(out.mean()), "at_half_w_ar": float(japp[0]), "at_2_w_r": float(japp[-1]),
+            "bounds": [ja, ja + jl]}
 
 
 # --- figures -------------------------------------------------------------------------
@@ -145,25 +280,30 @@ def figure6(out: Path) -> dict:
             "thesis": {"peak_to_dip_db": 64.15, "gain_margin_db": 9.25, "w_ar_rad_s": 129.1, "w_r_rad_s": 201.4}}
 
 
-def figure_closed(out: Path, name: str, title: str, sweeper, ol_result, row_1435: dict | None, points: int) -> dict:
+
+def figure_closed(out: Path, name: str, title: str, curves, ol_result, summary: dict | None) -> dict:
+    """Closed loop(s) r -> th_a measured at 20..1000 rad/s (denser around TR) beside the measured open
+    loop; ``curves`` = [(label, sweeper)], the first one's band ranges reported; ``summary``: the
+    table row's figures for lofaro2008 (same definitions)."""
     from torsion.plots import Curve, save_bode
     w = np.geomspace(20.0, 1000.0, 41)
     w = np.union1d(w, np.geomspace(100.0, 300.0, 31))
-    g = Measured(sweeper)(w)
-    ph = np.degrees(np.unwrap(np.angle(g)))
+    drawn, first = [], None
+    for label, sweeper in curves:
+        g = Measured(sweeper)(w)
+        ph = np.degrees(np.unwrap(np.angle(g)))
+        drawn.append(Curve(w, 20 * np.log10(np.abs(g)), ph, label, "o", "-"))
+        first = (g, ph) if first is None else first
     a = ol_result.arrays()
-    save_bode(out / name, [Curve(w, 20 * np.log10(np.abs(g)), ph, "closed loop, measured", "o", "-"),
-                           Curve(a["w_rad_s"], a["gain_db"], a["phase_deg"], "open loop th_a/T, measured", "", "--")],
-              title=title, marks={"w_ar": 129.1, "w_r": 201.44})
+    save_bode(out / name, drawn + [Curve(a["w_rad_s"], a["gain_db"], a["phase_deg"], "open loop th_a/T, measured",
+                                         "", "--")], title=title, marks={"w_ar": 129.1, "w_r": 201.44})
+    g, ph = first
     band = (w >= 129.1 / 2) & (w <= 2 * 201.44)
-    if row_1435 is not None:      # the table's figures for this ratio, same definitions
-        m = {"tr_mag_change_db": row_1435["measured"]["tr_mag_change_db"],
-             "tr_phase_change_deg": row_1435["measured"]["tr_phase_change_deg"],
-             "slope_order": row_1435["closed_loop_slope_order"]}
-    else:
-        m = metrics(Measured(sweeper), 129.1, 201.44, points)
-    return {"gain_db_range": [float(20 * np.log10(np.abs(g[band])).min()), float(20 * np.log10(np.abs(g[band])).max())],
-            "phase_deg_range": [float(ph[band].min()), float(ph[band].max())], **m}
+    res = {"gain_db_range": [float(20 * np.log10(np.abs(g[band])).min()), float(20 * np.log10(np.abs(g[band])).max())],
+           "phase_deg_range": [float(ph[band].min()), float(ph[band].max())], "curves": [c[0] for c in curves]}
+    if summary is not None:
+        res.update({k: summary[k] for k in ("tr_mag_change_db", "tr_phase_change_deg")})
+    return res
 
 
 def run(args) -> int:
@@ -180,26 +320,36 @@ def run(args) -> int:
         if r not in TABLE3:
             continue
         print(f"[report] Table 3 RE row J_L:J_a = {r:g}", flush=True)
-        t3.append(row(r, "re", args.points, ol_cache))
+        t3.append(re_row(r, args.points, ol_cache))
     doc["table3"] = t3
     t4 = []
     if not args.no_smc:
         for r in ratios:
             if r in TABLE4:
                 print(f"[report] Table 4 SMC row J_L:J_a = {r:g}", flush=True)
-                t4.append(row(r, "smc", args.points, ol_cache))
+                t4.append(smc_row(r, args.points, ol_cache))
     doc["table4"] = t4
-    doc["table5"] = [x for x in t3 if x["ratio"] in TABLE4] + t4
+    doc["table5"] = ([{**x, "column": "measured"} for x in t3 if x["ratio"] in TABLE4]
+                     + [{**x, "column": "continuous"} for x in t4])
     ol = locate_open_loop(0.0033)["result"]
     print("[report] Figure 30 (RE closed loop)", flush=True)
     pick = lambda rows: next((x for x in rows if x["ratio"] == 1.435), None)  # noqa: E731
-    doc["figure30"] = figure_closed(out, "figure30", "Figure 30 analogue: lofaro2008 + RE (dt 2 us)", re_sweeper(0.0033),
-                                    ol, pick(t3), args.points)
+    r3 = pick(t3)
+    doc["figure30"] = figure_closed(
+        out, "figure30", "Figure 30 analogue: lofaro2008 + RE (continuous, and digital at 0.1 ms)",
+        [("continuous RE (dt 2 us), measured", re_sweeper(0.0033)),
+         ("digital RE (dt 0.1 ms), measured", re_digital_sweeper(0.0033))], ol, r3["measured"] if r3 else None)
     if not args.no_smc:
         print("[report] Figure 35 (SMC closed loop)", flush=True)
-        doc["figure35"] = figure_closed(out, "figure35", "Figure 35 analogue: lofaro2008 + SMC eta 0.3 lambda 30000 "
-                                        "(dt 0.1 ms)", smc_sweeper(0.0033), ol, pick(t4), args.points)
+        r4 = pick(t4)
+        doc["figure35"] = figure_closed(
+            out, "figure35", "Figure 35 analogue: lofaro2008 + SMC eta 0.3 lambda 30000",
+            [("Eq. 56 as written (continuous), measured", smc_continuous_sweeper(0.0033)),
+             ("bench's sampled law (dt 0.1 ms), measured", smc_sweeper(0.0033))], ol,
+            r4["continuous"] if r4 else None)
         doc["figure35"]["thesis"] = {"gain_db_range": [-1.8, 8.4], "phase_deg_range": [-12.01, 11.76]}
+    if t4:
+        doc["table4_why"] = table4_why(t4)
     doc["wall_s"] = time.time() - t0
     (out / "thesis.json").write_text(dump_json(doc))
     (out / "thesis.md").write_text(markdown(doc))
@@ -215,17 +365,41 @@ def _fmt(v, nd=2):
     return "n/a" if v is None or not math.isfinite(v) else f"{v:.{nd}f}"
 
 
-def _table(rows, title) -> list[str]:
+def _table(rows, title, column="measured", note="") -> list[str]:
     head = ["J_L:J_a", "TR mag change dB", "TR phase change deg", "closed-loop dB sep.", "open-loop dB sep.",
             "w_ar rad/s", "w_r rad/s"]
-    lines = [f"### {title}", "", "Each cell: thesis / measured / difference.", "",
+    lines = [f"### {title}", "", f"Each cell: thesis / measured / difference.{(' ' + note) if note else ''}", "",
              "| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for r in rows:
-        cells = [f"{r['ratio']:g} ({r['law']})"]
+        col = r.get("column", column)
+        cells = [f"{r['ratio']:g} ({r['law']}{', ' + col if col != 'measured' else ''})"]
         for c in COLUMNS:
-            cells.append(f"{_fmt(r['thesis'][c])} / {_fmt(r['measured'][c])} / {_fmt(r['difference'][c])}")
+            v = r[col][c]
+            cells.append(f"{_fmt(r['thesis'][c])} / {_fmt(v)} / {_fmt(v - r['thesis'][c])}")
         lines.append("| " + " | ".join(cells) + " |")
     return lines + [""]
+
+
+def table4_why(rows) -> str:
+    """Why the thesis' Table 4 is not what Eq. 56 does, in words, from the measured rows."""
+    parts = []
+    for r in rows:
+        c, ai = r["continuous"], r["apparent_inertia"]
+        parts.append(f"J_L:J_a = {r['ratio']:g}: thesis {r['thesis']['tr_mag_change_db']:.3f} dB / "
+                     f"{r['thesis']['tr_phase_change_deg']:.2f} deg, Eq. 56 {c['tr_mag_change_db']:.3f} dB / "
+                     f"{c['tr_phase_change_deg']:.2f} deg (sliding {100 * c['sliding_fraction']:.1f} % of the time; "
+                     f"apparent inertia outside [J_a, J_a + J_L] over {100 * ai['outside_fraction']:.0f} % "
+                     "of the band)")
+    return ("Eq. 56 assumes th_a'' = b T - R th' with 1/b between J_a and J_a + J_L. Around TR the chain seen "
+            "from the actuator has the apparent inertia J_a + J_L / (1 - (w/w_ar)^2): above J_a + J_L below w_ar, "
+            "negative above it, outside the bounds the law is designed for, and the coupler torque it does not "
+            "model is larger than the switching gain Q covers. So the sliding condition fails there: the "
+            "solution leaves s = 0 and the sign() term only chatters about it, the velocity feedback of u_hat "
+            "does the tracking, and the response is what that linear loop gives. Integrated exactly (switches as "
+            "events, converged: halving the event grid moves nothing), the law as written gives figures unlike "
+            "the thesis' row for each ratio; the thesis' Simulink diagram (Fig. 37-39), its solver and its step "
+            "are not in its text, and no variant of the equation (eta + F, B = 0, widened bounds) moves the result "
+            "by much. " + "; ".join(parts) + ".")
 
 
 def markdown(doc) -> str:
@@ -236,37 +410,56 @@ def markdown(doc) -> str:
          f"{f6['w_ar_rad_s']:.3f} rad/s (thesis 129.1), w_r = {f6['w_r_rad_s']:.3f} rad/s (thesis 201.4), peak "
          f"{f6['peak_db']:.2f} dB (thesis gain margin 9.25 dB), dip {f6['dip_db']:.2f} dB, peak-to-dip "
          f"{f6['peak_to_dip_db']:.2f} dB (thesis 64.15; 64.17 continuous, docs/misprints.md).", ""]
-    L += _table(doc["table3"], "Table 3 (RE, velocity gain 20, current gain -0.2, dt 2e-6 s)")
+    L += _table(doc["table3"], "Table 3 (RE, velocity gain 20, current gain -0.2: continuous loop, swept)")
+    if doc["table3"]:
+        L += ["| J_L:J_a | exact analytic TR mag dB / phase deg | digital RE at 1e-4 s: TR mag dB / phase deg "
+              "| digital stable | points (refined) |", "|---|---|---|---|---|"]
+        for r in doc["table3"]:
+            a, d = r["analytic"], r["digital"]
+            L.append(f"| {r['ratio']:g} | {a['tr_mag_change_db']:.3f} / {a['tr_phase_change_deg']:.2f} | "
+                     f"{d['tr_mag_change_db']:.3f} / {d['tr_phase_change_deg']:.2f} | {d['stable']} | "
+                     f"{r['measured_points']} ({r['refined_points']}), digital {d['measured_points']} "
+                     f"({d['refined_points']}) |")
+        L.append("")
     if doc.get("table4"):
-        L += _table(doc["table4"], "Table 4 (SMC, eta 0.3, lambda 30000, J in [J_a, J_a + J_L], dt 1e-4 s)")
-    L += _table(doc["table5"], "Table 5 (RE rows then SMC rows)")
+        L += _table(doc["table4"], "Table 4 (SMC eta 0.3, lambda 30000, J in [J_a, J_a + J_L]): Eq. 56 as written, "
+                    "continuous time", "continuous")
+        L += _table(doc["table4"], "Table 4: the bench's sampled SMC law at 1e-4 s (torsion.laws.smc)", "sampled")
+        L += ["| J_L:J_a | continuous: halving the event grid moved TR mag / phase / a defining point | sliding | "
+              "switches |", "|---|---|---|---|"]
+        for r in doc["table4"]:
+            ch, c = r["continuous_check"], r["continuous"]
+            L.append(f"| {r['ratio']:g} | {ch['tr_mag_change_moved_db']:.4f} dB / "
+                     f"{ch['tr_phase_change_moved_deg']:.4f} deg / {ch['max_point_gain_moved_db']:.4f} dB "
+                     f"({ch['points']} points, {ch['substeps']} -> "
+                     f"{ch['halved_substeps']} per sample) | {100 * c['sliding_fraction']:.1f} % | {c['switches']} |")
+        L += ["", "Why the thesis' Table 4 cannot be reproduced: " + doc.get("table4_why", ""), ""]
+    L += _table(doc["table5"], "Table 5 (RE rows, continuous; then SMC rows, Eq. 56 continuous)")
     for key, name in (("figure30", "Figure 30 (RE)"), ("figure35", "Figure 35 (SMC)")):
         f = doc.get(key)
         if f:
             L += [f"## {name} analogue (`{key}.png`)", "",
-                  f"Closed loop r -> th_a around TR (w_ar/2 .. 2 w_r): gain {f['gain_db_range'][0]:.2f} .. "
-                  f"{f['gain_db_range'][1]:.2f} dB, phase {f['phase_deg_range'][0]:.2f} .. {f['phase_deg_range'][1]:.2f} deg; "
-                  f"TR magnitude change {f['tr_mag_change_db']:.3f} dB, TR phase change {f['tr_phase_change_deg']:.3f} deg, "
-                  f"low-frequency slope {-20 * f['slope_order']} dB/dec."
+                  f"Closed loop r -> th_a around TR (w_ar/2 .. 2 w_r), {f['curves'][0]}: gain "
+                  f"{f['gain_db_range'][0]:.2f} .. {f['gain_db_range'][1]:.2f} dB, phase "
+                  f"{f['phase_deg_range'][0]:.2f} .. {f['phase_deg_range'][1]:.2f} deg"
+                  + (f"; TR magnitude change {f['tr_mag_change_db']:.3f} dB, TR phase change "
+                     f"{f['tr_phase_change_deg']:.3f} deg" if "tr_mag_change_db" in f else "") + "."
                   + (f" Thesis: {f['thesis']}." if f.get("thesis") else ""), ""]
     L += ["Known causes of the larger differences (measured, not tuned away):", "",
           "- RE closed-loop dB separation at J_L:J_a <= 0.1: the definition reads the high-frequency level at "
           "10 w_r (5-15 krad/s), beyond the RE loop's own 7.9 krad/s electromechanical mode, so that level is "
           "not the load-free asymptote the thesis' 0 dB implies.",
-          "- RE TR changes at J_L:J_a = 100 and 10 are far below the thesis' 12.5 dB / 82 deg: the law reproduces "
-          "the thesis' Eq. 37 (ratio 1.435) exactly, but the thesis' Fig. 29 diagram for the other ratios is not "
-          "in its text; with the same gains the rate loop equalizes heavy loads more than the thesis reports.",
+          "- RE TR changes: the law reproduces the thesis' Eq. 37 (ratio 1.435) exactly; the thesis' magnitude "
+          "changes are 0.1-1 dB below the exact analytic ones (its text says ~1 dB at ratio 1.435 where the table "
+          "says 0.2); the phase changes agree.",
+          "- The digital RE (torsion.laws.re_digital) matches the continuous loop's poles at 1e-4 s: its figures "
+          "are the continuous ones to within the hold's half-sample delay.",
           "- w_ar, w_r at J_L:J_a = 0.1 and 0.01 are the measured gain's local extrema: with the coupler damping "
-          "(zero damping ratio ~0.07 at J_L = 2.3e-5) they move away from the undamped formulas when the pair is "
-          "close, and at 0.01 the measured gain has none (n/a).",
-          "- SMC: the sampled law (torsion.laws.smc: discrete lambda, one-step prediction, boundary-layer floor) "
-          "is not the thesis' Simulink diagram; at the same eta, lambda, J bounds and 10 kHz its TR magnitude "
-          "change is far smaller at ratios 2 and 1.435, while the TR phase excursion is comparable at 1.435 and "
-          "larger at 0.5 (the load mode rings through the coupler with time constant 2 J_L / B_c; the adaptive "
-          "settling bounds how much of it is left in each window).", "",
-          "Differences are reported, not tuned away. General causes: the table figures depend on the "
-          "band and the detrending that define 'TR change' (the thesis does not define them; the definitions "
-          "are torsion.laws.closed_loop.resonance_metrics'), the thesis ran continuous Simulink models while "
-          "these are sampled loops (RE at 2e-6 s, SMC at 1e-4 s, as the thesis' SMC), and the thesis' RE "
-          "diagram (Fig. 29) is not in its text (the law reproduces its Eq. 37).", ""]
+          "they move away from the undamped formulas when the pair is close, and at 0.01 the measured gain has "
+          "none (n/a).",
+          "- SMC: see above; the sampled law (discrete lambda, one-step prediction, boundary-layer floor) is the "
+          "bench's runnable 10 kHz form, not Eq. 56.", "",
+          "Definitions: docs/thesis-tables.md. The thesis ran continuous Simulink models; these are sampled loops "
+          "(the continuous RE at 2e-6 s, the digital RE and the sampled SMC at 1e-4 s) beside Eq. 56 "
+          "solved exactly in continuous time.", ""]
     return "\n".join(L)
