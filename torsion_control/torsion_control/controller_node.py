@@ -52,7 +52,7 @@ class ControllerNode(Node):
                                f"reference_lockstep {self.sup.reference_lockstep}")
 
     def on_state(self, s: State) -> None:
-        d = self.sup.on_measurement(s.sample_index, s.dt_s, measurement(s))
+        d = self.sup.on_measurement(s.sample_index, s.dt_s, measurement(s), s.current_measured)
         if d is None:
             self.pending_stamp = s.header.stamp
         else:

@@ -234,3 +234,17 @@ def test_a_fixed_design_period_is_designed_once_whatever_dt_the_state_says():
         u = law.step(Measurement.of([0.0, 0.0]), Reference(position=0.1), 4e-3 * (1 + 0.2 * rng.random()))
         assert math.isfinite(u) and u != 0.0
     assert len(law._cache) == 1
+
+
+def test_the_supervisor_switches_the_observer_on_the_state_flag_and_reports_clipping():
+    """The controller's supervisor tells the law what the State says (current_measured) and which
+    command was applied after its limit; the node only passes State.current_measured."""
+    from torsion.laws.supervisor import Supervisor
+    sup = Supervisor("re_digital", {"law": "re_digital", "command_limit": 0.5})
+    d = sup.on_state(0, T, [0.0, 0.0], [0.0, 0.0], [0.0, 0.0], current=0.1, current_measured=True)
+    assert not sup.law.estimating and d.value != 0.0
+    sup.on_reference(1, 0.5, 0.0, 0.0)                    # v_in 0.5: N * 0.5 V, clipped to 0.5 V
+    d = sup.on_state(1, T, [0.0, 0.0], [np.nan, np.nan], [0.0, 0.0], current=np.nan, current_measured=False)
+    assert sup.law.estimating and d.saturated and d.value == 0.5
+    assert sup.law._u_last == 0.5                          # the estimator predicted with the applied 0.5 V
+    assert sup.state_name == "running"
