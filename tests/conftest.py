@@ -19,9 +19,8 @@ from pathlib import Path
 import pytest
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from torsion_testing import ROOT, Spawner, executable, wait_for  # noqa: E402,F401  (re-exported)
 from torsion.bench._proc import claim_domain  # noqa: E402
-
+from torsion_testing import ROOT, Spawner, executable, wait_for  # noqa: E402,F401  (re-exported)
 
 _DOMAIN = claim_domain(1, 100, honour_env=False, seed=os.getpid())
 os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"

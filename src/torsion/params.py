@@ -20,9 +20,10 @@ name the key). ``load(name_or_path)`` accepts a built-in name (``lofaro2008``,
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Mapping
 from importlib import resources
 from pathlib import Path
-from typing import Any, Mapping
+from typing import Any
 
 import yaml
 
@@ -75,14 +76,14 @@ class DriveParams:
         """Number of inertias."""
         return len(self.inertias)
 
-    def with_motor(self, motor: Motor | None) -> "DriveParams":
+    def with_motor(self, motor: Motor | None) -> DriveParams:
         return dataclasses.replace(self, motor=motor)
 
-    def replace(self, **changes: Any) -> "DriveParams":
+    def replace(self, **changes: Any) -> DriveParams:
         """A copy with fields changed, validated again."""
         return from_mapping(to_mapping(dataclasses.replace(self, **changes)))
 
-    def to_si(self) -> "DriveParams":
+    def to_si(self) -> DriveParams:
         """The same drive in SI units (oz-in sets converted; SI returned as is)."""
         if self.units == "SI":
             return self
@@ -185,7 +186,8 @@ def load(spec: str | Path) -> DriveParams:
         try:
             jl = float(text_name[len("lofaro2008-jl"):])
         except ValueError:
-            raise ParameterError(f"bad Table 3 set name {text_name!r}; use lofaro2008-jl<J_L>, e.g. lofaro2008-jl0.23") from None
+            raise ParameterError(f"bad Table 3 set name {text_name!r}; "
+                                 "use lofaro2008-jl<J_L>, e.g. lofaro2008-jl0.23") from None
         base = load("lofaro2008")
         return base.replace(inertias=(base.inertias[0], jl), name=text_name)
     res = resources.files("torsion") / "data" / "params" / f"{text_name}.yaml"
@@ -193,7 +195,9 @@ def load(spec: str | Path) -> DriveParams:
         return from_mapping(yaml.safe_load(res.read_text()), name=text_name)
     path = Path(spec)
     if not path.is_file():
-        raise ParameterError(f"no parameter set named {text_name!r} and no such file; built-in: {', '.join(builtin_names())}")
+        raise ParameterError(f"no parameter set named {text_name!r} and no such file; "
+                             f"built-in: {', '.join(builtin_names())}")
+
     try:
         data = yaml.safe_load(path.read_text())
     except yaml.YAMLError as err:

@@ -69,7 +69,7 @@ def test_zoh_equals_continuous_solution_at_samples(spec, inp):
     xc = np.zeros(mdl.n_states)
     for uk in u:
         x = d.Ad @ x + d.Bd * uk
-        sol = scipy.integrate.solve_ivp(lambda t, y: mdl.A @ y + mdl.B[:, 0] * uk, (0, dt), xc,
+        sol = scipy.integrate.solve_ivp(lambda t, y, uk=uk: mdl.A @ y + mdl.B[:, 0] * uk, (0, dt), xc,
                                         method="DOP853", rtol=1e-13, atol=1e-16)
         xc = sol.y[:, -1]
     assert_allclose(x, xc, rtol=1e-9, atol=1e-9 * np.max(np.abs(xc)))
@@ -156,7 +156,9 @@ def test_core_imports_without_rclpy():
     code = ("import sys, importlib, pkgutil\n"
             "class Block:\n"
             "  def find_spec(self, name, path=None, target=None):\n"
-            "    if name.split('.')[0] in ('rclpy', 'rosidl_runtime_py', 'torsion_msgs', 'torsion_ros'): raise ImportError('blocked ' + name)\n"
+            "    if name.split('.')[0] in ('rclpy', 'rosidl_runtime_py', 'torsion_msgs', 'torsion_ros'):\n"
+            "      raise ImportError('blocked ' + name)\n"
+
             "sys.meta_path.insert(0, Block())\n"
             "import torsion\n"
             "for m in pkgutil.walk_packages(torsion.__path__, 'torsion.'):\n"

@@ -12,7 +12,6 @@ from pathlib import Path
 
 import pytest
 
-
 HERE = Path(__file__).resolve().parent
 ROOT = Path(__file__).resolve().parents[2]
 sys.path.insert(0, str(ROOT / "tests" / "core" / "bag"))
@@ -99,9 +98,9 @@ def test_js_decodes_every_message_the_recorder_wrote(js_reader, spawn, ros_conte
     from rclpy.executors import SingleThreadedExecutor
     from rosgraph_msgs.msg import Clock
     from sensor_msgs.msg import JointState
-    from torsion_msgs.msg import Command, State
 
     from torsion.bag import info
+    from torsion_msgs.msg import Command, State
     from torsion_ros import CONTROL_QOS, time_msg
 
     bag = tmp_path / "rec"

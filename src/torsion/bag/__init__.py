@@ -10,12 +10,13 @@
 """
 from .errors import BagError, BagFormatError, BagMetadataError, BagTruncatedError, BagTypeError, BagWriteError
 from .msgdefs import MessageTypes, header_stamp_ns
-from .reader import Bag, BagMessage, field_arrays, info, open_bag, read_messages
-from .repair import repair, scan
 from .play import Player, PlayEvent
+from .reader import Bag, BagMessage, field_arrays, info, open_bag, read_messages
 from .record import Recorder
+from .repair import repair, scan
 from .writer import BagWriter
 
-__all__ = ["BagWriter", "Recorder", "Player", "PlayEvent", "Bag", "BagMessage", "read_messages", "info", "field_arrays", "open_bag", "repair", "scan",
-           "MessageTypes", "header_stamp_ns", "BagError", "BagFormatError", "BagMetadataError",
+__all__ = ["BagWriter", "Recorder", "Player", "PlayEvent", "Bag", "BagMessage", "read_messages", "info", "field_arrays",
+           "open_bag", "repair", "scan", "MessageTypes",
+ "header_stamp_ns", "BagError", "BagFormatError", "BagMetadataError",
            "BagTruncatedError", "BagTypeError", "BagWriteError"]

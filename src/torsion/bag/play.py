@@ -16,8 +16,8 @@ sparse messages, one every ``clock_period_s`` of bag time.
 from __future__ import annotations
 
 import os
+from collections.abc import Iterator, Mapping, Sequence
 from dataclasses import dataclass
-from typing import Iterator, Mapping, Sequence
 
 from . import metadata as md
 from .errors import BagError

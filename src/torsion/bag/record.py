@@ -25,8 +25,9 @@ from __future__ import annotations
 
 import re
 import time
+from collections.abc import Sequence
 from dataclasses import dataclass, field
-from typing import Any, Sequence
+from typing import Any
 
 from . import metadata as md
 from .errors import BagError, BagTypeError, BagWriteError
@@ -88,8 +89,9 @@ class Recorder:
             raise BagError(f"exclude {exclude!r} is not a regular expression: {err}") from err
         self.depth = int(depth)
         self.types = types or MessageTypes()
-        for name, msgtype in self.typed.items():
+        for msgtype in self.typed.values():
             self.types.ensure(msgtype)
+
         if not 0 <= hold_s <= order_window_s:
             raise BagError(f"hold_s ({hold_s}) must be within 0..order_window_s ({order_window_s})")
         self.hold_ns = int(hold_s * 1e9)

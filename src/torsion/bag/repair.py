@@ -21,8 +21,21 @@ from typing import Any
 
 from mcap.data_stream import ReadDataStream, RecordBuilder
 from mcap.opcode import Opcode
-from mcap.records import (Channel, Chunk, ChunkIndex, DataEnd, Footer, Header, Message, MessageIndex, Metadata,
-                          MetadataIndex, Schema, Statistics, SummaryOffset)
+from mcap.records import (
+    Channel,
+    Chunk,
+    ChunkIndex,
+    DataEnd,
+    Footer,
+    Header,
+    Message,
+    MessageIndex,
+    Metadata,
+    MetadataIndex,
+    Schema,
+    Statistics,
+    SummaryOffset,
+)
 from mcap.stream_reader import get_chunk_data_stream
 
 from . import metadata as md
@@ -88,7 +101,8 @@ def _parse_chunk(res: ScanResult, chunk: Chunk) -> dict[int, MessageIndex]:
         elif opcode == Opcode.MESSAGE:
             m = Message.read(stream, rec_len)
             msgs.append(m)
-            indexes.setdefault(m.channel_id, MessageIndex(channel_id=m.channel_id, records=[])).records.append((m.log_time, offset))
+            index = indexes.setdefault(m.channel_id, MessageIndex(channel_id=m.channel_id, records=[]))
+            index.records.append((m.log_time, offset))
         else:
             stream.read(rec_len)
     for m in msgs:
@@ -123,7 +137,9 @@ def scan(path: str | os.PathLike, limit: int | None = None) -> ScanResult:
         length = int.from_bytes(data[pos + 1:pos + 9], "little")
         end = pos + 9 + length
         if end > len(data):
-            res.problem = f"record (opcode 0x{opcode:02x}) at byte {pos} is cut off ({len(data) - pos} of {9 + length} bytes)"
+            res.problem = (f"record (opcode 0x{opcode:02x}) at byte {pos} is cut off "
+                           f"({len(data) - pos} of {9 + length} bytes)")
+
             break
         stream = ReadDataStream(io.BytesIO(data[pos + 9:end]))
         try:

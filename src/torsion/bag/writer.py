@@ -282,7 +282,7 @@ class BagWriter:
             self._closed = False
             self._fail(err)
 
-    def __enter__(self) -> "BagWriter":
+    def __enter__(self) -> BagWriter:
         return self
 
     def __exit__(self, exc_type: type[BaseException] | None, exc: BaseException | None,

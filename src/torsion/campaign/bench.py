@@ -58,6 +58,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--json", action="store_true")
     a = ap.parse_args(argv)
     import pyarrow.parquet as pq
+
     from torsion import campaign
     spec = campaign.loads(_spec_text(a.samples, a.laws.split(",")))
     n = len(campaign.members(spec))
@@ -91,7 +92,9 @@ def main(argv: list[str] | None = None) -> int:
               f"{load0[0]:.2f} after {doc['loadavg_after'][0]:.2f}")
         for w in (1, 2):
             print(f"  {w} worker(s): median {med[w]:.1f} members/min (runs {', '.join(f'{v:.1f}' for v in rates[w])}; "
-                  f"start-up {statistics.median(startup[w]):.1f} s; workers busy {statistics.median(busy[w]):.0%} of the time)")
+                  f"start-up {statistics.median(startup[w]):.1f} s; "
+                  f"workers busy {statistics.median(busy[w]):.0%} of the time)")
+
         print(f"  ratio 2/1 workers: {doc['ratio_2_over_1']:.2f}; largest relative difference of any figure: "
               f"{doc['max_rel_difference']:.3g}")
     return 0

@@ -10,7 +10,7 @@ import logging
 import os
 import sys
 import time
-from typing import Callable, Iterable
+from collections.abc import Callable, Iterable
 
 from torsion.campaign.member import Member, run_member
 from torsion.errors import TorsionError

@@ -36,7 +36,8 @@ def _gain_cols(spec, law) -> list[str]:
 
 
 def _label(combo: dict[str, Any]) -> str:
-    return ", ".join(f"{k} {v:g}" if isinstance(v, (int, float)) else f"{k} {v}" for k, v in combo.items()) or "gains as given"
+    return (", ".join(f"{k} {v:g}" if isinstance(v, (int, float)) else f"{k} {v}" for k, v in combo.items())
+            or "gains as given")
 
 
 def _groups(spec, rows: list[dict]) -> list[tuple[Any, dict, list[dict]]]:
@@ -226,8 +227,9 @@ def _markdown(spec, rows, stats, maps, out: Path, wall_s, members_run, workers) 
               + (f" (reasons: {', '.join(f'{k} {v}' for k, v in s['reasons'].items())})" if s["reasons"] else "")
               + ".", "", "| figure | unit | worst | p5 | p50 | p95 |", "|---|---|---|---|---|---|"]
         for name, v in s["figures"].items():
-            L.append(f"| {name} | {v['unit'] if v else unit_of(name)} | " + (" | ".join(_fmt(v[k]) for k in ("worst", "p5", "p50", "p95"))
-                                                         if v else "n/a | n/a | n/a | n/a") + " |")
+            cells = " | ".join(_fmt(v[k]) for k in ("worst", "p5", "p50", "p95")) if v else "n/a | n/a | n/a | n/a"
+            L.append(f"| {name} | {v['unit'] if v else unit_of(name)} | " + cells + " |")
+
         L.append("")
     n_plants = len(spec.plants())
     L += ["## Gains stable on every plant", "", f"(of the {n_plants} plants; a gain whose members have not all "

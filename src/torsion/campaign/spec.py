@@ -37,11 +37,11 @@ import dataclasses
 import hashlib
 import itertools
 import json
-import math
 import re
 import zlib
+from collections.abc import Mapping
 from pathlib import Path
-from typing import Any, Mapping
+from typing import Any
 
 import numpy as np
 import yaml

@@ -204,7 +204,8 @@ def headline(res: dict) -> str:
             text += f"\n  {res['model_note']}"
         if res.get("unfinished"):
             u = res["unfinished"]
-            text += f"\n  the recording ends inside point {u['point_index']} ({u['w_rad_s']:.4g} rad/s): the sweep did not finish"
+            text += (f"\n  the recording ends inside point {u['point_index']} ({u['w_rad_s']:.4g} rad/s): "
+                     "the sweep did not finish")
         return text
     miss = res.get("missing", {})
     parts, why = [], []
@@ -324,7 +325,9 @@ def summary_markdown(res: dict, title: str, bag: str) -> str:
         v = res.get(key, math.nan)
         return fmt.format(v) if math.isfinite(v) else ("not resolved (below)" if key in miss else "n/a")
     if res["injection"] == "plant_input":
-        lines.append(f"| w_ar (rad/s) | {meas('w_ar_rad_s', '{:.2f}')} | {f(m.get('w_ar_rad_s', math.nan), '{:.2f}')} |")
+        lines.append(f"| w_ar (rad/s) | {meas('w_ar_rad_s', '{:.2f}')} "
+                     f"| {f(m.get('w_ar_rad_s', math.nan), '{:.2f}')} |")
+
         lines.append(f"| w_r (rad/s) | {meas('w_r_rad_s', '{:.2f}')} | {f(m.get('w_r_rad_s', math.nan), '{:.2f}')} |")
         lines.append(f"| peak-to-dip (dB) | {meas('peak_to_dip_db')} | {f(pd.get('peak_to_dip_db', math.nan))} "
                      f"(continuous) |")

@@ -28,8 +28,9 @@ def add_parser(sub) -> None:
     g.add_argument("--scheduler", default=None, help="address of a running dask scheduler, e.g. tcp://host:8786")
     p.add_argument("--resume", action="store_true", help="continue the campaign in --out (same spec)")
     p.add_argument("--through-nodes", action="store_true",
-                   help="run each member through the real nodes (a composed lockstep run in its own ROS domain, recorded "
-                        "as a bag): not available yet, it needs the composed-run container")
+                   help="run each member through the real nodes (a composed lockstep run in its own ROS domain, "
+                        "recorded as a bag): not available yet, it needs the composed-run container")
+
     p.add_argument("--dry-run", action="store_true", help="print the members planned and exit")
     p.add_argument("--json", action="store_true", help="print the summary as JSON")
     p.set_defaults(func=run)

@@ -100,7 +100,8 @@ def explain(loop: cl.SampledLoop, cross: dict) -> str:
         what, w_p = _pole_text(z[k], s[k], loop.dt_s)
         grow = (f"growing {r[k]:.4g}x per sample" if z[k].real < 0 and abs(z[k].imag) < 1e-9 * r[k]
                 else f"growing with time constant {1.0 / s[k].real:.3g} s")
-        bad = [("phase", w, m) for w, m in cross["gain"] if m < 0] + [("gain", w, m) for w, m in cross["phase"] if m < 0]
+        bad = ([("phase", w, m) for w, m in cross["gain"] if m < 0]
+               + [("gain", w, m) for w, m in cross["phase"] if m < 0])
         text = f"unstable: {what}, {grow}."
         if bad:
             ref = w_p if w_p else min(w for _, w, _ in bad)
@@ -147,7 +148,8 @@ def _margin_lines(res: dict) -> list[str]:
     elif cp:
         gm = "gain margin: none positive (|L| > 1 at every phase crossover)"
     else:
-        gm = f"gain margin: unbounded (the phase never reaches -180 deg up to Nyquist, {res['nyquist_rad_s']:.5g} rad/s)"
+        gm = ("gain margin: unbounded (the phase never reaches -180 deg up to Nyquist, "
+              f"{res['nyquist_rad_s']:.5g} rad/s)")
     out = [f"  {pm}; {gm}"]
     if len(cg) > 1 or len(cp) > 1 or (cp and not math.isfinite(res["gain_margin_db"])):
         fmt = lambda ts: ", ".join(f"{w:.4g}: {m:+.3g}" for w, m in ts[:8]) + (" ..." if len(ts) > 8 else "")  # noqa: E731
@@ -169,5 +171,7 @@ def run(args) -> int:
         print(line)
     if "resonant_peak_db" in res:
         print(f"  resonant peak {res['resonant_peak_db']:.2f} dB at {res['resonant_peak_w_rad_s']:.2f} rad/s; "
-              f"TR magnitude change {res['tr_mag_change_db']:.2f} dB, phase change {res['tr_phase_change_deg']:.2f} deg")
+              f"TR magnitude change {res['tr_mag_change_db']:.2f} dB, "
+              f"phase change {res['tr_phase_change_deg']:.2f} deg")
+
     return 0

@@ -62,6 +62,8 @@ def run(args) -> int:
     if res["delay_s"]:
         print(f"  input delay {res['delay_s'] * 1e3:.4g} ms (times e^(-s delay), not in num/den)")
     if "w_r_rad_s" in res:
-        print(f"  w_ar {res['w_ar_rad_s']:.4f} rad/s, w_r {res['w_r_rad_s']:.4f} rad/s, gain separation {res['gain_separation_db']:.2f} dB")
+        print(f"  w_ar {res['w_ar_rad_s']:.4f} rad/s, w_r {res['w_r_rad_s']:.4f} rad/s, "
+              f"gain separation {res['gain_separation_db']:.2f} dB")
+
         print(f"  peak {res['peak_db']:.2f} dB, dip {res['dip_db']:.2f} dB, peak-to-dip {res['peak_to_dip_db']:.2f} dB")
     return 0

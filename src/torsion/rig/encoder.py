@@ -37,7 +37,9 @@ class EncoderGeometry:
     gear_ratio: float = 1.0   # encoder shaft turns per modelled-shaft turn
 
     def __post_init__(self) -> None:
-        if self.cpr <= 0 or self.quadrature not in (1, 2, 4) or not (self.gear_ratio > 0 and math.isfinite(self.gear_ratio)):
+        if (self.cpr <= 0 or self.quadrature not in (1, 2, 4)
+                or not (self.gear_ratio > 0 and math.isfinite(self.gear_ratio))):
+
             raise RigConfigError(f"bad encoder geometry: cpr={self.cpr!r} (> 0), quadrature={self.quadrature!r} "
                                  f"(1, 2, 4), gear_ratio={self.gear_ratio!r} (> 0)")
 

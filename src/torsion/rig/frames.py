@@ -8,7 +8,8 @@ malformed frame) and says why, so a caller can count it.
 from __future__ import annotations
 
 import dataclasses
-from typing import Any, Callable
+from collections.abc import Callable
+from typing import Any
 
 GARBAGE = "garbage"
 BAD_CHECKSUM = "bad_checksum"

@@ -110,7 +110,9 @@ def test_disk_full_on_small_tmpfs(tmp_path, types):
     mnt = Path(f"/tmp/torsion-bag-tmpfs-{uuid.uuid4().hex[:8]}")
     mnt.mkdir()
     try:
-        r = subprocess.run(["mount", "-t", "tmpfs", "-o", "size=512k", "tmpfs", str(mnt)], capture_output=True, text=True)
+        r = subprocess.run(["mount", "-t", "tmpfs", "-o", "size=512k", "tmpfs", str(mnt)],
+                           capture_output=True, text=True)
+
         if r.returncode != 0:
             pytest.skip(f"cannot mount a tmpfs here ({r.stderr.strip()}); the RLIMIT_FSIZE test covers disk full")
         try:

@@ -9,8 +9,16 @@ import yaml
 from bagmsgs import T0_NS, state_cdr, types  # noqa: F401 (types: fixture)
 from rosbags.highlevel import AnyReader
 
-from torsion.bag import (BagError, BagFormatError, BagMetadataError, BagTruncatedError, BagTypeError, BagWriter,
-                         info, read_messages)
+from torsion.bag import (
+    BagError,
+    BagFormatError,
+    BagMetadataError,
+    BagTruncatedError,
+    BagTypeError,
+    BagWriter,
+    info,
+    read_messages,
+)
 
 
 def _bag(types, path, n=500, **opts):

@@ -9,17 +9,15 @@ import signal
 import socket
 import subprocess
 import sys
-import time
 from pathlib import Path
 
 import pyarrow.parquet as pq
 import pytest
+from _helpers import SMALL, results, same
 
 from torsion import campaign
 from torsion.campaign import store as campaign_store
 from torsion_testing import wait_for
-
-from _helpers import SMALL, results, same
 
 HERE = Path(__file__).resolve().parent
 TORSION = str(Path(sys.executable).parent / "torsion")
@@ -80,6 +78,7 @@ def test_one_worker_same_rows(reference, tmp_path):
 def test_failing_members_are_rows():
     """An invalid drawn plant, an unstable loop and a solver error: rows with their reasons."""
     import dataclasses
+
     from torsion.campaign.member import run_member
     ms = campaign.members(campaign.loads(SMALL))
     bad = run_member(dataclasses.replace(ms[0], plant={**ms[0].plant, "inertias[1]": -0.001}))

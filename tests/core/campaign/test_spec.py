@@ -30,7 +30,9 @@ def test_members_and_units():
     assert [m.plant for m in ms[:4]] == [m.plant for m in ms[4:]]    # same plants for every gain
     # an absolute SI unit is converted to the set's oz-in: 1 kg m^2 = 1 / 0.00706155 oz-in-s^2
     s2 = campaign.loads(BASE.replace('{distribution: uniform, low: -20, high: 20, unit: "%"}',
-                                     "{distribution: grid, values: [2.3e-5], unit: kg m^2}").replace("samples: 4\n", ""))
+                                     "{distribution: grid, values: [2.3e-5], unit: kg m^2}"
+                                     ).replace("samples: 4\n", ""))
+
     assert campaign.members(s2)[0].plant["inertias[1]"] == pytest.approx(2.3e-5 / 0.00706155181422604, rel=1e-12)
 
 

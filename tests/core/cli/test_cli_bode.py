@@ -3,7 +3,6 @@ unwritable target each give one line on stderr and exit 2 (no traceback, nothing
 from __future__ import annotations
 
 import pytest
-
 from cli_run import torsion
 
 

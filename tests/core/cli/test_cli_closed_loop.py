@@ -7,7 +7,6 @@ import math
 import re
 
 import pytest
-
 from cli_run import CONFIG, torsion
 
 #: shipped designs at 1 ms on lofaro2008 (torsion closed-loop; measured 59.5 / 59.2 / 46.6 deg and

@@ -76,7 +76,9 @@ def test_reply_golden_vectors_every_chunking(raw, kind, node, value, width, sign
     for chunks in chunkings(raw + raw):
         dec = StreamDecoder(mvp.decode_reply)
         frames = feed_all(dec, chunks)
-        assert [(f.kind, f.node, f.value, f.width, f.signed) for f in frames] == [(kind, node, value, width, signed)] * 2
+        want = [(kind, node, value, width, signed)] * 2
+        assert [(f.kind, f.node, f.value, f.width, f.signed) for f in frames] == want
+
         assert dec.counters == type(dec.counters)()
 
 

@@ -3,7 +3,6 @@
 The emulator runs in its own process. Byte timing is the point of the first
 tests (real bauds); elsewhere the bauds are raised where they are not the point.
 """
-import math
 import time
 
 import numpy as np

@@ -20,7 +20,7 @@ import dataclasses
 import os
 import threading
 import time
-from typing import Callable
+from collections.abc import Callable
 
 from torsion.rig.driver.config import DriverConfig
 from torsion.rig.driver.drive import DriveWorker

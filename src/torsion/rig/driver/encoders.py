@@ -137,7 +137,7 @@ class EncoderCycle:
                         d.timeouts_in_row[name] = 0
                         del pending[fd]
                         break
-        for fd, (name, port, _) in pending.items():
+        for name, port, _ in pending.values():
             port.counters.timeouts += 1
             self.resync.add(name)
             d.timeouts_in_row[name] += 1
@@ -159,8 +159,8 @@ class EncoderCycle:
             if not cfg.period_s:
                 pending, t_start = self._start_reads(), d.clock()
             d.counters.cycles += 1
-            m, l = got["motor_encoder"], got["load_encoder"]
-            if m is None or l is None or not self._publish(m, l):
+            m, ld = got["motor_encoder"], got["load_encoder"]
+            if m is None or ld is None or not self._publish(m, ld):
                 d.counters.missed_cycles += 1
                 if not all(d.ports[n].is_open for n in ENCODERS):
                     time.sleep(0.005)  # reconnecting: do not spin
@@ -170,11 +170,12 @@ class EncoderCycle:
                     time.sleep(rest)
                 pending, t_start = self._start_reads(), d.clock()
 
-    def _publish(self, m: tuple[int, float], l: tuple[int, float]) -> bool:
+    def _publish(self, m: tuple[int, float], ld: tuple[int, float]) -> bool:
         d, cfg = self.d, self.d.cfg
-        t = 0.5 * (m[1] + l[1])
+        t = 0.5 * (m[1] + ld[1])
         totals = []
-        for j, (raw, tl) in enumerate((m, l)):
+        for j, (raw, tl) in enumerate((m, ld)):
+
             u = self.unwrap[j]
             last = self._last_t_accept[j]
             if u.last_raw is not None and last is not None:
@@ -191,7 +192,7 @@ class EncoderCycle:
                 self.resync.add(ENCODERS[j])
                 return False
             totals.append(total)
-        self._last_t_accept = [m[1], l[1]]
+        self._last_t_accept = [m[1], ld[1]]
         pos = tuple(self.geometry[j].angle_rad(totals[j]) for j in range(2))
         vel, acc = zip(*(self.estimators[j].update(t, pos[j]) for j in range(2)))
         with d.lock:

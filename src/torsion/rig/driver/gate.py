@@ -11,7 +11,7 @@ drive is disabled whatever comes.
 from __future__ import annotations
 
 import math
-from typing import Callable
+from collections.abc import Callable
 
 from torsion.rig.driver.config import DriverConfig
 from torsion.rig.driver.samples import DriverCounters

@@ -6,7 +6,8 @@ the drive thread waits on it and is woken by every command and fault.
 from __future__ import annotations
 
 import threading
-from typing import Callable, Protocol
+from collections.abc import Callable
+from typing import Protocol
 
 from torsion.rig.driver.config import DriverConfig
 from torsion.rig.driver.gate import CommandGate

@@ -31,8 +31,9 @@ import socket
 import tempfile
 import threading
 import time
+from collections.abc import Callable
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any
 
 from torsion.rig import ad4, mvp
 from torsion.rig.devices import Ad4Device, MvpDevice, RigPlant
@@ -54,7 +55,9 @@ class RigEmulator:
         motor_geo = EncoderGeometry(cfg.motor_cpr, 4, cfg.gear_ratio)
         load_geo = EncoderGeometry(cfg.load_cpr, 4, 1.0)
         self.encoders = {
-            "motor_encoder": Ad4Device(self.plant, 0, motor_geo, initial_count=cfg.initial_motor_count, byte3=cfg.byte3),
+            "motor_encoder": Ad4Device(self.plant, 0, motor_geo, initial_count=cfg.initial_motor_count,
+                                       byte3=cfg.byte3),
+
             "load_encoder": Ad4Device(self.plant, self.plant.m - 1, load_geo, initial_count=cfg.initial_load_count,
                                       byte3=cfg.byte3),
         }
@@ -155,7 +158,9 @@ class RigEmulator:
             self.log({"t_s": round(self.now_s(), 6), "error": f"unknown port {name!r}", "spec": spec})
             return
         now = self.now_s()
-        self.log({"t_s": round(now, 6), "port": name, "fault": kind, **{k: v for k, v in spec.items() if k not in ("fault", "port")}})
+        self.log({"t_s": round(now, 6), "port": name, "fault": kind,
+                  **{k: v for k, v in spec.items() if k not in ("fault", "port")}})
+
         if kind == "vanish":
             if port.is_open:
                 self.sel.unregister(port.master)

@@ -42,7 +42,7 @@ class EmulatorProcess:
         self.proc = None
         self.info: dict[str, Any] = {}
 
-    def __enter__(self) -> "EmulatorProcess":
+    def __enter__(self) -> EmulatorProcess:
         if self.ports_json.exists():
             self.ports_json.unlink()
         self._log = open(self.log_path, "w")

@@ -16,8 +16,9 @@ import os
 import random
 import termios
 import tty
+from collections.abc import Callable
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any
 
 from torsion.rig.emulator.config import EmulatorConfig
 from torsion.rig.frames import Junk, StreamDecoder
