@@ -7,12 +7,13 @@ rosbags' :class:`rosbags.interfaces.Qos` and its v9 serializer
 """
 from __future__ import annotations
 
+import enum
 import io
 import os
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, Final, TypeVar
 
 import yaml
 from rosbags.interfaces import Qos, QosDurability, QosHistory, QosLiveliness, QosReliability, QosTime
@@ -20,11 +21,13 @@ from rosbags.rosbag2.metadata import dump_qos_v9, parse_qos
 
 from .errors import BagMetadataError
 
-VERSION = 9
+VERSION: Final = 9
 STORAGE_ID = "mcap"
 ROS_DISTRO = "jazzy"
 #: rmw's infinite duration as rosbag2 writes it
 INFINITE = QosTime(9223372036, 854775807)
+_E = TypeVar("_E", bound=enum.Enum)
+
 REQUIRED_KEYS = ("version", "storage_identifier", "duration", "starting_time", "message_count",
                  "topics_with_message_count", "compression_format", "compression_mode",
                  "relative_file_paths", "files", "custom_data", "ros_distro")
@@ -38,7 +41,7 @@ def default_qos(depth: int = 100, reliable: bool = True, transient_local: bool =
                INFINITE, INFINITE, QosLiveliness.AUTOMATIC, INFINITE, False)
 
 
-def _enum(enum_cls, value, what: str):
+def _enum(enum_cls: type[_E], value: Any, what: str) -> _E:
     if isinstance(value, enum_cls):
         return value
     if isinstance(value, int):
@@ -50,7 +53,7 @@ def _enum(enum_cls, value, what: str):
         raise BagMetadataError(f"QoS {what} {value!r} is not one of {sorted(enum_cls.__members__)}") from None
 
 
-def _time(value) -> QosTime:
+def _time(value: Any) -> QosTime:
     if value is None:
         return INFINITE
     if isinstance(value, QosTime):
@@ -74,7 +77,8 @@ def to_qos(profile: Any) -> Qos:
     if isinstance(profile, Mapping):
         get = profile.get
     else:
-        def get(key, default=None):
+        def get(key: str, default: Any = None) -> Any:
+
             return getattr(profile, key, default)
     return Qos(
         _enum(QosHistory, get("history", d.history), "history"),

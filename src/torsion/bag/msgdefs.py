@@ -27,6 +27,7 @@ import struct
 import sys
 from collections.abc import Iterable
 from pathlib import Path
+from typing import Any, cast
 
 from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 from rosbags.typesys.store import Typestore
@@ -70,7 +71,7 @@ def normalize(msgtype: str) -> str:
     return f"{pkg}/msg/{name}"
 
 
-def _names_in(node) -> Iterable[str]:
+def _names_in(node: Any) -> Iterable[str]:
     """Message type names referenced by a rosbags field type tree."""
     if isinstance(node, str):
         if "/" in node:
@@ -175,7 +176,7 @@ class MessageTypes:
         if not fields:
             return False
         ftype = fields[0][1]
-        return ftype[0].name == "NAME" and normalize(ftype[1]) == "std_msgs/msg/Header"
+        return ftype[0].name == "NAME" and normalize(cast(str, ftype[1])) == "std_msgs/msg/Header"
 
 
 def header_stamp_ns(cdr: bytes | memoryview) -> int:
@@ -187,7 +188,10 @@ def header_stamp_ns(cdr: bytes | memoryview) -> int:
     if len(cdr) < 12:
         raise ValueError(f"CDR payload of {len(cdr)} bytes is too short for a header stamp")
     fmt = "<iI" if cdr[1] & 1 else ">iI"
+    sec: int
+    nsec: int
     sec, nsec = struct.unpack_from(fmt, cdr, 4)
+
     return sec * 1_000_000_000 + nsec
 
 

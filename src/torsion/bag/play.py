@@ -19,6 +19,8 @@ import os
 from collections.abc import Iterator, Mapping, Sequence
 from dataclasses import dataclass
 
+from rosbags.interfaces import Qos
+
 from . import metadata as md
 from .errors import BagError
 from .reader import Bag
@@ -31,7 +33,7 @@ class PlayTopic:
     bag_name: str
     out_name: str
     msgtype: str
-    qos: list  # rosbags Qos profiles offered when recorded
+    qos: list[Qos]  # rosbags Qos profiles offered when recorded
 
 
 @dataclass(frozen=True)
@@ -57,7 +59,7 @@ class Player:
         clock_period_s: bag-time period of /clock events.
     """
 
-    def __init__(self, bag: str | os.PathLike, topics: Sequence[str] = (), remap: Mapping[str, str] | None = None,
+    def __init__(self, bag: str | os.PathLike[str], topics: Sequence[str] = (), remap: Mapping[str, str] | None = None,
                  rate: float = 1.0, loop: bool = False, start_offset_s: float = 0.0, clock: bool = True,
                  clock_period_s: float = 0.01) -> None:
         if start_offset_s < 0:

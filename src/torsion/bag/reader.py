@@ -20,12 +20,13 @@ from __future__ import annotations
 
 import os
 import re
-from collections.abc import Iterable, Iterator, Sequence
+from collections.abc import Callable, Iterable, Iterator, Sequence
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 from mcap.reader import SeekingReader
+from rosbags.typesys.store import Typestore
 
 from . import metadata as md
 from .errors import BagError, BagFormatError, BagTruncatedError
@@ -39,14 +40,14 @@ class BagMessage:
     __slots__ = ("topic", "msgtype", "log_time_ns", "publish_time_ns", "cdr", "_store", "_decoded")
 
     def __init__(self, topic: str, msgtype: str, log_time_ns: int, publish_time_ns: int, cdr: bytes,
-                 store) -> None:
+                 store: Typestore) -> None:
         self.topic = topic
         self.msgtype = msgtype
         self.log_time_ns = log_time_ns
         self.publish_time_ns = publish_time_ns
         self.cdr = cdr
         self._store = store
-        self._decoded = None
+        self._decoded: Any = None
 
     @property
     def message(self) -> Any:
@@ -54,7 +55,7 @@ class BagMessage:
             self._decoded = self._store.deserialize_cdr(self.cdr, self.msgtype)
         return self._decoded
 
-    def __iter__(self):
+    def __iter__(self) -> Iterator[Any]:
         return iter((self.topic, self.msgtype, self.log_time_ns, self.publish_time_ns, self.cdr, self.message))
 
     def __repr__(self) -> str:
@@ -81,7 +82,7 @@ def _check_mcap(path: Path) -> None:
 class Bag:
     """An opened bag: its files, its metadata.yaml (for folders) and a typestore of its schemas."""
 
-    def __init__(self, path: str | os.PathLike) -> None:
+    def __init__(self, path: str | os.PathLike[str]) -> None:
         self.path = Path(path)
         self.metadata: dict[str, Any] | None = None
         if self.path.is_dir():
@@ -155,18 +156,18 @@ class Bag:
                                      msg.publish_time, msg.data, store)
 
 
-def open_bag(path: str | os.PathLike) -> Bag:
+def open_bag(path: str | os.PathLike[str]) -> Bag:
     return Bag(path)
 
 
-def read_messages(bag: str | os.PathLike | Bag, topics: Iterable[str] | str | None = None,
+def read_messages(bag: str | os.PathLike[str] | Bag, topics: Iterable[str] | str | None = None,
                   start_ns: int | None = None, end_ns: int | None = None) -> Iterator[BagMessage]:
     """Every message of ``bag`` (a folder, a lone .mcap or an opened :class:`Bag`), optionally some topics."""
     b = bag if isinstance(bag, Bag) else Bag(bag)
     return b.messages(topics, start_ns, end_ns)
 
 
-def info(bag: str | os.PathLike) -> dict[str, Any]:
+def info(bag: str | os.PathLike[str]) -> dict[str, Any]:
     """What ``ros2 bag info`` shows, as a dict (see ``torsion bag info --json``)."""
     b = Bag(bag)
     start, end = b.time_range_ns()
@@ -196,15 +197,15 @@ def info(bag: str | os.PathLike) -> dict[str, Any]:
 _FIELD = re.compile(r"^([A-Za-z_][A-Za-z0-9_]*)(?:\[(-?\d+)\])?$")
 
 
-def _getter(path: str):
-    steps = []
+def _getter(path: str) -> Callable[[Any], Any]:
+    steps: list[tuple[str, int | None]] = []
     for part in path.split("."):
         m = _FIELD.match(part)
         if not m:
             raise BagError(f"field path {path!r}: {part!r} is not name or name[index]")
         steps.append((m.group(1), None if m.group(2) is None else int(m.group(2))))
 
-    def get(msg):
+    def get(msg: Any) -> Any:
         v = msg
         for name, idx in steps:
             v = getattr(v, name)
@@ -214,7 +215,7 @@ def _getter(path: str):
     return get
 
 
-def field_arrays(bag: str | os.PathLike | Bag, topic: str, fields: Sequence[str]) -> dict[str, np.ndarray]:
+def field_arrays(bag: str | os.PathLike[str] | Bag, topic: str, fields: Sequence[str]) -> dict[str, np.ndarray]:
     """numpy arrays of fields of one topic, e.g. ``["sample_index", "position[0]", "header.stamp.sec"]``.
 
     Always included: ``log_time_ns`` and ``publish_time_ns`` (int64).
@@ -227,18 +228,19 @@ def field_arrays(bag: str | os.PathLike | Bag, topic: str, fields: Sequence[str]
     topic = b.resolve(topic)
     if topic not in b.topics():
         raise BagError(f"topic {topic!r} is not in {b.path}; it has {sorted(b.topics())}")
-    getters = []
+    getters: list[Callable[[Any], Any]] = []
     for f in fields:
         if f.endswith("stamp") and "[" not in f:
             base = _getter(f)
 
-            def g(msg, base=base):
+            def stamp_ns(msg: Any, base: Callable[[Any], Any] = base) -> int:
                 s = base(msg)
                 return int(s.sec) * 1_000_000_000 + int(s.nanosec)
-            getters.append(g)
+            getters.append(stamp_ns)
+
         else:
             getters.append(_getter(f))
-    cols: list[list] = [[] for _ in fields]
+    cols: list[list[Any]] = [[] for _ in fields]
     log, pub = [], []
     for m in b.messages([topic]):
         msg = m.message

@@ -25,7 +25,7 @@ from __future__ import annotations
 
 import re
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -158,7 +158,7 @@ class Recorder:
         self._do(self.writer.release, int(wait_returned_ns) - self.hold_ns)
         self._count()
 
-    def _do(self, fn, *args) -> None:
+    def _do(self, fn: Callable[..., object], *args: Any) -> None:
         try:
             fn(*args)
         except BagWriteError as err:

@@ -37,6 +37,7 @@ from mcap.records import (
     SummaryOffset,
 )
 from mcap.stream_reader import get_chunk_data_stream
+from rosbags.interfaces import Qos
 
 from . import metadata as md
 from .errors import BagFormatError, BagMetadataError
@@ -110,7 +111,7 @@ def _parse_chunk(res: ScanResult, chunk: Chunk) -> dict[int, MessageIndex]:
     return indexes
 
 
-def scan(path: str | os.PathLike, limit: int | None = None) -> ScanResult:
+def scan(path: str | os.PathLike[str], limit: int | None = None) -> ScanResult:
     """Read an MCAP file sequentially and describe what of it is intact.
 
     ``limit``: treat the file as if it ended at this byte offset.
@@ -205,7 +206,7 @@ def scan(path: str | os.PathLike, limit: int | None = None) -> ScanResult:
     return res
 
 
-def repair_file(path: str | os.PathLike, *, limit: int | None = None,
+def repair_file(path: str | os.PathLike[str], *, limit: int | None = None,
                 serialized_metadata: str | None = None) -> ScanResult:
     """Close an MCAP file whose writer died: truncate the partial tail, append summary and footer.
 
@@ -285,7 +286,7 @@ def repair_file(path: str | os.PathLike, *, limit: int | None = None,
     return res
 
 
-def _qos_of(channel: Channel) -> list:
+def _qos_of(channel: Channel) -> list[Qos]:
     text = channel.metadata.get("offered_qos_profiles", "")
     try:
         return md.to_qos_list(text) if text else []
@@ -351,7 +352,7 @@ def _metadata_problem(folder: Path, info: md.BagInfo) -> tuple[str, dict[str, An
     return "", prev
 
 
-def repair(bag: str | os.PathLike) -> dict[str, Any]:
+def repair(bag: str | os.PathLike[str]) -> dict[str, Any]:
     """Repair a bag folder (every .mcap, then metadata.yaml) or a lone .mcap file.
 
     Complete files are left as they are; ``metadata.yaml`` is rebuilt from the

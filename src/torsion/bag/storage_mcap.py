@@ -23,6 +23,7 @@ import time
 from dataclasses import dataclass
 from importlib.metadata import version as _pkg_version
 from pathlib import Path
+from typing import cast
 
 from mcap.writer import CompressionType
 from mcap.writer import Writer as McapWriter
@@ -42,7 +43,7 @@ class _FdStream:
         self.fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o644)
         self.pos = 0
 
-    def write(self, data) -> int:
+    def write(self, data: bytes | memoryview) -> int:
         view = memoryview(data)
         while view.nbytes:
             n = os.write(self.fd, view)
@@ -79,7 +80,8 @@ class _McapFile:
     def __init__(self, path: Path, opts: StorageOptions) -> None:
         self.path = path
         self.stream = _FdStream(path)
-        self.writer = McapWriter(self.stream, chunk_size=opts.chunk_size,
+        self.writer = McapWriter(self.stream,  # type: ignore[arg-type]  # duck-typed: mcap calls write/tell/flush
+                                 chunk_size=opts.chunk_size,
                                  compression=CompressionType.ZSTD if opts.compression == "zstd"
                                  else CompressionType.NONE)
         self.writer.start(profile="ros2", library=LIBRARY)
@@ -145,17 +147,22 @@ class McapStorage:
 
     def _register_schema(self, msgtype: str) -> None:
         enc, text = self.schemas[msgtype]
-        self._schema_ids[msgtype] = self.file.writer.register_schema(msgtype, enc, text.encode())
+        self._schema_ids[msgtype] = self._current().writer.register_schema(msgtype, enc, text.encode())
 
     def _register_channel(self, conn: Connection, meta: dict[str, str]) -> None:
-        cid = self.file.writer.register_channel(conn.topic, "cdr", self._schema_ids[conn.msgtype], meta)
+        f = self._current()
+        cid = f.writer.register_channel(conn.topic, "cdr", self._schema_ids[conn.msgtype], meta)
         self._channel_ids[conn.id] = cid
-        self.file.counts.setdefault(cid, 0)
+        f.counts.setdefault(cid, 0)
 
-    def write_message(self, conn_id: int, log_time_ns: int, publish_time_ns: int, data) -> None:
-        f = self.file
+    def _current(self) -> _McapFile:
+        """The file being written (None only after finish_file/abandon_file, when nothing writes)."""
+        return cast(_McapFile, self.file)
+
+    def write_message(self, conn_id: int, log_time_ns: int, publish_time_ns: int, data: bytes | memoryview) -> None:
+        f = self._current()
         cid = self._channel_ids[conn_id]
-        f.writer.add_message(cid, log_time_ns, data, publish_time_ns)
+        f.writer.add_message(cid, log_time_ns, data, publish_time_ns)  # type: ignore[arg-type]  # any buffer: mcap only takes len() and writes it
         info = f.info
         if info.count == 0:
             info.start_ns = info.end_ns = log_time_ns
@@ -176,7 +183,7 @@ class McapStorage:
 
     def flush_chunk(self) -> None:
         """Close the open chunk now (its messages are then on disk, safe from a kill)."""
-        self.file.writer.flush()
+        self._current().writer.flush()
 
     def abandon_file(self) -> _McapFile | None:
         """After a failed write: close the current file's descriptor as it is and forget it."""
@@ -195,7 +202,8 @@ class McapStorage:
                     f.info.end_ns - f.info.start_ns >= self.opts.max_file_duration_ns)
 
     def finish_file(self, serialized_metadata: str) -> None:
-        f = self.file
+        f = self._current()
+
         f.writer.add_metadata("rosbag2", {"serialized_metadata": serialized_metadata})
         f.writer.finish()
         f.stream.close()

@@ -74,7 +74,7 @@ import signal
 from functools import partial
 from pathlib import Path
 from types import TracebackType
-from typing import Any
+from typing import Any, cast
 
 from rosbags.rosbag2 import StoragePlugin
 from rosbags.rosbag2 import Writer as Rosbag2Writer
@@ -95,7 +95,7 @@ class _Rosbag2Writer(Rosbag2Writer):
 class BagWriter:
     """A rosbag2 bag being written (see the module docstring for the API and the layout)."""
 
-    def __init__(self, path: str | os.PathLike, *, chunk_size: int = 256 * 1024,
+    def __init__(self, path: str | os.PathLike[str], *, chunk_size: int = 256 * 1024,
                  chunk_interval_s: float = 1.0, compression: str = "",
                  max_file_size: int = 0, max_file_duration_s: float = 0.0,
                  custom_data: dict[str, str] | None = None,
@@ -115,7 +115,10 @@ class BagWriter:
             self._rb = _Rosbag2Writer(self.path, version=md.VERSION, storage_plugin=StoragePlugin.MCAP)
         except WriterError as err:
             raise BagError(str(err)) from err
-        self._rb.STORAGE_PLUGINS = {StoragePlugin.MCAP: partial(McapStorage, options=self._opts)}
+        self._rb.STORAGE_PLUGINS = {  # a partial of a StorageWriter class
+            StoragePlugin.MCAP: partial(McapStorage, options=self._opts)}  # type: ignore[dict-item]
+
+
         if compression == "zstd":
             self._rb.set_compression(CompressionMode.STORAGE, CompressionFormat.ZSTD)
         for k, v in (custom_data or {}).items():
@@ -124,7 +127,7 @@ class BagWriter:
         self._order_window_ns = int(order_window_s * 1e9)
         # held for ordering, per connection, each queue in log-time order:
         # (log, seq, connection id, topic info, publish time, cdr)
-        self._held: dict[int, collections.deque] = {}
+        self._held: dict[int, collections.deque[tuple[int, int, int, md.TopicInfo, int, bytes | memoryview]]] = {}
         self._n_held = 0
         self._seq = 0
         self._newest_ns = -(1 << 63)           # newest log time given while holding
@@ -207,7 +210,7 @@ class BagWriter:
 
     def _put(self, conn_id: int, tinfo: md.TopicInfo, log: int, pub: int, cdr: bytes | memoryview,
              queued: int) -> None:
-        st = self._storage
+        st = cast(McapStorage, self._storage)  # None once closed: the AttributeError below says so
         pending = 1 + queued + self._n_held  # until counted, a failure loses these (this one, the held)
         try:
             st.write_message(conn_id, log, pub, cdr)
@@ -231,7 +234,7 @@ class BagWriter:
         self._check_open()
         self.release()
         try:
-            self._storage.flush_chunk()
+            cast(McapStorage, self._storage).flush_chunk()
         except OSError as err:
             self._fail(err)
 
@@ -299,10 +302,10 @@ class BagWriter:
             raise BagError(str(err)) from err
         except OSError as err:
             raise BagWriteError(err.errno, f"cannot create bag {self.path}: {err.strerror}") from err
-        self._storage = self._rb.storage
+        self._storage = cast("McapStorage | None", self._rb.storage)  # the plugin registered above
 
     def _recount(self) -> None:
-        st = self._storage
+        st = cast(McapStorage, self._storage)
         for conn_id, t in self._topics.values():
             cid = st.channel_id(conn_id)
             t.count = sum(f.counts.get(cid, 0) for f in st.files)
@@ -324,7 +327,7 @@ class BagWriter:
         last chunk is dropped, then the one before, until they fit; the error
         says how many messages were lost in all.
         """
-        st = self._storage
+        st = cast(McapStorage, self._storage)
         f = st.file
         written = self.message_count + pending  # pending: the message whose write failed
         self._drop_reserve()
