@@ -141,13 +141,14 @@ class PolyEstimator:
         if n == 1:
             return 0.0, 0.0
         t = np.asarray(self._t) - self._t[-1]
-        x = np.asarray(self._x) - self._x[-1]
+        xr = np.asarray(self._x) - self._x[-1]
         if n == 2 or self.window == 2:
             dt = -t[-2]
-            return (float(-x[-2] / dt) if dt > 0 else 0.0), 0.0
+            return (float(-xr[-2] / dt) if dt > 0 else 0.0), 0.0
         # x(t) ~ c0 + c1 t + c2 t^2 around the newest sample (t = 0)
         A = np.column_stack([np.ones(n), t, t * t])
-        c, *_ = np.linalg.lstsq(A, x, rcond=None)
+        c, *_ = np.linalg.lstsq(A, xr, rcond=None)
+
         return float(c[1]), float(2.0 * c[2])
 
 

@@ -10,11 +10,15 @@ import dataclasses
 import select
 import time
 from collections.abc import Callable
+from typing import TypeVar
 
 import serial
 
 from torsion.rig.errors import LinkError, ReplyTimeout
 from torsion.rig.frames import Junk
+
+_F = TypeVar("_F")
+
 
 
 @dataclasses.dataclass
@@ -140,7 +144,8 @@ class SerialPort:
         else:
             self.counters.bad_frames += 1
 
-    def read_frame(self, decode: Callable[[bytes], tuple[int, object]], timeout_s: float) -> object:
+    def read_frame(self, decode: Callable[[bytes], tuple[int, _F | Junk | None]], timeout_s: float) -> _F:
+
         """Read until ``decode`` yields a frame; junk is counted and skipped.
 
         Raises ReplyTimeout if no frame completes within ``timeout_s``, and

@@ -21,6 +21,7 @@ import os
 import threading
 import time
 from collections.abc import Callable
+from typing import Any
 
 from torsion.rig.driver.config import DriverConfig
 from torsion.rig.driver.drive import DriveWorker
@@ -46,7 +47,7 @@ class RigDriver:
         self.counters = DriverCounters()
         self.lock = threading.Condition()
         self.gate = CommandGate(cfg, self.counters, self.clock)
-        kw = dict(backoff_initial_s=cfg.backoff_initial_s, backoff_max_s=cfg.backoff_max_s)
+        kw: dict[str, Any] = dict(backoff_initial_s=cfg.backoff_initial_s, backoff_max_s=cfg.backoff_max_s)
         self.ports = {
             "motor_encoder": SerialPort("motor_encoder", cfg.motor_port, cfg.encoder_baud, **kw),
             "load_encoder": SerialPort("load_encoder", cfg.load_port, cfg.encoder_baud, **kw),
@@ -119,7 +120,8 @@ class RigDriver:
                 self.lock.notify_all()
             return why
 
-    def health(self) -> list[dict]:
+    def health(self) -> list[dict[str, Any]]:
+
         """One status per port plus the loop: name, level (0 OK, 1 WARN, 2 ERROR), message, values."""
         out = []
         with self.lock:

@@ -13,6 +13,7 @@ power-cycled) is counted and everything is sent again.
 from __future__ import annotations
 
 import time
+from typing import cast
 
 from torsion.rig import mvp
 from torsion.rig.driver.shared import Shared
@@ -42,7 +43,7 @@ class DriveWorker:
                 if reply.node != cfg.node:
                     port.counters.bad_frames += 1
                     continue
-                return int(reply.signed)
+                return int(cast(int, reply.signed))  # a "value" reply has one
             # banner (drive power-cycled) or OK: keep reading for the value
 
     def configure(self, port: SerialPort) -> None:

@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import select
 import time
+from typing import cast
 
 from torsion.rig import ad4, mvp
 from torsion.rig.driver.samples import RigSample
@@ -33,6 +34,9 @@ from torsion.rig.encoder import EncoderGeometry, PolyEstimator, Unwrapper
 from torsion.rig.errors import LinkError, ReplyTimeout
 from torsion.rig.frames import Junk
 from torsion.rig.link import SerialPort
+
+_F2 = tuple[float, float]  # (motor, load)
+
 
 ENCODERS = ("motor_encoder", "load_encoder")
 
@@ -108,7 +112,8 @@ class EncoderCycle:
         out: dict[str, tuple[int, float] | None] = {n: None for n in ENCODERS}
         bufs: dict[str, bytes] = {name: b"" for name, _, _ in pending.values()}
         deadline = d.clock() + cfg.encoder_timeout_s()
-        decode = lambda b: ad4.decode_reply(b, "read_position", byte3=cfg.byte3)  # noqa: E731
+        def decode(b: bytes) -> tuple[int, ad4.Ad4Reply | Junk | None]:
+            return ad4.decode_reply(b, "read_position", byte3=cfg.byte3)
         while pending:
             # past the deadline, still take what has arrived (this thread may have been
             # descheduled): only a reply that is really missing is a timeout
@@ -133,7 +138,7 @@ class EncoderCycle:
                         port.count_junk(frame)
                     elif frame is not None:
                         port.counters.replies += 1
-                        out[name] = (frame.count, t_write + port.byte_s)
+                        out[name] = (cast(int, frame.count), t_write + port.byte_s)  # read_position has one
                         d.timeouts_in_row[name] = 0
                         del pending[fd]
                         break
@@ -210,8 +215,9 @@ class EncoderCycle:
             del self.sample_times_s[:10000]
         self.last_sample_s = t
         d.counters.samples += 1
-        d.on_sample(RigSample(index, t, d.wall_offset_ns + int(t * 1e9), dt, pos, tuple(vel), tuple(acc),
-                              duty_f, duty_f * cfg.supply_voltage, tuple(totals)))
+        d.on_sample(RigSample(index, t, d.wall_offset_ns + int(t * 1e9), dt, cast(_F2, pos), cast(_F2, tuple(vel)),
+                              cast(_F2, tuple(acc)), duty_f, duty_f * cfg.supply_voltage,
+                              cast("tuple[int, int]", tuple(totals))))
         return True
 
 

@@ -7,7 +7,7 @@ from __future__ import annotations
 
 import threading
 from collections.abc import Callable
-from typing import Protocol
+from typing import Any, Protocol
 
 from torsion.rig.driver.config import DriverConfig
 from torsion.rig.driver.gate import CommandGate
@@ -21,7 +21,7 @@ class Shared(Protocol):
     lock: threading.Condition
     gate: CommandGate
     counters: DriverCounters
-    drive_state: dict            # enabled_sent, word_sent, status_word, configured
+    drive_state: dict[str, Any]  # enabled_sent, word_sent, status_word, configured
     timeouts_in_row: dict[str, int]
     running: bool
     wall_offset_ns: int

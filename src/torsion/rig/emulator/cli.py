@@ -13,8 +13,10 @@ import os
 import signal
 import sys
 from pathlib import Path
+from typing import cast
 
-from torsion import params as params_mod
+from torsion.errors import ParameterError
+from torsion.params import Motor
 from torsion.rig import ad4
 from torsion.rig.emulator.config import PORT_NAMES, EmulatorConfig
 from torsion.rig.emulator.core import RigEmulator
@@ -88,14 +90,14 @@ def main(argv: list[str] | None = None) -> int:
     a = build_parser().parse_args(argv)
     try:
         emu = RigEmulator(config_from_args(a), Path(a.dir) if a.dir else None, Path(a.trace) if a.trace else None)
-    except (RigConfigError, params_mod.ParameterError) as err:
+    except (RigConfigError, ParameterError) as err:
         print(f"[FATAL] emulator: {err}", file=sys.stderr, flush=True)
         return 2
     signal.signal(signal.SIGINT, emu.stop)
     signal.signal(signal.SIGTERM, emu.stop)
     sched = _set_realtime(a.rt_priority)
     info = emu.paths()
-    pole = emu.plant.model.params.motor.drive_pole_rad_s
+    pole = cast(Motor, emu.plant.model.params.motor).drive_pole_rad_s  # drive_params() requires a motor
     print(f"rig emulator ready: params {a.params}, drive pole {pole if pole else 'none'} rad/s, "
           f"encoders {a.encoder_baud} baud, drive {a.drive_baud} baud node {a.node}; {sched}", flush=True)
     for name in PORT_NAMES:

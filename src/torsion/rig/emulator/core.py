@@ -33,7 +33,7 @@ import threading
 import time
 from collections.abc import Callable
 from pathlib import Path
-from typing import Any
+from typing import Any, cast
 
 from torsion.rig import ad4, mvp
 from torsion.rig.devices import Ad4Device, MvpDevice, RigPlant
@@ -102,27 +102,30 @@ class RigEmulator:
     def now_s(self) -> float:
         return time.monotonic() - self.t0
 
-    def log(self, rec: dict) -> None:
+    def log(self, rec: dict[str, Any]) -> None:
         if self._trace:
             line = json.dumps(rec) + "\n"
             with self._trace_lock:
                 self._trace_q.append(line)
 
     def _trace_writer(self) -> None:
+        trace = self._trace
+        if trace is None:  # the writer thread runs only with a trace file
+            return
         while True:
             stopping = self._trace_stop.wait(0.1)
             with self._trace_lock:
                 lines, self._trace_q = self._trace_q, []
             if lines:
-                self._trace.write("".join(lines))
-                self._trace.flush()
+                trace.write("".join(lines))
+                trace.flush()
             if stopping:
                 return
 
     def schedule(self, t_s: float, fn: Callable[[float], None]) -> None:
         heapq.heappush(self._events, (t_s, next(self._seq), fn))
 
-    def _encoder_handler(self, dev: Ad4Device):
+    def _encoder_handler(self, dev: Ad4Device) -> Callable[[ad4.Ad4Request, bytes, float], bytes]:
         def handle(req: ad4.Ad4Request, raw: bytes, t_s: float) -> bytes:
             if req.command == "init_counter":
                 raw = ad4.encode_init_counter(req.mode or 0, req.preset or 0)
@@ -151,9 +154,9 @@ class RigEmulator:
         }
 
     # --- faults -----------------------------------------------------------------
-    def fault(self, spec: dict) -> None:
+    def fault(self, spec: dict[str, Any]) -> None:
         kind, name = spec.get("fault"), spec.get("port")
-        port = self.ports.get(name)
+        port = self.ports.get(cast(str, name))
         if port is None:
             self.log({"t_s": round(self.now_s(), 6), "error": f"unknown port {name!r}", "spec": spec})
             return
@@ -166,7 +169,10 @@ class RigEmulator:
                 self.sel.unregister(port.master)
                 port.close()
                 port.stats["vanished"] += 1
-            self.schedule(now + float(spec.get("for_s", 1.0)), lambda t, p=port: self._reappear(p))
+            def reappear(t: float, p: PtyPort = port) -> None:
+                self._reappear(p)
+            self.schedule(now + float(spec.get("for_s", 1.0)), reappear)
+
         elif kind == "power_cycle" and name == "drive":
             self.drive.power_up()          # disabled, W 0, OK/CK off
             if self.cfg.banner:
@@ -230,9 +236,10 @@ class RigEmulator:
             self.control_path.unlink()
         except OSError:
             pass
-        if self._trace:
+        if self._trace and self._trace_thread:
             self._trace_stop.set()
             self._trace_thread.join(5)
+
             self._trace.close()
 
 

@@ -8,7 +8,11 @@ import sys
 import tempfile
 import time
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
+
+if TYPE_CHECKING:
+    import subprocess
+
 
 from torsion.rig.errors import RigConfigError
 
@@ -39,7 +43,7 @@ class EmulatorProcess:
         self.args = [sys.executable, "-m", "torsion.rig.emulator", "--dir", str(self.folder / "ports"),
                      "--ports-json", str(self.ports_json), "--trace", str(self.trace_path), *args]
         self.ready_timeout_s = ready_timeout_s
-        self.proc = None
+        self.proc: subprocess.Popen[bytes] | None = None
         self.info: dict[str, Any] = {}
 
     def __enter__(self) -> EmulatorProcess:
@@ -60,7 +64,7 @@ class EmulatorProcess:
     def fault(self, **spec: Any) -> None:
         send_fault(self.info["control"], **spec)
 
-    def trace(self) -> list[dict]:
+    def trace(self) -> list[dict[str, Any]]:
         if not self.trace_path.exists():
             return []
         return [json.loads(line) for line in self.trace_path.read_text().splitlines() if line.strip()]

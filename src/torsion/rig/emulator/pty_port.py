@@ -31,9 +31,11 @@ _BAUD_CONST = {getattr(termios, f"B{b}"): b for b in
 class PtyPort:
     """The device end of one pseudo-terminal, with byte-time pacing and faults."""
 
-    def __init__(self, name: str, link: Path, baud: int, turnaround_s: float, decode: Callable,
+    def __init__(self, name: str, link: Path, baud: int, turnaround_s: float,
+                 decode: Callable[[bytes], tuple[int, Any]],
                  handle: Callable[[Any, bytes, float], bytes], cfg: EmulatorConfig, rng: random.Random,
-                 log: Callable[[dict], None]) -> None:
+                 log: Callable[[dict[str, Any]], None]) -> None:
+
         self.name, self.link, self.baud, self.turnaround_s = name, link, baud, turnaround_s
         self.byte_s = 10.0 / baud
         self.decoder = StreamDecoder(decode)
@@ -117,7 +119,9 @@ class PtyPort:
                     self.stall_until_s = max(self.stall_until_s, t_exec + self.cfg.stall_s)
                     self.stats["stalls"] += 1
                 self.stats["requests"] += 1
-                schedule(t_exec, lambda t, fr=frame: self._execute(fr, t))
+                def execute(t: float, fr: Any = frame) -> None:
+                    self._execute(fr, t)
+                schedule(t_exec, execute)
 
     def _execute(self, frame: Any, t_latch_s: float) -> None:
         raw = getattr(frame, "_raw", b"")
