@@ -31,6 +31,7 @@ import math
 import textwrap
 from collections.abc import Mapping, Sequence
 from pathlib import Path
+from typing import Any
 
 import matplotlib
 
@@ -106,7 +107,7 @@ def _plot(ax, c: Curve, values, color) -> None:
             linestyle=c.line or "none", markersize=3.5, linewidth=1.2, color=color)
 
 
-def _mark_labels(fig, ax, marks: Mapping[str, float]) -> list:
+def _mark_labels(fig, ax, marks: Mapping[str, float]) -> list[Any]:
     """Dotted lines' labels above the top axes, each in the first row where it overlaps no other."""
     fig.canvas.draw()
     renderer = fig.canvas.get_renderer()

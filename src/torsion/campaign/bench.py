@@ -19,6 +19,7 @@ import os
 import statistics
 import tempfile
 from pathlib import Path
+from typing import Any
 
 import yaml
 
@@ -32,7 +33,7 @@ def _spec_text(samples: int, laws: list[str]) -> str:
     return yaml.safe_dump(doc, sort_keys=False)
 
 
-def _max_rel_diff(a: list[dict], b: list[dict]) -> float:
+def _max_rel_diff(a: list[dict[str, Any]], b: list[dict[str, Any]]) -> float:
     from torsion.campaign.columns import BOOKKEEPING
     worst = 0.0
     for ra, rb in zip(a, b):
@@ -65,7 +66,7 @@ def main(argv: list[str] | None = None) -> int:
     rates: dict[int, list[float]] = {1: [], 2: []}
     busy: dict[int, list[float]] = {1: [], 2: []}
     startup: dict[int, list[float]] = {1: [], 2: []}
-    tables: dict[int, list[dict]] = {}
+    tables: dict[int, list[dict[str, Any]]] = {}
     load0 = os.getloadavg()
     with tempfile.TemporaryDirectory(prefix="torsion-campaign-bench-") as tmp:
         for r in range(a.rounds):

@@ -14,6 +14,8 @@ is worse (for the summaries' worst case).
 """
 from __future__ import annotations
 
+from typing import Any
+
 import pyarrow as pa
 
 #: figure -> (arrow type, unit, worse: "high" | "low" | None)
@@ -52,7 +54,7 @@ def unit_of(name: str) -> str:
     return FIGURES[name][1] if name in FIGURES else ""
 
 
-def gain_type(values: list) -> pa.DataType:
+def gain_type(values: list[Any]) -> pa.DataType:
     vals = [v for v in values if v is not None]
     if all(isinstance(v, bool) for v in vals):
         return pa.bool_()

@@ -11,6 +11,7 @@ import os
 import sys
 import time
 from collections.abc import Callable, Iterable
+from typing import Any
 
 from torsion.campaign.member import Member, run_member
 from torsion.errors import TorsionError
@@ -75,8 +76,8 @@ def client_for(workers: int | None, scheduler: str | None):
     return Client(cluster), cluster
 
 
-def execute(members: Iterable[Member], run: int, on_row: Callable[[dict], None], progress: Progress, *,
-            workers: int | None = None, scheduler: str | None = None, tag: str = "") -> dict:
+def execute(members: Iterable[Member], run: int, on_row: Callable[[dict[str, Any]], None], progress: Progress, *,
+            workers: int | None = None, scheduler: str | None = None, tag: str = "") -> dict[str, Any]:
     """Run ``members``; returns the number of workers used, the start-up wall time (cluster up)
     and the wall time from then to the last row, s."""
     from dask.distributed import as_completed
@@ -105,7 +106,7 @@ def execute(members: Iterable[Member], run: int, on_row: Callable[[dict], None],
             cluster.close()
 
 
-def failed_row(m: Member, run: int, reason: str) -> dict:
+def failed_row(m: Member, run: int, reason: str) -> dict[str, Any]:
     from torsion.campaign.columns import FIGURES
     from torsion.laws.config import LAW_KEYS
     row = {"member": m.index, "law": m.law, "law_kind": m.law_kind, "dt_s": m.dt_s, **m.plant,

@@ -40,7 +40,7 @@ def _label(combo: dict[str, Any]) -> str:
             or "gains as given")
 
 
-def _groups(spec, rows: list[dict]) -> list[tuple[Any, dict, list[dict]]]:
+def _groups(spec, rows: list[dict[str, Any]]) -> list[tuple[Any, dict[str, Any], list[dict[str, Any]]]]:
     out = []
     for le in spec.laws:
         for combo in le.combinations():
@@ -49,7 +49,7 @@ def _groups(spec, rows: list[dict]) -> list[tuple[Any, dict, list[dict]]]:
     return out
 
 
-def _stats(spec, rows: list[dict]) -> list[dict]:
+def _stats(spec, rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
     stats = []
     for le, combo, sel in _groups(spec, rows):
         ok = [r for r in sel if r["stable"]]

@@ -17,10 +17,12 @@ reserve_removed.
 """
 from __future__ import annotations
 
-from torsion.cli._common import dump_json
+from argparse import Namespace
+
+from torsion.cli._common import Subparsers, dump_json
 
 
-def add_parser(sub) -> None:
+def add_parser(sub: Subparsers) -> None:
     p = sub.add_parser("bag", help="rosbag2 MCAP bags: info, repair")
     bs = p.add_subparsers(dest="bag_command", metavar="COMMAND")
     bs.required = True
@@ -34,7 +36,8 @@ def add_parser(sub) -> None:
     pr.set_defaults(func=run_repair)
 
 
-def _size(n: int) -> str:
+def _size(n: float) -> str:
+
     for unit in ("B", "KiB", "MiB", "GiB"):
         if n < 1024 or unit == "GiB":
             return f"{n:.1f} {unit}" if unit != "B" else f"{n} B"
@@ -42,7 +45,7 @@ def _size(n: int) -> str:
     return str(n)
 
 
-def run_info(args) -> int:
+def run_info(args: Namespace) -> int:
     from torsion.bag import info
 
     res = info(args.bag)
@@ -67,7 +70,7 @@ def run_info(args) -> int:
     return 0
 
 
-def run_repair(args) -> int:
+def run_repair(args: Namespace) -> int:
     from torsion.bag import repair
 
     res = repair(args.bag)

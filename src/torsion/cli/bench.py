@@ -8,8 +8,10 @@ from __future__ import annotations
 
 import importlib
 import pkgutil
+from argparse import Namespace
 
 import torsion.bench
+from torsion.cli._common import Subparsers
 from torsion.jsonio import dump_json
 
 
@@ -17,7 +19,7 @@ def _names() -> list[str]:
     return sorted(m.name for m in pkgutil.iter_modules(torsion.bench.__path__) if not m.name.startswith("_"))
 
 
-def add_parser(sub) -> None:
+def add_parser(sub: Subparsers) -> None:
     p = sub.add_parser("bench", help="benchmarks (print their figures; --json for one JSON object)")
     bs = p.add_subparsers(dest="bench", metavar="NAME")
     bs.required = True
@@ -29,7 +31,7 @@ def add_parser(sub) -> None:
         bp.set_defaults(func=run, bench_module=mod)
 
 
-def run(args) -> int:
+def run(args: Namespace) -> int:
     from torsion.bench._proc import claim_domain
     claim_domain()
     res = args.bench_module.run(args)

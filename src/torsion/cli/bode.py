@@ -27,17 +27,22 @@ from __future__ import annotations
 import csv
 import math
 import re
+from argparse import Namespace
+from collections.abc import Callable
 from pathlib import Path
+from typing import Any, cast
 
 import numpy as np
 
-from torsion.cli._common import dump_json
+from torsion.cli._common import Subparsers, dump_json
 from torsion.errors import UsageError
 
 INPUT_OF_MODE = {0: "torque", 1: "voltage", 2: "duty"}
+_Response = Callable[[Any], Any]  # frequencies (rad/s) -> complex response
 
 
-def add_parser(sub) -> None:
+
+def add_parser(sub: Subparsers) -> None:
     p = sub.add_parser("bode", help="recompute a Bode plot from a recorded sweep bag (no ROS needed)",
                        description=__doc__.split("\n\n")[1])
     p.add_argument("bag", help="bag folder (metadata.yaml + .mcap) or a lone .mcap")
@@ -59,7 +64,7 @@ def add_parser(sub) -> None:
 
 def analyse(bag: str, *, model_name: str | None = None, input: str | None = None, output: str = "position[0]",
             delay_samples: int = 0, online: str | None = None, law: str | None = None,
-            delay_s: float = 0.0) -> dict:
+            delay_s: float = 0.0) -> dict[str, Any]:
     """The recomputed sweep, with model columns when ``model_name`` is given."""
     from torsion.fr.offline import read_bag_signals, recompute
     exc, cmd, st = read_bag_signals(bag, output=output)
@@ -90,7 +95,7 @@ def analyse(bag: str, *, model_name: str | None = None, input: str | None = None
     return res
 
 
-def _model_columns(res: dict, bag: str, model_name: str, input: str | None, output: str, law: str | None,
+def _model_columns(res: dict[str, Any], bag: str, model_name: str, input: str | None, output: str, law: str | None,
                    delay_samples: int, delay_s: float) -> None:
     """What the points are compared with: the ZOH plant (open loop), or the predicted closed loop of
     ``law`` (its sampled loop; SMC: linearized in its boundary layer), and the plant for reference."""
@@ -115,14 +120,15 @@ def _model_columns(res: dict, bag: str, model_name: str, input: str | None, outp
         else:
             res["model_note"] = f"law {law_name} ({Path(law).name}) is nonlinear with no linearization: no prediction"
     model = ChainModel(params, input)
-    delay = lambda ww: np.exp(-1j * np.asarray(ww, float) * (dt * delay_samples + delay_s))  # noqa: E731
+    delay: _Response = lambda ww: np.exp(-1j * np.asarray(ww, float) * (dt * delay_samples + delay_s))  # noqa: E731
 
-    def plant_fn(ww):
+    def plant_fn(ww: Any) -> Any:
         return model_response(model, ww, output=output, dt_s=dt) * delay(ww)
     closed = inj != "plant_input"
     if closed and pred is not None:
         from torsion.laws.closed_loop import sampled_loop
         sl = sampled_loop(model, pred, dt, injection=inj)
+        resp_fn: _Response | None
         if inj == "controller_output":
             resp_fn = lambda ww: sl.loop_response(ww) * delay(ww)  # noqa: E731
         else:
@@ -140,7 +146,7 @@ def _model_columns(res: dict, bag: str, model_name: str, input: str | None, outp
         for p, g, ph, ge, pe in zip(pts, c["model_gain_db"], mp, c["gain_error_db"], c["phase_error_deg"]):
             p.update(model_gain_db=float(g), model_phase_deg=float(ph), gain_error_db=float(ge),
                      phase_error_deg=float(pe))
-    res["model"] = {"name": params.name + (f" + {law_name} law ({Path(law).name})" if law_name else ""),
+    res["model"] = {"name": params.name + (f" + {law_name} law ({Path(cast(str, law)).name})" if law_name else ""),
                     "closed_loop": closed and pred is not None, "prediction": how if resp_fn is not None else None,
                     "input": input, "output": output, "dt_s": dt, "delay_samples": delay_samples,
                     "delay_s": delay_s, "zoh": True, "units": params.units}
@@ -155,7 +161,7 @@ def _model_columns(res: dict, bag: str, model_name: str, input: str | None, outp
 RESOLVED_WITHIN = 0.01
 
 
-def missing_figures(res: dict, min_prominence_db: float = 3.0) -> dict[str, str]:
+def missing_figures(res: dict[str, Any], min_prominence_db: float = 3.0) -> dict[str, str]:
     """Why w_ar, w_r or the peak-to-dip are not given: {"w_ar_rad_s": reason, ...} for each one that is nan."""
     from torsion.fr.refine import candidates
     if res["injection"] != "plant_input":
@@ -185,7 +191,7 @@ def missing_figures(res: dict, min_prominence_db: float = 3.0) -> dict[str, str]
     return out
 
 
-def headline(res: dict) -> str:
+def headline(res: dict[str, Any]) -> str:
     """The summary line: figures where they exist, and why each missing one is missing; for a closed
     loop its gain and phase ranges and how far they are from the predicted closed loop."""
     n = len(res["points"])
@@ -225,21 +231,23 @@ def headline(res: dict) -> str:
     return f"{n} points; " + ", ".join(parts) + "".join(f"\n  {line}" for line in why)
 
 
-def _units_and_input(bag) -> dict:
+def _units_and_input(bag: str) -> dict[str, Any]:
     """The run's unit system (State.units) and plant input (Command.mode), from their first messages
     (bode.json's ``units`` and ``input``: what torsion fit reads)."""
     from torsion.bag import Bag
     b = Bag(bag)
     topics = {t.lstrip("/"): t for t in b.topics()}
     out = {}
-    for name, key, conv in (("state", "units", str), ("command", "mode", lambda v: INPUT_OF_MODE.get(int(v)))):
+    convs: tuple[tuple[str, str, Callable[[Any], str | None]], ...] = (
+        ("state", "units", str), ("command", "mode", lambda v: INPUT_OF_MODE.get(int(v))))
+    for name, key, conv in convs:
         first = next(iter(b.messages(topics[name])), None) if name in topics else None
         if first is not None:
             out["units" if key == "units" else "input"] = conv(getattr(first.message, key)) or None
     return out
 
 
-def _dense(resp_fn, w, pts):
+def _dense(resp_fn: _Response, w: np.ndarray, pts: list[dict[str, Any]] | None) -> dict[str, Any] | None:
     if w.size == 0:
         return None
     lo, hi = w.min(), w.max()
@@ -259,7 +267,7 @@ def _input_unit(input: str, units: str) -> str:
     return {"torque": "oz-in" if units == "oz-in" else "N m", "voltage": "V", "duty": "duty"}.get(input, input)
 
 
-def write_outputs(res: dict, out: Path, title: str = "") -> list[Path]:
+def write_outputs(res: dict[str, Any], out: Path, title: str = "") -> list[Path]:
     from torsion.plots import Curve, save_bode, transfer_unit
     out.mkdir(parents=True, exist_ok=True)
     pts = res["points"]
@@ -305,7 +313,7 @@ def write_outputs(res: dict, out: Path, title: str = "") -> list[Path]:
     return files
 
 
-def summary_markdown(res: dict, title: str, bag: str) -> str:
+def summary_markdown(res: dict[str, Any], title: str, bag: str) -> str:
     pts = res["points"]
     lines = [f"# {title or 'Frequency response'}", "",
              f"Bag: `{bag}`; injection `{res['injection']}`, output `{res['output']}`, sample period "
@@ -317,11 +325,12 @@ def summary_markdown(res: dict, title: str, bag: str) -> str:
     m = res.get("model") or {}
     pd = (m.get("peak_dip") or {}) if res["injection"] == "plant_input" and not m.get("closed_loop") else {}
 
-    def f(v, fmt="{:.3f}"):
+    def f(v: Any, fmt: str = "{:.3f}") -> str:
         return fmt.format(v) if isinstance(v, (int, float)) and math.isfinite(v) else "n/a"
     miss = res.get("missing", {})
 
-    def meas(key, fmt="{:.3f}"):
+    def meas(key: str, fmt: str = "{:.3f}") -> str:
+
         v = res.get(key, math.nan)
         return fmt.format(v) if math.isfinite(v) else ("not resolved (below)" if key in miss else "n/a")
     if res["injection"] == "plant_input":
@@ -389,7 +398,7 @@ def check_output(output: str) -> str:
                      f"acceleration[i] (i = 0 the actuator), current, torque")
 
 
-def output_folder(args) -> Path:
+def output_folder(args: Namespace) -> Path:
     """--out (default: the bag's folder), which must be a folder or not exist yet."""
     out = Path(args.out or (args.bag if Path(args.bag).is_dir() else Path(args.bag).parent))
     if out.exists() and not out.is_dir():
@@ -397,7 +406,7 @@ def output_folder(args) -> Path:
     return out
 
 
-def run(args) -> int:
+def run(args: Namespace) -> int:
     out = output_folder(args)
     check_output(args.output)
     if args.online and not Path(args.online).is_file():

@@ -16,9 +16,12 @@ from __future__ import annotations
 
 import signal
 import sys
+from argparse import Namespace
+
+from torsion.cli._common import Subparsers
 
 
-def add_parser(sub) -> None:
+def add_parser(sub: Subparsers) -> None:
     p = sub.add_parser("campaign", help="robustness campaigns: laws x plant uncertainty on Dask, Parquet results",
                        description=__doc__.split("\n\n")[2])
     p.add_argument("spec", help="campaign spec YAML (see docs/campaign.md; shipped: campaigns/*.yaml)")
@@ -36,11 +39,12 @@ def add_parser(sub) -> None:
     p.set_defaults(func=run)
 
 
-def _stop(signum, frame):
+def _stop(signum: int, frame: object) -> None:
+
     raise KeyboardInterrupt
 
 
-def run(args) -> int:
+def run(args: Namespace) -> int:
     from torsion import campaign
     from torsion.cli._common import dump_json
     spec = campaign.load(args.spec)

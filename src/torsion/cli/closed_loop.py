@@ -33,18 +33,20 @@ JSON keys (``--json``):
 from __future__ import annotations
 
 import math
+from argparse import Namespace
+from typing import Any
 
 import numpy as np
 
 from torsion import params as params_mod
-from torsion.cli._common import complex_pairs, dump_json
+from torsion.cli._common import Subparsers, complex_pairs, dump_json
 from torsion.errors import LawError
 from torsion.laws import LinearLaw, build_law, read_node_yaml
 from torsion.laws import closed_loop as cl
 from torsion.model import ChainModel
 
 
-def add_parser(sub) -> None:
+def add_parser(sub: Subparsers) -> None:
     p = sub.add_parser("closed-loop", help="sampled closed-loop poles, margins and resonant peak of a linear law")
     p.add_argument("--controller", required=True, help="controller YAML (a torsion_control/config/*.yaml file)")
     p.add_argument("--params", default=None, help="plant parameter set (default: the controller file's params)")
@@ -53,7 +55,7 @@ def add_parser(sub) -> None:
     p.set_defaults(func=run)
 
 
-def analyse(controller_file: str, params_spec: str | None = None, dt_s: float = 1e-3) -> dict:
+def analyse(controller_file: str, params_spec: str | None = None, dt_s: float = 1e-3) -> dict[str, Any]:
     cfg = read_node_yaml(controller_file)
     law = build_law(cfg)
     if not isinstance(law, LinearLaw):
@@ -90,16 +92,16 @@ def _pole_text(z: complex, s: complex, dt_s: float) -> tuple[str, float | None]:
     return f"a pole pair at s = {s.real:.4g} +- {abs(s.imag):.6g}j 1/s", abs(s.imag)
 
 
-def explain(loop: cl.SampledLoop, cross: dict) -> str:
+def explain(loop: cl.SampledLoop, cross: dict[str, Any]) -> str:
     """Why the loop is stable, marginal or unstable, in one sentence or two (see the module docstring)."""
     z = loop.poles_z.astype(complex)
     s = loop.poles_s
     r = np.abs(z)
     if loop.stability == "unstable":
-        k = int(np.argmax(r))
-        what, w_p = _pole_text(z[k], s[k], loop.dt_s)
-        grow = (f"growing {r[k]:.4g}x per sample" if z[k].real < 0 and abs(z[k].imag) < 1e-9 * r[k]
-                else f"growing with time constant {1.0 / s[k].real:.3g} s")
+        kmax = int(np.argmax(r))
+        what, w_p = _pole_text(z[kmax], s[kmax], loop.dt_s)
+        grow = (f"growing {r[kmax]:.4g}x per sample" if z[kmax].real < 0 and abs(z[kmax].imag) < 1e-9 * r[kmax]
+                else f"growing with time constant {1.0 / s[kmax].real:.3g} s")
         bad = ([("phase", w, m) for w, m in cross["gain"] if m < 0]
                + [("gain", w, m) for w, m in cross["phase"] if m < 0])
         text = f"unstable: {what}, {grow}."
@@ -135,7 +137,7 @@ def explain(loop: cl.SampledLoop, cross: dict) -> str:
     return text
 
 
-def _margin_lines(res: dict) -> list[str]:
+def _margin_lines(res: dict[str, Any]) -> list[str]:
     cg, cp = res["crossovers"]["gain"], res["crossovers"]["phase"]
     if math.isfinite(res["phase_margin_deg"]):
         pm = f"phase margin {res['phase_margin_deg']:.3g} deg at {res['phase_margin_w_rad_s']:.4g} rad/s"
@@ -152,13 +154,15 @@ def _margin_lines(res: dict) -> list[str]:
               f"{res['nyquist_rad_s']:.5g} rad/s)")
     out = [f"  {pm}; {gm}"]
     if len(cg) > 1 or len(cp) > 1 or (cp and not math.isfinite(res["gain_margin_db"])):
-        fmt = lambda ts: ", ".join(f"{w:.4g}: {m:+.3g}" for w, m in ts[:8]) + (" ..." if len(ts) > 8 else "")  # noqa: E731
+        def fmt(ts: list[tuple[float, float]]) -> str:
+            return ", ".join(f"{w:.4g}: {m:+.3g}" for w, m in ts[:8]) + (" ..." if len(ts) > 8 else "")
+
         out.append(f"  crossovers: |L| = 1 at (rad/s: PM deg) {fmt(cg) or 'none'}; "
                    f"arg L = -180 deg at (rad/s: GM dB) {fmt(cp) or 'none'}")
     return out
 
 
-def run(args) -> int:
+def run(args: Namespace) -> int:
     res = analyse(args.controller, args.params, args.dt_s)
     if args.json:
         print(dump_json(res))

@@ -31,13 +31,15 @@ from __future__ import annotations
 
 import re
 import sys
+from argparse import Namespace
+from typing import Any
 
 import numpy as np
 
 from torsion import params as params_mod
-from torsion.cli._common import complex_pairs, dump_json
+from torsion.cli._common import Subparsers, complex_pairs, dump_json
 from torsion.errors import LawError
-from torsion.laws.modal import design_modal
+from torsion.laws.modal import ModalDesign, design_modal
 
 
 def _floats(text: str) -> list[float]:
@@ -47,7 +49,7 @@ def _floats(text: str) -> list[float]:
         raise LawError(f"expected a comma-separated list of numbers, got {text!r}") from None
 
 
-def add_parser(sub) -> None:
+def add_parser(sub: Subparsers) -> None:
     p = sub.add_parser("design", help="controller design (modal output feedback, PD + notch)")
     dsub = p.add_subparsers(dest="design", metavar="LAW")
     dsub.required = True
@@ -81,7 +83,7 @@ def add_parser(sub) -> None:
     n.set_defaults(func=run_notch)
 
 
-def design(params_spec: str, gamma: list[float], decay_1_s: float) -> dict:
+def design(params_spec: str, gamma: list[float], decay_1_s: float) -> dict[str, Any]:
     p = params_mod.load(params_spec)
     d = design_modal(p, gamma, decay_1_s)
     ev = d.closed_loop_eigenvalues
@@ -101,7 +103,7 @@ def design(params_spec: str, gamma: list[float], decay_1_s: float) -> dict:
     }
 
 
-def _warning(p, d, ev, stability: str, err: float) -> str | None:
+def _warning(p: params_mod.DriveParams, d: ModalDesign, ev: np.ndarray, stability: str, err: float) -> str | None:
     """Why the loop as built is not the design, or None."""
     short = [(k + 2, float(v)) for k, v in enumerate(d.damping_deficit) if v > 1e-9 * max(1.0, d.damping[k + 1])]
     excess = [(k + 2, float(-v)) for k, v in enumerate(d.damping_deficit) if -v > 1e-9 * max(1.0, d.damping[k + 1])]
@@ -110,7 +112,8 @@ def _warning(p, d, ev, stability: str, err: float) -> str | None:
     need = (f"the method needs damping to ground 2 D J_k on {which} (brakes, tachos: the parameter set's "
             f"damping; the drive can add it on inertia 1 only)")
     lack = ("; this plant lacks " + ", ".join(f"{v:.4g} {unit} on inertia {k}" for k, v in short)) if short else ""
-    more = ("; this plant has more on " + ", ".join(f"inertia {k} (+{v:.4g} {unit})" for k, v in excess)) if excess else ""
+    more = (("; this plant has more on " + ", ".join(f"inertia {k} (+{v:.4g} {unit})" for k, v in excess))
+            if excess else "")
     if stability != "stable":
         bad = [z for z in ev if z.real >= -1e-9 * max(1.0, abs(z))]
         where = ", ".join(f"{z.real:.4g}{z.imag:+.4g}j" for z in bad if z.imag >= 0)
@@ -122,7 +125,7 @@ def _warning(p, d, ev, stability: str, err: float) -> str | None:
     return None
 
 
-def run(args) -> int:
+def run(args: Namespace) -> int:
     gamma = _floats(args.gamma) if args.gamma else [-(w ** 2) for w in _floats(args.frequencies_rad_s)]
     res = design(args.params, gamma, args.decay)
     if args.json:
@@ -130,8 +133,11 @@ def run(args) -> int:
         if res["warning"]:
             print(f"torsion design modal: warning: {res['warning']}", file=sys.stderr)
         return 0
-    fmt = lambda v: ", ".join(f"{x:.6g}" for x in np.atleast_1d(v))  # noqa: E731
-    print(f"modal design for {res['params']} ({res['units']}), gamma [{fmt(res['gamma'])}], decay {res['decay_1_s']:g} 1/s")
+    def fmt(v: Any) -> str:
+        return ", ".join(f"{x:.6g}" for x in np.atleast_1d(v))
+
+    print(f"modal design for {res['params']} ({res['units']}), gamma [{fmt(res['gamma'])}], "
+          f"decay {res['decay_1_s']:g} 1/s")
     print(f"  H = [{fmt(res['H'])}]   input gain {res['input_gain']:.6g}   drive damping {res['drive_damping']:.6g}")
     print(f"  damping needed [{fmt(res['damping'])}], deficit on inertias 2..m [{fmt(res['damping_deficit'])}]")
     print("  closed-loop eigenvalues: " + ", ".join(f"{r:.6g}{i:+.6g}j" for r, i in res["closed_loop_eigenvalues"]))
@@ -143,7 +149,8 @@ def run(args) -> int:
 
 def design_notch_file(params_spec: str, out: str, *, mode: str = "torque", dt_s: float = 1e-3,
                       crossover_rad_s: float = 0.0, phase_margin_deg: float = 45.0, w0_rad_s: float = 0.0,
-                      width: float = 0.04, depth: float = 0.0, command_limit: float = 0.0, pd: bool = False) -> dict:
+                      width: float = 0.04, depth: float = 0.0, command_limit: float = 0.0,
+                      pd: bool = False) -> dict[str, Any]:
     """Design PD + notch (torsion.laws.notch.design_notch) for a parameter set, write the controller
     config ``out`` and return its predicted sampled closed loop (``torsion closed-loop``'s figures)."""
     from pathlib import Path
@@ -173,9 +180,11 @@ def design_notch_file(params_spec: str, out: str, *, mode: str = "torque", dt_s:
         path.unlink()
         raise LawError(f"the PD + notch designed for {p.name} (kp {law.kp:.4g}, kd {law.kd:.4g}) is {res['reason']} "
                        f"Not written: choose a lower --crossover-rad-s")
-    head = (f"# torsion design notch --params {params_spec} --mode {mode} --dt-s {dt_s:g}{' --pd' if pd else ''}: {'PD' if pd else 'P'} + notch at w0 = "
+    head = (f"# torsion design notch --params {params_spec} --mode {mode} --dt-s {dt_s:g}{' --pd' if pd else ''}: "
+            f"{'PD' if pd else 'P'} + notch at w0 = "
             f"{law.w0_rad_s:.4f} rad/s (+-{100 * width:g} %), {'PD' if pd else 'P'} with {phase_margin_deg:g} deg of "
-            f"phase margin asked at {'' if pd else 'up to '}{wc:.4g} rad/s.\n# Predicted at dt {dt_s:g} s (torsion closed-loop --controller {path.name} --dt-s {dt_s:g}): "
+            f"phase margin asked at {'' if pd else 'up to '}{wc:.4g} rad/s.\n"
+            f"# Predicted at dt {dt_s:g} s (torsion closed-loop --controller {path.name} --dt-s {dt_s:g}): "
             f"{res['stability']}, phase margin {res['phase_margin_deg']:.3g} deg at {res['phase_margin_w_rad_s']:.4g} "
             f"rad/s, gain margin {res['gain_margin_db']:.3g} dB\n")
     path.write_text(head + path.read_text())
@@ -185,7 +194,7 @@ def design_notch_file(params_spec: str, out: str, *, mode: str = "torque", dt_s:
             "file": str(path), "closed_loop": res}
 
 
-def run_notch(args) -> int:
+def run_notch(args: Namespace) -> int:
     res = design_notch_file(args.params, args.out, mode=args.mode, dt_s=args.dt_s, crossover_rad_s=args.crossover_rad_s,
                             phase_margin_deg=args.phase_margin_deg, w0_rad_s=args.w0_rad_s, width=args.width,
                             depth=args.depth, command_limit=args.command_limit, pd=args.pd)
@@ -193,7 +202,9 @@ def run_notch(args) -> int:
         print(dump_json(res))
         return 0
     cl = res["closed_loop"]
-    print(f"{'PD' if res['kd'] else 'P'} + notch for {res['params']} ({res['mode']}, dt {res['dt_s']:g} s): kp {res['kp']:.6g} per rad, "
+    print(f"{'PD' if res['kd'] else 'P'} + notch for {res['params']} ({res['mode']}, dt {res['dt_s']:g} s): "
+          f"kp {res['kp']:.6g} per rad, "
+
           f"kd {res['kd']:.6g} per rad/s, notch {res['notch_w_rad_s']:.4f} rad/s +-{100 * res['notch_width']:g} %")
     print(f"  predicted: {cl['stability']}, phase margin {cl['phase_margin_deg']:.3g} deg at "
           f"{cl['phase_margin_w_rad_s']:.4g} rad/s, gain margin {cl['gain_margin_db']:.3g} dB at "

@@ -25,12 +25,20 @@ Writes into --out (default: next to SOURCE, folder ``fit``): ``fit.yaml``
 """
 from __future__ import annotations
 
+from argparse import Namespace
 from pathlib import Path
+from typing import TYPE_CHECKING, Any
 
+from torsion.cli._common import Subparsers
 from torsion.jsonio import dump_json
 
+if TYPE_CHECKING:
+    from torsion.fit.data import FrequencyData
+    from torsion.fit.space import Space
 
-def add_parser(sub) -> None:
+
+
+def add_parser(sub: Subparsers) -> None:
     import argparse
     p = sub.add_parser("fit", help="fit a two-inertia / chain model (and drive pole, delay) to a measured response",
                        description=__doc__.split("\n", 1)[1], formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -67,7 +75,8 @@ def _fixes(items: list[str]) -> dict[str, float]:
     return out
 
 
-def prepare(args):
+def prepare(args: Namespace) -> tuple[FrequencyData, Space, str, dict[str, Any]]:
+
     """Data, space, units and fixed values from the command line (errors name what is wrong)."""
     from torsion import params as params_mod
     from torsion.fit import FitError, Space, load, parse_structure
@@ -106,7 +115,7 @@ def prepare(args):
     return data, space, units, fixed
 
 
-def run(args) -> int:
+def run(args: Namespace) -> int:
     from torsion.fit import fit
     from torsion.fit.report import summary, write_outputs
     data, space, units, fixed = prepare(args)

@@ -12,14 +12,17 @@ JSON keys (``--json``):
 """
 from __future__ import annotations
 
+from argparse import Namespace
+from typing import Any
+
 import numpy as np
 
 from torsion import params as params_mod
-from torsion.cli._common import complex_pairs, dump_json
+from torsion.cli._common import Subparsers, complex_pairs, dump_json
 from torsion.model import INPUTS, ChainModel
 
 
-def add_parser(sub) -> None:
+def add_parser(sub: Subparsers) -> None:
     p = sub.add_parser("model", help="transfer function, poles, zeros, w_ar, w_r of a parameter set")
     p.add_argument("--params", default="lofaro2008", help="built-in name or YAML file (default lofaro2008)")
     p.add_argument("--input", choices=INPUTS, default="torque", help="plant input (voltage/duty need a motor)")
@@ -28,7 +31,7 @@ def add_parser(sub) -> None:
     p.set_defaults(func=run)
 
 
-def describe(params_spec: str, input: str = "torque", output: str | int = 0) -> dict:
+def describe(params_spec: str, input: str = "torque", output: str | int = 0) -> dict[str, Any]:
     p = params_mod.load(params_spec)
     mdl = ChainModel(p, input)
     out = int(output) if str(output).isdigit() else output
@@ -48,12 +51,14 @@ def describe(params_spec: str, input: str = "torque", output: str | int = 0) -> 
     return res
 
 
-def run(args) -> int:
+def run(args: Namespace) -> int:
     res = describe(args.params, args.input, args.output)
     if args.json:
         print(dump_json(res))
         return 0
-    fmt = lambda c: " ".join(f"{v:.6g}" for v in c)  # noqa: E731
+    def fmt(c: list[float]) -> str:
+        return " ".join(f"{v:.6g}" for v in c)
+
     print(f"{res['params']} ({res['units']}), {res['output']} / {res['input']}")
     print(f"  num: {fmt(res['num'])}\n  den: {fmt(res['den'])}")
     print("  poles: " + ", ".join(f"{r:.6g}{i:+.6g}j" for r, i in res["poles"]))
