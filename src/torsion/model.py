@@ -19,6 +19,7 @@ import control
 import numpy as np
 import scipy.linalg
 import scipy.optimize
+from numpy.typing import ArrayLike
 
 from torsion.errors import ModelError
 from torsion.params import DriveParams
@@ -59,13 +60,14 @@ class Sampled:
     dt_s: float
     n_plant: int         # the first n_plant states are the plant's x
 
-    def response(self, w_rad_s, row: int) -> np.ndarray:
+    def response(self, w_rad_s: ArrayLike, row: int) -> np.ndarray:
         """Complex response of output ``row`` at z = exp(j w dt)."""
         w = np.atleast_1d(np.asarray(w_rad_s, float))
         z = np.exp(1j * w * self.dt_s)
         n = self.A.shape[0]
         x = np.linalg.solve(z[:, None, None] * np.eye(n) - self.A, np.broadcast_to(self.B[:, None], (w.size, n, 1)))
-        return x[:, :, 0] @ self.C[row] + self.D[row]
+        out: np.ndarray = x[:, :, 0] @ self.C[row] + self.D[row]
+        return out
 
 
 class ChainModel:
@@ -154,7 +156,7 @@ class ChainModel:
         num, den = _ss2tf(self.A, self.B[:, 0], self.C[i], float(self.D[i, 0]))
         return control.tf(num, den)
 
-    def frequency_response(self, w_rad_s: np.ndarray, output: str | int = 0) -> np.ndarray:
+    def frequency_response(self, w_rad_s: ArrayLike, output: str | int = 0) -> np.ndarray:
         """Complex response at s = j w (continuous time)."""
         i = self.output_index(output)
         w = np.atleast_1d(np.asarray(w_rad_s, float))
@@ -225,7 +227,8 @@ class ChainModel:
     def modal_frequencies_rad_s(self) -> np.ndarray:
         """Undamped natural frequencies sqrt(eig(J^-1 K)), ascending (0 = rigid-body mode)."""
         lam = np.linalg.eigvals(np.linalg.solve(self.J, self.K)).real
-        return np.sqrt(np.clip(np.sort(lam), 0.0, None))
+        out: np.ndarray = np.sqrt(np.clip(np.sort(lam), 0.0, None))
+        return out
 
     # --- two-inertia figures (docs/model.md) ----------------------------------
     def _two(self) -> tuple[float, float, float]:
@@ -248,13 +251,15 @@ class ChainModel:
     def gain_separation_db(self) -> float:
         return float(40.0 * np.log10(self.w_r_rad_s / self.w_ar_rad_s))
 
-    def gain_db(self, w_rad_s, output: str | int = 0) -> np.ndarray:
-        return 20.0 * np.log10(np.abs(self.frequency_response(w_rad_s, output)))
+    def gain_db(self, w_rad_s: ArrayLike, output: str | int = 0) -> np.ndarray:
+        out: np.ndarray = 20.0 * np.log10(np.abs(self.frequency_response(w_rad_s, output)))
+        return out
 
     def peak_dip(self, output: str | int = 0) -> dict[str, float]:
         """Actuator-response peak near w_r and dip near w_ar (local extrema, dB)."""
         wr, war = self.w_r_rad_s, self.w_ar_rad_s
-        g = lambda w: float(self.gain_db(w, output)[0])  # noqa: E731
+        def g(w: float) -> float:
+            return float(self.gain_db(w, output)[0])
         pk = scipy.optimize.minimize_scalar(lambda w: -g(w), bounds=(0.9 * wr, 1.1 * wr), method="bounded",
                                             options={"xatol": 1e-9 * wr})
         dp = scipy.optimize.minimize_scalar(g, bounds=(0.9 * war, 1.1 * war), method="bounded",

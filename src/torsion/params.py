@@ -197,7 +197,6 @@ def load(spec: str | Path) -> DriveParams:
     if not path.is_file():
         raise ParameterError(f"no parameter set named {text_name!r} and no such file; "
                              f"built-in: {', '.join(builtin_names())}")
-
     try:
         data = yaml.safe_load(path.read_text())
     except yaml.YAMLError as err:

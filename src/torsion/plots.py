@@ -31,7 +31,7 @@ import math
 import textwrap
 from collections.abc import Mapping, Sequence
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import matplotlib
 
@@ -39,6 +39,13 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import matplotlib.ticker as mticker  # noqa: E402
 import numpy as np  # noqa: E402
+from numpy.typing import ArrayLike  # noqa: E402
+
+if TYPE_CHECKING:
+    from matplotlib.axes import Axes
+    from matplotlib.figure import Figure
+    from matplotlib.transforms import Bbox
+
 
 #: the smallest gain-axis span, dB: flat curves are not blown up into noise
 MIN_GAIN_SPAN_DB = 1.0
@@ -57,7 +64,7 @@ class Curve:
     line: str = "-"
 
 
-def _freq_axis(ax) -> None:
+def _freq_axis(ax: Axes) -> None:
     """Log axis in rad/s with the decades and the 2x, 5x ticks between labelled as plain numbers."""
     ax.set_xscale("log")
     ax.xaxis.set_major_locator(mticker.LogLocator(base=10.0, subs=(1.0, 2.0, 5.0)))
@@ -75,12 +82,13 @@ def phase_step_deg(lo: float, hi: float) -> float:
     return PHASE_STEPS_DEG[-1]
 
 
-def _finite(values) -> np.ndarray:
+def _finite(values: ArrayLike) -> np.ndarray:
     v = np.asarray(values, float)
-    return v[np.isfinite(v)]
+    out: np.ndarray = v[np.isfinite(v)]
+    return out
 
 
-def _scale_gain(ax, curves: Sequence[Curve]) -> None:
+def _scale_gain(ax: Axes, curves: Sequence[Curve]) -> None:
     g = np.concatenate([_finite(c.gain_db) for c in curves]) if curves else np.array([])
     if g.size == 0:
         return
@@ -89,7 +97,7 @@ def _scale_gain(ax, curves: Sequence[Curve]) -> None:
     ax.set_ylim(lo - pad, hi + pad)
 
 
-def _scale_phase(ax, curves: Sequence[Curve]) -> None:
+def _scale_phase(ax: Axes, curves: Sequence[Curve]) -> None:
     p = np.concatenate([_finite(c.phase_deg) for c in curves]) if curves else np.array([])
     if p.size == 0:
         return
@@ -100,18 +108,18 @@ def _scale_phase(ax, curves: Sequence[Curve]) -> None:
     ax.yaxis.set_major_locator(mticker.MultipleLocator(step))
 
 
-def _plot(ax, c: Curve, values, color) -> None:
+def _plot(ax: Axes, c: Curve, values: ArrayLike, color: Any) -> None:
     w = np.asarray(c.w_rad_s, float)
     order = np.argsort(w)
     ax.plot(w[order], np.asarray(values, float)[order], label=c.label, marker=c.marker or None,
             linestyle=c.line or "none", markersize=3.5, linewidth=1.2, color=color)
 
 
-def _mark_labels(fig, ax, marks: Mapping[str, float]) -> list[Any]:
+def _mark_labels(fig: Figure, ax: Axes, marks: Mapping[str, float]) -> list[Any]:
     """Dotted lines' labels above the top axes, each in the first row where it overlaps no other."""
     fig.canvas.draw()
-    renderer = fig.canvas.get_renderer()
-    placed: list[tuple[int, object]] = []
+    renderer = fig.canvas.get_renderer()  # type: ignore[attr-defined]  # the Agg canvas has one
+    placed: list[tuple[int, Bbox]] = []
     texts = []
     for name, w in sorted(((n, w) for n, w in marks.items() if w is not None and math.isfinite(w)),
                           key=lambda t: t[1]):
@@ -130,7 +138,7 @@ def _mark_labels(fig, ax, marks: Mapping[str, float]) -> list[Any]:
 
 def bode_figure(curves: Sequence[Curve], *, title: str = "", marks: Mapping[str, float] | None = None,
                 gain_unit: str = "", reference: Sequence[Curve] = (), reference_title: str = "",
-                reference_unit: str = ""):
+                reference_unit: str = "") -> Figure:
     """Gain and phase panels against w (rad/s, log), and a third panel for ``reference`` curves if any."""
     n_ax = 3 if reference else 2
     fig, axes = plt.subplots(n_ax, 1, sharex=True, figsize=(8, 8.4 if reference else 6.6),

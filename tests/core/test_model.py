@@ -158,7 +158,6 @@ def test_core_imports_without_rclpy():
             "  def find_spec(self, name, path=None, target=None):\n"
             "    if name.split('.')[0] in ('rclpy', 'rosidl_runtime_py', 'torsion_msgs', 'torsion_ros'):\n"
             "      raise ImportError('blocked ' + name)\n"
-
             "sys.meta_path.insert(0, Block())\n"
             "import torsion\n"
             "for m in pkgutil.walk_packages(torsion.__path__, 'torsion.'):\n"

@@ -78,7 +78,6 @@ def to_qos(profile: Any) -> Qos:
         get = profile.get
     else:
         def get(key: str, default: Any = None) -> Any:
-
             return getattr(profile, key, default)
     return Qos(
         _enum(QosHistory, get("history", d.history), "history"),

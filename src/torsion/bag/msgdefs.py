@@ -191,7 +191,6 @@ def header_stamp_ns(cdr: bytes | memoryview) -> int:
     sec: int
     nsec: int
     sec, nsec = struct.unpack_from(fmt, cdr, 4)
-
     return sec * 1_000_000_000 + nsec
 
 

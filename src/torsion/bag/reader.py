@@ -237,7 +237,6 @@ def field_arrays(bag: str | os.PathLike[str] | Bag, topic: str, fields: Sequence
                 s = base(msg)
                 return int(s.sec) * 1_000_000_000 + int(s.nanosec)
             getters.append(stamp_ns)
-
         else:
             getters.append(_getter(f))
     cols: list[list[Any]] = [[] for _ in fields]

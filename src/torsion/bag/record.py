@@ -91,7 +91,6 @@ class Recorder:
         self.types = types or MessageTypes()
         for msgtype in self.typed.values():
             self.types.ensure(msgtype)
-
         if not 0 <= hold_s <= order_window_s:
             raise BagError(f"hold_s ({hold_s}) must be within 0..order_window_s ({order_window_s})")
         self.hold_ns = int(hold_s * 1e9)

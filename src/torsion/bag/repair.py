@@ -140,7 +140,6 @@ def scan(path: str | os.PathLike[str], limit: int | None = None) -> ScanResult:
         if end > len(data):
             res.problem = (f"record (opcode 0x{opcode:02x}) at byte {pos} is cut off "
                            f"({len(data) - pos} of {9 + length} bytes)")
-
             break
         stream = ReadDataStream(io.BytesIO(data[pos + 9:end]))
         try:

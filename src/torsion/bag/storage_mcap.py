@@ -203,7 +203,6 @@ class McapStorage:
 
     def finish_file(self, serialized_metadata: str) -> None:
         f = self._current()
-
         f.writer.add_metadata("rosbag2", {"serialized_metadata": serialized_metadata})
         f.writer.finish()
         f.stream.close()

@@ -118,7 +118,6 @@ class BagWriter:
         self._rb.STORAGE_PLUGINS = {  # a partial of a StorageWriter class
             StoragePlugin.MCAP: partial(McapStorage, options=self._opts)}  # type: ignore[dict-item]
 
-
         if compression == "zstd":
             self._rb.set_compression(CompressionMode.STORAGE, CompressionFormat.ZSTD)
         for k, v in (custom_data or {}).items():

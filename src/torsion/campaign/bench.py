@@ -95,7 +95,6 @@ def main(argv: list[str] | None = None) -> int:
             print(f"  {w} worker(s): median {med[w]:.1f} members/min (runs {', '.join(f'{v:.1f}' for v in rates[w])}; "
                   f"start-up {statistics.median(startup[w]):.1f} s; "
                   f"workers busy {statistics.median(busy[w]):.0%} of the time)")
-
         print(f"  ratio 2/1 workers: {doc['ratio_2_over_1']:.2f}; largest relative difference of any figure: "
               f"{doc['max_rel_difference']:.3g}")
     return 0

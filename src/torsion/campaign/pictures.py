@@ -229,7 +229,6 @@ def _markdown(spec, rows, stats, maps, out: Path, wall_s, members_run, workers) 
         for name, v in s["figures"].items():
             cells = " | ".join(_fmt(v[k]) for k in ("worst", "p5", "p50", "p95")) if v else "n/a | n/a | n/a | n/a"
             L.append(f"| {name} | {v['unit'] if v else unit_of(name)} | " + cells + " |")
-
         L.append("")
     n_plants = len(spec.plants())
     L += ["## Gains stable on every plant", "", f"(of the {n_plants} plants; a gain whose members have not all "

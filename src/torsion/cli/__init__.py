@@ -30,7 +30,6 @@ COMMANDS = {
 def build_parser(argv: list[str]) -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="torsion",
                                      description="torsion bench: coupled-drive models, laws, sweeps, bags.")
-
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     sub.required = True
     wanted = [a for a in argv if not a.startswith("-")][:1]

@@ -12,7 +12,6 @@ from torsion.jsonio import dump_json, jsonable  # noqa: F401  (re-exported for t
 Subparsers: TypeAlias = "argparse._SubParsersAction[argparse.ArgumentParser]"
 
 
-
 def complex_pairs(values: Any) -> list[list[float]]:
     """Sorted list of [re, im] for complex values (by imag then real)."""
     vals = sorted(np.atleast_1d(values).astype(complex), key=lambda z: (round(z.imag, 9), z.real))

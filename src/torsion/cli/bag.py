@@ -37,7 +37,6 @@ def add_parser(sub: Subparsers) -> None:
 
 
 def _size(n: float) -> str:
-
     for unit in ("B", "KiB", "MiB", "GiB"):
         if n < 1024 or unit == "GiB":
             return f"{n:.1f} {unit}" if unit != "B" else f"{n} B"

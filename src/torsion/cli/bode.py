@@ -41,7 +41,6 @@ INPUT_OF_MODE = {0: "torque", 1: "voltage", 2: "duty"}
 _Response = Callable[[Any], Any]  # frequencies (rad/s) -> complex response
 
 
-
 def add_parser(sub: Subparsers) -> None:
     p = sub.add_parser("bode", help="recompute a Bode plot from a recorded sweep bag (no ROS needed)",
                        description=__doc__.split("\n\n")[1])
@@ -330,13 +329,11 @@ def summary_markdown(res: dict[str, Any], title: str, bag: str) -> str:
     miss = res.get("missing", {})
 
     def meas(key: str, fmt: str = "{:.3f}") -> str:
-
         v = res.get(key, math.nan)
         return fmt.format(v) if math.isfinite(v) else ("not resolved (below)" if key in miss else "n/a")
     if res["injection"] == "plant_input":
         lines.append(f"| w_ar (rad/s) | {meas('w_ar_rad_s', '{:.2f}')} "
                      f"| {f(m.get('w_ar_rad_s', math.nan), '{:.2f}')} |")
-
         lines.append(f"| w_r (rad/s) | {meas('w_r_rad_s', '{:.2f}')} | {f(m.get('w_r_rad_s', math.nan), '{:.2f}')} |")
         lines.append(f"| peak-to-dip (dB) | {meas('peak_to_dip_db')} | {f(pd.get('peak_to_dip_db', math.nan))} "
                      f"(continuous) |")

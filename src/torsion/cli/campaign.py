@@ -33,14 +33,12 @@ def add_parser(sub: Subparsers) -> None:
     p.add_argument("--through-nodes", action="store_true",
                    help="run each member through the real nodes (a composed lockstep run in its own ROS domain, "
                         "recorded as a bag): not available yet, it needs the composed-run container")
-
     p.add_argument("--dry-run", action="store_true", help="print the members planned and exit")
     p.add_argument("--json", action="store_true", help="print the summary as JSON")
     p.set_defaults(func=run)
 
 
 def _stop(signum: int, frame: object) -> None:
-
     raise KeyboardInterrupt
 
 

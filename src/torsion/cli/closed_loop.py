@@ -156,7 +156,6 @@ def _margin_lines(res: dict[str, Any]) -> list[str]:
     if len(cg) > 1 or len(cp) > 1 or (cp and not math.isfinite(res["gain_margin_db"])):
         def fmt(ts: list[tuple[float, float]]) -> str:
             return ", ".join(f"{w:.4g}: {m:+.3g}" for w, m in ts[:8]) + (" ..." if len(ts) > 8 else "")
-
         out.append(f"  crossovers: |L| = 1 at (rad/s: PM deg) {fmt(cg) or 'none'}; "
                    f"arg L = -180 deg at (rad/s: GM dB) {fmt(cp) or 'none'}")
     return out
@@ -177,5 +176,4 @@ def run(args: Namespace) -> int:
         print(f"  resonant peak {res['resonant_peak_db']:.2f} dB at {res['resonant_peak_w_rad_s']:.2f} rad/s; "
               f"TR magnitude change {res['tr_mag_change_db']:.2f} dB, "
               f"phase change {res['tr_phase_change_deg']:.2f} deg")
-
     return 0

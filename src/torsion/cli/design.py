@@ -135,7 +135,6 @@ def run(args: Namespace) -> int:
         return 0
     def fmt(v: Any) -> str:
         return ", ".join(f"{x:.6g}" for x in np.atleast_1d(v))
-
     print(f"modal design for {res['params']} ({res['units']}), gamma [{fmt(res['gamma'])}], "
           f"decay {res['decay_1_s']:g} 1/s")
     print(f"  H = [{fmt(res['H'])}]   input gain {res['input_gain']:.6g}   drive damping {res['drive_damping']:.6g}")
@@ -204,7 +203,6 @@ def run_notch(args: Namespace) -> int:
     cl = res["closed_loop"]
     print(f"{'PD' if res['kd'] else 'P'} + notch for {res['params']} ({res['mode']}, dt {res['dt_s']:g} s): "
           f"kp {res['kp']:.6g} per rad, "
-
           f"kd {res['kd']:.6g} per rad/s, notch {res['notch_w_rad_s']:.4f} rad/s +-{100 * res['notch_width']:g} %")
     print(f"  predicted: {cl['stability']}, phase margin {cl['phase_margin_deg']:.3g} deg at "
           f"{cl['phase_margin_w_rad_s']:.4g} rad/s, gain margin {cl['gain_margin_db']:.3g} dB at "

@@ -37,7 +37,6 @@ if TYPE_CHECKING:
     from torsion.fit.space import Space
 
 
-
 def add_parser(sub: Subparsers) -> None:
     import argparse
     p = sub.add_parser("fit", help="fit a two-inertia / chain model (and drive pole, delay) to a measured response",
@@ -76,7 +75,6 @@ def _fixes(items: list[str]) -> dict[str, float]:
 
 
 def prepare(args: Namespace) -> tuple[FrequencyData, Space, str, dict[str, Any]]:
-
     """Data, space, units and fixed values from the command line (errors name what is wrong)."""
     from torsion import params as params_mod
     from torsion.fit import FitError, Space, load, parse_structure

@@ -58,7 +58,6 @@ def run(args: Namespace) -> int:
         return 0
     def fmt(c: list[float]) -> str:
         return " ".join(f"{v:.6g}" for v in c)
-
     print(f"{res['params']} ({res['units']}), {res['output']} / {res['input']}")
     print(f"  num: {fmt(res['num'])}\n  den: {fmt(res['den'])}")
     print("  poles: " + ", ".join(f"{r:.6g}{i:+.6g}j" for r, i in res["poles"]))
@@ -69,6 +68,5 @@ def run(args: Namespace) -> int:
     if "w_r_rad_s" in res:
         print(f"  w_ar {res['w_ar_rad_s']:.4f} rad/s, w_r {res['w_r_rad_s']:.4f} rad/s, "
               f"gain separation {res['gain_separation_db']:.2f} dB")
-
         print(f"  peak {res['peak_db']:.2f} dB, dip {res['dip_db']:.2f} dB, peak-to-dip {res['peak_to_dip_db']:.2f} dB")
     return 0

@@ -39,7 +39,6 @@ class EncoderGeometry:
     def __post_init__(self) -> None:
         if (self.cpr <= 0 or self.quadrature not in (1, 2, 4)
                 or not (self.gear_ratio > 0 and math.isfinite(self.gear_ratio))):
-
             raise RigConfigError(f"bad encoder geometry: cpr={self.cpr!r} (> 0), quadrature={self.quadrature!r} "
                                  f"(1, 2, 4), gear_ratio={self.gear_ratio!r} (> 0)")
 
@@ -148,7 +147,6 @@ class PolyEstimator:
         # x(t) ~ c0 + c1 t + c2 t^2 around the newest sample (t = 0)
         A = np.column_stack([np.ones(n), t, t * t])
         c, *_ = np.linalg.lstsq(A, xr, rcond=None)
-
         return float(c[1]), float(2.0 * c[2])
 
 

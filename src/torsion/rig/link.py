@@ -20,7 +20,6 @@ from torsion.rig.frames import Junk
 _F = TypeVar("_F")
 
 
-
 @dataclasses.dataclass
 class LinkCounters:
     opens: int = 0
@@ -145,7 +144,6 @@ class SerialPort:
             self.counters.bad_frames += 1
 
     def read_frame(self, decode: Callable[[bytes], tuple[int, _F | Junk | None]], timeout_s: float) -> _F:
-
         """Read until ``decode`` yields a frame; junk is counted and skipped.
 
         Raises ReplyTimeout if no frame completes within ``timeout_s``, and

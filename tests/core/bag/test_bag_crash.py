@@ -112,7 +112,6 @@ def test_disk_full_on_small_tmpfs(tmp_path, types):
     try:
         r = subprocess.run(["mount", "-t", "tmpfs", "-o", "size=512k", "tmpfs", str(mnt)],
                            capture_output=True, text=True)
-
         if r.returncode != 0:
             pytest.skip(f"cannot mount a tmpfs here ({r.stderr.strip()}); the RLIMIT_FSIZE test covers disk full")
         try:

@@ -32,7 +32,6 @@ def test_members_and_units():
     s2 = campaign.loads(BASE.replace('{distribution: uniform, low: -20, high: 20, unit: "%"}',
                                      "{distribution: grid, values: [2.3e-5], unit: kg m^2}"
                                      ).replace("samples: 4\n", ""))
-
     assert campaign.members(s2)[0].plant["inertias[1]"] == pytest.approx(2.3e-5 / 0.00706155181422604, rel=1e-12)
 
 

@@ -78,7 +78,6 @@ def test_reply_golden_vectors_every_chunking(raw, kind, node, value, width, sign
         frames = feed_all(dec, chunks)
         want = [(kind, node, value, width, signed)] * 2
         assert [(f.kind, f.node, f.value, f.width, f.signed) for f in frames] == want
-
         assert dec.counters == type(dec.counters)()
 
 

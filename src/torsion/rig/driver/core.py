@@ -121,7 +121,6 @@ class RigDriver:
             return why
 
     def health(self) -> list[dict[str, Any]]:
-
         """One status per port plus the loop: name, level (0 OK, 1 WARN, 2 ERROR), message, values."""
         out = []
         with self.lock:

@@ -180,7 +180,6 @@ class EncoderCycle:
         t = 0.5 * (m[1] + ld[1])
         totals = []
         for j, (raw, tl) in enumerate((m, ld)):
-
             u = self.unwrap[j]
             last = self._last_t_accept[j]
             if u.last_raw is not None and last is not None:

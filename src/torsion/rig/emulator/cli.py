@@ -51,7 +51,6 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--dir", default="",
                    help="folder for the port links and the control socket (default: a new temp dir)")
-
     p.add_argument("--ports-json", default="", help="write the port paths to this JSON file when ready")
     p.add_argument("--trace", default="", help="write a JSON line per drive request / fault to this file")
     p.add_argument("--duration-s", type=float, default=0.0, help="exit after this long (0 = until SIGINT/SIGTERM)")

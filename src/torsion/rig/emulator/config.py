@@ -49,7 +49,6 @@ class EmulatorConfig:
             raise RigConfigError(f"emulator option 'byte3' must be one of {ad4.BYTE3_MODES}, got {self.byte3!r}")
 
     def drive_params(self) -> params_mod.DriveParams:
-
         p = params_mod.load(self.params)
         if p.motor is None:
             raise RigConfigError(f"parameter set {self.params!r} has no motor electrics; the rig needs them")

@@ -57,7 +57,6 @@ class RigEmulator:
         self.encoders = {
             "motor_encoder": Ad4Device(self.plant, 0, motor_geo, initial_count=cfg.initial_motor_count,
                                        byte3=cfg.byte3),
-
             "load_encoder": Ad4Device(self.plant, self.plant.m - 1, load_geo, initial_count=cfg.initial_load_count,
                                       byte3=cfg.byte3),
         }
@@ -163,7 +162,6 @@ class RigEmulator:
         now = self.now_s()
         self.log({"t_s": round(now, 6), "port": name, "fault": kind,
                   **{k: v for k, v in spec.items() if k not in ("fault", "port")}})
-
         if kind == "vanish":
             if port.is_open:
                 self.sel.unregister(port.master)
@@ -172,7 +170,6 @@ class RigEmulator:
             def reappear(t: float, p: PtyPort = port) -> None:
                 self._reappear(p)
             self.schedule(now + float(spec.get("for_s", 1.0)), reappear)
-
         elif kind == "power_cycle" and name == "drive":
             self.drive.power_up()          # disabled, W 0, OK/CK off
             if self.cfg.banner:
@@ -239,7 +236,6 @@ class RigEmulator:
         if self._trace and self._trace_thread:
             self._trace_stop.set()
             self._trace_thread.join(5)
-
             self._trace.close()
 
 

@@ -10,11 +10,10 @@ import time
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
+from torsion.rig.errors import RigConfigError
+
 if TYPE_CHECKING:
     import subprocess
-
-
-from torsion.rig.errors import RigConfigError
 
 
 def send_fault(control_path: str | Path, **spec: Any) -> None:

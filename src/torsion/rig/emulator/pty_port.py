@@ -35,7 +35,6 @@ class PtyPort:
                  decode: Callable[[bytes], tuple[int, Any]],
                  handle: Callable[[Any, bytes, float], bytes], cfg: EmulatorConfig, rng: random.Random,
                  log: Callable[[dict[str, Any]], None]) -> None:
-
         self.name, self.link, self.baud, self.turnaround_s = name, link, baud, turnaround_s
         self.byte_s = 10.0 / baud
         self.decoder = StreamDecoder(decode)
