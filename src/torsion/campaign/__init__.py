@@ -31,7 +31,7 @@ def members(spec: Spec) -> list[Member]:
     return out
 
 
-def table_schema(spec: Spec):
+def table_schema(spec: Spec) -> Any:  # a pyarrow.Schema
     from torsion.laws.config import LAW_KEYS
     values: dict[str, list[Any]] = {}
     for le in spec.laws:
@@ -60,7 +60,7 @@ def run(spec: Spec, out: str | Path, *, workers: int | None = None, scheduler: s
     print(f"[campaign] {spec.name}: {len(todo_all)} members ({len(done)} finished before, {len(todo)} to run), "
           f"run {run_no}, {where}", flush=True)
     t0 = time.time()
-    ex = {"workers": 0, "startup_s": 0.0, "compute_wall_s": 0.0}
+    ex: dict[str, Any] = {"workers": 0, "startup_s": 0.0, "compute_wall_s": 0.0}
     stopped = False
     try:
         if todo:

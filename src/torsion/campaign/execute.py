@@ -11,7 +11,7 @@ import os
 import sys
 import time
 from collections.abc import Callable, Iterable
-from typing import Any
+from typing import Any, TextIO
 
 from torsion.campaign.member import Member, run_member
 from torsion.errors import TorsionError
@@ -25,7 +25,7 @@ class Progress:
     """members done, failed, rate and ETA in wall seconds: a line per member, at most every
     ``every_s`` (and always the last one)."""
 
-    def __init__(self, total: int, already: int, every_s: float = 2.0, stream=sys.stderr) -> None:
+    def __init__(self, total: int, already: int, every_s: float = 2.0, stream: TextIO = sys.stderr) -> None:
         self.total, self.already, self.every_s, self.stream = total, already, every_s, stream
         self.done = self.failed = 0
         self.t0 = time.monotonic()
@@ -55,7 +55,7 @@ class Progress:
             print(self.line(), file=self.stream, flush=True)
 
 
-def client_for(workers: int | None, scheduler: str | None):
+def client_for(workers: int | None, scheduler: str | None) -> tuple[Any, Any]:
     """(client, cluster or None) for the options; the caller closes both."""
     from dask.distributed import Client, LocalCluster
     if scheduler:

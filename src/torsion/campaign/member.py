@@ -18,11 +18,14 @@ import math
 import os
 import socket
 import time
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from torsion import params as params_mod
 from torsion.campaign.columns import FIGURES
 from torsion.campaign.spec import FigureSettings, set_path
+
+if TYPE_CHECKING:
+    from torsion.params import DriveParams
 
 
 @dataclasses.dataclass(frozen=True)
@@ -57,7 +60,7 @@ def _clean(v: Any) -> Any:
     return v
 
 
-def compute(m: Member, law, p) -> dict[str, Any]:
+def compute(m: Member, law: Any, p: DriveParams) -> dict[str, Any]:
     """The figures of member ``m`` (law built, plant valid); raises on a solver error."""
     from torsion import figures as F
     fs = m.figures

@@ -18,20 +18,23 @@ import math
 import re
 from collections import Counter
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from torsion.campaign.columns import FIGURES, SUMMARY, unit_of
 
+if TYPE_CHECKING:
+    from torsion.campaign.spec import LawEntry, Spec
 
-def _unit(spec, path: str) -> str:
+
+def _unit(spec: Spec, path: str) -> str:
     from torsion.campaign.spec import _UNITS, quantity
     si, oz = _UNITS[quantity(path)]
     return oz if spec.nominal.units == "oz-in" else si
 
 
-def _gain_cols(spec, law) -> list[str]:
+def _gain_cols(spec: Spec, law: Any) -> list[str]:
     return sorted(law.gains)
 
 
@@ -40,7 +43,7 @@ def _label(combo: dict[str, Any]) -> str:
             or "gains as given")
 
 
-def _groups(spec, rows: list[dict[str, Any]]) -> list[tuple[Any, dict[str, Any], list[dict[str, Any]]]]:
+def _groups(spec: Spec, rows: list[dict[str, Any]]) -> list[tuple[Any, dict[str, Any], list[dict[str, Any]]]]:
     out = []
     for le in spec.laws:
         for combo in le.combinations():
@@ -49,7 +52,7 @@ def _groups(spec, rows: list[dict[str, Any]]) -> list[tuple[Any, dict[str, Any],
     return out
 
 
-def _stats(spec, rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
+def _stats(spec: Spec, rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
     stats = []
     for le, combo, sel in _groups(spec, rows):
         ok = [r for r in sel if r["stable"]]
@@ -72,7 +75,7 @@ def _stats(spec, rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
     return stats
 
 
-def _map(spec, le, groups, out: Path, metric: str, x: str, y: str | None) -> Path:
+def _map(spec: Spec, le: LawEntry, groups: Any, out: Path, metric: str, x: str, y: str | None) -> Path:
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
@@ -145,7 +148,8 @@ def _map(spec, le, groups, out: Path, metric: str, x: str, y: str | None) -> Pat
     return path
 
 
-def _stable_share(xs, ys, st, un, n: int = 150):
+def _stable_share(xs: np.ndarray, ys: np.ndarray, st: np.ndarray, un: np.ndarray,
+                  n: int = 150) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """The share of stable members near each point of a grid: a Gaussian-kernel average of the
     stable (1) / unstable (0) indicator on axes scaled to [0, 1], bandwidth 1.2 / sqrt(members)
     (about the members' spacing); masked farther than two bandwidths from every member. Its 0.5
@@ -162,7 +166,7 @@ def _stable_share(xs, ys, st, un, n: int = 150):
     return gx, gy, z
 
 
-def _nominal(spec, path: str) -> float:
+def _nominal(spec: Spec, path: str) -> float:
     from torsion import params as params_mod
     from torsion.campaign.spec import get_path
     v = get_path(params_mod.to_mapping(spec.nominal), path)
@@ -175,7 +179,8 @@ def _fmt(v: Any, nd: int = 3) -> str:
     return f"{v:.{nd}g}"
 
 
-def write_pictures(spec, table, out: Path, *, wall_s: float, members_run: int, workers: int) -> dict[str, Any]:
+def write_pictures(spec: Spec, table: Any, out: Path, *, wall_s: float, members_run: int,
+                   workers: int) -> dict[str, Any]:
     rows = table.to_pylist()
     stats = _stats(spec, rows)
     (out / "summary.json").write_text(json.dumps(stats, indent=2, default=float))
@@ -200,7 +205,8 @@ def write_pictures(spec, table, out: Path, *, wall_s: float, members_run: int, w
     return {"maps": [str(p) for p in maps], "report": str(out / "report.md")}
 
 
-def _markdown(spec, rows, stats, maps, out: Path, wall_s, members_run, workers) -> str:
+def _markdown(spec: Spec, rows: Any, stats: Any, maps: Any, out: Path, wall_s: float, members_run: int,
+              workers: int) -> str:
     planned = sum(len(le.combinations()) for le in spec.laws) * len(spec.plants())
     L = [f"# Campaign {spec.name}", "",
          f"Nominal plant `{spec.nominal.name}` ({spec.nominal.units}); {len(rows)} members finished of "

@@ -41,10 +41,11 @@ import re
 import zlib
 from collections.abc import Mapping
 from pathlib import Path
-from typing import Any
+from typing import Any, Literal, cast, overload
 
 import numpy as np
 import yaml
+from numpy.typing import ArrayLike
 
 from torsion import params as params_mod
 from torsion.checks import number
@@ -128,9 +129,9 @@ class Distribution:
     nominal: float | None          # the nominal set's value (base units)
     factor: float                  # spec unit -> base unit (1 for %)
 
-    def to_base(self, v: np.ndarray) -> np.ndarray:
+    def to_base(self, v: ArrayLike) -> np.ndarray:
         if self.unit == "%":
-            return self.nominal * (1.0 + np.asarray(v, float) / 100.0)
+            return cast(float, self.nominal) * (1.0 + np.asarray(v, float) / 100.0)  # % needs a nominal value
         return np.asarray(v, float) * self.factor
 
     def draw(self, seed: int, n: int) -> np.ndarray:
@@ -202,6 +203,10 @@ class Spec:
         return out
 
 
+@overload
+def _number(v: Any, key: str, *, positive: bool = False, integer: Literal[True]) -> int: ...
+@overload
+def _number(v: Any, key: str, *, positive: bool = False, integer: bool = False) -> float: ...
 def _number(v: Any, key: str, *, positive: bool = False, integer: bool = False) -> float:
     """torsion.checks.number, the core's one number check (YAML strings like 1e-3 are numbers)."""
     x = number(v, key, kind="key", error=SpecError, positive=positive)
@@ -340,8 +345,9 @@ def loads(text: str, base_dir: Path = Path(".")) -> Spec:
         raise SpecError(f"figures.open_loop: must be analytic or swept, got {f.get('open_loop')!r}")
     st = _keys(f.get("step") or {}, _STEP_KEYS, "figures.step")
     sw = _keys(doc.get("sweep") or {}, {fl.name for fl in dataclasses.fields(SweepSettings)}, "sweep")
-    sweep = SweepSettings(**{k: (_number(v, f"sweep.{k}", integer=True) if k == "measure_periods"
-                                 else _number(v, f"sweep.{k}")) for k, v in sw.items()})
+    sweep_keys: dict[str, Any] = {k: (_number(v, f"sweep.{k}", integer=True) if k == "measure_periods"
+                                      else _number(v, f"sweep.{k}")) for k, v in sw.items()}
+    sweep = SweepSettings(**sweep_keys)
     fig = FigureSettings(
         method=f.get("method", "auto"), open_loop=f.get("open_loop", "analytic"),
         points=_number(f.get("points", 25), "figures.points", positive=True, integer=True),
