@@ -170,7 +170,7 @@ def design_notch_file(params_spec: str, out: str, *, mode: str = "torque", dt_s:
     spec = str(Path(params_spec).resolve()) if Path(params_spec).is_file() else params_spec
     keys = {k: v for k, (v, _) in NODE_KEYS.items()}
     keys.update(law="notch", params=spec, kp=law.kp, kd=law.kd, notch_w_rad_s=law.w0_rad_s, notch_width=width,
-                notch_depth=depth, mode=mode, command_limit=float(command_limit))
+                notch_depth=depth, mode=mode, command_limit=float(command_limit), period_s=float(dt_s))
     path = Path(out)
     path.parent.mkdir(parents=True, exist_ok=True)
     path.write_text(yaml.safe_dump({"/**": {"ros__parameters": keys}}, sort_keys=False))
@@ -182,7 +182,7 @@ def design_notch_file(params_spec: str, out: str, *, mode: str = "torque", dt_s:
     head = (f"# torsion design notch --params {params_spec} --mode {mode} --dt-s {dt_s:g}{' --pd' if pd else ''}: "
             f"{'PD' if pd else 'P'} + notch at w0 = "
             f"{law.w0_rad_s:.4f} rad/s (+-{100 * width:g} %), {'PD' if pd else 'P'} with {phase_margin_deg:g} deg of "
-            f"phase margin asked at {'' if pd else 'up to '}{wc:.4g} rad/s.\n"
+            f"phase margin asked at {'' if pd else 'up to '}{wc:.4g} rad/s, designed at period_s {dt_s:g} s.\n"
             f"# Predicted at dt {dt_s:g} s (torsion closed-loop --controller {path.name} --dt-s {dt_s:g}): "
             f"{res['stability']}, phase margin {res['phase_margin_deg']:.3g} deg at {res['phase_margin_w_rad_s']:.4g} "
             f"rad/s, gain margin {res['gain_margin_db']:.3g} dB\n")
@@ -190,7 +190,7 @@ def design_notch_file(params_spec: str, out: str, *, mode: str = "torque", dt_s:
     return {"params": p.name, "mode": mode, "dt_s": dt_s, "crossover_rad_s": res["phase_margin_w_rad_s"],
             "phase_margin_target_deg": phase_margin_deg,
             "kp": law.kp, "kd": law.kd, "notch_w_rad_s": law.w0_rad_s, "notch_width": width, "notch_depth": depth,
-            "file": str(path), "closed_loop": res}
+            "period_s": float(dt_s), "file": str(path), "closed_loop": res}
 
 
 def run_notch(args: Namespace) -> int:

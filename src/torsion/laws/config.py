@@ -142,7 +142,7 @@ def read_node_yaml(path: str | Path) -> dict[str, Any]:
 # --- the laws ------------------------------------------------------------------------------------------
 def _notch(c: dict[str, Any], p: DriveParams) -> Law:
     w0 = c["notch_w_rad_s"] or ChainModel(p).w_r_rad_s
-    return NotchLaw(c["kp"], w0, c["notch_width"], c["notch_depth"], c["mode"], c["kd"])
+    return NotchLaw(c["kp"], w0, c["notch_width"], c["notch_depth"], c["mode"], c["kd"], c["period_s"])
 
 
 def _lowpass(c: dict[str, Any], p: DriveParams) -> Law:
@@ -175,6 +175,7 @@ register_law("notch", {
     "notch_width": (0.04, "pole damping ratio = half-width of the -3 dB band as a fraction of the centre"),
     "notch_depth": (0.0, "zero damping ratio; 0 = infinite notch, else 20 log10(depth/width) dB"),
     "mode": ("torque", "command: torque | voltage | duty (rig: PWM duty -1..1, gains then in duty per rad)"),
+    "period_s": (0.0, "design period, s; 0 = the period of each State (dt_s); the rig: its nominal cycle"),
 }, _notch)
 register_law("lowpass", {
     "kp": (0.3, "position gain, command units per rad"),

@@ -5,7 +5,9 @@
 N is the second-order notch of :func:`torsion.laws._filters.notch` centred on
 w0 (default: the plant's w_r) with width +-4 %: the pole damping ratio is
 0.04, so the -3 dB band is w0 (1 -+ 0.04) to first order. Tustin prewarped
-at w0, redesigned for each period it is stepped at.
+at w0, redesigned for each period it is stepped at, or designed once at
+``period_s`` when that is set (a host whose sample time jitters, the rig: a
+stall must not move the design, let alone put Nyquist below the notch).
 """
 from __future__ import annotations
 
@@ -20,7 +22,7 @@ class NotchLaw(LinearLaw):
     name = "notch"
 
     def __init__(self, kp: float, w0_rad_s: float, width: float = 0.04, depth: float = 0.0,
-                 mode: str = "torque", kd: float = 0.0) -> None:
+                 mode: str = "torque", kd: float = 0.0, period_s: float = 0.0) -> None:
         super().__init__()
         self.kp = check_gain(kp, "kp")
         self.w0_rad_s = check_gain(w0_rad_s, "notch_w_rad_s", positive=True)
@@ -30,7 +32,12 @@ class NotchLaw(LinearLaw):
         self.kd = check_gain(kd, "kd")
         self.needs = ("reference.position", "position[0]") + (
             ("reference.velocity", "velocity[0]") if self.kd else ())
-        _filters.notch(self.w0_rad_s, self.width, self.depth, 1e-6)  # validate width/depth now
+        self.period_s = check_gain(period_s, "period_s", nonneg=True)
+        _filters.notch(self.w0_rad_s, self.width, self.depth, self.period_s or 1e-6)  # validate now
+
+    def lti(self, dt_s: float) -> LawLTI:
+        """The law at period dt_s; with ``period_s`` set, the one design at that period whatever dt_s."""
+        return super().lti(self.period_s or dt_s)
 
     def _design(self, dt_s: float) -> LawLTI:
         f = _filters.notch(self.w0_rad_s, self.width, self.depth, dt_s)
@@ -51,7 +58,8 @@ def design_notch(model, dt_s: float, *, crossover_rad_s: float, phase_margin_deg
 
         kp a + kd b = exp(j (-180 + PM) deg),   a = N P_th(w_c),  b = N P_w(w_c)
 
-    one complex equation for the two real gains. Raises LawError when no gains give the margin."""
+    one complex equation for the two real gains. The law is designed at ``dt_s`` (its ``period_s``).
+    Raises LawError when no gains give the margin."""
     w0 = float(w0_rad_s if w0_rad_s else model.modal_frequencies_rad_s()[1])
     plant = model.sampled(dt_s)
     filt = [np.atleast_2d(np.asarray(x, float)) for x in _filters.notch(w0, width, depth, dt_s)]
@@ -69,7 +77,8 @@ def design_notch(model, dt_s: float, *, crossover_rad_s: float, phase_margin_deg
         for wc in np.geomspace(crossover_rad_s, crossover_rad_s / 100, 400):
             a, _ = loop_parts(wc)
             if phase_margin_deg <= margin(a) < 180.0:
-                return NotchLaw(kp=1.0 / abs(a), w0_rad_s=w0, width=width, depth=depth, mode=model.input)
+                return NotchLaw(kp=1.0 / abs(a), w0_rad_s=w0, width=width, depth=depth, mode=model.input,
+                                period_s=dt_s)
         raise LawError(f"P + notch has {phase_margin_deg:g} deg of phase margin nowhere below {crossover_rad_s:g} rad/s "
                        f"(a torque-driven plant is a double integrator): add velocity feedback (PD)")
     a, b = loop_parts(crossover_rad_s)
@@ -78,4 +87,5 @@ def design_notch(model, dt_s: float, *, crossover_rad_s: float, phase_margin_deg
     if kp <= 0 or kd < 0:
         raise LawError(f"no PD gains give {phase_margin_deg:g} deg of phase margin at {crossover_rad_s:g} rad/s "
                        f"(kp {kp:.3g}, kd {kd:.3g}): choose another crossover")
-    return NotchLaw(kp=float(kp), w0_rad_s=w0, width=width, depth=depth, mode=model.input, kd=float(kd))
+    return NotchLaw(kp=float(kp), w0_rad_s=w0, width=width, depth=depth, mode=model.input, kd=float(kd),
+                    period_s=dt_s)

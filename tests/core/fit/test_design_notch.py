@@ -59,3 +59,27 @@ def test_impossible_design_is_one_line(tmp_path, capsys):
     err = capsys.readouterr().err
     assert rc == 2 and err.count("\n") == 1 and "add velocity feedback (PD)" in err
     assert not (tmp_path / "x.yaml").exists()
+
+
+def test_rig_design_keeps_its_period_through_a_stall(rig_set, tmp_path):
+    """The design is for the rig's nominal 7 ms cycle (``period_s`` in the config): a State whose dt_s
+    says 16 ms (a host stall; Nyquist 196 rad/s, below the 204.9 rad/s notch) steps the same filter
+    instead of redesigning it at 16 ms (which cannot hold the notch: a law error, a fault)."""
+    from torsion.errors import LawError
+    from torsion.laws.base import Measurement, Reference
+
+    out = tmp_path / "notch_fit.yaml"
+    assert main(["design", "notch", "--params", str(rig_set), "--mode", "duty", "--dt-s", "0.007", "--out", str(out)]) == 0
+    cfg = read_node_yaml(out)
+    assert cfg["period_s"] == 0.007
+    fixed, free = build_law(cfg), build_law({**cfg, "period_s": 0.0})
+    assert fixed.lti(0.016) is fixed.lti(0.007)
+
+    def run(law, dts):
+        law.reset()
+        return [law.step(Measurement(position=np.array([0.01 * i, 0.0]), velocity=np.zeros(2), acceleration=np.zeros(2)),
+                         Reference(position=0.0), dt) for i, dt in enumerate(dts)]
+    nominal, stalled = run(fixed, [0.007] * 6), run(fixed, [0.007] * 3 + [0.016] + [0.007] * 2)
+    np.testing.assert_allclose(stalled, nominal, rtol=0, atol=0)     # one design: the same samples
+    with pytest.raises(LawError, match="Nyquist|notch"):
+        run(free, [0.007] * 3 + [0.016])

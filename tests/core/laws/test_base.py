@@ -98,7 +98,7 @@ def test_p_arithmetic():
 #: as the float literal YAML 1.1 reads as a string)
 WHOLE = {
     "p": {"law": "p", "kp": 1, "kd": 0},
-    "notch": {"law": "notch", "kp": 1, "kd": 0, "notch_w_rad_s": 400, "notch_width": "4e-2", "notch_depth": 0},
+    "notch": {"law": "notch", "kp": 1, "kd": 0, "notch_w_rad_s": 400, "notch_width": "4e-2", "notch_depth": 0, "period_s": "1e-3"},
     "lowpass": {"law": "lowpass", "kp": 1, "kd": 0, "cutoff_w_rad_s": 200},
     "re": {"law": "re", "velocity_gain": 20, "current_gain": 0, "input_gain": 200, "kp": 0},
     "re_digital": {"law": "re_digital", "period_s": 0, "delay_s": 0, "velocity_gain": 20, "current_gain": 0,
