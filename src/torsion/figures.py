@@ -30,12 +30,21 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from typing import Any, Callable
+from collections.abc import Callable, Iterable
+from typing import TYPE_CHECKING, Any, TypeGuard
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from torsion.model import ChainModel
 from torsion.params import DriveParams
+
+if TYPE_CHECKING:
+    from torsion.fr import SweepPlan, SweepResult
+    from torsion.laws.base import Law, LinearLaw
+
+#: a closed-loop response: w (rad/s) -> complex
+Response = Callable[..., Any]
 
 #: Open-loop sweeps: the weak PD loop's sample period, s (the hold's droop at 10 w_r stays
 #: < 0.01 dB for every Table 3 ratio).
@@ -64,7 +73,7 @@ class SweepSettings:
 #: (rad), settling to 1e-5 for at most 15 s (SMC's load mode rings with 2 J_L / B_c ~ 1.3 s).
 #: ``refine_tol``/``cluster``: the closed-loop refinement of :func:`tr_figures` (relative bracket
 #: width; base-grid points within +-7 % of each of w_ar and w_r).
-SWEEP_DEFAULTS = {
+SWEEP_DEFAULTS: dict[str, dict[str, Any]] = {
     "linear": {"amplitude": 0.01, "settle_s": None, "settle_periods": 4.0, "measure_periods": 2,
                "max_settle_s": 1e9, "output_limit": 0.0, "settle_tol": 1e-5, "refine_tol": 2e-5, "cluster": 20},
     "nonlinear": {"amplitude": 0.01, "settle_s": 0.02, "settle_periods": 2.0, "measure_periods": 3,
@@ -73,12 +82,12 @@ SWEEP_DEFAULTS = {
 }
 
 
-def is_linear(law) -> bool:
+def is_linear(law: Law) -> TypeGuard[LinearLaw]:
     from torsion.laws.base import LinearLaw
     return isinstance(law, LinearLaw)
 
 
-def sweep_defaults(law, settings: SweepSettings | None = None) -> dict[str, Any]:
+def sweep_defaults(law: Law, settings: SweepSettings | None = None) -> dict[str, Any]:
     """The plan fields for ``law``: its kind's defaults overridden by ``settings``."""
     out = dict(SWEEP_DEFAULTS["linear" if is_linear(law) else "nonlinear"])
     for k, v in dataclasses.asdict(settings or SweepSettings()).items():
@@ -88,7 +97,7 @@ def sweep_defaults(law, settings: SweepSettings | None = None) -> dict[str, Any]
 
 
 # --- responses ------------------------------------------------------------------------------
-def _measured(result) -> np.ndarray:
+def _measured(result: SweepResult) -> np.ndarray:
     return np.array([p.estimate.response for p in sorted(result.points, key=lambda r: r.w_rad_s)])
 
 
@@ -98,12 +107,12 @@ class Measured:
     counts the measured ones; ``refine_tol`` and ``cluster`` say how :func:`tr_figures` refines
     this response (0: no refinement)."""
 
-    def __init__(self, sweep_fn: Callable, refine_tol: float = 0.0, cluster: int = 40) -> None:
+    def __init__(self, sweep_fn: Callable[..., Any], refine_tol: float = 0.0, cluster: int = 40) -> None:
         self.sweep_fn, self.sweeps, self.points = sweep_fn, 0, 0
         self.refine_tol, self.cluster = refine_tol, cluster
         self.values: dict[float, complex] = {}
 
-    def __call__(self, w, snap_tol: float = 0.0) -> np.ndarray:
+    def __call__(self, w: ArrayLike, snap_tol: float = 0.0) -> np.ndarray:
         """``snap_tol``: relative frequency snap of the new points (0: the plan's default, the best
         of a few period counts; the refinement asks for tighter)."""
         w = np.atleast_1d(np.asarray(w, float))
@@ -131,13 +140,13 @@ class SweepAborted(RuntimeError):
     """A stepped-sine sweep stopped by a guard (divergence, output or command limit)."""
 
 
-def _plan(dt_s: float, freqs, amplitude: float, **kw):
+def _plan(dt_s: float, freqs: Iterable[float], amplitude: float, **kw: Any) -> SweepPlan:
     from torsion.fr import SweepPlan
     return SweepPlan(dt_s=dt_s, frequencies_rad_s=tuple(float(w) for w in freqs), amplitude=amplitude,
                      refine=False, **kw)
 
 
-def settle_free_s(loop, dt_s: float) -> float:
+def settle_free_s(loop: Any, dt_s: float) -> float:
     """Settling of a closed-form sweep: 10 time constants of the loop's slowest decaying mode (an
     integrator, |z| = 1, excluded: it only offsets the output). Free in closed form; the transient
     left is e^-10 (< 0.001 dB), so the adaptive check confirms it at once instead of scanning
@@ -149,7 +158,8 @@ def settle_free_s(loop, dt_s: float) -> float:
     return float(min(10.0 * dt_s / -math.log(float(mag.max())), 1e4))
 
 
-def swept_sweeper(params: DriveParams, law, dt_s: float, settings: SweepSettings | None = None) -> Callable:
+def swept_sweeper(params: DriveParams, law: Law, dt_s: float,
+                  settings: SweepSettings | None = None) -> Callable[..., Any]:
     """fn(w) -> SweepResult: the closed loop r -> th_a of ``law`` on ``params`` swept at w.
 
     Linear laws: the exact closed-form sampled simulation (torsion.fr.blocksim), injection at
@@ -160,7 +170,7 @@ def swept_sweeper(params: DriveParams, law, dt_s: float, settings: SweepSettings
     if is_linear(law):
         from torsion.fr.blocksim import reference_loop, sweep_linear
 
-        def fn(w, snap_tol=0.0):
+        def fn(w: Iterable[float], snap_tol: float = 0.0) -> SweepResult:
             loop = reference_loop(model, law, dt_s)
             settle = settle_free_s(loop, dt_s) if s["settle_s"] is None else s["settle_s"]
             return sweep_linear(loop, _plan(dt_s, w, s["amplitude"], measure_periods=s["measure_periods"],
@@ -170,46 +180,46 @@ def swept_sweeper(params: DriveParams, law, dt_s: float, settings: SweepSettings
         return fn
     from torsion.fr.simulate import simulate_sweep
 
-    def fn_nl(w, snap_tol=0.0):
+    def fn_nl(w: Iterable[float], snap_tol: float = 0.0) -> SweepResult:
         res, _ = simulate_sweep(model, nonlinear_plan(dt_s, w, s, snap_tol), controller=law)
         return res
     return fn_nl
 
 
-def nonlinear_plan(dt_s: float, w, s: dict[str, Any], snap_tol: float = 0.0):
+def nonlinear_plan(dt_s: float, w: Iterable[float], s: dict[str, Any], snap_tol: float = 0.0) -> SweepPlan:
     """The reference sweep plan of a law simulated sample by sample (``s``: :func:`sweep_defaults`)."""
     return _plan(dt_s, w, s["amplitude"], injection="reference", settle_periods=s["settle_periods"],
                  settle_s=s["settle_s"], measure_periods=s["measure_periods"], max_settle_s=s["max_settle_s"],
                  output_limit=s["output_limit"], settle_tol=s["settle_tol"], snap_tol=snap_tol)
 
 
-def swept_response(params: DriveParams, law, dt_s: float, settings: SweepSettings | None = None) -> Measured:
+def swept_response(params: DriveParams, law: Law, dt_s: float, settings: SweepSettings | None = None) -> Measured:
     s = sweep_defaults(law, settings)
     return Measured(swept_sweeper(params, law, dt_s, settings), s["refine_tol"], s["cluster"])
 
 
-def analytic_response(params: DriveParams, law, dt_s: float) -> Callable:
+def analytic_response(params: DriveParams, law: LinearLaw, dt_s: float) -> Callable[..., Any]:
     """Exact sampled closed-loop response r -> th_a (linear laws): torsion.laws.closed_loop."""
     from torsion.laws.closed_loop import sampled_loop
     return sampled_loop(ChainModel(params, law.mode), law, dt_s).response
 
 
 # --- open loop ------------------------------------------------------------------------------
-def open_loop_sweeper(params: DriveParams):
+def open_loop_sweeper(params: DriveParams) -> tuple[ChainModel, Any, Callable[..., SweepResult]]:
     """(torque model, weak loop, fn(w) -> SweepResult) of the plant's open loop th_a/T."""
     from torsion.fr import gains_for
     from torsion.fr.blocksim import open_loop_with_weak_loop, sweep_linear
     model = ChainModel(params, "torque")
     loop = gains_for(params, 0.05 * model.w_ar_rad_s)
 
-    def fn(w, snap_tol=0.0):
+    def fn(w: Iterable[float], snap_tol: float = 0.0) -> SweepResult:
         ll = open_loop_with_weak_loop(model, OL_DT_S, loop)
         return sweep_linear(ll, _plan(OL_DT_S, w, 0.05, settle_s=max(3.0, 100.0 / (0.05 * model.w_ar_rad_s)),
                                       max_settle_s=1e9, snap_tol=snap_tol))
     return model, loop, fn
 
 
-def locate_open_loop(params: DriveParams, ppd: float = 0.0) -> dict:
+def locate_open_loop(params: DriveParams, ppd: float = 0.0) -> dict[str, Any]:
     """Refined open-loop sweep around TR: located w_ar, w_r and peak-to-dip. The grid puts about
     8 points between w_ar and w_r (however close they are) so that each extremum is bracketed."""
     from torsion.fr import SweepPlan
@@ -250,7 +260,7 @@ def open_loop_figures(params: DriveParams, method: str = "swept") -> dict[str, f
 
 
 # --- closed loop ----------------------------------------------------------------------------
-def tr_metrics(response, war: float, wr: float, points: int) -> dict:
+def tr_metrics(response: Response, war: float, wr: float, points: int) -> dict[str, Any]:
     """TR figures on ``points`` log-spaced band frequencies plus 40 within +-7 % of each of w_ar and
     w_r (the open-loop ones, located by refinement): with a heavy load the closed-loop TR feature
     is a narrow peak/dip pair at w_ar that an evenly spaced sparse sweep steps over (at J_L:J_a =
@@ -261,7 +271,7 @@ def tr_metrics(response, war: float, wr: float, points: int) -> dict:
     return resonance_metrics(response, war, wr, w_rad_s=w)
 
 
-def tr_figures(response, ol: dict, points: int) -> dict[str, Any]:
+def tr_figures(response: Response, ol: dict[str, Any], points: int) -> dict[str, Any]:
     """Closed-loop TR figures of ``response`` (a callable w -> complex) in the band of ``ol``
     (:func:`open_loop_figures`), under the report's names. A :class:`Measured` response with a
     ``refine_tol`` is refined on its measured extrema (:func:`refined_metrics`)."""
@@ -286,7 +296,7 @@ def detrended(w: np.ndarray, g: np.ndarray, lo: float, hi: float, g_lo: complex,
     return db - (db_lo + (db_hi - db_lo) * x), ph[1:-1] - (ph[0] + (ph[-1] - ph[0]) * x)
 
 
-def refined_metrics(meas: Measured, war: float, wr: float, points: int) -> dict:
+def refined_metrics(meas: Measured, war: float, wr: float, points: int) -> dict[str, Any]:
     """TR figures of a measured closed loop that stop depending on the grid.
 
     Base grid: ``points`` log-spaced over the band [w_ar/2, 2 w_r] plus ``meas.cluster`` within
@@ -329,7 +339,7 @@ def refined_metrics(meas: Measured, war: float, wr: float, points: int) -> dict:
     return m
 
 
-def exact_tr_figures(response, war: float, wr: float, points: int = 20001) -> dict[str, float]:
+def exact_tr_figures(response: Response, war: float, wr: float, points: int = 20001) -> dict[str, float]:
     """The TR magnitude and phase changes of an analytic response, exactly: a dense log grid, then
     each extremum polished by bounded scalar minimization (scipy) between its grid neighbours."""
     import scipy.optimize
@@ -344,10 +354,10 @@ def exact_tr_figures(response, war: float, wr: float, points: int = 20001) -> di
         gx = complex(response(np.array([wx]))[0])
         xx = (math.log10(wx) - math.log10(lo)) / span
         if which == 0:
-            return 20 * math.log10(abs(gx)) - (db[0] + (db[-1] - db[0]) * xx)
+            return float(20 * math.log10(abs(gx)) - (db[0] + (db[-1] - db[0]) * xx))
         p = math.degrees(np.angle(gx))
         p += 360.0 * round((float(np.interp(math.log10(wx), np.log10(w), ph)) - p) / 360.0)
-        return p - (ph[0] + (ph[-1] - ph[0]) * xx)
+        return float(p - (ph[0] + (ph[-1] - ph[0]) * xx))
 
     x = (np.log10(w) - math.log10(lo)) / span
     out = {}
@@ -358,7 +368,8 @@ def exact_tr_figures(response, war: float, wr: float, points: int = 20001) -> di
             i = int(np.argmax(sgn * arr))
             best = sgn * arr[i]
             if 0 < i < w.size - 1:
-                r = scipy.optimize.minimize_scalar(lambda wx: -sgn * q(wx, which), bounds=(w[i - 1], w[i + 1]),
+                r = scipy.optimize.minimize_scalar(lambda wx, sgn=sgn, which=which: -sgn * q(wx, which),
+                                                   bounds=(w[i - 1], w[i + 1]),
                                                    method="bounded", options={"xatol": 1e-9 * w[i]})
                 best = max(best, -float(r.fun))
             ext.append(sgn * best)
@@ -366,7 +377,7 @@ def exact_tr_figures(response, war: float, wr: float, points: int = 20001) -> di
     return out
 
 
-def stability_figures(params: DriveParams, law, dt_s: float) -> dict[str, Any]:
+def stability_figures(params: DriveParams, law: LinearLaw, dt_s: float) -> dict[str, Any]:
     """Poles and margins of the sampled loop of a linear law (torsion.laws.closed_loop)."""
     from torsion.laws.closed_loop import sampled_loop
     loop = sampled_loop(ChainModel(params, law.mode), law, dt_s)
@@ -375,7 +386,7 @@ def stability_figures(params: DriveParams, law, dt_s: float) -> dict[str, Any]:
             "rightmost_pole_re_1_s": float(np.max(ps.real)), **loop.margins()}
 
 
-def _step_linear(params: DriveParams, law, dt_s: float, amplitude: float, output: str,
+def _step_linear(params: DriveParams, law: LinearLaw, dt_s: float, amplitude: float, output: str,
                  max_duration_s: float, head: int = 20000) -> dict[str, np.ndarray]:
     """Exact samples of the sampled loop's step response: every sample for the first ``head``,
     then every s-th (x_{k+s} = A^s x_k + sum_{i<s} A^i B r, one augmented matrix power)."""
@@ -418,7 +429,7 @@ def _step_linear(params: DriveParams, law, dt_s: float, amplitude: float, output
     return {"t_s": kk * dt_s, "y": X @ cy, "u": X @ cu + du * amplitude}
 
 
-def step_figures(params: DriveParams, law, dt_s: float, *, amplitude: float = 0.1, rate_loop: bool = False,
+def step_figures(params: DriveParams, law: Law, dt_s: float, *, amplitude: float = 0.1, rate_loop: bool = False,
                  duration_s: float = 1.0, max_duration_s: float = 30.0) -> dict[str, Any]:
     """Step-response figures (module docstring). ``rate_loop``: the loop integrates (a sampled pole
     at z = 1, e.g. RE's rate loop driven by reference.position): th_a' settles, not th_a. Linear
