@@ -33,12 +33,14 @@ from __future__ import annotations
 
 import math
 import time
+from argparse import Namespace
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
-from torsion.cli._common import dump_json
-from torsion.figures import Measured, tr_metrics as metrics  # noqa: F401  (the report's names for them)
+from torsion.cli._common import Subparsers, dump_json
+from torsion.figures import Measured  # noqa: F401  (the report's names for them)
 
 #: Table 3 (RE): J_L:J_a -> TR mag dB, TR phase deg, closed-loop dB sep, open-loop dB sep, w_ar, w_r
 TABLE3 = {100: (12.53, 82.1, 0.0, 40.1, 15.5, 155.4), 10: (2.5, 18.2, 0.4, 20.8, 48.9, 162.2),
@@ -58,7 +60,7 @@ SMC_DT_S = 1e-4
 SMC_SUBSTEPS = 4
 
 
-def add_parser(sub) -> None:
+def add_parser(sub: Subparsers) -> None:
     p = sub.add_parser("report", help="rebuild the thesis' tables and figures from measured sweeps",
                        description=__doc__.split("\n\n")[1])
     p.add_argument("what", choices=["thesis"], help="which report")
@@ -81,7 +83,7 @@ def open_loop_sweeper(jl: float):
     return sweeper(_params(jl))
 
 
-def locate_open_loop(jl: float, ppd: float = 0.0) -> dict:
+def locate_open_loop(jl: float, ppd: float = 0.0) -> dict[str, Any]:
     from torsion.figures import locate_open_loop as locate
     return locate(_params(jl), ppd)
 
@@ -149,21 +151,21 @@ def _measured(fn, law) -> Measured:
     return Measured(fn, s["refine_tol"], s["cluster"])
 
 
-def _column(m: dict, ol: dict) -> dict:
+def _column(m: dict[str, Any], ol: dict[str, Any]) -> dict[str, Any]:
     return {"tr_mag_change_db": m["tr_mag_change_db"], "tr_phase_change_deg": m["tr_phase_change_deg"],
             "closed_loop_db_separation_db": m["closed_loop_db_separation_db"],
             "open_loop_db_separation_db": ol["open_loop_db_separation_db"],
             "w_ar_rad_s": ol["w_ar_rad_s"], "w_r_rad_s": ol["w_r_rad_s"]}
 
 
-def _open_loop(jl: float, ol_cache: dict) -> dict:
+def _open_loop(jl: float, ol_cache: dict[str, Any]) -> dict[str, Any]:
     from torsion.figures import open_loop_figures
     if jl not in ol_cache:
         ol_cache[jl] = open_loop_figures(_params(jl), "swept")
     return ol_cache[jl]
 
 
-def re_row(ratio: float, points: int, ol_cache: dict) -> dict:
+def re_row(ratio: float, points: int, ol_cache: dict[str, Any]) -> dict[str, Any]:
     """Table 3 row: the continuous RE swept (``measured``: torsion.figures, the same computation as
     a ``torsion campaign`` member, campaigns/table3.yaml), its exact figures (``analytic``) and the
     digital RE at 1e-4 s (``digital``, with ``stable``)."""
@@ -192,7 +194,7 @@ def re_row(ratio: float, points: int, ol_cache: dict) -> dict:
             "refined_points": m["refined_points"]}
 
 
-def smc_row(ratio: float, points: int, ol_cache: dict) -> dict:
+def smc_row(ratio: float, points: int, ol_cache: dict[str, Any]) -> dict[str, Any]:
     """Table 4 row: the thesis' figures, Eq. 56 as written in continuous time (``continuous``,
     with the halving check of its event grid, ``continuous_check``) and the bench's sampled law
     (``sampled``), same plan, band and definitions."""
@@ -236,12 +238,12 @@ def smc_row(ratio: float, points: int, ol_cache: dict) -> dict:
             "difference": {c: cont[c] - thesis[c] for c in COLUMNS}}
 
 
-def row(ratio: float, kind: str, points: int, ol_cache: dict) -> dict:
+def row(ratio: float, kind: str, points: int, ol_cache: dict[str, Any]) -> dict[str, Any]:
     """One Table 3 (kind re) or Table 4 (kind smc) row (:func:`re_row`, :func:`smc_row`)."""
     return re_row(ratio, points, ol_cache) if kind == "re" else smc_row(ratio, points, ol_cache)
 
 
-def apparent_inertia(p) -> dict:
+def apparent_inertia(p) -> dict[str, Any]:
     """J_app(w) = J_a + J_L / (1 - (w/w_ar)^2) (the chain seen from the actuator, damping
     neglected) against the SMC's bounds [J_a, J_a + J_L], over the band [w_ar/2, 2 w_r]: the
     fraction of the band (in log w) where it is outside the bounds."""
@@ -256,7 +258,7 @@ def apparent_inertia(p) -> dict:
 
 
 # --- figures -------------------------------------------------------------------------
-def figure6(out: Path) -> dict:
+def figure6(out: Path) -> dict[str, Any]:
     from torsion.fr import SweepPlan, gains_for
     from torsion.fr.compare import model_response
     from torsion.fr.simulate import simulate_sweep
@@ -281,7 +283,7 @@ def figure6(out: Path) -> dict:
 
 
 
-def figure_closed(out: Path, name: str, title: str, curves, ol_result, summary: dict | None) -> dict:
+def figure_closed(out: Path, name: str, title: str, curves, ol_result, summary: dict[str, Any] | None) -> dict[str, Any]:
     """Closed loop(s) r -> th_a measured at 20..1000 rad/s (denser around TR) beside the measured open
     loop; ``curves`` = [(label, sweeper)], the first one's band ranges reported; ``summary``: the
     table row's figures for lofaro2008 (same definitions)."""
@@ -306,12 +308,12 @@ def figure_closed(out: Path, name: str, title: str, curves, ol_result, summary: 
     return res
 
 
-def run(args) -> int:
+def run(args: Namespace) -> int:
     t0 = time.time()
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     ratios = [float(r) for r in args.ratios.split(",") if r.strip()] or list(TABLE3)
-    ol_cache: dict = {}
+    ol_cache: dict[str, Any] = {}
     print("[report] Figure 6 (open loop stepped sine, per-sample lockstep simulation)", flush=True)
     f6 = figure6(out)
     doc = {"method": __doc__.split("\n\n")[1].replace("\n", " "), "figure6": f6}

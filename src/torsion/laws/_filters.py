@@ -59,7 +59,8 @@ def butterworth_lowpass(wc_rad_s: float, order: int, dt_s: float) -> Filter:
     if int(order) != order or order < 1:
         raise LawError(f"low-pass order must be a positive integer, got {order!r}")
     z, p, k = scipy.signal.butter(int(order), wc_rad_s / (2 * math.pi), btype="low", output="zpk", fs=1.0 / dt_s)
-    sos = scipy.signal.zpk2sos(z, p, k, pairing="minimal")      # no padding poles at z = 0
+    # no padding poles at z = 0 (the ignore: scipy-stubs types the poles real; butter's are complex)
+    sos = scipy.signal.zpk2sos(z, p, k, pairing="minimal")  # type: ignore[arg-type]
     first = (sos[:, 0] == 0.0) & (sos[:, 3] == 0.0)               # a first-order section, as (b1 z + b2) / (z + a2)
     sos[first] = np.column_stack([sos[first][:, [1, 2]], np.zeros(first.sum()), sos[first][:, [4, 5]],
                                   np.zeros(first.sum())])
@@ -67,7 +68,7 @@ def butterworth_lowpass(wc_rad_s: float, order: int, dt_s: float) -> Filter:
     dc = sos[:, :3].sum(axis=1) / sos[:, 3:].sum(axis=1)
     sos[:, :3] /= dc[:, None]        # unity DC gain per section: no 1e7 gains between sections at small wc dt
     A, B, C, D = np.zeros((0, 0)), np.zeros((0, 1)), np.zeros((1, 0)), np.full((1, 1), float(np.prod(dc)))
-    for (b0, b1, b2, a0, a1, a2) in sos:
+    for (b0, b1, b2, _a0, a1, a2) in sos:
         # (b0 + b1 z^-1 + b2 z^-2) / (1 + a1 z^-1 + a2 z^-2) in controllable canonical form
         # (written out: scipy.signal.tf2ss strips a numerator whose coefficients are ~1e-13,
         # which these are at microsecond periods)

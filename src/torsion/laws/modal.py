@@ -23,7 +23,7 @@ is (its own damping, coupler damping included), not from the gains.
 from __future__ import annotations
 
 import dataclasses
-from typing import Sequence
+from collections.abc import Sequence
 
 import numpy as np
 
@@ -45,7 +45,7 @@ class ModalDesign:
     target_eigenvalues: np.ndarray       # roots of s^2 + 2 D s - gamma_j
     closed_loop_eigenvalues: np.ndarray  # eig of the actual closed-loop matrix
 
-    def law(self) -> "ModalLaw":
+    def law(self) -> ModalLaw:
         return ModalLaw(self.H, self.input_gain, self.drive_damping)
 
 
@@ -108,7 +108,7 @@ class ModalLaw(LinearLaw):
     name = "modal"
     mode = "torque"
 
-    def __init__(self, H: Sequence[float], input_gain: float, drive_damping: float = 0.0) -> None:
+    def __init__(self, H: Sequence[float] | np.ndarray, input_gain: float, drive_damping: float = 0.0) -> None:
         super().__init__()
         self.H = np.asarray([check_gain(h, f"H[{i}]") for i, h in enumerate(H)], float)
         if self.H.size < 2:

@@ -47,9 +47,11 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from typing import Any, cast
 
 import control
 import numpy as np
+from numpy.typing import ArrayLike
 
 from torsion import params as params_mod
 from torsion.errors import LawError
@@ -57,7 +59,7 @@ from torsion.laws.base import LawLTI, LinearLaw, check_dt, check_gain, check_mod
 from torsion.laws.observer import CurrentEstimator, kalman_estimator
 from torsion.laws.re import RELaw
 from torsion.model import ChainModel
-from torsion.params import DriveParams
+from torsion.params import DriveParams, Motor
 
 #: a continuous pole p is matched as exp(p T) while |p| T <= REACH_RAD
 REACH_RAD = 1.0
@@ -74,7 +76,7 @@ class Design:
     dt_s: float
     delay_s: float
     model: ChainModel              # design model (input voltage or duty, drive lag if any)
-    plant: tuple                   # (A, B, n_x) on xi
+    plant: tuple[Any, ...]                   # (A, B, n_x) on xi
     K: np.ndarray                  # gains on xi
     N: float                       # input gain, command units per unit v_in
     reference_poles_s: np.ndarray  # continuous RE loop poles (rigid body dropped), 1/s
@@ -84,11 +86,13 @@ class Design:
     @property
     def A_cl(self) -> np.ndarray:
         A, B, _ = self.plant
-        return A - B @ self.K[None, :]
+        a_cl: np.ndarray = A - B @ self.K[None, :]
+        return a_cl
 
     @property
     def poles_z(self) -> np.ndarray:
-        return np.linalg.eigvals(self.A_cl)
+        z: np.ndarray = np.linalg.eigvals(self.A_cl)
+        return z
 
     @property
     def stable(self) -> bool:
@@ -96,7 +100,7 @@ class Design:
         z = np.sort(np.abs(self.poles_z))[::-1]
         return bool(abs(z[0] - 1.0) < 1e-9 and z[1] < 1.0 - 1e-12)
 
-    def response(self, w_rad_s, output: str = "position[0]") -> np.ndarray:
+    def response(self, w_rad_s: ArrayLike, output: str = "position[0]") -> np.ndarray:
         """Sampled closed loop v_in -> output at z = exp(j w T) (the design's own prediction)."""
         i = self.model.output_index(output)
         A, B = self.A_cl, self.plant[1][:, 0] * self.N
@@ -139,7 +143,8 @@ def reference_loop_poles(params: DriveParams, velocity_gain: float = 20.0, curre
 
 
 def _voltage_model(params: DriveParams) -> ChainModel:
-    return ChainModel(params.with_motor(dataclasses.replace(params.motor, drive_pole_rad_s=None)), "voltage")
+    motor = cast(Motor, params.motor)  # the voltage model needs the motor electrics
+    return ChainModel(params.with_motor(dataclasses.replace(motor, drive_pole_rad_s=None)), "voltage")
 
 
 def _damped(p: np.ndarray, zeta: float) -> np.ndarray:
@@ -230,7 +235,7 @@ class REDigitalLaw(LinearLaw):
                            f"got {len(self.resolution)}")
         self.noise = (check_gain(observer_input_noise, "observer_input_noise", nonneg=True),
                       check_gain(observer_torque_noise, "observer_torque_noise", nonneg=True))
-        self.has_drive_lag = p.motor.drive_pole_rad_s is not None
+        self.has_drive_lag = cast(Motor, p.motor).drive_pole_rad_s is not None  # RE needs the motor
         if self.has_drive_lag and observer == "off":
             raise LawError("digital RE with a drive lag pole needs the observer (the lag's state is not measured): "
                            "set observer to auto or on")

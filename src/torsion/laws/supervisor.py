@@ -12,8 +12,8 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from typing import Any, Mapping, Sequence
-
+from collections.abc import Mapping, Sequence
+from typing import Any
 
 from torsion.errors import TorsionError
 from torsion.laws.base import Measurement, Reference
@@ -50,7 +50,7 @@ class Supervisor:
         self.reason = ""
         self.ref = Reference()
         self.ref_index = -1
-        self.pending: tuple | None = None
+        self.pending: tuple[Any, ...] | None = None
         self.steps = self.saturated = 0
         self.last_command = 0.0
         self.error = 0.0
