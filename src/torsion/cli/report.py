@@ -34,13 +34,24 @@ from __future__ import annotations
 import math
 import time
 from argparse import Namespace
+from collections.abc import Callable, Iterable
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any, cast
 
 import numpy as np
 
 from torsion.cli._common import Subparsers, dump_json
 from torsion.figures import Measured  # noqa: F401  (the report's names for them)
+
+if TYPE_CHECKING:
+    from torsion.fr import SweepResult
+    from torsion.fr.refine import Extremum
+    from torsion.laws.base import Law
+    from torsion.laws.re import RELaw
+    from torsion.laws.re_digital import REDigitalLaw
+    from torsion.laws.smc import SMCLaw
+    from torsion.model import ChainModel
+    from torsion.params import DriveParams
 
 #: Table 3 (RE): J_L:J_a -> TR mag dB, TR phase deg, closed-loop dB sep, open-loop dB sep, w_ar, w_r
 TABLE3 = {100: (12.53, 82.1, 0.0, 40.1, 15.5, 155.4), 10: (2.5, 18.2, 0.4, 20.8, 48.9, 162.2),
@@ -73,12 +84,12 @@ def add_parser(sub: Subparsers) -> None:
 
 
 # --- measured responses (the computation is torsion.figures', shared with torsion campaign) ----
-def _params(jl: float):
+def _params(jl: float) -> DriveParams:
     from torsion.params import load
     return load(f"lofaro2008-jl{jl:g}")
 
 
-def open_loop_sweeper(jl: float):
+def open_loop_sweeper(jl: float) -> tuple[ChainModel, Any, Callable[..., SweepResult]]:
     from torsion.figures import open_loop_sweeper as sweeper
     return sweeper(_params(jl))
 
@@ -88,41 +99,41 @@ def locate_open_loop(jl: float, ppd: float = 0.0) -> dict[str, Any]:
     return locate(_params(jl), ppd)
 
 
-def re_law():
+def re_law() -> RELaw:
     from torsion.laws.re import RELaw
     return RELaw()
 
 
-def re_digital_law(jl: float):
+def re_digital_law(jl: float) -> REDigitalLaw:
     from torsion.laws.re_digital import REDigitalLaw
     return REDigitalLaw(_params(jl), observer="off")
 
 
-def smc_law(jl: float):
+def smc_law(jl: float) -> SMCLaw:
     from torsion.laws.smc import SMCLaw
     p = _params(jl)
     return SMCLaw(j_min=p.inertias[0], j_max=sum(p.inertias), eta=0.3, lam=30000.0)
 
 
-def re_sweeper(jl: float):
+def re_sweeper(jl: float) -> Callable[..., Any]:
     """The continuous RE (torsion.laws.re) sampled at RE_DT_S (closed form)."""
     from torsion.figures import swept_sweeper
     return swept_sweeper(_params(jl), re_law(), RE_DT_S)
 
 
-def re_digital_sweeper(jl: float):
+def re_digital_sweeper(jl: float) -> Callable[..., Any]:
     """The digital RE (torsion.laws.re_digital) designed for and run at RE_DIGITAL_DT_S (closed form)."""
     from torsion.figures import swept_sweeper
     return swept_sweeper(_params(jl), re_digital_law(jl), RE_DIGITAL_DT_S)
 
 
-def smc_sweeper(jl: float):
+def smc_sweeper(jl: float) -> Callable[..., Any]:
     """The bench's sampled SMC law (torsion.laws.smc) at SMC_DT_S, sample by sample."""
     from torsion.figures import swept_sweeper
     return swept_sweeper(_params(jl), smc_law(jl), SMC_DT_S)
 
 
-def smc_continuous_sweeper(jl: float, substeps: int = SMC_SUBSTEPS):
+def smc_continuous_sweeper(jl: float, substeps: int = SMC_SUBSTEPS) -> Callable[..., Any]:
     """Eq. 56 as written, continuous time, exact between event-located switches
     (torsion.laws.smc_continuous), observed at the SMC_DT_S samples of the same plan as the
     sampled law's (torsion.figures' nonlinear defaults). ``fn.stats``: simulated time, time
@@ -135,17 +146,18 @@ def smc_continuous_sweeper(jl: float, substeps: int = SMC_SUBSTEPS):
     s = sweep_defaults(law)
     stats = {"time_s": 0.0, "slide_s": 0.0, "events": 0}
 
-    def fn(w, snap_tol=0.0):
+    def fn(w: Iterable[float], snap_tol: float = 0.0) -> SweepResult:
         res, sim = sweep_continuous(model, law, nonlinear_plan(SMC_DT_S, w, s, snap_tol), substeps=substeps)
         stats["time_s"] += sim.time_s
         stats["slide_s"] += sim.slide_time_s
         stats["events"] += sim.events
-        return res
-    fn.stats = stats
+        out: SweepResult = res
+        return out
+    fn.stats = stats  # type: ignore[attr-defined]  # the report reads it
     return fn
 
 
-def _measured(fn, law) -> Measured:
+def _measured(fn: Callable[..., Any], law: Law) -> Measured:
     from torsion.figures import sweep_defaults
     s = sweep_defaults(law)
     return Measured(fn, s["refine_tol"], s["cluster"])
@@ -158,14 +170,15 @@ def _column(m: dict[str, Any], ol: dict[str, Any]) -> dict[str, Any]:
             "w_ar_rad_s": ol["w_ar_rad_s"], "w_r_rad_s": ol["w_r_rad_s"]}
 
 
-def _open_loop(jl: float, ol_cache: dict[str, Any]) -> dict[str, Any]:
+def _open_loop(jl: float, ol_cache: dict[float, Any]) -> dict[str, Any]:
     from torsion.figures import open_loop_figures
     if jl not in ol_cache:
         ol_cache[jl] = open_loop_figures(_params(jl), "swept")
-    return ol_cache[jl]
+    ol: dict[str, Any] = ol_cache[jl]
+    return ol
 
 
-def re_row(ratio: float, points: int, ol_cache: dict[str, Any]) -> dict[str, Any]:
+def re_row(ratio: float, points: int, ol_cache: dict[float, Any]) -> dict[str, Any]:
     """Table 3 row: the continuous RE swept (``measured``: torsion.figures, the same computation as
     a ``torsion campaign`` member, campaigns/table3.yaml), its exact figures (``analytic``) and the
     digital RE at 1e-4 s (``digital``, with ``stable``)."""
@@ -194,7 +207,7 @@ def re_row(ratio: float, points: int, ol_cache: dict[str, Any]) -> dict[str, Any
             "refined_points": m["refined_points"]}
 
 
-def smc_row(ratio: float, points: int, ol_cache: dict[str, Any]) -> dict[str, Any]:
+def smc_row(ratio: float, points: int, ol_cache: dict[float, Any]) -> dict[str, Any]:
     """Table 4 row: the thesis' figures, Eq. 56 as written in continuous time (``continuous``,
     with the halving check of its event grid, ``continuous_check``) and the bench's sampled law
     (``sampled``), same plan, band and definitions."""
@@ -219,14 +232,15 @@ def smc_row(ratio: float, points: int, ol_cache: dict[str, Any]) -> dict[str, An
     nd = len(w_def)
     qa = detrended(np.array(w_def[1:-1]), a[1:nd - 1], lo, hi, a[0], a[nd - 1])
     qb = detrended(np.array(w_def[1:-1]), b[1:nd - 1], lo, hi, b[0], b[nd - 1])
-    fig = lambda qq: (float(qq[0].max() - qq[0].min()), float(qq[1].max() - qq[1].min()))  # noqa: E731
+    def fig(qq: Any) -> tuple[float, float]:
+        return float(qq[0].max() - qq[0].min()), float(qq[1].max() - qq[1].min())
     (ma, pa), (mb, pb) = fig(qa), fig(qb)
     check = {"substeps": SMC_SUBSTEPS, "halved_substeps": 2 * SMC_SUBSTEPS,
              "tr_mag_change_moved_db": abs(mb - ma), "tr_phase_change_moved_deg": abs(pb - pa),
              "max_point_gain_moved_db": float(np.max(np.abs(20 * np.log10(np.abs(b) / np.abs(a))))),
              "max_point_phase_moved_deg": float(np.max(np.abs(np.degrees(np.angle(b / a))))),
              "points": int(w_chk.size)}
-    st = cfn.stats
+    st = cfn.stats  # type: ignore[attr-defined]  # set by smc_continuous_sweeper
     cont = {**_column(cm, ol), "measured_points": cm["measured_points"], "refined_points": cm["refined_points"],
             "sliding_fraction": st["slide_s"] / st["time_s"] if st["time_s"] else math.nan,
             "switches": st["events"]}
@@ -238,12 +252,12 @@ def smc_row(ratio: float, points: int, ol_cache: dict[str, Any]) -> dict[str, An
             "difference": {c: cont[c] - thesis[c] for c in COLUMNS}}
 
 
-def row(ratio: float, kind: str, points: int, ol_cache: dict[str, Any]) -> dict[str, Any]:
+def row(ratio: float, kind: str, points: int, ol_cache: dict[float, Any]) -> dict[str, Any]:
     """One Table 3 (kind re) or Table 4 (kind smc) row (:func:`re_row`, :func:`smc_row`)."""
     return re_row(ratio, points, ol_cache) if kind == "re" else smc_row(ratio, points, ol_cache)
 
 
-def apparent_inertia(p) -> dict[str, Any]:
+def apparent_inertia(p: DriveParams) -> dict[str, Any]:
     """J_app(w) = J_a + J_L / (1 - (w/w_ar)^2) (the chain seen from the actuator, damping
     neglected) against the SMC's bounds [J_a, J_a + J_L], over the band [w_ar/2, 2 w_r]: the
     fraction of the band (in log w) where it is outside the bounds."""
@@ -276,14 +290,17 @@ def figure6(out: Path) -> dict[str, Any]:
     ph += 360 * round((a["phase_deg"][0] - ph[0]) / 360)
     save_bode(out / "figure6", [Curve(a["w_rad_s"], a["gain_db"], a["phase_deg"], "measured (stepped sine)", "o", ""),
                                 Curve(wd, 20 * np.log10(np.abs(md)), ph, "model th_a/T (ZOH, dt 1 ms)")],
-              title="Figure 6 analogue: lofaro2008 open loop th_a/T", marks={"w_ar": res.w_ar_rad_s, "w_r": res.w_r_rad_s})
-    return {"w_ar_rad_s": res.w_ar_rad_s, "w_r_rad_s": res.w_r_rad_s, "peak_db": res.peak.gain_db,
-            "dip_db": res.dip.gain_db, "peak_to_dip_db": res.peak_to_dip_db, "points": len(res.points),
+              title="Figure 6 analogue: lofaro2008 open loop th_a/T",
+              marks={"w_ar": res.w_ar_rad_s, "w_r": res.w_r_rad_s})
+    peak, dip = cast(Extremum, res.peak), cast(Extremum, res.dip)  # a refined open-loop sweep has both
+    return {"w_ar_rad_s": res.w_ar_rad_s, "w_r_rad_s": res.w_r_rad_s, "peak_db": peak.gain_db,
+            "dip_db": dip.gain_db, "peak_to_dip_db": res.peak_to_dip_db, "points": len(res.points),
             "thesis": {"peak_to_dip_db": 64.15, "gain_margin_db": 9.25, "w_ar_rad_s": 129.1, "w_r_rad_s": 201.4}}
 
 
 
-def figure_closed(out: Path, name: str, title: str, curves, ol_result, summary: dict[str, Any] | None) -> dict[str, Any]:
+def figure_closed(out: Path, name: str, title: str, curves: list[tuple[str, Callable[..., Any]]],
+                  ol_result: SweepResult, summary: dict[str, Any] | None) -> dict[str, Any]:
     """Closed loop(s) r -> th_a measured at 20..1000 rad/s (denser around TR) beside the measured open
     loop; ``curves`` = [(label, sweeper)], the first one's band ranges reported; ``summary``: the
     table row's figures for lofaro2008 (same definitions)."""
@@ -299,7 +316,7 @@ def figure_closed(out: Path, name: str, title: str, curves, ol_result, summary: 
     a = ol_result.arrays()
     save_bode(out / name, drawn + [Curve(a["w_rad_s"], a["gain_db"], a["phase_deg"], "open loop th_a/T, measured",
                                          "", "--")], title=title, marks={"w_ar": 129.1, "w_r": 201.44})
-    g, ph = first
+    g, ph = cast("tuple[np.ndarray, np.ndarray]", first)  # curves has at least one
     band = (w >= 129.1 / 2) & (w <= 2 * 201.44)
     res = {"gain_db_range": [float(20 * np.log10(np.abs(g[band])).min()), float(20 * np.log10(np.abs(g[band])).max())],
            "phase_deg_range": [float(ph[band].min()), float(ph[band].max())], "curves": [c[0] for c in curves]}
@@ -313,10 +330,10 @@ def run(args: Namespace) -> int:
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     ratios = [float(r) for r in args.ratios.split(",") if r.strip()] or list(TABLE3)
-    ol_cache: dict[str, Any] = {}
+    ol_cache: dict[float, Any] = {}
     print("[report] Figure 6 (open loop stepped sine, per-sample lockstep simulation)", flush=True)
     f6 = figure6(out)
-    doc = {"method": __doc__.split("\n\n")[1].replace("\n", " "), "figure6": f6}
+    doc: dict[str, Any] = {"method": __doc__.split("\n\n")[1].replace("\n", " "), "figure6": f6}
     t3 = []
     for r in ratios:
         if r not in TABLE3:
@@ -335,7 +352,8 @@ def run(args: Namespace) -> int:
                      + [{**x, "column": "continuous"} for x in t4])
     ol = locate_open_loop(0.0033)["result"]
     print("[report] Figure 30 (RE closed loop)", flush=True)
-    pick = lambda rows: next((x for x in rows if x["ratio"] == 1.435), None)  # noqa: E731
+    def pick(rows: list[dict[str, Any]]) -> dict[str, Any] | None:
+        return next((x for x in rows if x["ratio"] == 1.435), None)
     r3 = pick(t3)
     doc["figure30"] = figure_closed(
         out, "figure30", "Figure 30 analogue: lofaro2008 + RE (continuous, and digital at 0.1 ms)",
@@ -363,11 +381,11 @@ def run(args: Namespace) -> int:
     return 0
 
 
-def _fmt(v, nd=2):
+def _fmt(v: float | None, nd: int = 2) -> str:
     return "n/a" if v is None or not math.isfinite(v) else f"{v:.{nd}f}"
 
 
-def _table(rows, title, column="measured", note="") -> list[str]:
+def _table(rows: list[dict[str, Any]], title: str, column: str = "measured", note: str = "") -> list[str]:
     head = ["J_L:J_a", "TR mag change dB", "TR phase change deg", "closed-loop dB sep.", "open-loop dB sep.",
             "w_ar rad/s", "w_r rad/s"]
     lines = [f"### {title}", "", f"Each cell: thesis / measured / difference.{(' ' + note) if note else ''}", "",
@@ -382,7 +400,7 @@ def _table(rows, title, column="measured", note="") -> list[str]:
     return lines + [""]
 
 
-def table4_why(rows) -> str:
+def table4_why(rows: list[dict[str, Any]]) -> str:
     """Why the thesis' Table 4 is not what Eq. 56 does, in words, from the measured rows."""
     parts = []
     for r in rows:
@@ -404,7 +422,7 @@ def table4_why(rows) -> str:
             "by much. " + "; ".join(parts) + ".")
 
 
-def markdown(doc) -> str:
+def markdown(doc: dict[str, Any]) -> str:
     f6 = doc["figure6"]
     L = ["# Lofaro (2008) reproduced from measured sweeps", "", doc["method"], "",
          "## Figure 6 analogue (`figure6.png`)", "",
