@@ -31,6 +31,7 @@ import dataclasses
 import json
 import math
 from pathlib import Path
+from typing import Any, cast
 
 import numpy as np
 
@@ -58,7 +59,8 @@ class FrequencyData:
 
     @property
     def gain_db(self) -> np.ndarray:
-        return 20 * np.log10(np.abs(self.response))
+        g: np.ndarray = 20 * np.log10(np.abs(self.response))
+        return g
 
     @property
     def phase_deg(self) -> np.ndarray:
@@ -66,8 +68,9 @@ class FrequencyData:
         return unwrap_deg(np.degrees(np.angle(self.response)))
 
 
-def from_points(w, gain_db, phase_deg, *, coherence=None, quality_db=None, dt_s=None, input=None,
-                output="position[0]", units=None, source="points") -> FrequencyData:
+def from_points(w: Any, gain_db: Any, phase_deg: Any, *, coherence: Any = None, quality_db: Any = None,
+                dt_s: float | None = None, input: str | None = None, output: str = "position[0]",
+                units: str | None = None, source: str = "points") -> FrequencyData:
     """Validate and weight raw points; every error names what is missing."""
     w = np.asarray([_num(v) for v in w], float)
     n = w.size
@@ -95,7 +98,7 @@ def from_points(w, gain_db, phase_deg, *, coherence=None, quality_db=None, dt_s=
     return FrequencyData(w, G, np.sqrt(var), coh, dt_s, input, output, units, source, int(n - ok.sum()))
 
 
-def _num(v) -> float:
+def _num(v: Any) -> float:
     if v is None:
         return math.nan
     try:
@@ -138,19 +141,22 @@ def merge(parts: list[FrequencyData]) -> FrequencyData:
     if dts[0] is not None:
         n = np.array([d.w_rad_s.size for d in parts], float)
         dt = float(np.sum(n * np.array(dts)) / n.sum())
-        if max(dts) / min(dts) > 1.02:
+        known = cast("list[float]", dts)  # all given (checked above)
+        if max(known) / min(known) > 1.02:
             raise FitError(f"the sources' sample periods {[f'{x:.6g}' for x in dts]} s differ by more than 2 %: "
                            f"one ZOH model cannot fit them")
-    cat = lambda k: np.concatenate([getattr(d, k) for d in parts])  # noqa: E731
+    def cat(k: str) -> np.ndarray:
+        return np.concatenate([getattr(d, k) for d in parts])
     w = cat("w_rad_s")
     order = np.argsort(w, kind="stable")
-    pick = lambda k: next((getattr(d, k) for d in parts if getattr(d, k)), None)  # noqa: E731
+    def pick(k: str) -> Any:
+        return next((getattr(d, k) for d in parts if getattr(d, k)), None)
     return FrequencyData(w[order], cat("response")[order], cat("sigma")[order], cat("coherence")[order], dt,
                          pick("input"), first.output, pick("units"), " + ".join(d.source for d in parts),
                          sum(d.dropped for d in parts))
 
 
-def from_json(doc, *, source: str = "bode.json") -> FrequencyData:
+def from_json(doc: Any, *, source: str = "bode.json") -> FrequencyData:
     if not isinstance(doc, dict) or not isinstance(doc.get("points"), list):
         raise FitError(f"{source}: no 'points' list (a bode.json as torsion bode writes it)")
     pts = doc["points"]
@@ -186,7 +192,7 @@ def _from_bag(path: Path) -> FrequencyData:
     bag = Bag(path)
     topics = {t.lstrip("/"): t for t in bag.topics()}
 
-    def first(topic):     # the first message only: units and mode do not change within a run
+    def first(topic: str) -> Any:     # the first message only: units and mode do not change within a run
         return next(iter(bag.messages(topics[topic])), None) if topic in topics else None
     st, cm = first("state"), first("command")
     units = str(st.message.units) if st is not None and st.message.units else None

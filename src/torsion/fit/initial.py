@@ -31,6 +31,7 @@ is the slope of the phase left over.
 from __future__ import annotations
 
 import math
+from typing import Any
 
 import numpy as np
 import scipy.signal
@@ -44,21 +45,24 @@ MIN_PROMINENCE_DB = 3.0
 _ZETA_GRID = np.logspace(-4, math.log10(0.5), 28)
 
 
-def torque_equivalent(w, G, values: dict, input: str, dt_s: float | None) -> np.ndarray:
+def torque_equivalent(w: np.ndarray, G: np.ndarray, values: dict[str, Any], input: str,
+                      dt_s: float | None) -> np.ndarray:
     """The mechanics' torque response G_m implied by the measured G (module docstring)."""
     s = 1j * np.asarray(w, float)
     H = G * np.exp(s * ((dt_s or 0.0) / 2 + values.get(DELAY, 0.0)))
     if POLE in values:
         H = H * (s + values[POLE]) / values[POLE]
     if input == "torque":
-        return H
+        out: np.ndarray = H
+        return out
     if input == "duty":
         H = H / values["motor.supply_voltage"]
     R, L, Ke, Kt = (values[f"motor.{k}"] for k in ("resistance", "inductance", "back_emf", "torque_constant"))
-    return H * (L * s + R) / (Kt * (1 - Ke * s * H))
+    out = H * (L * s + R) / (Kt * (1 - Ke * s * H))
+    return out
 
 
-def extrema(w, Gm, n_pairs: int, band: str) -> tuple[np.ndarray, np.ndarray]:
+def extrema(w: np.ndarray, Gm: np.ndarray, n_pairs: int, band: str) -> tuple[np.ndarray, np.ndarray]:
     """The n antiresonances and n resonances of a collocated response, ascending, interlaced.
 
     The dips are the n most prominent local minima of the gain with the double integrator taken
@@ -91,7 +95,7 @@ def extrema(w, Gm, n_pairs: int, band: str) -> tuple[np.ndarray, np.ndarray]:
     return a, r
 
 
-def total_inertia(w, Gm, a, r) -> float:
+def total_inertia(w: np.ndarray, Gm: np.ndarray, a: np.ndarray, r: np.ndarray) -> float:
     """J_t from |G_m| w^2 J_t = |prod(1 - w^2/w_a^2) / prod(1 - w^2/w_r^2)| (undamped shape), median."""
     w = np.asarray(w, float)
     shape = np.abs(np.prod(1 - (w[:, None] / a) ** 2, axis=1) / np.prod(1 - (w[:, None] / r) ** 2, axis=1))
@@ -105,7 +109,7 @@ def total_inertia(w, Gm, a, r) -> float:
     return float(np.median(jt[sel]))
 
 
-def chain_from_modes(jt: float, a, r) -> tuple[list[float], list[float]]:
+def chain_from_modes(jt: float, a: np.ndarray, r: np.ndarray) -> tuple[list[float], list[float]]:
     """Inertias and stiffnesses of the undamped chain with antiresonances a, resonances r (Cauer)."""
     a2, r2 = np.asarray(a, float) ** 2, np.asarray(r, float) ** 2
     j1 = jt * np.prod(a2) / np.prod(r2)
@@ -127,7 +131,7 @@ def chain_from_modes(jt: float, a, r) -> tuple[list[float], list[float]]:
     return J, K
 
 
-def mechanics(w, Gm, m: int, band: str) -> tuple[dict[str, float], np.ndarray, np.ndarray]:
+def mechanics(w: np.ndarray, Gm: np.ndarray, m: int, band: str) -> tuple[dict[str, float], np.ndarray, np.ndarray]:
     """Undamped mechanics values from the torque-equivalent response (damping filled in by the caller)."""
     a, r = extrema(w, Gm, m - 1, band)
     jt = total_inertia(w, Gm, a, r)
@@ -143,7 +147,7 @@ def mechanics(w, Gm, m: int, band: str) -> tuple[dict[str, float], np.ndarray, n
     return v, a, r
 
 
-def coupler_damping(v: dict, m: int, zeta: float) -> dict:
+def coupler_damping(v: dict[str, Any], m: int, zeta: float) -> dict[str, Any]:
     out = dict(v)
     for i in range(m - 1):
         j1, j2, k = v[f"inertias[{i}]"], v[f"inertias[{i + 1}]"], v[f"couplers[{i}].stiffness"]
@@ -151,7 +155,7 @@ def coupler_damping(v: dict, m: int, zeta: float) -> dict:
     return out
 
 
-def phase_slope_delay(w, G, G_model, sigma) -> float:
+def phase_slope_delay(w: np.ndarray, G: np.ndarray, G_model: np.ndarray, sigma: np.ndarray) -> float:
     """Delay that best explains the phase left over (weighted slope through the origin), s."""
     ph = np.unwrap(np.angle(G / G_model))
     ph -= 2 * math.pi * round(float(ph[0]) / (2 * math.pi))

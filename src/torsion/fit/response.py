@@ -10,11 +10,13 @@ z = e^{j w dt}. With ``dt_s=None`` the continuous G(j w) e^{-j w tau}.
 from __future__ import annotations
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from torsion.model import ChainModel
 
 
-def sampled_response(model: ChainModel, w_rad_s, dt_s: float | None, *, output: str | int = "position[0]") -> np.ndarray:
+def sampled_response(model: ChainModel, w_rad_s: ArrayLike, dt_s: float | None, *,
+                     output: str | int = "position[0]") -> np.ndarray:
     """Complex response at the frequencies w (rad/s); see the module docstring."""
     w = np.atleast_1d(np.asarray(w_rad_s, float))
     if dt_s is None:

@@ -27,7 +27,8 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from typing import Mapping
+from collections.abc import Callable, Mapping
+from typing import Any, cast
 
 import numpy as np
 import scipy.optimize
@@ -65,7 +66,7 @@ class FitResult:
     poorly_determined: tuple[str, ...] = ()
     cov: np.ndarray | None = None     # covariance of the free parameters (physical units, order of ``free``)
 
-    def std_of(self, figure) -> float:
+    def std_of(self, figure: Callable[[dict[str, float]], float]) -> float:
         """Standard error of ``figure(values) -> float`` (e.g. w_r of the fitted set), by the delta method."""
         if self.cov is None or not self.free:
             return math.nan
@@ -76,7 +77,7 @@ class FitResult:
             g[i] = (figure({**self.values, k: self.values[k] + h}) - f0) / h
         return float(math.sqrt(max(g @ self.cov @ g, 0.0)))
 
-    def w_ar_w_r(self, values=None) -> tuple[float, float]:
+    def w_ar_w_r(self, values: Mapping[str, float] | None = None) -> tuple[float, float]:
         """Lowest antiresonance and resonance of the mechanics (undamped), rad/s."""
         mdl = ChainModel(self.space.drive_params(values or self.values, self.units))
         lam = np.linalg.eigvals(np.linalg.solve(mdl.J[1:, 1:], mdl.K[1:, 1:])).real
@@ -87,7 +88,7 @@ class FitResult:
         """The fitted parameter set, validated as a parameter file is."""
         return from_mapping(self.mapping())
 
-    def mapping(self) -> dict:
+    def mapping(self) -> dict[str, Any]:
         """The parameter YAML mapping (units as the data's), with ``delay_s`` when fitted."""
         out = to_mapping(self.space.drive_params(self.values, self.units, name="fit"))
         if self.space.delay:
@@ -97,7 +98,7 @@ class FitResult:
     def model(self, input: str | None = None) -> ChainModel:
         return ChainModel(self.space.drive_params(self.values, self.units), input or self.space.input)
 
-    def predict(self, w) -> np.ndarray:
+    def predict(self, w: np.ndarray) -> np.ndarray:
         return predict(self.space, self.values, self.units, w, self.data.dt_s, self.data.output)
 
     @property
@@ -109,10 +110,12 @@ class FitResult:
         """Undamped antiresonances of the collocated response: the chain with inertia 1 held."""
         mdl = ChainModel(self.space.drive_params(self.values, self.units))
         lam = np.linalg.eigvals(np.linalg.solve(mdl.J[1:, 1:], mdl.K[1:, 1:])).real
-        return np.sqrt(np.sort(np.clip(lam, 0.0, None)))
+        out: np.ndarray = np.sqrt(np.sort(np.clip(lam, 0.0, None)))
+        return out
 
 
-def predict(space: Space, values: Mapping[str, float], units: str, w, dt_s, output="position[0]") -> np.ndarray:
+def predict(space: Space, values: Mapping[str, float], units: str, w: np.ndarray, dt_s: float | None,
+            output: str = "position[0]") -> np.ndarray:
     return sampled_response(ChainModel(space.drive_params(values, units), space.input), w, dt_s, output=output)
 
 
@@ -125,7 +128,7 @@ class Problem:
         self.scale = np.ones(len(free))
         self.part_scale = (1.0, 1.0)      # gain, phase residual scatter (second pass)
 
-    def values(self, x) -> dict[str, float]:
+    def values(self, x: np.ndarray) -> dict[str, float]:
         v = dict(self.fixed)
         v.update({n: float(xi * s) for n, xi, s in zip(self.free, x, self.scale)})
         return v
@@ -137,7 +140,7 @@ class Problem:
         r = np.concatenate([e.real / (d.sigma * self.part_scale[0]), e.imag / (d.sigma * self.part_scale[1])])
         return np.where(np.isfinite(r), r, 1e6)
 
-    def residual(self, x) -> np.ndarray:
+    def residual(self, x: np.ndarray) -> np.ndarray:
         return self.residual_of(self.values(x))
 
     def cost(self, v: Mapping[str, float]) -> float:
@@ -191,19 +194,21 @@ def _fit(data: FrequencyData, space: Space, *, units: str, fixed: Mapping[str, f
                                            max_nfev=max_nfev, xtol=1e-12, ftol=1e-12, gtol=1e-12)
         nfev += res.nfev
     if res.status <= 0:
-        raise FitError(f"the fit did not converge ({res.message.rstrip('.')} after {nfev} evaluations): the band may lack "
+        raise FitError(f"the fit did not converge ({res.message.rstrip('.')} after {nfev} evaluations): "
+                       "the band may lack "
                        f"the features of the structure, or some parameters are poorly determined (--fix them)")
-    _check_rank(res.jac, free, "at the solution")
+    jac = cast(np.ndarray, res.jac)  # jac_sparsity not given: a dense Jacobian
+    _check_rank(jac, free, "at the solution")
     values = prob.values(res.x)
     _check_features_in_band(space, values, units, data)
     dof = max(2 * n - len(free), 1)
     s2 = float(res.fun @ res.fun) / dof
-    cov = np.linalg.pinv(res.jac.T @ res.jac) * s2
+    cov = np.linalg.pinv(jac.T @ jac) * s2
     std_x = np.sqrt(np.clip(np.diag(cov), 0.0, None))
-    std = {k: None for k in space.names}
+    std: dict[str, float | None] = {k: None for k in space.names}
     std.update({k: float(sx * s) for k, sx, s in zip(free, std_x, prob.scale)})
     e = np.log(predict(space, values, units, data.w_rad_s, data.dt_s, data.output) / data.response)
-    poor = tuple(k for k in free if std[k] is not None and std[k] > POOR_REL_STD * abs(values[k]))
+    poor = tuple(k for k in free if (sk := std[k]) is not None and sk > POOR_REL_STD * abs(values[k]))
     return FitResult(space=space, units=units, values=values, std=std, free=free, initial=v0,
                      converged=bool(res.success), message=str(res.message), nfev=nfev, data=data,
                      residual_gain_db_rms=float(np.sqrt(np.mean((e.real * 20 / math.log(10)) ** 2))),
@@ -211,7 +216,7 @@ def _fit(data: FrequencyData, space: Space, *, units: str, fixed: Mapping[str, f
                      cov=cov * np.outer(prob.scale, prob.scale))
 
 
-def _check_features_in_band(space: Space, values, units: str, data: FrequencyData) -> None:
+def _check_features_in_band(space: Space, values: Mapping[str, float], units: str, data: FrequencyData) -> None:
     """The fitted antiresonances and resonances must lie where the data are (within a factor 1.5 of the
     band): a fit that moved one outside has no data holding it."""
     mdl = ChainModel(space.drive_params(values, units))
@@ -221,7 +226,8 @@ def _check_features_in_band(space: Space, values, units: str, data: FrequencyDat
                      ("resonance", mdl.modal_frequencies_rad_s()[1:])):
         out = [w for w in ws if not lo <= w <= hi]
         if out:
-            raise FitError(f"the fit put a{'n' if kind[0] == 'a' else ''} {kind} at {out[0]:.4g} rad/s, outside the band "
+            raise FitError(f"the fit put a{'n' if kind[0] == 'a' else ''} {kind} at {out[0]:.4g} rad/s, "
+                           "outside the band "
                            f"{data.w_rad_s[0]:.4g}..{data.w_rad_s[-1]:.4g} rad/s: the data do not hold it (too noisy, "
                            f"or the structure does not fit them)")
 
@@ -282,7 +288,8 @@ def start_values(prob: Problem, given: Mapping[str, float] | None = None) -> dic
                 v = cands[int(np.argmin(costs))]
                 if space.delay and DELAY not in user:
                     g_mod = predict(space, v, prob.units, d.w_rad_s, d.dt_s, d.output)
-                    v[DELAY] = float(np.clip(v[DELAY] + initial.phase_slope_delay(d.w_rad_s, d.response, g_mod, d.sigma),
+                    slope = initial.phase_slope_delay(d.w_rad_s, d.response, g_mod, d.sigma)
+                    v[DELAY] = float(np.clip(v[DELAY] + slope,
                                              0.0, 0.5 * max_delay_s(d)))
         except FitError as err:
             last_err = err

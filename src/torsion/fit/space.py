@@ -15,7 +15,8 @@ from __future__ import annotations
 
 import dataclasses
 import re
-from typing import Mapping
+from collections.abc import Mapping
+from typing import Any
 
 from torsion.fit.errors import FitError
 from torsion.params import DriveParams, Motor
@@ -117,10 +118,10 @@ class Space:
                            damping=tuple(v[f"damping[{i}]"] for i in range(m)), units=units, motor=motor, name=name,
                            delay_s=v.get(DELAY, 0.0))
 
-    def shaped(self, v: Mapping[str, float | None]) -> dict:
+    def shaped(self, v: Mapping[str, float | None]) -> dict[str, Any]:
         """Values arranged as the parameter YAML arranges them (for ``std`` beside ``params``)."""
         m = self.m
-        out: dict = {"inertias": [v.get(f"inertias[{i}]") for i in range(m)],
+        out: dict[str, Any] = {"inertias": [v.get(f"inertias[{i}]") for i in range(m)],
                      "couplers": [{"stiffness": v.get(f"couplers[{i}].stiffness"),
                                    "damping": v.get(f"couplers[{i}].damping")} for i in range(m - 1)],
                      "damping": [v.get(f"damping[{i}]") for i in range(m)]}
@@ -141,8 +142,8 @@ def values_of(p: DriveParams, space: Space) -> dict[str, float]:
     for i, b in enumerate(p.damping):
         v[f"damping[{i}]"] = b
     if p.motor is not None:
-        for k in MOTOR_KEYS:
-            v[f"motor.{k}"] = getattr(p.motor, k)
+        for key in MOTOR_KEYS:
+            v[f"motor.{key}"] = getattr(p.motor, key)
         if p.motor.drive_pole_rad_s is not None:
             v[POLE] = p.motor.drive_pole_rad_s
     v[DELAY] = p.delay_s
