@@ -16,25 +16,27 @@ is in :mod:`torsion.bench.lockstep`, where ``torsion bench lockstep
 """
 from __future__ import annotations
 
+import argparse
 import os
+from typing import Any
 
 from torsion.bench._proc import claim_domain
 from torsion.bench.lockstep import LOOPS, law_rate, lockstep_rate
 
 
-def add_arguments(p) -> None:
+def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--steps", type=int, default=5000, help="lockstep samples per law (default 5000)")
     p.add_argument("--laws", default=",".join(LOOPS), help=f"comma-separated subset of {','.join(LOOPS)}")
 
 
-def run(args) -> dict:
+def run(args: argparse.Namespace) -> dict[str, Any]:
     claim_domain()
     laws = [x for x in args.laws.split(",") if x]
     unknown = sorted(set(laws) - set(LOOPS))
     if unknown:
         from torsion.errors import TorsionError
         raise TorsionError(f"unknown law(s) {unknown}; known: {sorted(LOOPS)}")
-    out: dict = {"steps": args.steps, "ros_domain_id": int(os.environ.get("ROS_DOMAIN_ID", "0"))}
+    out: dict[str, Any] = {"steps": args.steps, "ros_domain_id": int(os.environ.get("ROS_DOMAIN_ID", "0"))}
     trivial = lockstep_rate(args.steps)
     out["trivial_steps_per_s"] = trivial
     out["trivial_realtime_factor_at_1ms"] = trivial * 1e-3

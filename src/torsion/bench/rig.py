@@ -20,20 +20,22 @@ shared 2-core machine stalls the loop for tens of ms now and then.
 """
 from __future__ import annotations
 
+import argparse
 import math
 import os
 import time
+from typing import Any
 
 import numpy as np
 
-from torsion.rig.driver import DriverConfig, RigDriver
+from torsion.rig.driver import DriverConfig, RigDriver, RigSample
 from torsion.rig.emulator import EmulatorProcess
 
 FLOOR = 0.9
 THESIS_HZ = 142.0
 
 
-def add_arguments(p) -> None:
+def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--duration-s", type=float, default=10.0, help="measured run length, s (default 10)")
     p.add_argument("--encoder-baud", type=int, default=9600)
     p.add_argument("--drive-baud", type=int, default=38400)
@@ -44,16 +46,16 @@ def add_arguments(p) -> None:
     p.add_argument("--amplitude", type=float, default=0.05, help="duty sine amplitude")
 
 
-def run(args) -> dict:
+def run(args: argparse.Namespace) -> dict[str, Any]:
     with EmulatorProcess("--encoder-baud", str(args.encoder_baud), "--drive-baud", str(args.drive_baud),
                          "--encoder-turnaround-s", str(args.turnaround_s)) as emu:
         cfg = DriverConfig(motor_port=emu.info["motor_encoder"], load_port=emu.info["load_encoder"],
                            drive_port=emu.info["drive"], encoder_baud=args.encoder_baud, drive_baud=args.drive_baud,
                            command_timeout_s=0.5, rt_priority=args.rt_priority)
         t_samples: list[float] = []
-        holder: dict = {}
+        holder: dict[str, Any] = {}
 
-        def on_sample(s) -> None:
+        def on_sample(s: RigSample) -> None:
             t_samples.append(s.t_s)
             holder["drv"].command(2, args.amplitude * math.sin(20.0 * s.t_s), s.index)
 

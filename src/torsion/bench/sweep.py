@@ -10,28 +10,30 @@ per sample.
 """
 from __future__ import annotations
 
+import argparse
 import json
 import math
 import tempfile
 import time
 from pathlib import Path
+from typing import Any
 
 from torsion.bench._proc import Proc, claim_domain
 
 
-def add_arguments(p) -> None:
+def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--points", type=int, default=40, help="grid points (default 40)")
     p.add_argument("--settle-s", type=float, default=0.3, help="settling per point, s (default 0.3)")
     p.add_argument("--timeout", type=float, default=600.0, help="wall-clock limit of the node sweep, s")
 
 
-def _plan_kw(args) -> dict:
+def _plan_kw(args: argparse.Namespace) -> dict[str, Any]:
     ppd = (args.points - 1) / math.log10(1000.0 / 20.0)
     return {"w_min_rad_s": 20.0, "w_max_rad_s": 1000.0, "points_per_decade": ppd, "amplitude": 0.05,
             "settle_s": args.settle_s, "refine": False}
 
 
-def run(args) -> dict:
+def run(args: argparse.Namespace) -> dict[str, Any]:
     import numpy as np
 
     from torsion.fr import SweepPlan, estimate_point, gains_for
@@ -40,7 +42,7 @@ def run(args) -> dict:
     from torsion.params import load
 
     kw = _plan_kw(args)
-    out = {}
+    out: dict[str, Any] = {}
     with tempfile.TemporaryDirectory() as tmp:
         res_file = Path(tmp) / "result.json"
         params = {**kw, "refine": False, "injection": "plant_input", "input": "torque", "control_period_s": 1e-3,
@@ -64,6 +66,7 @@ def run(args) -> dict:
     plan = SweepPlan(dt_s=1e-3, **kw)
     t = time.perf_counter()
     core, rec = simulate_sweep(ChainModel(p), plan, loop=gains_for(p, 20.0), record=True)
+    assert rec is not None  # record=True
     core_wall = time.perf_counter() - t
     windows = []
     for spec in {r.spec.index: r.spec for r in core.points}.values():
