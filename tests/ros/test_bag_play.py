@@ -7,12 +7,10 @@ import math
 import os
 import sys
 import time
-
 from pathlib import Path
 
 import numpy as np
 import pytest
-
 
 ROOT = Path(__file__).resolve().parents[2]
 sys.path.insert(0, str(ROOT / "tests" / "core" / "bag"))
@@ -57,6 +55,7 @@ def test_clock_drives_a_use_sim_time_node(spawn, ros_context, tmp_path, rate):
     from rclpy.parameter import Parameter
     from rclpy.qos import QoSProfile
     from rosgraph_msgs.msg import Clock
+
     from torsion_msgs.msg import State
 
     bag = tmp_path / "synthetic"
@@ -106,9 +105,9 @@ def test_recorded_sweep_replayed_gives_the_live_frequency_response(spawn, ros_co
     import rclpy
     from rclpy.executors import SingleThreadedExecutor
     from rclpy.qos import QoSProfile
-    from torsion_msgs.msg import Command, Excitation, State
 
     from torsion.fr.offline import recompute, recompute_bag
+    from torsion_msgs.msg import Command, Excitation, State
     from torsion_ros import CONTROL_QOS
 
     T = 1e-3

@@ -13,7 +13,6 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-
 ROOT = Path(__file__).resolve().parents[2]
 sys.path.insert(0, str(ROOT / "tests" / "core" / "bag"))
 
@@ -50,12 +49,12 @@ def test_round_trip_all_topics_also_late_ones(spawn, ros_context, tmp_path):
     import rclpy
     from rclpy.executors import SingleThreadedExecutor
     from rclpy.serialization import deserialize_message
+    from rosbags.highlevel import AnyReader
     from sensor_msgs.msg import JointState
-    from torsion_msgs.msg import State
 
     from torsion.bag import field_arrays, read_messages
+    from torsion_msgs.msg import State
     from torsion_ros import CONTROL_QOS, time_msg
-    from rosbags.highlevel import AnyReader
 
     bag = tmp_path / "all"
     rec = spawn("torsion_control", "recorder",
@@ -115,7 +114,7 @@ def test_round_trip_all_topics_also_late_ones(spawn, ros_context, tmp_path):
     for topic, msgtype, cls in (("/state", "torsion_msgs/msg/State", State),
                                 ("/joint_states", "sensor_msgs/msg/JointState", JointState)):
         assert len(got[topic]) == len(sent[topic]) == len(raw[topic])
-        for (msg, stamp, t_pub), seen, (gcdr, gpub, glog, gtype) in zip(sent[topic], raw[topic], got[topic]):
+        for (msg, _stamp, t_pub), seen, (gcdr, gpub, glog, gtype) in zip(sent[topic], raw[topic], got[topic]):
             assert gcdr == seen                          # the bytes DDS delivered, untouched
             assert deserialize_message(gcdr, cls) == msg  # ... which are the published message
             assert t_pub <= gpub <= glog                 # publish time = DDS source timestamp (rosbag2)
@@ -144,9 +143,9 @@ def test_lockstep_plant_run_loses_nothing(spawn, ros_context, tmp_path):
 
     import rclpy
     from rclpy.executors import SingleThreadedExecutor
-    from torsion_msgs.msg import Command, State
 
     from torsion.bag import field_arrays, info
+    from torsion_msgs.msg import Command, State
     from torsion_ros import CONTROL_QOS
 
     bag = tmp_path / "lockstep"

@@ -75,7 +75,7 @@ def test_fit_finds_the_hidden_drive_pole_and_the_resonances(spawn, tmp_path, cap
             time.sleep(1.0)
             for proc in (drv, an, rec):
                 renice(proc.pid, -10)
-            assert wait_for(lambda: an.poll() is not None, 240), spawn.log(an)[-3000:] + spawn.log(drv)[-2000:]
+            assert wait_for(lambda an=an: an.poll() is not None, 240), spawn.log(an)[-3000:] + spawn.log(drv)[-2000:]
             assert an.returncode == 0, spawn.log(an)[-3000:]
             time.sleep(0.3)
             spawn.stop(rec)

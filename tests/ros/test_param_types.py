@@ -6,7 +6,7 @@ import re
 
 import pytest
 
-from torsion_testing import ROOT, wait_for
+from torsion_testing import wait_for
 
 pytestmark = pytest.mark.ros
 

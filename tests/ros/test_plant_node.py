@@ -27,8 +27,8 @@ class Driver:
     def __init__(self, ctx, command_for, mode=0):
         import rclpy
         from rclpy.executors import SingleThreadedExecutor
-        from torsion_msgs.msg import Command, State
 
+        from torsion_msgs.msg import Command, State
         from torsion_ros import CONTROL_QOS
         self.node = rclpy.create_node("test_driver", context=ctx)
         self.pub = self.node.create_publisher(Command, "command", CONTROL_QOS)

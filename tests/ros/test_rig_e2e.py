@@ -41,6 +41,7 @@ class Client:
 
     def __init__(self, ctx, policy):
         from diagnostic_msgs.msg import DiagnosticArray
+
         from torsion_msgs.msg import Command, State
         from torsion_ros import COMMAND_TOPIC, CONTROL_QOS, STATE_TOPIC
 
@@ -229,7 +230,6 @@ def test_watchdog_commands_stop_duty_zero_within_the_timeout(spawn, ros_context,
 
 def test_port_vanishes_fault_published_reconnect_no_stale_command(spawn, ros_context, tmp_path):
     emu, proc = start_rig(spawn, tmp_path, **{"command_timeout_s": 0.2})
-    phase = {"pre_fault_index": None}
     client = Client(ros_context, lambda m: 0.20 + 0.01 * (m.sample_index % 2))
     try:
         assert wait_for(lambda: len(client.states) > 100, 30, spin=lambda: client.spin(0.05)), spawn.log(proc)

@@ -25,12 +25,13 @@ import pytest
 
 pytestmark = [pytest.mark.ros, pytest.mark.long]   # timing-sensitive: needs a quiet machine (see the docstring)
 
+from test_rig_sweep import command_latency_s  # noqa: E402
+
 from torsion import params as params_mod  # noqa: E402
 from torsion.laws.closed_loop import sampled_loop  # noqa: E402
 from torsion.laws.config import build_law  # noqa: E402
 from torsion.model import ChainModel  # noqa: E402
 from torsion.rig.emulator import EmulatorProcess  # noqa: E402
-from test_rig_sweep import command_latency_s  # noqa: E402
 from torsion_testing import wait_for  # noqa: E402
 
 ENC_BAUD, DRIVE_BAUD, PERIOD_S, POLE = 38400, 115200, 0.004, 70.0

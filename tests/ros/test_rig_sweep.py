@@ -16,12 +16,13 @@ import pytest
 
 pytestmark = pytest.mark.ros
 
+from test_rig_e2e import simulate_position  # noqa: E402  (the same reference simulation)
+
 from torsion import params as params_mod  # noqa: E402
 from torsion.fr.compare import model_response  # noqa: E402
 from torsion.fr.lockin import estimate_point_t  # noqa: E402
 from torsion.model import ChainModel  # noqa: E402
 from torsion.rig.emulator import EmulatorProcess  # noqa: E402
-from test_rig_e2e import simulate_position  # noqa: E402  (the same reference simulation)
 from torsion_testing import wait_for  # noqa: E402
 
 ENC_BAUD, DRIVE_BAUD, PERIOD_S = 38400, 115200, 0.004
@@ -100,7 +101,6 @@ def test_stamp_sweep_of_the_rig_matches_the_emulator_model(spawn, tmp_path):
     t0m = emu.info["t0_monotonic_s"]
     changes = np.array([(r["t_s"] + t0m, r["duty"]) for r in trace
                         if r.get("port") == "drive" and r.get("duty") is not None])
-    w_times = changes[:, 0]
     offs = [r["t_s"] + t0m for r in trace if r.get("cmd") == "DI"]
     base = params_mod.load("lofaro2008")
     model = ChainModel(base, input="duty")

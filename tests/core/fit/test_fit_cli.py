@@ -5,11 +5,9 @@ import subprocess
 import sys
 from pathlib import Path
 
-import numpy as np
 import pytest
-import yaml
-
 from synth import SETS, synthetic
+
 from torsion.cli import main
 from torsion.params import load
 

@@ -102,6 +102,7 @@ def test_closed_loop_of_a_delayed_plant(duty_model, delay_s):
     z^-1-delayed (one whole sample) / its modified-z response (fractional), closed around the law's
     LTI, T = P K_r / (1 - P K_y), evaluated at z = exp(j w dt)."""
     import control
+
     from torsion.laws.closed_loop import sampled_loop
     from torsion.laws.notch import NotchLaw
     dt = 4e-3

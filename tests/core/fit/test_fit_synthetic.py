@@ -8,8 +8,8 @@ The drive through its electrics (duty) with a hidden drive pole and delay: pole 
 """
 import numpy as np
 import pytest
-
 from synth import SETS, synthetic
+
 from torsion.fit import FitError, Space, fit
 from torsion.fit.space import values_of
 from torsion.model import ChainModel

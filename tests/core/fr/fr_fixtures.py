@@ -14,13 +14,13 @@ from torsion.params import load
 DT_S = 1e-3
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def _lofaro():
     p = load("lofaro2008")
     return p, ChainModel(p, "torque")
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def _open_loop_sweep():
     p, model = _lofaro()
     plan = SweepPlan(dt_s=DT_S, w_min_rad_s=20.0, w_max_rad_s=1000.0, points_per_decade=20, amplitude=0.05)

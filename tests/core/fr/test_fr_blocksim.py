@@ -1,7 +1,7 @@
 """The closed-form linear-loop sweep equals the sample-by-sample one (same plan, estimator, refinement)."""
-from fr_fixtures import lofaro, open_loop_sweep  # noqa: F401 (fixtures)
 import numpy as np
 import pytest
+from fr_fixtures import lofaro, open_loop_sweep  # noqa: F401 (fixtures)
 
 from torsion.fr import EstimateError, SweepPlan, gains_for
 from torsion.fr.blocksim import open_loop_with_weak_loop, reference_loop, sweep_linear

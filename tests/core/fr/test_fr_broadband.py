@@ -1,6 +1,6 @@
 """Multisine H1 cross-check against the stepped sine."""
-from fr_fixtures import lofaro, open_loop_sweep  # noqa: F401 (fixtures)
 import numpy as np
+from fr_fixtures import lofaro, open_loop_sweep  # noqa: F401 (fixtures)
 
 from torsion.fr import SweepPlan, gains_for
 from torsion.fr.broadband import h1_estimate, multisine, simulate_multisine

@@ -5,12 +5,12 @@ import math
 import numpy as np
 import pytest
 
+from torsion.fit.response import sampled_response
 from torsion.fr import SweepPlan, gains_for
 from torsion.fr.broadband import h1_estimate, simulate_multisine
 from torsion.fr.chirp import log_chirp, period_for
 from torsion.fr.errors import PlanError
 from torsion.fr.simulate import simulate_sweep
-from torsion.fit.response import sampled_response
 from torsion.model import ChainModel
 from torsion.params import load
 
@@ -109,6 +109,7 @@ def test_chirp_machine_through_a_bag_torsion_bode_and_torsion_fit(tmp_path, caps
     bag with the analyzer's Excitation frame_id: torsion bode recomputes the same bins, torsion fit
     gives back lofaro2008 from them."""
     import json
+
     from torsion.cli import main
     from torsion.fr.chirp import ChirpPlan
     from torsion.fr.offline import recompute_bag, write_recording_bag

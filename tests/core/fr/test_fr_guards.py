@@ -1,9 +1,9 @@
 """Guards: a sweep of an unstable closed loop stops, commands zero, and says where and why."""
-from fr_fixtures import lofaro, open_loop_sweep  # noqa: F401 (fixtures)
 import math
 
 import numpy as np
 import pytest
+from fr_fixtures import lofaro, open_loop_sweep  # noqa: F401 (fixtures)
 
 from torsion.fr import SweepPlan, SweepStateError
 from torsion.fr.simulate import simulate_sweep

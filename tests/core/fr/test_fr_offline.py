@@ -1,7 +1,7 @@
 """Offline recomputation from a recorded bag reproduces the online points."""
-from fr_fixtures import lofaro, open_loop_sweep  # noqa: F401 (fixtures)
 import numpy as np
 import pytest
+from fr_fixtures import lofaro, open_loop_sweep  # noqa: F401 (fixtures)
 
 from torsion.fr.offline import recompute_bag, write_recording_bag
 

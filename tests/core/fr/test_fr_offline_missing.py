@@ -1,6 +1,5 @@
 """torsion bode says why a figure is missing instead of printing nan: a coarse unrefined sweep (the
 main job's --quick), and a recording that ends inside a point (a killed recorder, a repaired bag)."""
-from fr_fixtures import lofaro, open_loop_sweep  # noqa: F401 (fixtures)
 import dataclasses
 import re
 import subprocess
@@ -8,7 +7,7 @@ import sys
 from pathlib import Path
 
 import numpy as np
-import pytest
+from fr_fixtures import lofaro, open_loop_sweep  # noqa: F401 (fixtures)
 
 from torsion.fr import SweepPlan, gains_for
 from torsion.fr.offline import write_recording_bag

@@ -1,9 +1,9 @@
 """Open-loop stepped sine of lofaro2008 th_a/T against the analytic ZOH model."""
-from fr_fixtures import lofaro, open_loop_sweep  # noqa: F401 (fixtures)
 import math
 
 import numpy as np
 import pytest
+from fr_fixtures import lofaro, open_loop_sweep  # noqa: F401 (fixtures)
 
 from torsion.fr import SweepPlan
 from torsion.fr.compare import compare, model_response

@@ -5,7 +5,6 @@ import math
 
 import numpy as np
 import pytest
-import scipy.linalg
 
 from torsion.fr import SweepPlan, SweepStateError, gains_for
 from torsion.fr.lockin import estimate_point, estimate_point_t

@@ -103,6 +103,7 @@ def test_lowpass_realization_is_well_conditioned(order, dt):
     import math
 
     import scipy.signal
+
     from torsion.laws import _filters
     wc = 120.0
     a, b, c, d = _filters.butterworth_lowpass(wc, order, dt)

@@ -1,8 +1,8 @@
 """P on th_a: the Eq. 36 root-locus figures, and the sampled-loop poles against a simulated lockstep run."""
 import numpy as np
 import pytest
-
 from _fit import dominant_modes
+
 from torsion import params as params_mod
 from torsion.laws import Reference, build_law
 from torsion.laws.closed_loop import continuous_loop_matrix, sampled_loop

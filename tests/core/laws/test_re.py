@@ -1,12 +1,11 @@
 """Resonance equalization: the identified Fig. 29 structure reproduces Eq. 37, and Table 3 on the analytic loop."""
+import control
 import numpy as np
 import pytest
 
 from torsion import params as params_mod
 from torsion.laws import build_law
 from torsion.laws.closed_loop import continuous_loop_matrix, continuous_response, resonance_metrics, sampled_loop
-import control
-
 from torsion.model import ChainModel
 
 BASE = params_mod.load("lofaro2008")

@@ -137,7 +137,7 @@ def test_observer_in_simulation_matches_the_measured_state_law():
     sysl = law.lti(T)
     Ad, Bd = mdl.discretize(T).Ad, mdl.discretize(T).Bd
     x = np.array([0.0, 0.0, 3.0, 2.0, 0.5])
-    for k in range(3000):
+    for _ in range(3000):
         u = law.step(Measurement(x[:2], np.full(2, np.nan), np.zeros(2), np.nan), Reference(), T)
         x = Ad @ x + Bd * u
     xbar = law._x[:5]                      # the law's predicted state for the next sample
@@ -180,8 +180,9 @@ def test_rig_design_with_drive_lag_and_delay_is_stable():
     """At the rig's rates (duty, 70 rad/s drive pole, command acting 1.16 periods late, observer on
     the encoder angles only) the predicted sampled loop is stable and TR is reduced from the open
     loop's ~69 dB; what remains grows with the period (the fast pair is out of reach)."""
-    from torsion.laws.closed_loop import resonance_metrics
     import dataclasses
+
+    from torsion.laws.closed_loop import resonance_metrics
     base = params_mod.load("lofaro2008")
     p = base.with_motor(dataclasses.replace(base.motor, drive_pole_rad_s=70.0))
     mt = ChainModel(p)
@@ -230,7 +231,7 @@ def test_a_fixed_design_period_is_designed_once_whatever_dt_the_state_says():
     """On the rig dt_s is measured and differs every sample: with period_s set the law designs once."""
     law = REDigitalLaw(params_mod.load("lofaro2008"), mode="duty", period_s=4e-3, observer="on")
     rng = np.random.default_rng(0)
-    for k in range(50):
+    for _ in range(50):
         u = law.step(Measurement.of([0.0, 0.0]), Reference(position=0.1), 4e-3 * (1 + 0.2 * rng.random()))
         assert math.isfinite(u) and u != 0.0
     assert len(law._cache) == 1

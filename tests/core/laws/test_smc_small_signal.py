@@ -1,7 +1,6 @@
 """SMC linearized in its boundary layer (SMCLaw.linearized): the small-signal limit of the sampled law,
 and the predicted closed loop that torsion bode draws against a measured SMC sweep."""
 import numpy as np
-import pytest
 
 from torsion.fr import SweepPlan
 from torsion.fr.simulate import simulate_sweep
