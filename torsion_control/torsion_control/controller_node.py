@@ -16,13 +16,21 @@ from __future__ import annotations
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.exceptions import ParameterException
 from rclpy.node import Node
-from torsion_msgs.msg import Command, ControllerStatus, Reference, State
 
 from torsion.errors import TorsionError
 from torsion.laws.config import LAW_KEYS, NODE_KEYS
 from torsion.laws.supervisor import Decision, Supervisor
-from torsion_ros import (COMMAND_TOPIC, CONTROL_QOS, LATCHED_QOS, REFERENCE_TOPIC, STATE_TOPIC, ParamSchema,
-                         measurement, run)
+from torsion_msgs.msg import Command, ControllerStatus, Reference, State
+from torsion_ros import (
+    COMMAND_TOPIC,
+    CONTROL_QOS,
+    LATCHED_QOS,
+    REFERENCE_TOPIC,
+    STATE_TOPIC,
+    ParamSchema,
+    measurement,
+    run,
+)
 
 STATUS_TOPIC = "controller_status"
 MODE = {"torque": Command.MODE_TORQUE, "voltage": Command.MODE_VOLTAGE, "duty": Command.MODE_DUTY}

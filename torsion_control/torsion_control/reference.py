@@ -12,10 +12,10 @@ import time
 
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
-from torsion_msgs.msg import Reference, State
 
 from torsion.errors import TorsionError
 from torsion.laws.trajectory import Trajectory
+from torsion_msgs.msg import Reference, State
 from torsion_ros import CONTROL_QOS, REFERENCE_TOPIC, STATE_TOPIC, ParamSchema, run, stamp_ns
 
 SCHEMA = ParamSchema({

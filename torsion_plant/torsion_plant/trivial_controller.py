@@ -6,8 +6,8 @@ without the controller suite.
 from __future__ import annotations
 
 from rclpy.node import Node
-from torsion_msgs.msg import Command, State
 
+from torsion_msgs.msg import Command, State
 from torsion_ros import COMMAND_TOPIC, CONTROL_QOS, STATE_TOPIC, ParamSchema, run
 
 SCHEMA = ParamSchema({

@@ -24,12 +24,20 @@ import sys
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
-from torsion_msgs.msg import Command, State
 
 from torsion.rig.driver import DriverConfig, RigDriver, RigSample
 from torsion.rig.errors import RigConfigError
-from torsion_ros import (COMMAND_TOPIC, CONTROL_QOS, JOINT_STATES_TOPIC, STATE_TOPIC, ParamSchema,
-                         joint_names, run, time_msg)
+from torsion_msgs.msg import Command, State
+from torsion_ros import (
+    COMMAND_TOPIC,
+    CONTROL_QOS,
+    JOINT_STATES_TOPIC,
+    STATE_TOPIC,
+    ParamSchema,
+    joint_names,
+    run,
+    time_msg,
+)
 
 _DOC = {
     "motor_port": "serial port of the motor-side AD4-B (path)", "load_port": "serial port of the load-side AD4-B",

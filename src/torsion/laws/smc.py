@@ -129,7 +129,7 @@ class SMCLaw(Law):
         self.diagnostics = {"s": s, "phi_eff": phi_eff, "u_hat": u_hat, "Q": Q, "error_rad": -e}
         return u
 
-    def linearized(self) -> "SMCSmallSignal":
+    def linearized(self) -> SMCSmallSignal:
         """The law inside its boundary layer, as the signals go to zero (see the module docstring)."""
         return SMCSmallSignal(self)
 

@@ -52,15 +52,19 @@ class CommandGate:
         if pending_index is not None and state_index != pending_index:
             if state_index < pending_index:
                 c.stale += 1
-                return Verdict(False, 0.0, f"stale command for sample {state_index} (plant is at {pending_index})", advance=False)
+                return Verdict(False, 0.0, f"stale command for sample {state_index} (plant is at {pending_index})",
+                               advance=False)
             c.rejected += 1
-            return Verdict(False, 0.0, f"command for future sample {state_index} (plant is at {pending_index})", advance=False)
+            return Verdict(False, 0.0, f"command for future sample {state_index} (plant is at {pending_index})",
+                           advance=False)
         if mode != self.mode:
             c.rejected += 1
-            return Verdict(False, 0.0, f"command mode {mode} but the plant input is {self.input} (mode {self.mode})", advance=False)
+            return Verdict(False, 0.0, f"command mode {mode} but the plant input is {self.input} (mode {self.mode})",
+                           advance=False)
         if not math.isfinite(value):
             c.rejected += 1
-            return Verdict(False, 0.0, f"non-finite command {value!r} for sample {state_index}: applying 0 (safe state)")
+            return Verdict(False, 0.0,
+                           f"non-finite command {value!r} for sample {state_index}: applying 0 (safe state)")
         if self.limit > 0 and abs(value) > self.limit:
             c.saturated += 1
             v = math.copysign(self.limit, value)
