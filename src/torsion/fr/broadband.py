@@ -15,11 +15,16 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import scipy.signal
 
 from torsion.fr.errors import EstimateError, PlanError
+
+if TYPE_CHECKING:
+    from torsion.fr.loop import StabilizingLoop
+    from torsion.model import ChainModel
 
 
 @dataclasses.dataclass(frozen=True)
@@ -56,7 +61,8 @@ def multisine(dt_s: float, period_samples: int, w_min_rad_s: float, w_max_rad_s:
     kmin = max(1, int(math.ceil(w_min_rad_s / (res * q))))
     kmax = int(math.floor(w_max_rad_s / (res * q)))
     if kmax < kmin:
-        raise PlanError(f"no DFT bin of a {period_samples}-sample period lies in [{w_min_rad_s:g}, {w_max_rad_s:g}] rad/s")
+        raise PlanError(f"no DFT bin of a {period_samples}-sample period lies in "
+                        f"[{w_min_rad_s:g}, {w_max_rad_s:g}] rad/s")
     bins = q * np.unique(np.round(np.logspace(math.log10(kmin), math.log10(kmax), lines)).astype(int))
     n = np.arange(period_samples)
     K = bins.size
@@ -73,7 +79,7 @@ def h1_estimate(u: np.ndarray, y: np.ndarray, ms: Multisine) -> dict[str, np.nda
     if u.shape != y.shape or u.size < 2 * N or u.size % N:
         raise EstimateError(f"need equal-length signals holding >= 2 whole periods of {N} samples, got {u.size}")
     fs = 1.0 / ms.dt_s
-    kw = dict(fs=fs, window="boxcar", nperseg=N, noverlap=0, detrend="constant")
+    kw: dict[str, Any] = dict(fs=fs, window="boxcar", nperseg=N, noverlap=0, detrend="constant")
     _, Puy = scipy.signal.csd(u, y, **kw)
     _, Puu = scipy.signal.welch(u, **kw)
     with np.errstate(invalid="ignore", divide="ignore"):   # non-excited bins are 0/0
@@ -83,7 +89,8 @@ def h1_estimate(u: np.ndarray, y: np.ndarray, ms: Multisine) -> dict[str, np.nda
             "phase_deg": np.degrees(np.angle(H)), "coherence": Cuy[ms.bins]}
 
 
-def simulate_multisine(model, ms: Multisine, *, loop=None, settle_periods: int = 1, measure_periods: int = 4,
+def simulate_multisine(model: ChainModel, ms: Multisine, *, loop: StabilizingLoop | None = None,
+                       settle_periods: int = 1, measure_periods: int = 4,
                        output: str = "position[0]") -> tuple[np.ndarray, np.ndarray]:
     """Drive the core model (:class:`torsion.sim.PlantSim`, lockstep ZOH, as the plant node) with the
     multisine through the weak loop; returns (u, y) over the measurement periods."""

@@ -10,12 +10,13 @@ from __future__ import annotations
 
 import control
 import numpy as np
+from numpy.typing import ArrayLike
 
 from torsion.fr.lockin import wrap_deg
 from torsion.model import ChainModel
 
 
-def model_response(model: ChainModel, w_rad_s, *, output: str = "position[0]", dt_s: float | None = None,
+def model_response(model: ChainModel, w_rad_s: ArrayLike, *, output: str = "position[0]", dt_s: float | None = None,
                    delay_samples: int = 0) -> np.ndarray:
     """Complex response of input -> output at w (rad/s); ZOH-discrete when dt_s is given."""
     w = np.atleast_1d(np.asarray(w_rad_s, float))
@@ -29,7 +30,8 @@ def model_response(model: ChainModel, w_rad_s, *, output: str = "position[0]", d
     return resp
 
 
-def compare(w_rad_s, gain_db, phase_deg, model_resp: np.ndarray) -> dict[str, np.ndarray]:
+def compare(w_rad_s: ArrayLike, gain_db: ArrayLike, phase_deg: ArrayLike,
+            model_resp: np.ndarray) -> dict[str, np.ndarray]:
     """Gain and phase differences (measured minus model), the phase difference wrapped."""
     mg = 20 * np.log10(np.abs(model_resp))
     mp = np.degrees(np.angle(model_resp))
@@ -43,7 +45,8 @@ def model_phase_unwrapped(model_resp: np.ndarray, near_deg: float | None = None)
     p = np.degrees(np.unwrap(np.angle(model_resp)))
     if near_deg is not None and p.size:
         p = p + 360.0 * round((near_deg - p[0]) / 360.0)
-    return p
+    out: np.ndarray = p
+    return out
 
 
 __all__ = ["model_response", "compare", "model_phase_unwrapped"]

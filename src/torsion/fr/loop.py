@@ -23,9 +23,13 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from typing import TYPE_CHECKING
 
 from torsion.fr.errors import PlanError
 from torsion.params import DriveParams
+
+if TYPE_CHECKING:
+    from torsion.laws.base import LawLTI
 
 
 @dataclasses.dataclass(frozen=True)
@@ -44,7 +48,7 @@ class StabilizingLoop:
     def command(self, r: float, position_rad: float, velocity_rad_s: float) -> float:
         return r - self.kp * position_rad - self.kd * velocity_rad_s
 
-    def lti(self, dt_s: float):
+    def lti(self, dt_s: float) -> LawLTI:
         """The loop without its excitation, c = -kp th_a - kd th_a', as a static linear law (a
         :class:`torsion.laws.base.LawLTI`), for the sampled closed loop excited at the plant input
         (:func:`torsion.laws.closed_loop.sampled_loop`: u = c + r)."""

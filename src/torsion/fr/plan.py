@@ -15,11 +15,13 @@ from __future__ import annotations
 import dataclasses
 import math
 import warnings
+from typing import Any, cast
+
 import numpy as np
 
 from torsion.checks import number
 from torsion.fr.errors import PlanError
-from torsion.sim.injection import INJECTIONS   # the injection points (docs/analyzer.md), by name
+from torsion.sim.injection import INJECTIONS  # the injection points (docs/analyzer.md), by name
 
 #: Sample timebases (see SweepPlan.timebase).
 TIMEBASES = ("samples", "stamps")
@@ -211,7 +213,7 @@ class SweepPlan:
         smallest P whose snap is within rel_tol (else the best up to 16 x).
         """
         dt = self.dt_s
-        best = None
+        best: tuple[float, float, int, int] | None = None
         p0 = int(self.measure_periods)
         stop = p0 + max(3, p0 // 2 + 1) if rel_tol is None else max(16 * p0 + 16, 400)
         for p in range(p0, stop):
@@ -222,7 +224,7 @@ class SweepPlan:
                 best = (err, ws, p, n)
             if rel_tol is not None and err <= rel_tol:
                 break
-        _, ws, p, n = best
+        _, ws, p, n = cast("tuple[float, float, int, int]", best)  # the loop ran at least once
         if ws >= self.nyquist_rad_s:
             raise PlanError(f"frequency {w_rad_s:g} rad/s snaps to {ws:g} rad/s, at or above Nyquist "
                             f"{self.nyquist_rad_s:g} rad/s")
@@ -250,7 +252,7 @@ class SweepPlan:
         return sum(p.total_samples for p in self.points()) * self.dt_s
 
 
-def plan_from_mapping(data: dict, **overrides) -> SweepPlan:
+def plan_from_mapping(data: dict[str, Any], **overrides: Any) -> SweepPlan:
     """Build a plan from a mapping (YAML, node parameters); unknown keys are an error."""
     fields = {f.name for f in dataclasses.fields(SweepPlan)}
     merged = {**data, **overrides}
