@@ -26,7 +26,7 @@ from __future__ import annotations
 
 import math
 import os
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -34,7 +34,11 @@ from torsion.fr.chirp import CHIRP_MARK
 from torsion.fr.errors import EstimateError
 from torsion.fr.lockin import estimate_point, estimate_point_t, unwrap_deg
 from torsion.fr.refine import locate
-from torsion.sim.injection import BY_CODE, PLANT_INPUT, Injection, injection as injection_point
+from torsion.sim.injection import BY_CODE, PLANT_INPUT, Injection
+from torsion.sim.injection import injection as injection_point
+
+if TYPE_CHECKING:
+    from torsion.fr.simulate import Recording
 
 #: Excitation.injection constants -> plan injection names.
 INJECTION_NAMES = {code: inj.name for code, inj in BY_CODE.items()}
@@ -59,7 +63,7 @@ def recompute(excitation: dict[str, np.ndarray], command: dict[str, np.ndarray],
     inj = BY_CODE.get(int(np.asarray(excitation["injection"])[0]), PLANT_INPUT)
     frames = excitation.get("header.frame_id")
     if frames is not None and len(frames) and str(np.asarray(frames)[0]).startswith(CHIRP_MARK):
-        from torsion.fr.chirp import recompute_chirp      # a chirp survey: H1 over its measured sweeps
+        from torsion.fr.chirp import recompute_chirp  # a chirp survey: H1 over its measured sweeps
         return recompute_chirp(excitation, command, state, output=output, injection=inj.name)
     sk = np.asarray(state["sample_index"], np.int64)
     yv = np.asarray(state[state_field(output)], float)
@@ -82,7 +86,8 @@ def recompute(excitation: dict[str, np.ndarray], command: dict[str, np.ndarray],
     w_all = np.asarray(excitation["w_rad_s"], float)
     val = np.asarray(excitation["value"], float)
     amp = np.asarray(excitation["amplitude"], float)
-    points, skipped = [], []
+    points: list[dict[str, Any]] = []
+    skipped: list[dict[str, Any]] = []
     for p in np.unique(pidx[meas]):
         sel = np.flatnonzero(meas & (pidx == p))
         ks = ek[sel]
@@ -126,13 +131,16 @@ def recompute(excitation: dict[str, np.ndarray], command: dict[str, np.ndarray],
     pk, dp = ext.get("peak"), ext.get("dip")
     if not points:
         raise EstimateError(f"no point could be recomputed: every measurement window has missing samples {skipped}")
-    return {"injection": inj.name, "dt_s": dt, "timebase": "stamps" if stamps else "samples", "output": output, "points": points, "skipped_points": skipped,
+    return {"injection": inj.name, "dt_s": dt, "timebase": "stamps" if stamps else "samples", "output": output,
+            "points": points, "skipped_points": skipped,
             "w_r_rad_s": pk.w_rad_s if pk else math.nan, "w_ar_rad_s": dp.w_rad_s if dp else math.nan,
             "peak_db": pk.gain_db if pk else math.nan, "dip_db": dp.gain_db if dp else math.nan,
             "peak_to_dip_db": (pk.gain_db - dp.gain_db) if (pk and dp) else math.nan}
 
 
-def _stamp_point(p, w, ks, sel, missing, y_of, cmd_of, val, amp, t_exc, inj) -> dict[str, Any]:
+def _stamp_point(p: int, w: float, ks: np.ndarray, sel: np.ndarray, missing: list[int], y_of: dict[int, float],
+                 cmd_of: dict[int, float], val: Any, amp: np.ndarray, t_exc: np.ndarray,
+                 inj: Injection) -> dict[str, Any]:
     """One stamp-timebase point from the samples present in the recording (see the module docstring)."""
     if len(missing) > MAX_MISSING_FRACTION * ks.size:
         return {"point_index": p, "w_rad_s": w, "samples_without_state_or_command": len(missing),
@@ -151,7 +159,11 @@ def _stamp_point(p, w, ks, sel, missing, y_of, cmd_of, val, amp, t_exc, inj) -> 
             "samples_missing_from_recording": len(missing)}
 
 
-def read_bag_signals(bag: str | os.PathLike, *, output: str = "position[0]", prefix: str = "") -> tuple[dict, dict, dict]:
+_Signals = dict[str, np.ndarray]  # field name -> column, as torsion.bag.field_arrays gives
+
+
+def read_bag_signals(bag: str | os.PathLike[str], *, output: str = "position[0]",
+                     prefix: str = "") -> tuple[_Signals, _Signals, _Signals]:
     """Excitation, Command and State arrays of a bag (topics ``excitation``, ``command``, ``state``)."""
     from torsion.bag import Bag, field_arrays
     b = Bag(bag)
@@ -172,13 +184,13 @@ def read_bag_signals(bag: str | os.PathLike, *, output: str = "position[0]", pre
     return exc, cmd, st
 
 
-def recompute_bag(bag: str | os.PathLike, *, output: str = "position[0]", prefix: str = "",
+def recompute_bag(bag: str | os.PathLike[str], *, output: str = "position[0]", prefix: str = "",
                   min_prominence_db: float = 3.0) -> dict[str, Any]:
     exc, cmd, st = read_bag_signals(bag, output=output, prefix=prefix)
     return recompute(exc, cmd, st, output=output, min_prominence_db=min_prominence_db)
 
 
-def write_recording_bag(rec, path: str | os.PathLike, *, dt_s: float, injection: str = "plant_input",
+def write_recording_bag(rec: Recording, path: str | os.PathLike[str], *, dt_s: float, injection: str = "plant_input",
                         units: str = "oz-in", m: int = 2, frame_id: str = "") -> None:
     """Write a simulated sweep's raw signals (:class:`torsion.fr.simulate.Recording`)
     as a bag with the analyzer's and the plant's topics (excitation, command,
@@ -198,7 +210,7 @@ def write_recording_bag(rec, path: str | os.PathLike, *, dt_s: float, injection:
             k = int(rec.k[i])
             t_ns = int(round(k * dt_s * 1e9))
             hdr = Header(stamp=Time(sec=t_ns // 1_000_000_000, nanosec=t_ns % 1_000_000_000), frame_id="")
-            ehdr = Header(stamp=hdr.stamp, frame_id=frame_id)      # the analyzer's Excitation frame_id
+            ehdr = Header(stamp=hdr.stamp, frame_id=frame_id)  # type: ignore[attr-defined]  # a Header      # the analyzer's Excitation frame_id
             pos = np.zeros(m)
             pos[0] = rec.output[i]
             st = T[names["State"]](header=hdr, sample_index=k, dt_s=float(dt_s), units=units, position=pos,
@@ -219,7 +231,8 @@ def write_recording_bag(rec, path: str | os.PathLike, *, dt_s: float, injection:
 __all__ = ["recompute", "recompute_bag", "read_bag_signals", "write_recording_bag", "INJECTION_NAMES", "state_field"]
 
 
-def _io_signals(inj: Injection, ks, e, y_of: dict, cmd_of: dict):
+def _io_signals(inj: Injection, ks: np.ndarray, e: np.ndarray, y_of: dict[int, float],
+                cmd_of: dict[int, float]) -> tuple[np.ndarray, np.ndarray]:
     """Input and output of one window: the injection point's pair of the recorded excitation,
     output and command (:meth:`torsion.sim.Injection.recorded_pair`)."""
     y = np.array([y_of[int(k)] for k in ks])
