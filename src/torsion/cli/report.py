@@ -151,8 +151,7 @@ def smc_continuous_sweeper(jl: float, substeps: int = SMC_SUBSTEPS) -> Callable[
         stats["time_s"] += sim.time_s
         stats["slide_s"] += sim.slide_time_s
         stats["events"] += sim.events
-        out: SweepResult = res
-        return out
+        return cast(SweepResult, res)  # None only past max_samples, which the report does not reach
     fn.stats = stats  # type: ignore[attr-defined]  # the report reads it
     return fn
 

@@ -28,14 +28,17 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from collections.abc import Callable
 
 import control
 import numpy as np
+from numpy.typing import ArrayLike
 
 from torsion.errors import LawError
 from torsion.laws.base import LinearLaw
 from torsion.model import ChainModel
-from torsion.sim.injection import Injection, injection as injection_point
+from torsion.sim.injection import Injection
+from torsion.sim.injection import injection as injection_point
 
 
 @dataclasses.dataclass(frozen=True)
@@ -80,7 +83,7 @@ class SampledLoop:
         r = float(np.max(np.abs(self.poles_z)))
         return "stable" if r < 1.0 - 1e-9 else ("marginal" if r <= 1.0 + 1e-9 else "unstable")
 
-    def response(self, w_rad_s, output: str = "position[0]", *, derivatives: bool = False) -> np.ndarray:
+    def response(self, w_rad_s: ArrayLike, output: str = "position[0]", *, derivatives: bool = False) -> np.ndarray:
         """Closed-loop response r -> output at z = exp(j w dt).
 
         ``derivatives``: the reference carries its exact derivatives r' = j w r and r'' = -w^2 r
@@ -98,7 +101,7 @@ class SampledLoop:
                 out = out - w * w * _evaluate(self.A, ba, c, w, self.dt_s)
         return out
 
-    def loop_response(self, w_rad_s) -> np.ndarray:
+    def loop_response(self, w_rad_s: ArrayLike) -> np.ndarray:
         """L(exp(j w dt)) of the loop broken at the plant input (negative-feedback convention)."""
         return _evaluate(self.L.A, self.L.B[:, 0], self.L.C[0], w_rad_s, self.dt_s)
 
@@ -152,7 +155,8 @@ class SampledLoop:
         return out
 
 
-def _evaluate(A: np.ndarray, b: np.ndarray, c: np.ndarray, w_rad_s, dt_s: float, block: int = 4096) -> np.ndarray:
+def _evaluate(A: np.ndarray, b: np.ndarray, c: np.ndarray, w_rad_s: ArrayLike, dt_s: float,
+              block: int = 4096) -> np.ndarray:
     """c (z I - A)^-1 b at z = exp(j w dt), solved in batches."""
     w = np.atleast_1d(np.asarray(w_rad_s, float))
     n = A.shape[0]
@@ -164,7 +168,8 @@ def _evaluate(A: np.ndarray, b: np.ndarray, c: np.ndarray, w_rad_s, dt_s: float,
     return out
 
 
-def _measurement_rows(model: ChainModel, names: tuple[str, ...], C: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+def _measurement_rows(model: ChainModel, names: tuple[str, ...], C: np.ndarray | None = None) -> tuple[np.ndarray,
+                      np.ndarray]:
     """Rows of the law's inputs over the plant state (``C``: the model's output rows, or those of
     its sampled form with the delayed commands as states)."""
     C = model.C if C is None else C
@@ -182,7 +187,8 @@ def _measurement_rows(model: ChainModel, names: tuple[str, ...], C: np.ndarray |
     return Ey, Er
 
 
-def sampled_loop(model: ChainModel, law: LinearLaw, dt_s: float, injection: str | Injection = "reference") -> SampledLoop:
+def sampled_loop(model: ChainModel, law: LinearLaw, dt_s: float,
+                 injection: str | Injection = "reference") -> SampledLoop:
     """The lockstep closed loop of ``model`` and ``law`` at period dt_s, excited at ``injection``.
     The plant is ``model.sampled(dt_s)``: the exact ZOH, and the parameter set's input delay
     (``delay_s``) with the delayed commands as states (without a delay, x alone)."""
@@ -229,15 +235,17 @@ def continuous_loop_matrix(model: ChainModel, law: LinearLaw) -> tuple[np.ndarra
     return model.A + model.B @ k.D @ Ey, model.B @ k.D @ Er[:, None]
 
 
-def continuous_response(model: ChainModel, law: LinearLaw, w_rad_s, output: str = "position[0]") -> np.ndarray:
+def continuous_response(model: ChainModel, law: LinearLaw, w_rad_s: ArrayLike,
+                        output: str = "position[0]") -> np.ndarray:
     A, B = continuous_loop_matrix(model, law)
     c = model.C[model.output_index(output)]
     w = np.atleast_1d(np.asarray(w_rad_s, float))
     return np.array([c @ np.linalg.solve(1j * wk * np.eye(A.shape[0]) - A, B[:, 0]) for wk in w])
 
 
-def resonance_metrics(response, w_ar_rad_s: float, w_r_rad_s: float, points: int = 4001,
-                      w_rad_s=None) -> dict[str, float]:
+def resonance_metrics(response: Callable[[np.ndarray], np.ndarray], w_ar_rad_s: float, w_r_rad_s: float,
+                      points: int = 4001,
+                      w_rad_s: ArrayLike | None = None) -> dict[str, float]:
     """Figures of a response around the torsional resonance (TR), all measured on ``response(w)``.
 
     tr_mag_change_db     peak-to-peak of |G| in dB over [w_ar/2, 2 w_r] after removing the
@@ -263,15 +271,17 @@ def resonance_metrics(response, w_ar_rad_s: float, w_r_rad_s: float, points: int
     ph = np.degrees(np.unwrap(np.angle(g)))
     x = np.log10(w)
 
-    def detrend(y):
-        return y - (y[0] + (y[-1] - y[0]) * (x - x[0]) / (x[-1] - x[0]))
+    def detrend(y: np.ndarray) -> np.ndarray:
+        out: np.ndarray = y - (y[0] + (y[-1] - y[0]) * (x - x[0]) / (x[-1] - x[0]))
+        return out
 
     rdb, rph = detrend(db), detrend(ph)
     lo, hi = 0.1 * w_ar_rad_s, 10.0 * w_r_rad_s
     g_lo = np.abs(response(np.array([lo, lo * 1.01])))
     slope = 20 * (np.log10(g_lo[1]) - np.log10(g_lo[0])) / np.log10(1.01)
     n = int(round(-slope / 20.0))
-    lvl = lambda ww: 20 * math.log10(abs(response(np.array([ww]))[0])) + 20 * n * math.log10(ww)  # noqa: E731
+    def lvl(ww: float) -> float:
+        return 20 * math.log10(abs(response(np.array([ww]))[0])) + 20 * n * math.log10(ww)
     return {"tr_mag_change_db": float(rdb.max() - rdb.min()), "tr_phase_change_deg": float(rph.max() - rph.min()),
             "peak_db": float(db[np.argmax(rdb)]), "peak_w_rad_s": float(w[np.argmax(rdb)]),
             "dip_db": float(db[np.argmin(rdb)]), "dip_w_rad_s": float(w[np.argmin(rdb)]),

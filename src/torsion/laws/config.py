@@ -36,8 +36,9 @@ executable ``<name>_controller`` and ``torsion_control/config/<name>.yaml``.
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Callable, Mapping
 from pathlib import Path
-from typing import Any, Callable, Mapping
+from typing import Any
 
 import yaml
 
@@ -131,7 +132,7 @@ def read_node_yaml(path: str | Path) -> dict[str, Any]:
         raise LawError(f"cannot read controller file {path}: {err}") from err
     if not isinstance(data, Mapping):
         raise LawError(f"{path}: expected a mapping")
-    for node, body in data.items():
+    for body in data.values():
         if isinstance(body, Mapping) and "ros__parameters" in body:
             return dict(body["ros__parameters"])
     if "law" in data:

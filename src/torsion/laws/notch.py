@@ -11,11 +11,16 @@ stall must not move the design, let alone put Nyquist below the notch).
 """
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import numpy as np
 
 from torsion.errors import LawError
 from torsion.laws import _filters
 from torsion.laws.base import LawLTI, LinearLaw, check_gain, check_mode, series
+
+if TYPE_CHECKING:
+    from torsion.model import ChainModel
 
 
 class NotchLaw(LinearLaw):
@@ -44,7 +49,7 @@ class NotchLaw(LinearLaw):
         return series(f, np.array([[self.kp, -self.kp] + ([self.kd, -self.kd] if self.kd else [])]), self.needs, dt_s)
 
 
-def design_notch(model, dt_s: float, *, crossover_rad_s: float, phase_margin_deg: float = 45.0,
+def design_notch(model: ChainModel, dt_s: float, *, crossover_rad_s: float, phase_margin_deg: float = 45.0,
                  w0_rad_s: float | None = None, width: float = 0.04, depth: float = 0.0,
                  velocity: bool = False) -> NotchLaw:
     """PD + notch for a plant model (``model.input`` is the command): notch at w0 (default the
@@ -64,22 +69,23 @@ def design_notch(model, dt_s: float, *, crossover_rad_s: float, phase_margin_deg
     plant = model.sampled(dt_s)
     filt = [np.atleast_2d(np.asarray(x, float)) for x in _filters.notch(w0, width, depth, dt_s)]
 
-    def loop_parts(w):
+    def loop_parts(w: float) -> tuple[complex, complex]:
         z = np.exp(1j * w * dt_s)
         fa, fb, fc, fd = filt
         n = complex((fc @ np.linalg.solve(z * np.eye(fa.shape[0]) - fa, fb) + fd)[0, 0])
         return (n * plant.response([w], model.output_index("position[0]"))[0],
                 n * plant.response([w], model.output_index("velocity[0]"))[0])
 
-    def margin(a):
-        return (180.0 + np.degrees(np.angle(a))) % 360.0
+    def margin(a: complex) -> float:
+        return float((180.0 + np.degrees(np.angle(a))) % 360.0)
     if not velocity:
         for wc in np.geomspace(crossover_rad_s, crossover_rad_s / 100, 400):
             a, _ = loop_parts(wc)
             if phase_margin_deg <= margin(a) < 180.0:
                 return NotchLaw(kp=1.0 / abs(a), w0_rad_s=w0, width=width, depth=depth, mode=model.input,
                                 period_s=dt_s)
-        raise LawError(f"P + notch has {phase_margin_deg:g} deg of phase margin nowhere below {crossover_rad_s:g} rad/s "
+        raise LawError(f"P + notch has {phase_margin_deg:g} deg of phase margin nowhere below "
+                       f"{crossover_rad_s:g} rad/s "
                        f"(a torque-driven plant is a double integrator): add velocity feedback (PD)")
     a, b = loop_parts(crossover_rad_s)
     t = np.exp(1j * np.radians(-180.0 + phase_margin_deg))

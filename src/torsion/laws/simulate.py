@@ -3,7 +3,7 @@ exactly as the plant node and a controller node run it (state k -> command k, he
 [t_k, t_k + dt)). For tests and for predicting runs."""
 from __future__ import annotations
 
-from typing import Callable
+from collections.abc import Callable
 
 import numpy as np
 

@@ -27,6 +27,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from typing import TYPE_CHECKING, cast
 
 import numpy as np
 import scipy.linalg
@@ -35,6 +36,9 @@ import scipy.optimize
 from torsion.errors import LawError
 from torsion.laws.smc import SMCLaw
 from torsion.model import ChainModel
+
+if TYPE_CHECKING:
+    from torsion.fr import PointSpec, SweepPlan, SweepResult
 
 SLIDE = 0
 #: samples advanced at once while no switching function changes sign
@@ -100,7 +104,8 @@ class ContinuousSMC:
     # --- the law's pieces as linear functionals of z = [x, S, C, 1] -----------------
     def _functionals(self, w: float, a: float) -> dict[str, np.ndarray]:
         n, m, L = self.n, self.m, self.law
-        z = lambda: np.zeros(self.nz)  # noqa: E731
+        def z() -> np.ndarray:
+            return np.zeros(self.nz)
         iS, iC, i1 = n, n + 1, n + 2
         e, ev, ad = z(), z(), z()
         e[0], e[iS] = 1.0, -a
@@ -247,7 +252,7 @@ class ContinuousSMC:
             z0 = self.z
             full = step > self.h * (1 - 1e-12)
             V = None if full else _series(md.A, z0, step)
-            zn = md.Ph @ z0 if full else V.sum(axis=0)
+            zn = md.Ph @ z0 if full else cast(np.ndarray, V).sum(axis=0)  # V is None only for a full step
             g = md.rows @ zn
             bad = np.flatnonzero(g < -md.tol * float(np.max(np.abs(zn))))
             if bad.size == 0:
@@ -269,11 +274,11 @@ class ContinuousSMC:
                     sig = scipy.optimize.brentq(lambda x, c=c: float(np.polyval(c, x)), grid[j - 1], grid[j],
                                                 xtol=1e-14, rtol=4 * np.finfo(float).eps)
                 if sig < best:
-                    best, which = sig, i
-            sig = np.power(best, np.arange(V.shape[0]))
+                    best, which = sig, int(i)
+            powers = np.power(best, np.arange(V.shape[0]))
             if self.mode[0] == SLIDE:
                 self.slide_time_s += best * step
-            self.z = sig @ V
+            self.z = powers @ V
             left -= best * step
             self._switch(md.names[which])
             self.events += 1
@@ -301,8 +306,8 @@ class ContinuousSMC:
             raise LawError(f"unknown switching function {name!r}")
 
 
-def sweep_continuous(model: ChainModel, law: SMCLaw, plan, *, substeps: int = 16,
-                     max_samples: int = 50_000_000):
+def sweep_continuous(model: ChainModel, law: SMCLaw, plan: SweepPlan, *, substeps: int = 16,
+                     max_samples: int = 50_000_000) -> tuple[SweepResult | None, ContinuousSMC]:
     """The plan's reference sweep (injection ``reference``) of the continuous law: the same
     :class:`~torsion.fr.sweep.SweepMachine` (schedule, adaptive settling, lock-in, guards) as
     every other sweep, fed with the exact solution at the plan's sample instants.
@@ -318,7 +323,7 @@ def sweep_continuous(model: ChainModel, law: SMCLaw, plan, *, substeps: int = 16
         r = sweep.excitation(k)
         if sweep.finished:
             break
-        p = sweep.current
+        p = cast(PointSpec, sweep.current)  # a point is current until the sweep is finished
         if p.index != cur:            # a new point (adaptive settling replaces the spec, same index)
             cur, k_start = p.index, k
             sim.start_point(p.w_rad_s, p.amplitude)
