@@ -15,7 +15,9 @@ fit.json keys:
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import yaml
@@ -28,7 +30,7 @@ def structure_name(res: FitResult) -> str:
     return "two-inertia" if res.space.m == 2 else f"chain:{res.space.m}"
 
 
-def summary(res: FitResult) -> dict:
+def summary(res: FitResult) -> dict[str, Any]:
     d, sp = res.data, res.space
     ar, modal = res.antiresonances_rad_s, res.modal_frequencies_rad_s
     return {
@@ -36,7 +38,8 @@ def summary(res: FitResult) -> dict:
         "drive_pole_rad_s": res.values.get(POLE) if sp.drive_pole else None,
         "delay_s": res.values.get(DELAY) if sp.delay else None,
         "w_ar_rad_s": float(ar[0]), "w_r_rad_s": float(modal[1]),
-        "w_ar_std_rad_s": res.std_of(lambda v: res.w_ar_w_r(v)[0]), "w_r_std_rad_s": res.std_of(lambda v: res.w_ar_w_r(v)[1]),
+        "w_ar_std_rad_s": res.std_of(lambda v: res.w_ar_w_r(v)[0]),
+        "w_r_std_rad_s": res.std_of(lambda v: res.w_ar_w_r(v)[1]),
         "residual_gain_db_rms": res.residual_gain_db_rms, "residual_phase_deg_rms": res.residual_phase_deg_rms,
         "converged": res.converged,
         "structure": structure_name(res), "input": sp.input, "units": res.units, "dt_s": d.dt_s,
@@ -98,7 +101,8 @@ def plot(res: FitResult, path: Path) -> Path:
         for wx in ws:
             for ax in (ag, ap, ar):
                 ax.axvline(wx, color="0.4", ls=style, lw=0.9)
-    fmt = lambda ws: ", ".join(f"{x:.2f}" for x in ws)  # noqa: E731
+    def fmt(ws: Sequence[float] | np.ndarray) -> str:
+        return ", ".join(f"{x:.2f}" for x in ws)
     ag.text(0.99, 0.97, f"fitted w_ar (dotted): {fmt(ar_w)} rad/s\nfitted w_r (dashed): {fmt(r_w)} rad/s",
             transform=ag.transAxes, ha="right", va="top", fontsize=8, color="0.2",
             bbox=dict(boxstyle="round", fc="white", ec="0.8", alpha=0.9))
@@ -132,9 +136,11 @@ def markdown(res: FitResult, files: list[Path]) -> str:
              f"(measured - fitted) rms {s['residual_gain_db_rms']:.3g} dB, {s['residual_phase_deg_rms']:.3g} deg.", "",
              "| parameter | fitted | std error | unit | start |", "|---|---|---|---|---|"]
     for k in res.free:
-        std = res.std[k]
-        rel = f" ({100 * std / abs(res.values[k]):.2g} %)" if res.values[k] else ""
-        lines.append(f"| `{k}` | {res.values[k]:.6g} | {std:.3g}{rel} | {sp.unit(k, res.units)} | {res.initial[k]:.4g} |")
+        sk = res.std[k]
+        sd = math.nan if sk is None else sk
+        rel = f" ({100 * sd / abs(res.values[k]):.2g} %)" if res.values[k] else ""
+        lines.append(f"| `{k}` | {res.values[k]:.6g} | {sd:.3g}{rel} | {sp.unit(k, res.units)} "
+                     f"| {res.initial[k]:.4g} |")
     fixed = [k for k in sp.names if k not in res.free]
     if fixed:
         lines += ["", "Held fixed: " + ", ".join(f"`{k}` = {res.values[k]:.6g} {sp.unit(k, res.units)}".rstrip()
@@ -151,11 +157,11 @@ def markdown(res: FitResult, files: list[Path]) -> str:
                   " (ground damping shows below the rigid-body corner B/J_t)."]
     lines += ["", "| figure (fitted mechanics, undamped) | rad/s |", "|---|---|"]
     for i, x in enumerate(s["antiresonances_rad_s"]):
-        std = f" +- {s['w_ar_std_rad_s']:.3g}" if i == 0 and math.isfinite(s["w_ar_std_rad_s"]) else ""
-        lines.append(f"| antiresonance {i + 1} (w_ar) | {x:.3f}{std} |")
+        pm = f" +- {s['w_ar_std_rad_s']:.3g}" if i == 0 and math.isfinite(s["w_ar_std_rad_s"]) else ""
+        lines.append(f"| antiresonance {i + 1} (w_ar) | {x:.3f}{pm} |")
     for i, x in enumerate(s["modal_frequencies_rad_s"]):
-        std = f" +- {s['w_r_std_rad_s']:.3g}" if i == 0 and math.isfinite(s["w_r_std_rad_s"]) else ""
-        lines.append(f"| resonance {i + 1} (w_r) | {x:.3f}{std} |")
+        pm = f" +- {s['w_r_std_rad_s']:.3g}" if i == 0 and math.isfinite(s["w_r_std_rad_s"]) else ""
+        lines.append(f"| resonance {i + 1} (w_r) | {x:.3f}{pm} |")
     lines += ["", "Files: " + ", ".join(f"`{Path(f).name}`" for f in files) + ".", ""]
     return "\n".join(lines)
 
