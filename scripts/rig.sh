@@ -1,6 +1,9 @@
 #!/usr/bin/env bash
 # The rig stack without launch files: rig emulator + rig driver + a controller + the analyzer
-# (+ the recorder), each its own process (the physical rig: give --ports to skip the emulator).
+# (+ the recorder) (the physical rig: give --ports to skip the emulator). By default the ROS
+# nodes run composed, in one process (the torsion_ros container); --separate runs each node as
+# its own process, the physical rig's deployment (the driver on the rig PC, the rest anywhere on
+# the network). Every node reads its section of $LOG_DIR/params.yaml (one section per node).
 # The analyzer sweeps with timebase stamps (the rig samples at the rate it achieves) in duty;
 # the script waits until the sweep is done and prints where the result and the bag are.
 #
@@ -22,6 +25,8 @@
 #     --ports M,L,D     use these serial ports (the real rig) instead of the emulator
 #     --no-analyzer     do not start the analyzer
 #     --no-bag          do not record a bag
+#     --separate        each node its own process (default: driver, controller, recorder and
+#                       analyzer in one container process)
 #     -p key:=value     controller parameter override (repeatable)
 #   Parts whose executables are not installed yet are skipped, saying so. Logs go to
 #   $LOG_DIR (default a new /tmp/rig.XXXX); each part's last lines are printed at the end.
@@ -29,20 +34,20 @@ set -euo pipefail
 ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 CTL=none
 if [ $# -gt 0 ] && [[ $1 != -* ]]; then CTL=$1; shift; fi
-DURATION=120 FREQS=10,15,25,40,60,100,150 AMP=0.05 BAG=1 POLE="" EBAUD=9600 DBAUD=38400 PERIOD=0.007 PORTS="" ANALYZER=1 OVR=()
+DURATION=120 FREQS=10,15,25,40,60,100,150 AMP=0.05 BAG=1 POLE="" EBAUD=9600 DBAUD=38400 PERIOD=0.007 PORTS="" ANALYZER=1 SEPARATE=0 OVR=()
 EPARAMS=lofaro2008 CCFG="" AOVR=() DOVR=()
 while [ $# -gt 0 ]; do
   case $1 in
     --duration) DURATION=$2; shift 2;; --pole) POLE=$2; shift 2;;
     --encoder-baud) EBAUD=$2; shift 2;; --drive-baud) DBAUD=$2; shift 2;;
     --period) PERIOD=$2; shift 2;; --ports) PORTS=$2; shift 2;;
-    --no-analyzer) ANALYZER=0; shift;;
+    --no-analyzer) ANALYZER=0; shift;; --separate) SEPARATE=1; shift;;
     --freqs) FREQS=$2; shift 2;; --amplitude) AMP=$2; shift 2;; --no-bag) BAG=0; shift;;
     -p) OVR+=(-p "$2"); shift 2;;
     -a) AOVR+=(-p "$2"); shift 2;; -d) DOVR+=(-p "$2"); shift 2;;
     --emulator-params) EPARAMS=$2; shift 2;; --controller-config) CCFG=$2; shift 2;;
-    -h|--help) sed -n '2,27p' "$0"; exit 0;;
-    *) echo "unknown option $1" >&2; exit 2;;
+    -h|--help) awk 'NR > 1 && /^#/ { sub(/^# ?/, ""); print; next } NR > 1 { exit }' "$0"; exit 0;;
+    *) echo "rig.sh: unknown option $1 (--help)" >&2; exit 2;;
   esac
 done
 # shellcheck disable=SC1091
@@ -79,56 +84,95 @@ else
   say "real rig ports: $M $L $D"
 fi
 
-# 2. the driver node (state, joint_states, diagnostics; command in MODE_DUTY)
-setsid "$LIB/torsion_rig_driver/lib/torsion_rig_driver/driver" --ros-args \
-  --params-file "$LIB/torsion_rig_driver/share/torsion_rig_driver/config/driver.yaml" \
-  -p "motor_port:=$M" -p "load_port:=$L" -p "drive_port:=$D" -p "encoder_baud:=$EBAUD" -p "drive_baud:=$DBAUD" \
-  -p "period_s:=$PERIOD" "${DOVR[@]}" >"$LOG_DIR/driver.log" 2>&1 & pids+=($!)
-say "driver started (period >= $PERIOD s)"
-
-# 3. a controller (duty-commanding) and 4. the analyzer, when installed
+# 2. the nodes: one params file, a section per node (what `--ros-args --params-file` reads, for a
+# node of its own or in the container): the driver (state, joint_states, diagnostics; command in
+# MODE_DUTY), a controller (duty-commanding), the recorder and the analyzer, when installed
+PARAMS="$LOG_DIR/params.yaml"
+# section NODE [-p k:=v ...]: a node's section header and its -p values as YAML (as rcl reads them)
+section() {  # a later -p of the same key wins, as on a command line
+  local node=$1 prev="" a k; shift
+  local -A val=(); local order=()
+  for a in "$@"; do
+    if [ "$prev" = -p ]; then k=${a%%:=*}; [ -n "${val[$k]+x}" ] || order+=("$k"); val[$k]=${a#*:=}; fi
+    prev=$a
+  done
+  printf '%s:\n  ros__parameters:\n' "$node"
+  for k in "${order[@]}"; do printf '    %s: %s\n' "$k" "${val[$k]}"; done
+}
+# the driver's shipped file first (its section is rig_driver:), this run's sections after it
+FILES=(--params-file "$LIB/torsion_rig_driver/share/torsion_rig_driver/config/driver.yaml" --params-file "$PARAMS")
+section rig_driver -p "motor_port:=\"$M\"" -p "load_port:=\"$L\"" -p "drive_port:=\"$D\"" -p "encoder_baud:=$EBAUD" \
+  -p "drive_baud:=$DBAUD" -p "period_s:=$PERIOD" "${DOVR[@]}" > "$PARAMS"
+NODES=()
 INJ=plant_input
 if [ "$CTL" != none ]; then
-  EXE="$LIB/torsion_control/lib/torsion_control/$CTL"
-  if [ -x "$EXE" ]; then
+  if [ -x "$LIB/torsion_control/lib/torsion_control/$CTL" ]; then
     CFG=${CCFG:-$LIB/torsion_control/share/torsion_control/config/${CTL%_controller}.yaml}
-    args=(--ros-args); [ -f "$CFG" ] && args+=(--params-file "$CFG")
-    setsid "$EXE" "${args[@]}" "${OVR[@]}" >"$LOG_DIR/controller.log" 2>&1 & pids+=($!)
+    # the controller file's parameters (whatever its section is called: /** reaches every node of a
+    # container) as this controller's own section, then the -p overrides
+    python - "$CTL" "$CFG" "${OVR[@]:-}" >> "$PARAMS" <<'PY'
+import os
+import sys
+
+import yaml
+
+from torsion.laws import read_node_yaml
+
+node, cfg, *ovr = sys.argv[1:]
+params = read_node_yaml(cfg) if os.path.isfile(cfg) else {}
+for kv in (a for a in ovr if ":=" in a):            # -p key:=value, the value as YAML reads it
+    k, _, v = kv.partition(":=")
+    params[k] = yaml.safe_load(v)
+print(yaml.safe_dump({node: {"ros__parameters": params}}), end="")
+PY
+    NODES+=("$CTL")
     INJ=reference
-    say "controller $CTL started (the rig takes MODE_DUTY commands: the controller must output duty)"
+    say "controller $CTL (the rig takes MODE_DUTY commands: the controller must output duty)"
   else
     say "controller $CTL is not installed yet: skipped (open loop instead)"
   fi
 fi
-AN_PID="" WAIT_SUBS=0
+WAIT_SUBS=0
 if [ $ANALYZER = 1 ] && [ $BAG = 1 ]; then
-  EXE="$LIB/torsion_control/lib/torsion_control/recorder"
-  if [ -x "$EXE" ]; then
-    setsid "$EXE" --ros-args -p "bag:=$LOG_DIR/bag" -p "topics:=state:torsion_msgs/msg/State,command:torsion_msgs/msg/Command,excitation:torsion_msgs/msg/Excitation,reference:torsion_msgs/msg/Reference" \
-      >"$LOG_DIR/recorder.log" 2>&1 & pids+=($!)
-    WAIT_SUBS=1
-    say "recorder started: $LOG_DIR/bag"
-  else
-    say "recorder is not installed yet: no bag"; BAG=0
-  fi
+  section recorder -p "bag:=\"$LOG_DIR/bag\"" \
+    -p 'topics:="state:torsion_msgs/msg/State,command:torsion_msgs/msg/Command,excitation:torsion_msgs/msg/Excitation,reference:torsion_msgs/msg/Reference"' >> "$PARAMS"
+  NODES=(recorder "${NODES[@]}")
+  WAIT_SUBS=1
+  say "recorder: $LOG_DIR/bag"
 fi
 if [ $ANALYZER = 1 ]; then
-  EXE="$LIB/torsion_control/lib/torsion_control/analyzer"
-  if [ -x "$EXE" ]; then
-    # timebase stamps: the excitation follows the State header stamps and the estimate is a
-    # least-squares fit at the measured sample times (the rig's dt_s is measured and jitters);
-    # control_period_s is the nominal period (the median achieved one must be within dt_factor 2).
-    # plant_input: the weak PD loop in duty units (rigid-body pole ~30 rad/s design, ~5 rad/s real
-    # with the back EMF) keeps the free chain from drifting.
-    setsid "$EXE" --ros-args -p "injection:=$INJ" -p input:=duty -p timebase:=stamps -p "control_period_s:=$PERIOD" \
-      ${FREQS:+-p "frequencies_rad_s:=$FREQS"} -p "amplitude:=$AMP" -p settle_s:=1.0 -p settle_periods:=2.0 \
-      -p measure_periods:=4 -p refine:=false -p params:=lofaro2008 -p loop_w_rad_s:=30.0 -p command_limit:=0.9 \
-      -p "wait_subscribers:=$WAIT_SUBS" -p start_delay_s:=0.5 \
-      -p "result_file:=$LOG_DIR/analyzer_result.json" "${AOVR[@]}" >"$LOG_DIR/analyzer.log" 2>&1 & AN_PID=$!; pids+=($AN_PID)
-    say "analyzer started (injection $INJ, timebase stamps, duty amplitude $AMP, $FREQS rad/s)"
-  else
-    say "analyzer is not installed yet: skipped"
-  fi
+  # timebase stamps: the excitation follows the State header stamps and the estimate is a
+  # least-squares fit at the measured sample times (the rig's dt_s is measured and jitters);
+  # control_period_s is the nominal period (the median achieved one must be within dt_factor 2).
+  # plant_input: the weak PD loop in duty units (rigid-body pole ~30 rad/s design, ~5 rad/s real
+  # with the back EMF) keeps the free chain from drifting.
+  section analyzer -p "injection:=$INJ" -p input:=duty -p timebase:=stamps -p "control_period_s:=$PERIOD" \
+    ${FREQS:+-p "frequencies_rad_s:=\"$FREQS\""} -p "amplitude:=$AMP" -p settle_s:=1.0 -p settle_periods:=2.0 \
+    -p measure_periods:=4 -p refine:=false -p params:=lofaro2008 -p loop_w_rad_s:=30.0 -p command_limit:=0.9 \
+    -p "wait_subscribers:=$WAIT_SUBS" -p start_delay_s:=0.5 \
+    -p "result_file:=\"$LOG_DIR/analyzer_result.json\"" "${AOVR[@]}" >> "$PARAMS"
+  # the analyzer before the controller: in one process a loop pass then carries State -> reference -> command
+  if [ "${NODES[0]:-}" = recorder ]; then NODES=(recorder analyzer "${NODES[@]:1}"); else NODES=(analyzer "${NODES[@]}"); fi
+  say "analyzer (injection $INJ, timebase stamps, duty amplitude $AMP, ${FREQS:-the analyzer grid} rad/s)"
+fi
+AN_PID=""
+if [ $SEPARATE = 0 ]; then
+  # one process; the driver last (it starts reading the rig at once); the run ends with the analyzer
+  UNTIL=(); [ $ANALYZER = 1 ] && UNTIL=(--until analyzer)
+  setsid "$LIB/torsion_ros/lib/torsion_ros/container" "${NODES[@]}" driver "${UNTIL[@]}" \
+    --ros-args "${FILES[@]}" >"$LOG_DIR/container.log" 2>&1 & pids+=($!)
+  [ $ANALYZER = 1 ] && AN_PID=$!
+  say "container: ${NODES[*]} driver (period >= $PERIOD s), one process"
+else
+  setsid "$LIB/torsion_rig_driver/lib/torsion_rig_driver/driver" --ros-args "${FILES[@]}" \
+    >"$LOG_DIR/driver.log" 2>&1 & pids+=($!)
+  say "driver started (period >= $PERIOD s)"
+  for n in "${NODES[@]}"; do
+    log=$n; [ "$n" = "$CTL" ] && log=controller
+    setsid "$LIB/torsion_control/lib/torsion_control/$n" --ros-args "${FILES[@]}" >"$LOG_DIR/$log.log" 2>&1 & pids+=($!)
+    [ "$n" = analyzer ] && AN_PID=$!
+    say "$n started"
+  done
 fi
 
 say "running for at most $DURATION s; logs in $LOG_DIR"
@@ -143,7 +187,7 @@ if [ -n "$AN_PID" ]; then
 fi
 sleep 0.5
 cleanup; trap - EXIT; sleep 1
-for f in emulator driver controller recorder analyzer; do
+for f in emulator container driver controller recorder analyzer; do
   [ -f "$LOG_DIR/$f.log" ] && { say "--- $f (last lines)"; tail -5 "$LOG_DIR/$f.log"; }
 done
 if [ -f "$LOG_DIR/analyzer_result.json" ]; then

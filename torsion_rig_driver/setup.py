@@ -21,6 +21,8 @@ setup(
     packages=[PACKAGE],
     data_files=[
         ("share/ament_index/resource_index/packages", [f"resource/{PACKAGE}"]),
+        # the node classes the torsion_ros container can load (component name -> module:class [argument])
+        ("share/ament_index/resource_index/torsion_components", [f"resource/torsion_components/{PACKAGE}"]),
         (f"share/{PACKAGE}", ["package.xml"]),
         (f"share/{PACKAGE}/config", [str(p.relative_to(HERE)) for p in sorted((HERE / "config").glob("*.yaml"))]),
     ],

@@ -6,7 +6,7 @@ an idle lockstep plant (waiting for a controller), a running lockstep plant + tr
 (the signal lands mid-loop, where rclpy's own handler used to shut the context down under a
 publishing callback), a free-running plant, a law's controller, the reference, the analyzer,
 the recorder, the player (looping a bag, i.e. inside its playback callback) and the rig driver
-on serial ports that do not exist. The SIGINT round starts them as a non-interactive shell's
+on serial ports that do not exist, and a container running a lockstep plant + controller. The SIGINT round starts them as a non-interactive shell's
 background job would (SIGINT ignored at exec, e.g. `scripts/closed_loop.sh`'s `&`).
 """
 from __future__ import annotations
@@ -43,7 +43,7 @@ def _bag(path: Path) -> Path:
 
 
 def _kinds(tmp: Path, tag: str) -> dict[str, tuple[str, str, list[str], str]]:
-    """name -> (package, executable, ros args, a log line that says it is up)."""
+    """name -> (package, executable, [positional args...] ros args, a log line that says it is up)."""
     ns = lambda n: ["-r", f"__ns:=/{tag}_{n}"]  # noqa: E731
     return {
         "plant_idle": ("torsion_plant", "plant", ns("idle"), "plant lofaro2008"),
@@ -60,6 +60,9 @@ def _kinds(tmp: Path, tag: str) -> dict[str, tuple[str, str, list[str], str]]:
         "rig_driver": ("torsion_rig_driver", "driver", ns("rig") + [
             "-p", f"motor_port:={tmp / 'no_such_tty0'}", "-p", f"load_port:={tmp / 'no_such_tty1'}",
             "-p", f"drive_port:={tmp / 'no_such_tty2'}"], "rig driver"),
+        # a composed lockstep run (plant + controller on one loop), signalled mid-loop
+        "container": ("torsion_ros", "container", ["trivial_controller", "plant", "--ros-args"] + ns("comp"),
+                      "plant lofaro2008"),
     }
 
 
@@ -77,7 +80,8 @@ def test_every_node_stops_quietly_with_exit_0(sig, tmp_path):
         for name, (pkg, exe, ros, _) in kinds.items():
             log = tmp_path / f"{sig.name}-{name}.log"
             fh = open(log, "w")
-            procs[name] = (subprocess.Popen([str(executable(pkg, exe)), "--ros-args", *ros], stdout=fh,
+            args = ros if "--ros-args" in ros else ["--ros-args", *ros]
+            procs[name] = (subprocess.Popen([str(executable(pkg, exe)), *args], stdout=fh,
                                             stderr=subprocess.STDOUT, start_new_session=True, preexec_fn=pre), log)
         up = lambda n: kinds[n][3] in procs[n][1].read_text(errors="replace") or procs[n][0].poll() is not None  # noqa: E731
         assert wait_for(lambda: all(up(n) for n in kinds if kinds[n][3]), 90, interval=0.2), \

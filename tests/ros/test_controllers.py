@@ -294,14 +294,29 @@ def test_unknown_parameter_is_rejected(spawn):
     assert "notch_widht" in spawn.log(proc)
 
 
-def test_script_realtime(tmp_path):
-    """scripts/closed_loop.sh: plant free-running at 1 kHz (wall clock), P + notch, sine reference, 1 s."""
+@pytest.mark.parametrize("separate", [False, True], ids=["composed", "separate"])
+def test_script_realtime(tmp_path, separate):
+    """scripts/closed_loop.sh: plant free-running at 1 kHz (wall clock), P + notch, sine reference, 1 s;
+    one container process (default) or each node its own (--separate); it says what the loop did."""
     r = subprocess.run(["bash", str(ROOT / "scripts" / "closed_loop.sh"), "notch", "--mode", "realtime", "--ref", "sine",
-                        "--duration", "1"], capture_output=True, text=True, timeout=120,
-                       env={**os.environ, "LOG_DIR": str(tmp_path)})
+                        "--duration", "1", *(["--separate"] if separate else [])], capture_output=True, text=True,
+                       timeout=180, env={**os.environ, "LOG_DIR": str(tmp_path)})
     assert r.returncode == 0, r.stdout + r.stderr
     assert "duration reached: 1000 samples" in r.stdout
-    assert "FAULT" not in (tmp_path / "controller.log").read_text()
+    result = [ln for ln in r.stdout.splitlines() if ln.startswith("result: ")]
+    assert len(result) == 1 and "faults: none" in result[0] and "settled error" in result[0], r.stdout
+    logs = (tmp_path / "controller.log") if separate else (tmp_path / "container.log")
+    assert "FAULT" not in logs.read_text() and "Traceback" not in logs.read_text()
+
+
+def test_script_help_and_usage():
+    """closed_loop.sh --help prints the whole usage and exits 0; no argument prints it and exits 2."""
+    h = subprocess.run(["bash", str(ROOT / "scripts" / "closed_loop.sh"), "--help"], capture_output=True, text=True)
+    assert h.returncode == 0 and "LAW" in h.stdout and "ROS_DOMAIN_ID" in h.stdout and "set -e" not in h.stdout
+    n = subprocess.run(["bash", str(ROOT / "scripts" / "closed_loop.sh")], capture_output=True, text=True)
+    assert n.returncode == 2 and n.stdout == h.stdout
+    b = subprocess.run(["bash", str(ROOT / "scripts" / "closed_loop.sh"), "nope"], capture_output=True, text=True)
+    assert b.returncode == 2 and "unknown law 'nope'" in b.stderr
 
 
 def test_enable_switch_at_run_time(spawn, ros_context):

@@ -5,7 +5,7 @@
 # below w_ar (18 dB at w_r). At 1 ms on lofaro2008 (torsion closed-loop --controller
 # torsion_control/config/lowpass.yaml): stable, phase margin 46.6 deg at 10.3 rad/s,
 # gain margin 18.5 dB at 63.5 rad/s.
-/**:
+lowpass_controller:
   ros__parameters:
     law: lowpass
     params: lofaro2008

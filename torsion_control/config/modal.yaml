@@ -1,7 +1,7 @@
 # Whalley & Ebrahimi modal output feedback, torque command:
 #   T = input_gain (r - H th) - drive_damping th_1'
 # design: true computes H, input_gain, drive_damping from gamma and decay_1_s on params.
-/**:
+modal_controller:
   ros__parameters:
     law: modal
     params: whalley2000

@@ -5,7 +5,7 @@
 # --controller torsion_control/config/notch.yaml): stable, phase margin 59.2 deg at
 # 10.3 rad/s, gain margin 39.3 dB at the Nyquist frequency; its TR mode keeps a damping
 # ratio of only 0.0048 (the notch takes the controller out at w_r).
-/**:
+notch_controller:
   ros__parameters:
     law: notch
     params: lofaro2008

@@ -7,7 +7,7 @@
 # frequency; rigid-body damping ratio kd / (2 sqrt(kp (J_a + J_L))) = 0.61.
 # The root-locus case of Eq. 36 is mode: voltage, kd 0, kp 10 (stable) or 50 (unstable).
 # Keys: torsion.laws.config and docs/laws.md.
-/**:
+p_controller:
   ros__parameters:
     law: p
     params: lofaro2008          # drive parameter set (defaults written as 0 come from it)

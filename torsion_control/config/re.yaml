@@ -4,7 +4,7 @@
 # Needs the plant with input: voltage. With these gains the loop has a
 # 7.9 krad/s, zeta 0.014 electromechanical mode: sampled it is stable only
 # for dt <= ~2e-6 s (torsion closed-loop; docs/laws.md).
-/**:
+re_controller:
   ros__parameters:
     law: re
     params: lofaro2008

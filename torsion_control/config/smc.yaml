@@ -1,5 +1,5 @@
 # Sliding-mode control (thesis Eq. 38-56, eta + F), torque command, loop 1e-4 s.
-/**:
+smc_controller:
   ros__parameters:
     law: smc
     params: lofaro2008

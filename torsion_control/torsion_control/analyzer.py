@@ -38,7 +38,7 @@ from torsion.fr import INJECTIONS, StabilizingLoop, SweepMachine, gains_for, pla
 from torsion.jsonio import dump_json
 from torsion.sim import CONTROLLER_OUTPUT, PLANT_INPUT, REFERENCE, signal_getter
 from torsion_ros import (COMMAND_TOPIC, CONTROL_QOS, LATCHED_QOS, RECORDED_QOS, REFERENCE_TOPIC, STATE_TOPIC,
-                         ParamSchema, measurement, run, stamp_ns)
+                         ParamSchema, measurement, run, stamp_ns, stop_requested)
 
 MODES = {"torque": Command.MODE_TORQUE, "voltage": Command.MODE_VOLTAGE, "duty": Command.MODE_DUTY}
 
@@ -140,7 +140,7 @@ class Analyzer(Node):
     def wait_for_subscribers(self, pubs, n: int) -> None:
         """Block until every publisher has n subscribers (graph updates need no spinning)."""
         end = time.monotonic() + 20.0
-        while n > 0 and any(pb.get_subscription_count() < n for pb in pubs):
+        while n > 0 and not stop_requested() and any(pb.get_subscription_count() < n for pb in pubs):
             if time.monotonic() > end:
                 raise ValueError(f"wait_subscribers: fewer than {n} subscriber(s) on "
                                  f"{[pb.topic_name for pb in pubs]} after 20 s")

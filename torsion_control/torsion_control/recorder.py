@@ -68,19 +68,20 @@ class RecorderNode(Node):
                 raise ValueError(f"parameter 'niceness' {p['niceness']}: {err.strerror}") from err
         self.hot_subscriptions: list[Hot] = []            # raw, taken with their message info by the hot loop
         self.matched: dict[str, tuple[object, int]] = {}  # topic -> (subscription, publishers matched)
-        self.hot_periodic = [Every(p["discovery_period_s"], self.discover)]
+        self.hot_periodic = [Every(p["discovery_period_s"], self.discover, first_s=0.0)]
         if p["stats_period_s"] > 0:
             self.hot_periodic.append(Every(p["stats_period_s"], self.log_stats))
         self.stats_t0, self.stats_n0 = time.monotonic(), 0
-        self.taken, self.released_wall = 0, time.monotonic()
+        self.released_wall, self.release_period_s = time.monotonic(), 0.01
         self.get_logger().info(f"recording {p['topics'] or 'all topics'} into {path}")
-        self.discover()
+        self.discover(typed_only=True)   # now: a node built after this one finds them subscribed
 
-    def discover(self) -> None:
-        """Subscribe to the topics not recorded yet (typed ones at once), then report matches."""
-        found = self.get_topic_names_and_types()
-        if not self.matched:  # first call: typed topics are subscribed without waiting for a publisher
-            found = [(n, [t]) for n, t in self.rec.typed.items()] + found
+    def discover(self, typed_only: bool = False) -> None:
+        """Subscribe to the topics not recorded yet, then report matches. The typed ones are
+        subscribed from the start (without waiting for a publisher), the others as they appear."""
+        found = [] if typed_only else self.get_topic_names_and_types()
+        if typed_only:
+            found = [(n, [t]) for n, t in self.rec.typed.items()]
         for name, types in found:
             msgtype = self.rec.wants(name, types)
             if msgtype is None:
@@ -120,7 +121,6 @@ class RecorderNode(Node):
         def write(cdr: bytes, info: dict) -> None:
             if self.done:
                 return
-            self.taken += 1
             try:
                 record(name, cdr, info["received_timestamp"], info["source_timestamp"])
             except BagWriteError as err:
@@ -128,11 +128,12 @@ class RecorderNode(Node):
         return write
 
     def hot_drained(self, wake_ns: int) -> None:
-        """After a pass of the loop: release what is old enough to be written in log-time order
-        (after takes, and at least every 0.1 s so the last messages do not wait for new ones)."""
-        if self.done or not (self.taken or time.monotonic() - self.released_wall > 0.1):
+        """After a pass of the loop: release, in log-time order, what is old enough (at most every
+        ``release_period_s``: one release writes a batch; held messages wait at most that longer)."""
+        now = time.monotonic()
+        if self.done or now - self.released_wall < self.release_period_s:
             return
-        self.taken, self.released_wall = 0, time.monotonic()
+        self.released_wall = now
         try:
             self.rec.drained(wake_ns)
         except BagWriteError as err:

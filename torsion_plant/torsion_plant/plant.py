@@ -41,7 +41,20 @@ SCHEMA = ParamSchema({
     "publish_clock": (True, "publish /clock (simulated time) for use_sim_time nodes"),
     "wait_for_subscribers": (1, "lockstep: start (publish State 0) once `state` has this many subscribers, "
                                 "e.g. 2 for controller + recorder, so a recorder misses nothing"),
+    "rt_priority": (0, "realtime: SCHED_FIFO priority of the loop thread (0 = normal scheduling); when refused "
+                       "the plant says so and runs at normal priority"),
 })
+
+
+def ask_realtime(priority: int) -> tuple[bool, str]:
+    """SCHED_FIFO for the calling thread (the one hot loop of the process), as the rig emulator does."""
+    if priority <= 0:
+        return False, "normal scheduling (rt_priority 0)"
+    try:
+        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(int(priority)))
+        return True, f"SCHED_FIFO priority {int(priority)}"
+    except (OSError, AttributeError) as err:
+        return False, f"normal scheduling: SCHED_FIFO priority {int(priority)} refused ({err})"
 
 
 class PlantNode(Node):
@@ -60,6 +73,10 @@ class PlantNode(Node):
         self.state_pub = self.create_publisher(State, STATE_TOPIC, CONTROL_QOS)
         self.js_pub = self.create_publisher(JointState, JOINT_STATES_TOPIC, 10) if p["joint_states_every"] > 0 else None
         self.clock_pub = self.create_publisher(Clock, "/clock", CLOCK_QOS) if p["publish_clock"] else None
+        # /clock and JointState are written only while someone reads them (each write sits on the
+        # loop's critical path); the reader counts are looked at every 50 ms and before the start
+        self.clock_read = self.js_read = False
+        self.create_timer(0.05, self.look_for_readers)
         self.hot_subscriptions = [self.create_subscription(Command, COMMAND_TOPIC, self.on_command, CONTROL_QOS)]
         self.m = model.params.m
         self.msg = State(units=self.units, dt_s=self.sim.T, current_measured=model.has_current,
@@ -80,6 +97,12 @@ class PlantNode(Node):
                 self.create_timer(self.sim.T, self.tick_realtime)
             n = max(1, min(int(self.k_end if math.isfinite(self.k_end) else 600_000), 600_000))
             self.tick_wall = np.full(n + 1, np.nan)  # tick times for the jitter figures
+            got, how = ask_realtime(p["rt_priority"])
+            if got or p["rt_priority"] <= 0:
+                self.get_logger().info(f"scheduling: {how}")
+            else:
+                self.get_logger().warning(f"scheduling: {how}; the period jitter will show it")
+        self.look_for_readers()
         self.get_logger().info(
             f"plant {model.params.name} ({self.units}), input {p['input']}, {p['mode']}, "
             f"T = {self.sim.T:g} s, {model.params.m} inertias {self.names}, w_r = "
@@ -98,11 +121,11 @@ class PlantNode(Node):
         c = self.gate.counters
         msg.rejected_commands, msg.saturated_commands = c.rejected, c.saturated
         self.state_pub.publish(msg)  # first: the controller's critical path starts here
-        if self.clock_pub is not None:
+        if self.clock_read:
             self.clock.clock = st
             self.clock_pub.publish(self.clock)
         every = self.p["joint_states_every"]
-        if self.js_pub is not None and sim.k % every == 0:
+        if self.js_read and sim.k % every == 0:
             js = self.js
             js.header.stamp = st
             js.position, js.velocity = msg.position, msg.velocity
@@ -117,11 +140,15 @@ class PlantNode(Node):
                 f"(steps_per_s={self.sim.k / wall:.1f}); rejected {self.gate.counters.rejected}, "
                 f"saturated {self.gate.counters.saturated}, stale {self.gate.counters.stale}")
             if self.p["mode"] == "realtime":
-                jit = np.abs(np.diff(self.tick_wall[np.isfinite(self.tick_wall)]) - self.sim.T) * 1e6
+                per = np.diff(self.tick_wall[np.isfinite(self.tick_wall)])
+                jit = np.abs(per - self.sim.T) * 1e6
                 if jit.size:
+                    # a tick a period or more late was skipped (not bursted): count the periods lost
+                    missed = int(np.maximum(np.round(per / self.sim.T) - 1, 0).sum())
                     self.get_logger().info(
                         f"period jitter over {jit.size} ticks: p50_jitter_us={np.percentile(jit, 50):.1f} "
-                        f"p99_jitter_us={np.percentile(jit, 99):.1f} max_jitter_us={jit.max():.1f}")
+                        f"p99_jitter_us={np.percentile(jit, 99):.1f} max_jitter_us={jit.max():.1f} "
+                        f"missed_periods={missed}")
             self.done = True
         return self.done
 
@@ -152,6 +179,10 @@ class PlantNode(Node):
             self.publish_state()
 
     # --- timers ------------------------------------------------------------
+    def look_for_readers(self) -> None:
+        self.clock_read = self.clock_pub is not None and self.clock_pub.get_subscription_count() > 0
+        self.js_read = self.js_pub is not None and self.js_pub.get_subscription_count() > 0
+
     def watch_lockstep(self) -> None:
         now = time.monotonic()
         if not self.started:
@@ -159,6 +190,7 @@ class PlantNode(Node):
                     and self.count_publishers(COMMAND_TOPIC) > 0):
                 self.started = True
                 self.last_valid_wall = self.wall_start = now
+                self.look_for_readers()
                 self.publish_state()
             return
         if now - self.last_valid_wall > self.p["command_timeout_s"]:

@@ -2,29 +2,45 @@
 
 A lockstep step is one State out and one Command back; rclpy's executor spends more per
 wake-up on its own bookkeeping than DDS spends on the transfer. The hot loop serves the
-subscriptions on a lockstep path itself, from one rclpy wait set:
+nodes' subscriptions itself, from one rclpy wait set:
 
-1. take what is ready, without blocking, from every hot subscription (each drained until
+1. take what is ready, without blocking, from every subscription (each drained until
    empty), calling its callback directly: in one process a callback's publication is
    already in the reader's history (intra-process delivery), so the next node's message
-   is taken in the same pass, without a wait;
+   is taken in the same pass, without a wait; then tell the nodes that asked
+   (``hot_drained(wake_ns)``: every subscription that had data at ``wake_ns``, the
+   system-clock time the pass began, has been drained since; the recorder writes in
+   log-time order by it);
 2. run the periodic work that is due (``Every``: absolute monotonic deadlines, no drift,
    a late tick not repeated to catch up: the free-running plant's clock, the recorder's
    topic discovery);
-3. every ``slow_period_s`` let the executor run everything else once without waiting
-   (timers, services, parameter services, other subscriptions);
-4. only when nothing was taken, wait on the hot subscriptions until one has data, the
-   next periodic deadline, or the next slow-path turn (a process with no hot
-   subscription waits in the executor instead, so its timers and subscriptions are
-   served as rclpy would serve them).
+3. when a timer of a node is due, and at least every ``slow_period_s``, let the executor
+   run what it has (timers, services such as the parameter services, guard conditions);
+4. only when nothing was taken, wait on the subscriptions until one has data, the next
+   periodic deadline, the next timer or the next executor turn (a process with no
+   subscription waits in the executor instead).
 
-Hot subscriptions are the executor's no more: the loop moves them into a callback group
-the executor never waits on, so a message is never taken twice or by the wrong party
-(the recorder's raw subscriptions have no executor callback). Callbacks never run
-concurrently.
+Every subscription of a node is the loop's: the ones it lists in ``hot_subscriptions``
+(a ``Hot`` entry may give its own callback, e.g. the recorder's raw ones with their
+message info), first and in that order, then all the others with their own callbacks
+(``/clock`` of a ``use_sim_time`` node, the rig driver's commands). The loop moves them
+into a callback group the executor never waits on, so a message is taken by exactly one
+party. Callbacks never run concurrently.
+
+Garbage collection: Python's automatic collector runs whenever allocations outnumber
+deallocations by a threshold, i.e. every few hundred messages in a fast loop, and each
+run walks every tracked object (numpy, scipy, rclpy: hundreds of thousands). The loop
+instead collects once, freezes what exists (``gc.freeze``: the objects built before the
+run are never walked again), turns the automatic collector off and runs a full
+collection of what the run itself created every ``gc_period_s`` (1 s) in the slow path;
+reference counting frees everything that is not a cycle at once, as always. ``stats()``
+gives the collections, their longest pause and what they found; ``TORSION_GC=auto``
+keeps Python's own policy (for comparison).
 """
 from __future__ import annotations
 
+import gc
+import os
 import time
 from typing import Callable, Iterable
 
@@ -32,14 +48,16 @@ from rclpy.callback_groups import CallbackGroup
 
 
 class Every:
-    """``fn()`` every ``period_s`` on absolute deadlines t0 + n period (t0: when the loop starts)."""
+    """``fn()`` every ``period_s`` on absolute deadlines t0 + first_s + n period (t0: when the loop
+    starts; ``first_s`` the first call's delay, default one period)."""
 
-    __slots__ = ("period_s", "fn", "next")
+    __slots__ = ("period_s", "fn", "next", "first_s")
 
-    def __init__(self, period_s: float, fn: Callable[[], None]) -> None:
+    def __init__(self, period_s: float, fn: Callable[[], None], first_s: float | None = None) -> None:
         if not period_s > 0:
             raise ValueError(f"period must be > 0 s, got {period_s!r}")
         self.period_s, self.fn, self.next = float(period_s), fn, None
+        self.first_s = self.period_s if first_s is None else float(first_s)
 
 
 class Hot:
@@ -63,7 +81,10 @@ class _LoopGroup(CallbackGroup):
 
 
 def _entries(node) -> list[Hot]:
-    return [h if isinstance(h, Hot) else Hot(h) for h in getattr(node, "hot_subscriptions", None) or ()]
+    """The node's hot subscriptions first (in order), then every other subscription it has."""
+    hot = [h if isinstance(h, Hot) else Hot(h) for h in getattr(node, "hot_subscriptions", None) or ()]
+    listed = {id(h.subscription) for h in hot}
+    return hot + [Hot(s) for s in node.subscriptions if id(s) not in listed]
 
 
 def _periodic(node) -> list[Every]:
@@ -80,19 +101,35 @@ class HotLoop:
     with the pass's start time, system clock ns). Everything else of the node is the executor's.
     """
 
-    def __init__(self, executor, context, slow_period_s: float = 0.02) -> None:
+    def __init__(self, executor, context, slow_period_s: float = 0.02, gc_period_s: float = 1.0) -> None:
         self.executor, self.context = executor, context
         self.slow_period_s = float(slow_period_s)
+        self.gc_period_s = float(gc_period_s)
+        self.manage_gc = os.environ.get("TORSION_GC", "loop") != "auto"
         self.nodes: list = []
         self._group = _LoopGroup()
         self._shape: tuple = ()
+        self.gc_runs, self.gc_max_pause_s, self.gc_total_s, self.gc_found = 0, 0.0, 0.0, 0
+        self.passes, self.waits, self.cpu_s, self.wall_s = 0, 0, 0.0, 0.0
 
     def add(self, node) -> None:
         self.nodes.append(node)
 
     def _current_shape(self) -> tuple:
-        return tuple((len(getattr(n, "hot_subscriptions", None) or ()), id(getattr(n, "hot_periodic", None)))
-                     for n in self.nodes)
+        return tuple((len(getattr(n, "hot_subscriptions", None) or ()), sum(1 for _ in n.subscriptions),
+                      id(getattr(n, "hot_periodic", None))) for n in self.nodes)
+
+    def _timer_wait_ns(self) -> int | None:
+        """ns until the first of the nodes' timers is due (<= 0: due), None without timers."""
+        due = None
+        for n in self.nodes:
+            for t in n.timers:
+                if t.is_canceled():
+                    continue
+                left = t.time_until_next_call()
+                if left is not None and (due is None or left < due):
+                    due = left
+        return due
 
     def _rebuild(self):
         hot = [h for n in self.nodes for h in _entries(n)]
@@ -105,7 +142,7 @@ class HotLoop:
         now = time.monotonic()
         for e in periodic:
             if e.next is None:
-                e.next = now + e.period_s
+                e.next = now + e.first_s
         ws = None
         if subs:
             from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
@@ -113,70 +150,123 @@ class HotLoop:
         self._shape = self._current_shape()
         return subs, periodic, ws
 
+    def stats(self) -> dict:
+        """The run's figures: garbage collections, passes, waits, the loop thread's CPU and wall time."""
+        return {"gc_collections": self.gc_runs, "gc_max_pause_ms": self.gc_max_pause_s * 1e3,
+                "gc_total_ms": self.gc_total_s * 1e3, "gc_collected": self.gc_found, "passes": self.passes,
+                "waits": self.waits, "loop_cpu_s": self.cpu_s, "loop_wall_s": self.wall_s}
+
+    def _collect(self) -> None:
+        t = time.perf_counter()
+        self.gc_found += gc.collect()
+        dt = time.perf_counter() - t
+        self.gc_runs += 1
+        self.gc_total_s += dt
+        self.gc_max_pause_s = max(self.gc_max_pause_s, dt)
+
     def spin(self, until: Callable[[], bool]) -> None:
-        """Run until ``until()`` is true (checked every pass) or the context is shut down."""
+        """Run until ``until()`` is true (checked at every executor turn: within ``slow_period_s``)."""
+        was_enabled = gc.isenabled()
+        if self.manage_gc:
+            gc.collect()
+            gc.freeze()
+            gc.disable()
+        cpu0, wall0 = time.thread_time(), time.monotonic()
+        try:
+            self._spin(until)
+        finally:
+            self.cpu_s, self.wall_s = time.thread_time() - cpu0, time.monotonic() - wall0
+            if self.manage_gc:
+                self._collect()
+                gc.unfreeze()
+                if was_enabled:
+                    gc.enable()
+
+    def _spin(self, until: Callable[[], bool]) -> None:
         subs, periodic, ws = self._rebuild()
+        next_gc = time.monotonic() + self.gc_period_s
+        manage_gc = self.manage_gc
         slow = self.slow_period_s
         slow_ns = int(slow * 1e9)
         next_slow = time.monotonic()
         monotonic, time_ns = time.monotonic, time.time_ns
         context = self.context
-        while not until():
-            took = False
-            drained = self._drained
-            wake_ns = time_ns() if drained else 0
-            for h, mtype, raw, cb, with_info in subs:
-                while True:
-                    with h:
-                        r = h.take_message(mtype, raw)
-                    if r is None:
-                        break
-                    took = True
-                    if with_info:
-                        cb(r[0], r[1])
+        passes = waits = 0
+        try:
+            while True:
+                passes += 1
+                took = False
+                drained = self._drained
+                wake_ns = time_ns() if drained else 0
+                for h, mtype, raw, cb, with_info in subs:      # 1. take what is ready
+                    while True:
+                        with h:
+                            r = h.take_message(mtype, raw)
+                        if r is None:
+                            break
+                        took = True
+                        if with_info:
+                            cb(r[0], r[1])
+                        else:
+                            cb(r[0])
+                for f in drained:
+                    f(wake_ns)
+                now = monotonic()
+                wait_ns = slow_ns
+                for e in periodic:                              # 2. periodic work
+                    if now >= e.next:
+                        e.fn()
+                        e.next += e.period_s
+                        if e.next < now:          # overran by more than a period: skip, do not burst
+                            e.next = now + e.period_s
+                        took = True               # look again before waiting: the tick may have published
                     else:
-                        cb(r[0])
-            for f in drained:
-                f(wake_ns)
-            now = monotonic()
-            wait_ns = slow_ns
-            for e in periodic:
-                if now >= e.next:
-                    e.fn()
-                    e.next += e.period_s
-                    if e.next < now:          # overran by more than a period: skip, do not burst
-                        e.next = now + e.period_s
-                    took = True               # look again before waiting: the tick may have published
-                else:
-                    wait_ns = min(wait_ns, int((e.next - now) * 1e9))
-            if now >= next_slow:
-                self.executor.spin_once(timeout_sec=0)
-                next_slow = now + slow
-                if self._current_shape() != self._shape:
-                    subs, periodic, ws = self._rebuild()
-                    took = True
-            if took:
-                continue
-            if ws is None:                    # nothing hot: the executor waits (its timers stay on time)
-                self.executor.spin_once(timeout_sec=wait_ns * 1e-9)
-                next_slow = monotonic() + slow
-                continue
-            ws.clear_entities()
-            for h, _, _, _, _ in subs:
-                ws.add_subscription(h)
-            try:
-                ws.wait(wait_ns)
-            except Exception:  # noqa: BLE001 - rclpy raises RCLError once the context is shut down
-                if not context.ok():
-                    return
-                raise
+                        wait_ns = min(wait_ns, int((e.next - now) * 1e9))
+                if not took:
+                    timer_ns = self._timer_wait_ns()
+                    if timer_ns is not None:
+                        if timer_ns <= 0:
+                            next_slow = now            # a timer is due: the executor's turn now
+                        else:
+                            wait_ns = min(wait_ns, timer_ns)
+                if now >= next_slow:                            # 3. the executor's turn
+                    if until():
+                        return
+                    self.executor.spin_once(timeout_sec=0)
+                    next_slow = now + slow
+                    if self._current_shape() != self._shape:
+                        subs, periodic, ws = self._rebuild()
+                        took = True
+                    if manage_gc and now >= next_gc:
+                        self._collect()
+                        next_gc = now + self.gc_period_s
+                if took:
+                    continue
+                waits += 1                                      # 4. nothing was ready: wait
+                if ws is None:                    # nothing hot: the executor waits (its timers stay on time)
+                    self.executor.spin_once(timeout_sec=wait_ns * 1e-9)
+                    if until():
+                        return
+                    continue
+                ws.clear_entities()
+                for h, _, _, _, _ in subs:
+                    ws.add_subscription(h)
+                try:
+                    ws.wait(wait_ns)
+                except Exception:  # noqa: BLE001 - rclpy raises RCLError once the context is shut down
+                    if not context.ok():
+                        return
+                    raise
+        finally:
+            self.passes, self.waits = passes, waits
 
 
 def spin_hot(node, executor, subscriptions: Iterable | None = None, *, until: Callable[[], bool] | None = None,
-             slow_period_s: float = 0.02) -> None:
+             slow_period_s: float = 0.02) -> HotLoop:
     """One node on a HotLoop (``subscriptions`` replaces its ``hot_subscriptions`` when given)."""
     if subscriptions is not None:
         node.hot_subscriptions = list(subscriptions)
     loop = HotLoop(executor, node.context, slow_period_s)
     loop.add(node)
     loop.spin(until or (lambda: getattr(node, "done", False) or not node.context.ok()))
+    return loop

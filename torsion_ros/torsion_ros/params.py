@@ -6,7 +6,9 @@ errors or, for the integer, accepts it as the float a ROS user means.
 """
 from __future__ import annotations
 
-from typing import Any, Mapping
+import re
+from pathlib import Path
+from typing import Any, Iterable, Mapping
 
 from rclpy.node import Node
 from rclpy.parameter import Parameter
@@ -28,12 +30,94 @@ def _coerce(name: str, default: Any, override: Parameter) -> Parameter | None:
     return None
 
 
+def _section_regex(key: str) -> re.Pattern:
+    """rcl's node-name pattern of a params-file section (``plant``, ``/ns/plant``, ``/**``, ``/**/plant``,
+    ``/*/plant``) as a regex on the node's fully qualified name."""
+    key = key if key.startswith("/") else "/" + key
+    parts = []
+    for tok in key.strip("/").split("/"):
+        parts.append("(/[^/]+)*" if tok == "**" else "/" + re.escape(tok).replace(r"\*", "[^/]*"))
+    return re.compile("".join(parts) + "$")
+
+
+def _sections(tree: Any, prefix: str = "") -> Iterable[tuple[str, dict]]:
+    """(node pattern, its ros__parameters) of a params-file YAML tree (flat or nested namespaces)."""
+    if not isinstance(tree, dict):
+        return
+    for k, v in tree.items():
+        name = f"{prefix}/{k}" if prefix else str(k)
+        if isinstance(v, dict) and "ros__parameters" in v:
+            yield name, v["ros__parameters"] if isinstance(v["ros__parameters"], dict) else {}
+        elif isinstance(v, dict):
+            yield from _sections(v, name)
+
+
+class Composition:
+    """Strict parameter checks for several nodes in one process (the container).
+
+    In one process the command line's ``-p name:=value`` and a params file's wildcard sections
+    (``/**``, ``/*/plant``) reach every node whose name they match, also nodes that have no such
+    parameter: meant for whichever node knows the name (``use_sim_time``, ``control_period_s`` of
+    the plant and the analyzer). Such a shared override that a node does not know is no error
+    for that node as long as another node of the process declares it; one that no node of the
+    process declares is (``check()`` after every node is built). An override from a section that
+    names the node itself stays strict, as in a process of its own.
+    """
+
+    def __init__(self, args: Iterable[str]) -> None:
+        self.wildcard: list[tuple[re.Pattern, set[str]]] = []
+        self.exact: list[tuple[re.Pattern, set[str]]] = []
+        self.global_p: set[str] = set()
+        self.known: set[str] = set(BUILTIN)
+        self.shared_unknown: dict[str, list[str]] = {}
+        a = list(args)
+        for i, tok in enumerate(a[:-1]):
+            nxt = a[i + 1]
+            if tok == "--params-file":
+                self._read(nxt)
+            elif tok in ("-p", "--param") and ":=" in nxt:
+                self.global_p.add(nxt.split(":=", 1)[0].split(".")[0])
+
+    def _read(self, path: str) -> None:
+        import yaml
+        try:
+            tree = yaml.safe_load(Path(path).read_text())
+        except (OSError, yaml.YAMLError):
+            return                       # rcl reports the file itself
+        for pattern, params in _sections(tree):
+            keys = {str(k).split(".")[0] for k in params}
+            (self.wildcard if "*" in pattern else self.exact).append((_section_regex(pattern), keys))
+
+    def shared_for(self, fqn: str) -> set[str]:
+        """Overrides that reach node ``fqn`` only as shared ones (wildcard sections, global -p)."""
+        shared = set(self.global_p)
+        for rx, keys in self.wildcard:
+            if rx.match(fqn):
+                shared |= keys
+        for rx, keys in self.exact:
+            if rx.match(fqn):
+                shared -= keys
+        return shared
+
+    def check(self) -> None:
+        """After every node is built: a shared override no node of the process declares is an error."""
+        orphans = {k: v for k, v in self.shared_unknown.items() if k not in self.known}
+        if orphans:
+            k, nodes = sorted(orphans.items())[0]
+            raise ValueError(f"unknown parameter(s) {sorted(orphans)} (from -p or a wildcard params-file section): "
+                             f"no node of this process declares them (nodes {', '.join(nodes)}, ...)")
+
+
+#: Set by the container (``torsion_ros.container``) before it builds its nodes.
+COMPOSITION: Composition | None = None
+
+
 class ParamSchema:
     """A declared parameter schema: name -> (default, description).
 
     ``declare(node)`` declares them all and fails with one line (``ValueError``) on any override
     (from a params file or ``-p``) that the schema does not know, since rclpy would otherwise
-    ignore it silently, and on an override of the wrong type. Integers are accepted where the
+    ignore it silently, and on an override of the wrong type (in a container: see Composition). Integers are accepted where the
     default is a float (``-p control_period_s:=1``, ``kp: 1`` in a params file), integer lists
     where it is a list of floats.
     """
@@ -48,6 +132,14 @@ class ParamSchema:
         if overrides is None:
             overrides = {}
         unknown = sorted(k for k in overrides if k.split(".")[0] not in set(self.entries) | BUILTIN)
+        comp = COMPOSITION
+        if comp is not None:
+            comp.known |= set(self.entries)
+            shared = comp.shared_for(node.get_fully_qualified_name())
+            for k in unknown:
+                if k.split(".")[0] in shared:
+                    comp.shared_unknown.setdefault(k.split(".")[0], []).append(node.get_name())
+            unknown = [k for k in unknown if k.split(".")[0] not in shared]
         if unknown:
             raise ValueError(f"unknown parameter(s) {unknown} for node {node.get_name()}; "
                              f"known: {sorted(self.entries)}")

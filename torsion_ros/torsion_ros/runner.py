@@ -15,8 +15,10 @@ context until it has stopped: the first SIGINT or SIGTERM only asks the loop to 
 notices within one slow-path period, 20 ms), the nodes' ``close()`` runs with the context
 still valid (a recorder drains and closes its bag, the plant waits for its readers'
 acknowledgements), then the context is shut down. A signal while the nodes are still being
-built, or a second signal, stops at once (still exit 0). ``stop_requested()`` tells long
-callbacks (the player's playback) to return.
+built stops once the node being built is done (so every node that exists is closed: a recorder's
+bag is whole), a second signal stops at once; both exit 0. ``stop_requested()`` tells what waits
+inside a constructor or a callback (the analyzer's wait for its subscribers, the player's
+playback) to return.
 """
 from __future__ import annotations
 
@@ -35,7 +37,6 @@ from torsion_ros.loop import HotLoop
 class _Stop:
     requested = False
     signum: int | None = None
-    unwind = True          # raise KeyboardInterrupt at the signal (nothing to stop cleanly yet)
 
 
 _STOP = _Stop()
@@ -49,13 +50,13 @@ def stop_requested() -> bool:
 def _on_signal(signum, frame) -> None:
     again = _STOP.requested
     _STOP.requested, _STOP.signum = True, signum
-    if _STOP.unwind or again:
+    if again:
         raise KeyboardInterrupt
 
 
 def install_signal_handlers() -> None:
     """SIGINT and SIGTERM ask for a clean stop (see the module docstring)."""
-    _STOP.requested, _STOP.signum, _STOP.unwind = False, None, True
+    _STOP.requested, _STOP.signum = False, None
     signal.signal(signal.SIGINT, _on_signal)
     signal.signal(signal.SIGTERM, _on_signal)
 
@@ -76,10 +77,13 @@ def run(node_factory: Callable[[], Node], args: list[str] | None = None, *, exec
 
 
 def run_nodes(factories: Sequence[Callable[[], Node]], args: list[str] | None = None, *,
-              executor: str = "single", until: Callable[[list], bool] | None = None) -> int:
+              executor: str = "single", until: Callable[[list], bool] | None = None,
+              built: Callable[[list], None] | None = None, finished: Callable[[list, dict], None] | None = None) -> int:
     """Build the nodes in order and serve them all from one hot loop in this process.
 
     ``until(nodes)`` ends the run (default: every node is ``done``); a stop signal always does.
+    ``built(nodes)`` runs once they are all built (may raise ValueError: exit 2);
+    ``finished(nodes, loop_stats)`` once the loop has ended, before the nodes are closed.
     """
     install_signal_handlers()
     rclpy.init(args=args if args is not None else sys.argv,
@@ -89,20 +93,26 @@ def run_nodes(factories: Sequence[Callable[[], Node]], args: list[str] | None = 
     try:
         try:
             for make in factories:
+                if _STOP.requested:            # stopped while building: close what is built, exit 0
+                    break
                 nodes.append(make())
+            if built is not None:
+                built(nodes)
         except ValueError as err:
             print(f"[FATAL] {err}", file=sys.stderr, flush=True)
             return 2
-        except KeyboardInterrupt:
+        except KeyboardInterrupt:          # a second signal while building
             return 0
-        _STOP.unwind = False
+        if _STOP.requested:
+            return 0
         ex = _executor(nodes, executor)
         for n in nodes:
             ex.add_node(n)
-        finished = until or (lambda ns: all(getattr(n, "done", False) for n in ns))
+        ended = until or (lambda ns: all(getattr(n, "done", False) for n in ns))
 
         def stop() -> bool:
-            return _STOP.requested or finished(nodes)
+            return _STOP.requested or ended(nodes)
+        loop = None
         try:
             if os.environ.get("TORSION_HOT_LOOP", "1") != "0":
                 loop = HotLoop(ex, nodes[0].context)
@@ -127,6 +137,8 @@ def run_nodes(factories: Sequence[Callable[[], Node]], args: list[str] | None = 
                     except Exception as err2:  # noqa: BLE001 - going safe must not hide the fault
                         print(f"[FATAL] {n.get_name()}: on_fatal: {err2}", file=sys.stderr, flush=True)
             return 1
+        if finished is not None:
+            finished(nodes, loop.stats() if loop is not None else {})
         codes = [int(getattr(n, "exit_code", 0) or 0) for n in nodes]
         code = next((c for c in codes if c), 0)
     finally:

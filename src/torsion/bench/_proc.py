@@ -27,10 +27,13 @@ def executable(package: str, name: str) -> Path:
 
 
 class Proc:
-    """One node process in its own session, output to a temp log file."""
+    """One node process in its own session, output to a log file: ``log_dir/<name>.log`` when
+    given (kept), else a temp file removed when the process is stopped (its text stays readable
+    with ``log()``), so a benchmark leaves no /tmp/torsion-*.log behind."""
 
     def __init__(self, package: str, name: str, params: dict | None = None, args: list[str] | None = None,
-                 env: dict | None = None, remap: dict | None = None, cpu: int | None = None) -> None:
+                 env: dict | None = None, remap: dict | None = None, cpu: int | None = None,
+                 log_dir: Path | str | None = None) -> None:
         cmd = [str(executable(package, name)), *(args or [])]
         ros = []
         for k, v in (params or {}).items():
@@ -39,7 +42,13 @@ class Proc:
             ros += ["-r", f"{k}:={v}"]
         if ros:
             cmd += ["--ros-args", *ros]
-        self.log_path = Path(tempfile.mkstemp(prefix=f"torsion-{name}-", suffix=".log")[1])
+        if log_dir is None:
+            fd, path = tempfile.mkstemp(prefix=f"torsion-{name}-", suffix=".log")
+            os.close(fd)
+            self.log_path, self._temp = Path(path), True
+        else:
+            self.log_path, self._temp = Path(log_dir) / f"{name}.log", False
+        self._text: str | None = None
         self._fh = open(self.log_path, "w")
         pin = None if cpu is None or len(os.sched_getaffinity(0)) < 2 else (lambda: os.sched_setaffinity(0, {cpu}))
         self.popen = subprocess.Popen(cmd, stdout=self._fh, stderr=subprocess.STDOUT, start_new_session=True,
@@ -51,6 +60,8 @@ class Proc:
         return self.popen.pid
 
     def log(self) -> str:
+        if self._text is not None:
+            return self._text
         self._fh.flush()
         return self.log_path.read_text(errors="replace")
 
@@ -63,7 +74,11 @@ class Proc:
 
     def stop(self) -> int | None:
         stop_group(self.popen)
-        self._fh.close()
+        if self._text is None:
+            self._fh.close()
+            self._text = self.log_path.read_text(errors="replace")
+            if self._temp:
+                self.log_path.unlink(missing_ok=True)
         return self.popen.returncode
 
     def __enter__(self) -> "Proc":
@@ -130,6 +145,13 @@ def _ros_value(v) -> str:
     if isinstance(v, (list, tuple)):
         return "[" + ",".join(_ros_value(x) for x in v) + "]"
     return str(v)
+
+
+def median_min_max(values) -> tuple[float, float, float]:
+    """(median, min, max) of repeated measurements."""
+    import statistics
+    v = [float(x) for x in values]
+    return statistics.median(v), min(v), max(v)
 
 
 def figure(log: str, key: str) -> float:

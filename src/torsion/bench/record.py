@@ -117,7 +117,7 @@ def _run_with_recorder(bag: Path, out_dir: Path, count: int, niceness: int, pub_
         cpu1 = ps.cpu_times()
         rss = ps.memory_info().rss
         rec.stop()
-        log = rec.log_path.read_text(errors="replace")
+        log = rec.log()
     m = re.search(r"recorded_messages=(\d+)", log)
     if not m:
         raise TorsionError(f"recorder did not report its count:\n{log[-2000:]}")

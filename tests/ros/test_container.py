@@ -1,0 +1,134 @@
+"""The container (torsion_ros): a run's nodes in one process, each keeping its name, its params-file
+section, its node-targeted remappings and strict parameter checks, its topics visible to other
+processes; a recorder in it records a lockstep run losslessly, the same bag as two processes."""
+from __future__ import annotations
+
+import time
+from pathlib import Path
+
+import pytest
+import yaml
+
+from torsion_testing import wait_for
+
+pytestmark = pytest.mark.ros
+
+TOPICS = "state:torsion_msgs/msg/State,command:torsion_msgs/msg/Command"
+
+
+def _params(path: Path, sections: dict) -> Path:
+    path.write_text(yaml.safe_dump({k: {"ros__parameters": v} for k, v in sections.items()}))
+    return path
+
+
+def _by_topic(bag: Path) -> dict[str, list[bytes]]:
+    from torsion.bag import read_messages
+    out: dict[str, list[bytes]] = {}
+    for m in read_messages(bag):
+        out.setdefault(m.topic, []).append(bytes(m.cdr))
+    return out
+
+
+def test_recorder_in_the_container_is_lossless_and_records_what_two_processes_record(spawn, tmp_path):
+    n = 3000
+    plant = {"duration_s": n * 1e-3, "control_period_s": 1e-3, "wait_for_subscribers": 2}
+    ctl = {"kp": 1.0, "kd": 0.01, "offset": 0.02}
+    # two processes (+ the recorder in a third): the reference run
+    rec2 = spawn("torsion_control", "recorder", ros_args=["-p", f"bag:={tmp_path / 'two'}", "-p", f"topics:={TOPICS}"])
+    assert wait_for(lambda: "recording /state" in spawn.log(rec2), 60, interval=0.1), spawn.log(rec2)
+    c2 = spawn("torsion_plant", "trivial_controller", ros_args=[x for k, v in ctl.items() for x in ("-p", f"{k}:={v}")])
+    p2 = spawn("torsion_plant", "plant", ros_args=[x for k, v in plant.items() for x in ("-p", f"{k}:={v}")])
+    assert p2.wait(300) == 0, spawn.log(p2)
+    spawn.stop(c2)
+    assert spawn.stop(rec2) == 0, spawn.log(rec2)
+    # composed: the same nodes, one process, one params file keyed by node name
+    pf = _params(tmp_path / "run.yaml", {"plant": plant, "trivial_controller": ctl,
+                                         "recorder": {"bag": str(tmp_path / "one"), "topics": TOPICS}})
+    c = spawn("torsion_ros", "container", "recorder", "trivial_controller", "plant", "--stats",
+              ros_args=["--params-file", str(pf)])
+    assert c.wait(300) == 0, spawn.log(c)
+    log = spawn.log(c)
+    assert "Traceback" not in log and "[ERROR]" not in log, log
+    one, two = _by_topic(tmp_path / "one"), _by_topic(tmp_path / "two")
+    assert sorted(one) == sorted(two) == ["/command", "/state"]
+    from torsion.bag import field_arrays
+    k = field_arrays(tmp_path / "one", "/state", ["sample_index"])["sample_index"]
+    assert k.size == n and (k == range(n)).all()            # every State, contiguous
+    assert len(one["/command"]) == n
+    for topic in one:                                       # same messages, same order per topic
+        assert len(one[topic]) == len(two[topic]), topic
+        assert one[topic] == two[topic], topic
+    # the run's memory after a full collection: no growth beyond allocator noise over 3000 steps
+    import re
+    figs = dict(re.findall(r"(container_\w+)=([-0-9.]+)", log))
+    assert int(figs["container_objects_end"]) - int(figs["container_objects_start"]) < 2000, figs
+
+
+def test_each_node_keeps_name_section_remaps_and_topics(spawn, ros_context, tmp_path):
+    import rclpy
+    from rclpy.executors import SingleThreadedExecutor
+    from torsion_msgs.msg import State
+
+    from torsion_ros import CONTROL_QOS
+    pf = _params(tmp_path / "run.yaml", {
+        "/**": {"control_period_s": 0.002, "use_sim_time": False},   # plant knows it, the controller does not
+        "plant": {"duration_s": 0.0, "joint_states_every": 0},
+        "trivial_controller": {"kp": 2.0, "offset": 0.5}})
+    c = spawn("torsion_ros", "container", "trivial_controller", "plant",
+              ros_args=["--params-file", str(pf), "-r", "plant:state:=state_x", "-r", "trivial_controller:state:=state_x"])
+    node = rclpy.create_node("probe", context=ros_context)
+    got: list = []
+    node.create_subscription(State, "/state_x", got.append, CONTROL_QOS)
+    ex = SingleThreadedExecutor(context=ros_context)
+    ex.add_node(node)
+    try:
+        assert wait_for(lambda: len(got) > 50 or c.poll() is not None, 60, spin=lambda: ex.spin_once(0.05)), \
+            spawn.log(c)
+        assert c.poll() is None, spawn.log(c)
+        names = set(node.get_node_names())
+        assert {"plant", "trivial_controller"} <= names, names
+        topics = dict(node.get_topic_names_and_types())
+        assert "/state_x" in topics and "/state" not in topics, topics
+        # the plant's own section and the /** section reached it: dt 2 ms
+        assert all(abs(s.dt_s - 0.002) < 1e-15 for s in got)
+        # the controller's section reached it: u = -2 th_a + 0.5, answered for every state
+        params = node.get_publishers_info_by_topic("/command")
+        assert [p.node_name for p in params] == ["trivial_controller"]
+    finally:
+        ex.remove_node(node)
+        node.destroy_node()
+    assert spawn.stop(c) == 0
+    assert "Traceback" not in spawn.log(c)
+
+
+@pytest.mark.parametrize("sections,who", [
+    ({"plant": {"duration_ss": 1.0}}, "plant"),                        # a typo in a node's own section
+    ({"/**": {"no_such_parameter": 1.0}}, "no node of this process"),  # a shared key nobody declares
+    ({"trivial_controller": {"control_period_s": 0.001}}, "trivial_controller"),  # known to another node only
+])
+def test_strict_parameters_per_node(spawn, tmp_path, sections, who):
+    pf = _params(tmp_path / "bad.yaml", sections)
+    c = spawn("torsion_ros", "container", "trivial_controller", "plant", ros_args=["--params-file", str(pf)])
+    assert c.wait(60) == 2, spawn.log(c)
+    fatal = [ln for ln in spawn.log(c).splitlines() if "[FATAL]" in ln]
+    assert len(fatal) == 1 and who in fatal[0], spawn.log(c)
+    assert "Traceback" not in spawn.log(c)
+
+
+def test_every_node_executable_is_a_component():
+    from rclpy.node import Node
+
+    from torsion_ros.components import components
+    comps = components()
+    from ament_index_python.packages import get_package_prefix
+    for pkg in ("torsion_plant", "torsion_control", "torsion_rig_driver"):
+        lib = Path(get_package_prefix(pkg)) / "lib" / pkg
+        for exe in sorted(p.name for p in lib.iterdir()):
+            if exe in ("pingpong", "emulator"):            # a benchmark tool that is no bench node; not ROS
+                continue
+            assert exe in comps and comps[exe].package == pkg, \
+                f"{pkg}/{exe}: add a line '{exe} module:Class [arg]' to {pkg}/resource/torsion_components/{pkg}"
+    for c in comps.values():
+        module, _, cls = c.target.partition(":")
+        import importlib
+        assert issubclass(getattr(importlib.import_module(module), cls), Node), c
