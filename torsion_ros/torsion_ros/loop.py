@@ -15,7 +15,9 @@ nodes' subscriptions itself, from one rclpy wait set:
    a late tick not repeated to catch up: the free-running plant's clock, the recorder's
    topic discovery);
 3. when a timer of a node is due, and at least every ``slow_period_s``, let the executor
-   run what it has (timers, services such as the parameter services, guard conditions);
+   run what it has (timers, services such as the parameter services, guard conditions); with
+   periodic work, only where the turn fits before the next deadline (right after a tick), so
+   an executor turn (0.1-1 ms in rclpy) or a collection does not delay a tick;
 4. only when nothing was taken, wait on the subscriptions until one has data, the next
    periodic deadline, the next timer or the next executor turn (a process with no
    subscription waits in the executor instead).
@@ -192,6 +194,7 @@ class HotLoop:
         monotonic, time_ns = time.monotonic, time.time_ns
         context = self.context
         passes = waits = 0
+        turn_s = 1e-3          # what an executor turn (+ a collection) takes, s: learnt as it runs
         try:
             while True:
                 passes += 1
@@ -229,16 +232,24 @@ class HotLoop:
                             next_slow = now            # a timer is due: the executor's turn now
                         else:
                             wait_ns = min(wait_ns, timer_ns)
-                if now >= next_slow:                            # 3. the executor's turn
+                if now >= next_slow and (not periodic or now - next_slow > 5 * slow
+                                         or min(e.next for e in periodic) - now > turn_s):
+                    # 3. the executor's turn (with periodic work: only when it fits before the next
+                    # deadline, i.e. right after a tick, so it does not delay one; never more than
+                    # 5 slow periods late)
                     if until():
                         return
+                    t_turn = monotonic()
                     self.executor.spin_once(timeout_sec=0)
+                    turn_s = max(0.9 * turn_s, 2.0 * (monotonic() - t_turn))
                     next_slow = now + slow
                     if self._current_shape() != self._shape:
                         subs, periodic, ws = self._rebuild()
                         took = True
                     if manage_gc and now >= next_gc:
+                        t_turn = monotonic()
                         self._collect()
+                        turn_s = max(turn_s, 2.0 * (monotonic() - t_turn))
                         next_gc = now + self.gc_period_s
                 if took:
                     continue
