@@ -37,6 +37,8 @@ def test_recorder_in_the_container_is_lossless_and_records_what_two_processes_re
     rec2 = spawn("torsion_control", "recorder", ros_args=["-p", f"bag:={tmp_path / 'two'}", "-p", f"topics:={TOPICS}"])
     assert wait_for(lambda: "recording /state" in spawn.log(rec2), 60, interval=0.1), spawn.log(rec2)
     c2 = spawn("torsion_plant", "trivial_controller", ros_args=[x for k, v in ctl.items() for x in ("-p", f"{k}:={v}")])
+    # the plant waits for its 2 State readers; the recorder's /command must have matched the controller too
+    assert wait_for(lambda: "matched /command: 1" in spawn.log(rec2), 60, interval=0.1), spawn.log(rec2)
     p2 = spawn("torsion_plant", "plant", ros_args=[x for k, v in plant.items() for x in ("-p", f"{k}:={v}")])
     assert p2.wait(300) == 0, spawn.log(p2)
     spawn.stop(c2)
@@ -62,6 +64,28 @@ def test_recorder_in_the_container_is_lossless_and_records_what_two_processes_re
     import re
     figs = dict(re.findall(r"(container_\w+)=([-0-9.]+)", log))
     assert int(figs["container_objects_end"]) - int(figs["container_objects_start"]) < 2000, figs
+
+
+def test_a_long_composed_run_does_not_leak(spawn, tmp_path):
+    """20,000 lockstep steps with the recorder in the container: after a full collection the run
+    leaves < 1,000 more tracked Python objects (one leaked object per 20 steps would exceed it) and
+    the process < 4 MiB more resident memory (measured: +1.7 MiB over 50,000 steps, the bag writer's
+    buffers and DDS histories; a leaked 100 B per message would be +4 MB); every State recorded."""
+    import re
+    n = 20000
+    pf = _params(tmp_path / "run.yaml", {
+        "plant": {"duration_s": n * 1e-3, "control_period_s": 1e-3, "wait_for_subscribers": 2},
+        "trivial_controller": {"kp": 1.0, "kd": 0.01},
+        "recorder": {"bag": str(tmp_path / "bag"), "topics": TOPICS}})
+    c = spawn("torsion_ros", "container", "recorder", "trivial_controller", "plant", "--stats",
+              ros_args=["--params-file", str(pf)])
+    assert c.wait(600) == 0, spawn.log(c)
+    log = spawn.log(c)
+    figs = {k: float(v) for k, v in re.findall(r"(container_\w+)=([-0-9.]+)", log)}
+    assert figs["container_objects_end"] - figs["container_objects_start"] < 1000, figs
+    assert figs["container_rss_end_mib"] - figs["container_rss_start_mib"] < 4.0, figs
+    assert figs["container_gc_collections"] >= 1, figs      # the loop's own collections ran
+    assert f"per_topic={{'/state': {n}, '/command': {n}}}" in log, log[-2000:]
 
 
 def test_each_node_keeps_name_section_remaps_and_topics(spawn, ros_context, tmp_path):

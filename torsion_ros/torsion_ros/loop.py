@@ -195,6 +195,7 @@ class HotLoop:
         context = self.context
         passes = waits = 0
         turn_s = 1e-3          # what an executor turn (+ a collection) takes, s: learnt as it runs
+        half_period = 0.5 * min((e.period_s for e in periodic), default=1.0)
         try:
             while True:
                 passes += 1
@@ -229,22 +230,25 @@ class HotLoop:
                     timer_ns = self._timer_wait_ns()
                     if timer_ns is not None:
                         if timer_ns <= 0:
-                            next_slow = now            # a timer is due: the executor's turn now
+                            next_slow = min(next_slow, now)   # a timer is due: the executor's turn now
                         else:
                             wait_ns = min(wait_ns, timer_ns)
-                if now >= next_slow and (not periodic or now - next_slow > 5 * slow
-                                         or min(e.next for e in periodic) - now > turn_s):
-                    # 3. the executor's turn (with periodic work: only when it fits before the next
-                    # deadline, i.e. right after a tick, so it does not delay one; never more than
-                    # 5 slow periods late)
-                    if until():
+                if now >= next_slow:
+                    if until():                                 # a stop is never held up by the gate below
                         return
+                # 3. the executor's turn; with periodic work only where it fits before the next
+                # deadline (right after a tick), so it does not delay one: what a turn takes is
+                # learnt (counted as at most half the shortest period), and a turn is never more
+                # than 5 slow periods late
+                if now >= next_slow and (not periodic or now - next_slow > 5 * slow
+                                         or min(e.next for e in periodic) - now > min(turn_s, half_period)):
                     t_turn = monotonic()
                     self.executor.spin_once(timeout_sec=0)
                     turn_s = max(0.9 * turn_s, 2.0 * (monotonic() - t_turn))
                     next_slow = now + slow
                     if self._current_shape() != self._shape:
                         subs, periodic, ws = self._rebuild()
+                        half_period = 0.5 * min((e.period_s for e in periodic), default=1.0)
                         took = True
                     if manage_gc and now >= next_gc:
                         t_turn = monotonic()
