@@ -6,7 +6,8 @@ an idle lockstep plant (waiting for a controller), a running lockstep plant + tr
 (the signal lands mid-loop, where rclpy's own handler used to shut the context down under a
 publishing callback), a free-running plant, a law's controller, the reference, the analyzer,
 the recorder, the player (looping a bag, i.e. inside its playback callback) and the rig driver
-on serial ports that do not exist, and a container running a lockstep plant + controller. The SIGINT round starts them as a non-interactive shell's
+on serial ports that do not exist, and a container running a lockstep plant + controller. The
+SIGINT round starts them as a non-interactive shell's
 background job would (SIGINT ignored at exec, e.g. `scripts/closed_loop.sh`'s `&`).
 """
 from __future__ import annotations

@@ -3,7 +3,6 @@ section, its node-targeted remappings and strict parameter checks, its topics vi
 processes; a recorder in it records a lockstep run losslessly, the same bag as two processes."""
 from __future__ import annotations
 
-import time
 from pathlib import Path
 
 import pytest
@@ -91,15 +90,16 @@ def test_a_long_composed_run_does_not_leak(spawn, tmp_path):
 def test_each_node_keeps_name_section_remaps_and_topics(spawn, ros_context, tmp_path):
     import rclpy
     from rclpy.executors import SingleThreadedExecutor
-    from torsion_msgs.msg import State
 
+    from torsion_msgs.msg import State
     from torsion_ros import CONTROL_QOS
     pf = _params(tmp_path / "run.yaml", {
         "/**": {"control_period_s": 0.002, "use_sim_time": False},   # plant knows it, the controller does not
         "plant": {"duration_s": 0.0, "joint_states_every": 0},
         "trivial_controller": {"kp": 2.0, "offset": 0.5}})
     c = spawn("torsion_ros", "container", "trivial_controller", "plant",
-              ros_args=["--params-file", str(pf), "-r", "plant:state:=state_x", "-r", "trivial_controller:state:=state_x"])
+              ros_args=["--params-file", str(pf), "-r", "plant:state:=state_x",
+                        "-r", "trivial_controller:state:=state_x"])
     node = rclpy.create_node("probe", context=ros_context)
     got: list = []
     node.create_subscription(State, "/state_x", got.append, CONTROL_QOS)

@@ -36,10 +36,9 @@ class Recorder:
     def __init__(self, ctx, states: bool = False, relay: bool = False):
         import rclpy
         from rclpy.executors import SingleThreadedExecutor
-        from torsion_msgs.msg import Command, ControllerStatus, State
-
         from rclpy.qos import QoSProfile, ReliabilityPolicy
 
+        from torsion_msgs.msg import Command, ControllerStatus, State
         from torsion_ros import LATCHED_QOS
         # a deep reader history: the test spins slower than the lockstep loop runs
         CONTROL_QOS = QoSProfile(depth=100_000, reliability=ReliabilityPolicy.RELIABLE)
@@ -251,7 +250,6 @@ def test_modal_whalley_step(spawn, ros_context):
 def test_non_finite_state_and_reference_give_zero_command(spawn, ros_context):
     """The test plays the plant: a NaN state and a NaN reference are answered with exactly 0, and FAULT."""
     from torsion_msgs.msg import Reference, State
-
     from torsion_ros import CONTROL_QOS
     for bad in ("state", "reference"):
         proc = spawn("torsion_control", "p_controller", ros_args=["--params-file", str(config_file("p"))])
@@ -323,8 +321,8 @@ def test_enable_switch_at_run_time(spawn, ros_context):
     """enabled: false -> zero commands and DISABLED; true again -> the law runs; other parameters are read-only."""
     from rclpy.parameter import Parameter
     from rclpy.parameter_client import AsyncParameterClient
-    from torsion_msgs.msg import Reference, State
 
+    from torsion_msgs.msg import Reference, State
     from torsion_ros import CONTROL_QOS
     proc = spawn("torsion_control", "p_controller", ros_args=["--params-file", str(config_file("p"))])
     rec = Recorder(ros_context)

@@ -9,7 +9,7 @@
 # Kalman current estimator (observer auto: when current_measured is false, e.g. the rig).
 # The rig: mode duty, period_s its nominal cycle, delay_s its State-to-drive latency,
 # drive_pole_rad_s the drive's lag (see docs/re-smc.md).
-/**:
+re_digital_controller:
   ros__parameters:
     law: re_digital
     params: lofaro2008

@@ -30,15 +30,25 @@ import math
 import time
 
 from rclpy.node import Node
-from torsion_msgs.msg import (Command, Excitation, FrequencyPoint, FrequencyResponse, Reference, State,
-                              SweepProgress)
 
 from torsion import params as params_mod
 from torsion.fr import INJECTIONS, StabilizingLoop, SweepMachine, gains_for, plan_from_mapping
 from torsion.jsonio import dump_json
 from torsion.sim import CONTROLLER_OUTPUT, PLANT_INPUT, REFERENCE, signal_getter
-from torsion_ros import (COMMAND_TOPIC, CONTROL_QOS, LATCHED_QOS, RECORDED_QOS, REFERENCE_TOPIC, STATE_TOPIC,
-                         ParamSchema, measurement, run, stamp_ns, stop_requested)
+from torsion_msgs.msg import Command, Excitation, FrequencyPoint, FrequencyResponse, Reference, State, SweepProgress
+from torsion_ros import (
+    COMMAND_TOPIC,
+    CONTROL_QOS,
+    LATCHED_QOS,
+    RECORDED_QOS,
+    REFERENCE_TOPIC,
+    STATE_TOPIC,
+    ParamSchema,
+    measurement,
+    run,
+    stamp_ns,
+    stop_requested,
+)
 
 MODES = {"torque": Command.MODE_TORQUE, "voltage": Command.MODE_VOLTAGE, "duty": Command.MODE_DUTY}
 

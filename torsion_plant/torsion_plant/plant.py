@@ -15,17 +15,27 @@ import os
 import time
 
 import numpy as np
-
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
-from torsion_msgs.msg import Command, State
 
 from torsion import params as params_mod
 from torsion.model import ChainModel
 from torsion.sim import CommandGate, PlantSim
-from torsion_ros import (CLOCK_QOS, COMMAND_TOPIC, CONTROL_QOS, JOINT_STATES_TOPIC, STATE_TOPIC, Every, ParamSchema,
-                         fill_state, joint_names, run, set_stamp)
+from torsion_msgs.msg import Command, State
+from torsion_ros import (
+    CLOCK_QOS,
+    COMMAND_TOPIC,
+    CONTROL_QOS,
+    JOINT_STATES_TOPIC,
+    STATE_TOPIC,
+    Every,
+    ParamSchema,
+    fill_state,
+    joint_names,
+    run,
+    set_stamp,
+)
 
 SCHEMA = ParamSchema({
     "params": ("lofaro2008", "parameter set: built-in name or YAML file (see `torsion model --help`)"),

@@ -14,8 +14,8 @@ package depends on no node package.
 from __future__ import annotations
 
 import importlib
+from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Callable
 
 RESOURCE_TYPE = "torsion_components"
 

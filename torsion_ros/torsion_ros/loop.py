@@ -44,7 +44,7 @@ from __future__ import annotations
 import gc
 import os
 import time
-from typing import Callable, Iterable
+from collections.abc import Callable, Iterable
 
 from rclpy.callback_groups import CallbackGroup
 

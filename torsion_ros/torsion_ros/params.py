@@ -7,8 +7,9 @@ errors or, for the integer, accepts it as the float a ROS user means.
 from __future__ import annotations
 
 import re
+from collections.abc import Iterable, Mapping
 from pathlib import Path
-from typing import Any, Iterable, Mapping
+from typing import Any
 
 from rclpy.node import Node
 from rclpy.parameter import Parameter
@@ -117,7 +118,8 @@ class ParamSchema:
 
     ``declare(node)`` declares them all and fails with one line (``ValueError``) on any override
     (from a params file or ``-p``) that the schema does not know, since rclpy would otherwise
-    ignore it silently, and on an override of the wrong type (in a container: see Composition). Integers are accepted where the
+    ignore it silently, and on an override of the wrong type (in a container: see Composition).
+    Integers are accepted where the
     default is a float (``-p control_period_s:=1``, ``kp: 1`` in a params file), integer lists
     where it is a list of floats.
     """

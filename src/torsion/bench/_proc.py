@@ -81,7 +81,7 @@ class Proc:
                 self.log_path.unlink(missing_ok=True)
         return self.popen.returncode
 
-    def __enter__(self) -> "Proc":
+    def __enter__(self) -> Proc:
         return self
 
     def __exit__(self, *exc) -> None:
