@@ -67,7 +67,7 @@ PIDS=()
 stop_all() {
   for p in "${PIDS[@]}"; do kill -INT "$p" 2>/dev/null || true; done
   for p in "${PIDS[@]}"; do
-    for _ in $(seq 50); do kill -0 "$p" 2>/dev/null || break; sleep 0.1; done
+    for _ in $(seq 150); do kill -0 "$p" 2>/dev/null || break; sleep 0.1; done   # a recorder closes its bag
     kill -KILL "$p" 2>/dev/null || true
     wait "$p" 2>/dev/null || true
   done
@@ -121,9 +121,10 @@ run_sweep() {
       section plant "$plant_common -p wait_for_subscribers:=$([ "$ctrl" = - ] && echo 2 || echo 3) $plant_args"
       [ "$ctrl" = - ] || section "$ctrl" "$ctrl_args"; } > "$logs/params.yaml"
     [ "$ctrl" = - ] || nodes="$nodes $ctrl"
+    # $! is the container itself (its output through a process substitution), so a stop signals it
     # shellcheck disable=SC2086
-    ( "$CONTAINER" $nodes plant --ros-args "${files[@]}" --params-file "$logs/params.yaml" 2>&1 \
-        | tee "$logs/container.log" | progress; exit "${PIPESTATUS[0]}" ) &
+    "$CONTAINER" $nodes plant --ros-args "${files[@]}" --params-file "$logs/params.yaml" \
+      > >(tee "$logs/container.log" | progress) 2>&1 &
     local cpid=$!
     PIDS+=($cpid)
     set +e; wait "$cpid"; rc=$?; set -e
@@ -133,9 +134,9 @@ run_sweep() {
     sleep 1.5
     # analyzer first: it starts only once the recorder listens to its topics (wait_subscribers)
     # shellcheck disable=SC2086
-    ( "$CTRL/analyzer" --ros-args $an_common -p start_delay_s:=1.0 $an_args 2>&1 \
-        | tee "$logs/analyzer.log" | progress; exit "${PIPESTATUS[0]}" ) &
+    "$CTRL/analyzer" --ros-args $an_common -p start_delay_s:=1.0 $an_args > >(tee "$logs/analyzer.log" | progress) 2>&1 &
     local apid=$!
+    PIDS+=($apid)
     for _ in $(seq 200); do grep -q "base grid" "$logs/analyzer.log" 2>/dev/null && break; sleep 0.1; done
     if [ "$ctrl" != "-" ]; then
       local cargs=(--ros-args)
