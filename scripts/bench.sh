@@ -123,7 +123,7 @@ run_sweep() {
     [ "$ctrl" = - ] || nodes="$nodes $ctrl"
     # $! is the container itself (its output through a process substitution), so a stop signals it
     # shellcheck disable=SC2086
-    "$CONTAINER" $nodes plant --ros-args "${files[@]}" --params-file "$logs/params.yaml" \
+    "$CONTAINER" $nodes plant --stats --ros-args "${files[@]}" --params-file "$logs/params.yaml" \
       > >(tee "$logs/container.log" | progress) 2>&1 &
     local cpid=$!
     PIDS+=($cpid)

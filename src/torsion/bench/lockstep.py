@@ -18,6 +18,8 @@ repetitions of (two processes, composed, composed with the recorder node in the
 container recording state and command); each figure is the median with its min
 and max: ``two_process_steps_per_s``, ``composed_steps_per_s``, ``composed_ratio``
 (per-repetition composed / two-process), ``composed_with_recorder_steps_per_s``,
+``composed_cpu_us_per_step`` and ``composed_with_recorder_cpu_us_per_step`` (the container's
+loop-thread CPU per step: the cost on an idle core, less sensitive to load than the rates),
 ``recorded_states`` (fewest States in a recorder bag; ``recorded_contiguous``: every
 bag holds sample indices 0..steps-1) against ``steps``; the container's memory
 (``container_rss_growth_mib``: RSS after the run minus before, after a full garbage
@@ -155,7 +157,9 @@ def composed_run(steps: int, *, recorder: bool = False, law: str = "", timeout: 
                "rss_growth_mib": figure(log, "container_rss_end_mib") - figure(log, "container_rss_start_mib"),
                "objects_growth": figure(log, "container_objects_end") - figure(log, "container_objects_start"),
                "gc_max_pause_ms": figure(log, "container_gc_max_pause_ms"),
-               "gc_collections": figure(log, "container_gc_collections")}
+               "gc_collections": figure(log, "container_gc_collections"),
+               # the loop thread's CPU per step: what the rate would be on an idle core, less the load's share
+               "cpu_us_per_step": figure(log, "container_loop_cpu_s") / steps * 1e6}
         if recorder:
             from torsion.bag import field_arrays
             k = field_arrays(bag, "/state", ["sample_index"])["sample_index"]
@@ -189,6 +193,7 @@ def run_composed(args, out: dict) -> None:
     _mmm(out, "two_process_steps_per_s", two)
     med = _mmm(out, "composed_steps_per_s", comp)
     _mmm(out, "composed_ratio", ratios)
+    _mmm(out, "composed_cpu_us_per_step", [r["cpu_us_per_step"] for r in runs if "recorded_states" not in r])
     if law:
         dt = LOOPS[law][0]
         out["period_s"] = dt
@@ -198,6 +203,7 @@ def run_composed(args, out: dict) -> None:
         out["meets_realtime_floor"] = bool(out["realtime_factor"] >= 1.0)
     else:
         rmed = _mmm(out, "composed_with_recorder_steps_per_s", [r["steps_per_s"] for r in rec])
+        _mmm(out, "composed_with_recorder_cpu_us_per_step", [r["cpu_us_per_step"] for r in rec])
         out["recorded_states"] = min(r["recorded_states"] for r in rec)
         out["recorded_commands"] = min(r["recorded_commands"] for r in rec)
         out["recorded_contiguous"] = all(r["recorded_contiguous"] for r in rec)
