@@ -1,6 +1,5 @@
 """``torsion design notch``: P / PD + notch on a parameter set's w_r, written as a controller config
 that the controller node and ``torsion closed-loop`` load; the predicted loop has the margin asked."""
-import dataclasses
 
 import numpy as np
 import pytest
