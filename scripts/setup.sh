@@ -8,7 +8,8 @@
 #               common_interfaces, colcon, rosidl generators) unless a ROS 2
 #               Jazzy install is already sourced, plus the core's libraries
 #               (numpy, scipy, python-control, rosbags, mcap, matplotlib,
-#               pyserial), all pinned by constraints.txt, and the core
+#               pyserial), ruff + mypy and type stubs (requirements-tools.txt),
+#               all pinned by constraints.txt, and the core
 #               itself (src/, editable) with its `torsion` command.
 #   build/ install/ log/   colcon build of torsion_msgs and the node packages.
 # Debian packages: socat (virtual serial pairs, used by tests) if missing.
@@ -30,7 +31,7 @@ fi
 hash_of() { cat "$@" 2>/dev/null | sha256sum | cut -c1-16; }
 
 # 1. venv + wheels -----------------------------------------------------------
-want_venv="$(hash_of requirements.txt src/requirements-core.txt constraints.txt src/pyproject.toml)-ros$SYSTEM_ROS-$($PY -c 'import sys;print(sys.version.split()[0])')"
+want_venv="$(hash_of requirements.txt src/requirements-core.txt requirements-tools.txt constraints.txt src/pyproject.toml)-ros$SYSTEM_ROS-$($PY -c 'import sys;print(sys.version.split()[0])')"
 if [ ! -x "$VENV/bin/python" ] || [ "$(cat "$VENV/.torsion-stamp" 2>/dev/null)" != "$want_venv" ]; then
   log "creating/updating $VENV (pinned wheels, a few minutes on a fresh machine)"
   if [ $SYSTEM_ROS = 1 ]; then
@@ -42,7 +43,7 @@ if [ ! -x "$VENV/bin/python" ] || [ "$(cat "$VENV/.torsion-stamp" 2>/dev/null)" 
   if [ $SYSTEM_ROS = 0 ]; then
     "$VENV/bin/python" -m pip install -q -r requirements.txt -c constraints.txt
   fi
-  "$VENV/bin/python" -m pip install -q -r src/requirements-core.txt -c constraints.txt
+  "$VENV/bin/python" -m pip install -q -r src/requirements-core.txt -r requirements-tools.txt -c constraints.txt
   "$VENV/bin/python" -m pip install -q --no-deps -e src
   # Keep colcon from crawling the venv's ament packages.
   touch "$VENV/COLCON_IGNORE"

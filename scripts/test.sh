@@ -3,6 +3,9 @@
 #   ./scripts/test.sh            default suite (well under 15 min on 2 cores)
 #   ./scripts/test.sh --long     also the long runs (marked `long`)
 #   ./scripts/test.sh -k smc     extra arguments go to pytest
+#   ./scripts/test.sh --no-lint  skip ruff + mypy (quick local runs; the default and CI run them)
+# Before pytest: ruff (lint + import order, ruff.toml) over the repository and mypy (strict,
+# mypy.ini) on the core; a lint or type error fails the run.
 set -euo pipefail
 ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 bash "$ROOT/scripts/setup.sh"
@@ -11,9 +14,26 @@ bash "$ROOT/scripts/setup.sh"
 cd "$ROOT"
 args=()
 long=0
+lint=1
 for a in "$@"; do
-  if [ "$a" = "--long" ]; then long=1; else args+=("$a"); fi
+  case "$a" in
+    --long) long=1 ;;
+    --no-lint) lint=0 ;;
+    *) args+=("$a") ;;
+  esac
 done
+if [ $lint = 1 ]; then
+  echo "scripts/test.sh: ruff check (lint + import order, ruff.toml)" >&2
+  if ! python -m ruff check --quiet .; then
+    echo "scripts/test.sh: ruff found the lint errors above: that is a failure (ruff check --fix . sorts imports)" >&2
+    exit 1
+  fi
+  echo "scripts/test.sh: mypy (strict on src/torsion, mypy.ini)" >&2
+  if ! python -m mypy; then
+    echo "scripts/test.sh: mypy found the type errors above: that is a failure" >&2
+    exit 1
+  fi
+fi
 [ $long = 1 ] || args=(-m "not long" "${args[@]}")
 set +e
 python -m pytest "${args[@]}"
