@@ -164,11 +164,15 @@ def test_realtime_holds_last_command_then_goes_safe(spawn, ros_context):
                                                      "-p", "command_timeout_s:=0.3"])
     d = Driver(ros_context, lambda s: (0, 0.02, s.sample_index))
     assert d.spin_until(lambda: len(d.states) >= 200, 30), spawn.log(proc)
-    t0 = time.monotonic()
-    n0 = len(d.states)
-    d.spin_until(lambda: False, 1.0)
-    rate = (len(d.states) - n0) / (time.monotonic() - t0)
-    assert 300 < rate < 560, f"{rate:.0f} states/s at a 500 Hz plant"
+    # the plant's own tick count (sample_index) over 2 s of wall time: not the count this test
+    # process happened to receive, which drops whenever the (shared, 2-core) host stalls the
+    # receiver. Bounds: paced by the wall clock (not lockstep-fast: < 1.12 x 500 Hz) and ticking
+    # without a command request (> 0.3 x 500 Hz even on a host at load ~20, where a Python 500 Hz
+    # loop misses periods). Period quality (jitter, missed periods) is `torsion bench realtime`'s job.
+    t0, k0 = time.monotonic(), d.states[-1].sample_index
+    d.spin_until(lambda: False, 2.0)
+    rate = (d.states[-1].sample_index - k0) / (time.monotonic() - t0)
+    assert 150 < rate < 560, f"{rate:.0f} plant ticks/s at a 500 Hz plant"
     assert all(s.dt_s == 0.002 for s in d.states)
     assert d.states[-1].torque == pytest.approx(0.02)       # held
     d.answer = False
