@@ -8,7 +8,9 @@ import signal
 import subprocess
 import tempfile
 import time
+from collections.abc import Iterable
 from pathlib import Path
+from typing import Any
 
 from torsion.errors import TorsionError
 
@@ -31,8 +33,8 @@ class Proc:
     given (kept), else a temp file removed when the process is stopped (its text stays readable
     with ``log()``), so a benchmark leaves no /tmp/torsion-*.log behind."""
 
-    def __init__(self, package: str, name: str, params: dict | None = None, args: list[str] | None = None,
-                 env: dict | None = None, remap: dict | None = None, cpu: int | None = None,
+    def __init__(self, package: str, name: str, params: dict[str, Any] | None = None, args: list[str] | None = None,
+                 env: dict[str, Any] | None = None, remap: dict[str, Any] | None = None, cpu: int | None = None,
                  log_dir: Path | str | None = None) -> None:
         cmd = [str(executable(package, name)), *(args or [])]
         ros = []
@@ -84,11 +86,11 @@ class Proc:
     def __enter__(self) -> Proc:
         return self
 
-    def __exit__(self, *exc) -> None:
+    def __exit__(self, *exc: object) -> None:
         self.stop()
 
 
-def stop_group(popen: subprocess.Popen, timeout: float = 5.0, kill_timeout: float = 5.0) -> int | None:
+def stop_group(popen: subprocess.Popen[bytes], timeout: float = 5.0, kill_timeout: float = 5.0) -> int | None:
     """Stop a process started with ``start_new_session``: SIGINT to its group (a clean stop), SIGKILL
     to the group if it has not exited within ``timeout``; returns its exit code."""
     if popen.poll() is None:
@@ -139,7 +141,7 @@ def claim_domain(lo: int = 101, hi: int = 200, *, honour_env: bool = True, seed:
     raise TorsionError(f"no free ROS_DOMAIN_ID in {lo}..{hi}")
 
 
-def _ros_value(v) -> str:
+def _ros_value(v: Any) -> str:
     if isinstance(v, bool):
         return "true" if v else "false"
     if isinstance(v, (list, tuple)):
@@ -147,7 +149,7 @@ def _ros_value(v) -> str:
     return str(v)
 
 
-def median_min_max(values) -> tuple[float, float, float]:
+def median_min_max(values: Iterable[float]) -> tuple[float, float, float]:
     """(median, min, max) of repeated measurements."""
     import statistics
     v = [float(x) for x in values]
@@ -162,7 +164,7 @@ def figure(log: str, key: str) -> float:
     return float(found[-1])
 
 
-def wait_all(procs, timeout: float) -> None:
+def wait_all(procs: Iterable[Proc], timeout: float) -> None:
     end = time.monotonic() + timeout
     for p in procs:
         p.wait(max(0.1, end - time.monotonic()))

@@ -32,8 +32,11 @@ gives the law's ``realtime_factor`` composed (steps/s x period; floor 1.0 for SM
 """
 from __future__ import annotations
 
+import argparse
 import tempfile
+from collections.abc import Iterable
 from pathlib import Path
+from typing import Any
 
 from torsion.bench._proc import Proc, figure, median_min_max
 
@@ -61,7 +64,7 @@ RECORDER_FLOOR_STEPS_PER_S = 8000.0
 TRIVIAL_GAINS = {"kp": 1.0, "kd": 0.01}
 
 
-def add_arguments(p) -> None:
+def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--steps", type=int, default=10000, help="lockstep samples per run (default 10000)")
     p.add_argument("--baseline-count", type=int, default=5000, help="ping-pong round trips (default 5000)")
     p.add_argument("--pin", action="store_true",
@@ -76,12 +79,12 @@ def add_arguments(p) -> None:
                    help="--composed: one more composed run of this many steps, for its memory figures")
 
 
-def lockstep_rate(steps: int, plant_params: dict | None = None, ctl_params: dict | None = None,
+def lockstep_rate(steps: int, plant_params: dict[str, Any] | None = None, ctl_params: dict[str, Any] | None = None,
                   controller: tuple[str, str] = ("torsion_plant", "trivial_controller"), timeout: float = 300,
-                  env: dict | None = None, pin: bool = False) -> float:
+                  env: dict[str, Any] | None = None, pin: bool = False) -> float:
     pp = {"duration_s": steps * 1e-3, "control_period_s": 1e-3, **(plant_params or {})}
     if "control_period_s" in (plant_params or {}):
-        pp["duration_s"] = steps * plant_params["control_period_s"]
+        pp["duration_s"] = steps * pp["control_period_s"]  # from plant_params (checked above)
     cp = {**TRIVIAL_GAINS, **(ctl_params or {})} if controller[1] == "trivial_controller" else ctl_params
     with Proc(*controller, params=cp, env=env, cpu=1 if pin else None), \
             Proc("torsion_plant", "plant", params=pp, env=env, cpu=0 if pin else None) as plant:
@@ -94,7 +97,7 @@ def _config(law: str) -> str:
     return f"{get_package_share_directory('torsion_control')}/config/{law}.yaml"
 
 
-def _law_plant(law: str, steps: int) -> dict:
+def _law_plant(law: str, steps: int) -> dict[str, Any]:
     dt, inp, params = LOOPS[law]
     return {"params": params, "input": inp, "control_period_s": dt, "duration_s": steps * dt}
 
@@ -118,7 +121,7 @@ def baseline_rate(count: int, timeout: float = 120, hot: bool = False) -> float:
         return figure(ping.log(), "round_trips_per_s")
 
 
-def write_params(path: Path, sections: dict[str, dict]) -> Path:
+def write_params(path: Path, sections: dict[str, dict[str, Any]]) -> Path:
     """A standard ROS 2 params file: one ``<node>: ros__parameters:`` section per node."""
     import yaml
     path.write_text(yaml.safe_dump({node: {"ros__parameters": p} for node, p in sections.items()},
@@ -127,7 +130,7 @@ def write_params(path: Path, sections: dict[str, dict]) -> Path:
 
 
 def composed_run(steps: int, *, recorder: bool = False, law: str = "", timeout: float = 600,
-                 env: dict | None = None) -> dict:
+                 env: dict[str, Any] | None = None) -> dict[str, Any]:
     """One container run: [recorder] controller plant (a law: reference + its controller + plant)."""
     with tempfile.TemporaryDirectory(prefix="torsion-bench-composed-") as tmp:
         bag = Path(tmp) / "bag"
@@ -169,13 +172,13 @@ def composed_run(steps: int, *, recorder: bool = False, law: str = "", timeout: 
         return out
 
 
-def _mmm(out: dict, key: str, values) -> float:
+def _mmm(out: dict[str, Any], key: str, values: Iterable[float]) -> float:
     med, lo, hi = median_min_max(values)
     out[key], out[f"{key}_min"], out[f"{key}_max"] = med, lo, hi
     return med
 
 
-def run_composed(args, out: dict) -> None:
+def run_composed(args: argparse.Namespace, out: dict[str, Any]) -> None:
     steps, law = args.steps, args.controller
     two, comp, rec, ratios, runs = [], [], [], [], []
     for _ in range(max(1, args.repeat)):          # interleaved: drift of the machine's load hits all alike
@@ -224,7 +227,7 @@ def run_composed(args, out: dict) -> None:
             out["leak_recorded_states"] = r["recorded_states"]
 
 
-def run(args) -> dict:
+def run(args: argparse.Namespace) -> dict[str, Any]:
     if args.controller:
         if args.controller not in LOOPS:
             from torsion.errors import TorsionError

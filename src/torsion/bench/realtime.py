@@ -15,10 +15,12 @@ are then the composed run's medians (with ``_min``/``_max``), the two-process on
 """
 from __future__ import annotations
 
+import argparse
 import re
 import tempfile
 import time
 from pathlib import Path
+from typing import Any
 
 from torsion.bench._proc import Proc, figure, median_min_max
 
@@ -26,7 +28,7 @@ P99_FLOOR_US = 200.0
 KEYS = ("p50_jitter_us", "p99_jitter_us", "max_jitter_us", "missed_periods", "achieved_steps_per_s")
 
 
-def add_arguments(p) -> None:
+def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--seconds", type=float, default=10.0, help="run length, s (default 10)")
     p.add_argument("--rate-hz", type=float, default=1000.0, help="plant rate, Hz (default 1000)")
     p.add_argument("--rt-priority", type=int, default=10,
@@ -36,8 +38,8 @@ def add_arguments(p) -> None:
     p.add_argument("--repeat", type=int, default=3, help="--composed: interleaved repetitions (default 3)")
 
 
-def _figures(log: str) -> dict:
-    out = {k: figure(log, k if k != "achieved_steps_per_s" else "steps_per_s") for k in KEYS}
+def _figures(log: str) -> dict[str, Any]:
+    out: dict[str, Any] = {k: figure(log, k if k != "achieved_steps_per_s" else "steps_per_s") for k in KEYS}
     m = re.findall(r"scheduling: ([^\n]+)", log)
     out["rt_scheduling"] = m[-1].strip() if m else "normal scheduling"
     return out
@@ -57,11 +59,11 @@ def _watch_rss(proc: Proc, seconds: float) -> float:
     return rss
 
 
-def _plant_params(seconds: float, rate_hz: float, rt_priority: int) -> dict:
+def _plant_params(seconds: float, rate_hz: float, rt_priority: int) -> dict[str, Any]:
     return {"mode": "realtime", "control_period_s": 1.0 / rate_hz, "duration_s": seconds, "rt_priority": rt_priority}
 
 
-def measure(seconds: float, rate_hz: float, env: dict | None = None, rt_priority: int = 10) -> dict:
+def measure(seconds: float, rate_hz: float, env: dict[str, Any] | None = None, rt_priority: int = 10) -> dict[str, Any]:
     with Proc("torsion_plant", "trivial_controller", params={"kp": 1.0, "kd": 0.01}, env=env), \
             Proc("torsion_plant", "plant", params=_plant_params(seconds, rate_hz, rt_priority), env=env) as plant:
         rss = _watch_rss(plant, seconds)
@@ -70,7 +72,7 @@ def measure(seconds: float, rate_hz: float, env: dict | None = None, rt_priority
     return {**_figures(log), "rss_mb": rss}
 
 
-def measure_composed(seconds: float, rate_hz: float, rt_priority: int = 10) -> dict:
+def measure_composed(seconds: float, rate_hz: float, rt_priority: int = 10) -> dict[str, Any]:
     import yaml
     with tempfile.TemporaryDirectory(prefix="torsion-bench-realtime-") as tmp:
         pf = Path(tmp) / "params.yaml"
@@ -84,8 +86,8 @@ def measure_composed(seconds: float, rate_hz: float, rt_priority: int = 10) -> d
     return {**_figures(log), "rss_mb": rss}
 
 
-def run(args) -> dict:
-    out: dict = {"rate_hz": args.rate_hz, "seconds": args.seconds, "rt_priority": args.rt_priority}
+def run(args: argparse.Namespace) -> dict[str, Any]:
+    out: dict[str, Any] = {"rate_hz": args.rate_hz, "seconds": args.seconds, "rt_priority": args.rt_priority}
     if not args.composed:
         out.update(measure(args.seconds, args.rate_hz, rt_priority=args.rt_priority))
     else:

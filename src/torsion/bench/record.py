@@ -23,11 +23,13 @@ burst: those are lost to every reader, however fast (see the report).
 """
 from __future__ import annotations
 
+import argparse
 import re
 import shutil
 import tempfile
 import time
 from pathlib import Path
+from typing import Any
 
 from torsion.bench._proc import Proc, figure
 from torsion.errors import TorsionError
@@ -35,7 +37,7 @@ from torsion.errors import TorsionError
 FLOOR_MSGS_PER_S = 20000.0
 
 
-def add_arguments(p) -> None:
+def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--count", type=int, default=40000, help="State messages per run (default 40000)")
     p.add_argument("--rates", default="40000,30000,20000,15000,10000,5000",
                    help="target rates to try below the publisher's maximum, msgs/s (comma-separated)")
@@ -87,7 +89,7 @@ def _recorded(proc: Proc) -> int:
     return int(found[-1]) if found else 0
 
 
-def _run_with_recorder(bag: Path, out_dir: Path, count: int, niceness: int, pub_env: dict) -> dict:
+def _run_with_recorder(bag: Path, out_dir: Path, count: int, niceness: int, pub_env: dict[str, Any]) -> dict[str, Any]:
     import psutil
 
     from torsion.bag import field_arrays
@@ -132,7 +134,7 @@ def _run_with_recorder(bag: Path, out_dir: Path, count: int, niceness: int, pub_
             "recorder_rss_mib": rss / 2**20}
 
 
-def run(args) -> dict:
+def run(args: argparse.Namespace) -> dict[str, Any]:
     count = int(args.count)
     out_dir = Path(tempfile.mkdtemp(prefix="torsion-bench-record-"))
     try:
