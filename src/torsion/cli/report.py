@@ -151,7 +151,7 @@ def smc_continuous_sweeper(jl: float, substeps: int = SMC_SUBSTEPS) -> Callable[
         stats["time_s"] += sim.time_s
         stats["slide_s"] += sim.slide_time_s
         stats["events"] += sim.events
-        return cast(SweepResult, res)  # None only past max_samples, which the report does not reach
+        return cast("SweepResult", res)  # None only past max_samples, which the report does not reach
     fn.stats = stats  # type: ignore[attr-defined]  # the report reads it
     return fn
 
@@ -291,7 +291,7 @@ def figure6(out: Path) -> dict[str, Any]:
                                 Curve(wd, 20 * np.log10(np.abs(md)), ph, "model th_a/T (ZOH, dt 1 ms)")],
               title="Figure 6 analogue: lofaro2008 open loop th_a/T",
               marks={"w_ar": res.w_ar_rad_s, "w_r": res.w_r_rad_s})
-    peak, dip = cast(Extremum, res.peak), cast(Extremum, res.dip)  # a refined open-loop sweep has both
+    peak, dip = cast("Extremum", res.peak), cast("Extremum", res.dip)  # a refined open-loop sweep has both
     return {"w_ar_rad_s": res.w_ar_rad_s, "w_r_rad_s": res.w_r_rad_s, "peak_db": peak.gain_db,
             "dip_db": dip.gain_db, "peak_to_dip_db": res.peak_to_dip_db, "points": len(res.points),
             "thesis": {"peak_to_dip_db": 64.15, "gain_margin_db": 9.25, "w_ar_rad_s": 129.1, "w_r_rad_s": 201.4}}

@@ -323,7 +323,7 @@ def sweep_continuous(model: ChainModel, law: SMCLaw, plan: SweepPlan, *, substep
         r = sweep.excitation(k)
         if sweep.finished:
             break
-        p = cast(PointSpec, sweep.current)  # a point is current until the sweep is finished
+        p = cast("PointSpec", sweep.current)  # a point is current until the sweep is finished
         if p.index != cur:            # a new point (adaptive settling replaces the spec, same index)
             cur, k_start = p.index, k
             sim.start_point(p.w_rad_s, p.amplitude)
