@@ -67,7 +67,7 @@ PIDS=()
 stop_all() {
   for p in "${PIDS[@]}"; do kill -INT "$p" 2>/dev/null || true; done
   for p in "${PIDS[@]}"; do
-    for _ in $(seq 150); do kill -0 "$p" 2>/dev/null || break; sleep 0.1; done   # a recorder closes its bag
+    for _ in $(seq 300); do kill -0 "$p" 2>/dev/null || break; sleep 0.1; done   # a recorder closes its bag (seen > 15 s at load 19)
     kill -KILL "$p" 2>/dev/null || true
     wait "$p" 2>/dev/null || true
   done
