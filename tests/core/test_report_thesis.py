@@ -86,3 +86,26 @@ def test_report_json_keys_and_the_halving_check(tmp_path):
     ch = t4["continuous_check"]
     assert ch["tr_mag_change_moved_db"] <= 0.01 and ch["tr_phase_change_moved_deg"] <= 0.01
     assert "apparent inertia" in doc["table4_why"]
+
+
+def test_closed_loop_figure_draws_each_loop_against_its_prediction(tmp_path):
+    """The report's closed-loop figure: one PNG per loop, the measured closed loop against its own
+    predicted closed loop (for the digital RE, a linear loop swept in closed form: within 0.05 dB /
+    0.1 deg of it at every point, the TR cluster included), the open loop in a panel of its own."""
+    from matplotlib.image import imread
+    _, _, ol_fn = F.open_loop_sweeper(R._params(0.0033))
+    ol = ol_fn([40.0, 100.0, 129.1, 160.0, 201.4, 400.0])
+    law = R.re_digital_law(0.0033)
+    w = [30.0, 120.0, 128.0, 129.5, 131.0, 200.0, 700.0]
+    doc = R.figure_closed(tmp_path, "fig", "test", [
+        ("", "digital RE", R.re_digital_sweeper(0.0033),
+         ("sampled closed loop", R.predicted_re(0.0033, law, R.RE_DIGITAL_DT_S))),
+        ("_ideal", "digital RE against th_a = r", R.re_digital_sweeper(0.0033), ("th_a = r", R.ideal_sliding))],
+        ol, None, w_rad_s=w)
+    main, other = doc["loops"]["main"], doc["loops"]["_ideal"]
+    print(main, other)
+    assert main["max_gain_error_db"] < 0.05 and main["max_phase_error_deg"] < 0.1
+    assert other["max_gain_error_db"] > 5.0          # a wrong prediction shows (the RE loop integrates)
+    for lp in (main, other):
+        img = imread(tmp_path / lp["file"])
+        assert img.shape[0] > img.shape[1]            # three panels: gain, phase, the open loop

@@ -46,7 +46,7 @@ from torsion.figures import Measured  # noqa: F401  (the report's names for them
 if TYPE_CHECKING:
     from torsion.fr import SweepResult
     from torsion.fr.refine import Extremum
-    from torsion.laws.base import Law
+    from torsion.laws.base import Law, LinearLaw
     from torsion.laws.re import RELaw
     from torsion.laws.re_digital import REDigitalLaw
     from torsion.laws.smc import SMCLaw
@@ -271,13 +271,15 @@ def apparent_inertia(p: DriveParams) -> dict[str, Any]:
 
 
 # --- figures -------------------------------------------------------------------------
-def figure6(out: Path) -> dict[str, Any]:
+def figure6(out: Path) -> tuple[dict[str, Any], SweepResult]:
+    """The open loop th_a/T of lofaro2008 swept 20..1000 rad/s (per-sample lockstep simulation), against
+    its ZOH model: (figures, the SweepResult, which the closed-loop figures draw in their own panel)."""
     from torsion.fr import SweepPlan, gains_for
     from torsion.fr.compare import model_response
     from torsion.fr.simulate import simulate_sweep
     from torsion.model import ChainModel
     from torsion.params import load
-    from torsion.plots import Curve, save_bode
+    from torsion.plots import Curve, save_bode, transfer_unit
     p = load("lofaro2008")
     model = ChainModel(p)
     plan = SweepPlan(dt_s=1e-3, w_min_rad_s=20.0, w_max_rad_s=1000.0, points_per_decade=20, amplitude=0.05)
@@ -290,35 +292,82 @@ def figure6(out: Path) -> dict[str, Any]:
     save_bode(out / "figure6", [Curve(a["w_rad_s"], a["gain_db"], a["phase_deg"], "measured (stepped sine)", "o", ""),
                                 Curve(wd, 20 * np.log10(np.abs(md)), ph, "model th_a/T (ZOH, dt 1 ms)")],
               title="Figure 6 analogue: lofaro2008 open loop th_a/T",
-              marks={"w_ar": res.w_ar_rad_s, "w_r": res.w_r_rad_s})
+              marks={"w_ar": res.w_ar_rad_s, "w_r": res.w_r_rad_s},
+              gain_unit=transfer_unit("position[0]", "oz-in" if p.units == "oz-in" else "N m"))
     peak, dip = cast("Extremum", res.peak), cast("Extremum", res.dip)  # a refined open-loop sweep has both
     return {"w_ar_rad_s": res.w_ar_rad_s, "w_r_rad_s": res.w_r_rad_s, "peak_db": peak.gain_db,
             "dip_db": dip.gain_db, "peak_to_dip_db": res.peak_to_dip_db, "points": len(res.points),
-            "thesis": {"peak_to_dip_db": 64.15, "gain_margin_db": 9.25, "w_ar_rad_s": 129.1, "w_r_rad_s": 201.4}}
+            "thesis": {"peak_to_dip_db": 64.15, "gain_margin_db": 9.25, "w_ar_rad_s": 129.1, "w_r_rad_s": 201.4}}, res
 
 
 
-def figure_closed(out: Path, name: str, title: str, curves: list[tuple[str, Callable[..., Any]]],
-                  ol_result: SweepResult, summary: dict[str, Any] | None) -> dict[str, Any]:
-    """Closed loop(s) r -> th_a measured at 20..1000 rad/s (denser around TR) beside the measured open
-    loop; ``curves`` = [(label, sweeper)], the first one's band ranges reported; ``summary``: the
-    table row's figures for lofaro2008 (same definitions)."""
-    from torsion.plots import Curve, save_bode
-    w = np.geomspace(20.0, 1000.0, 41)
-    w = np.union1d(w, np.geomspace(100.0, 300.0, 31))
-    drawn, first = [], None
-    for label, sweeper in curves:
+def predicted_re(jl: float, law: LinearLaw, dt_s: float) -> Callable[..., np.ndarray]:
+    """The predicted closed loop r -> th_a of a linear RE law sampled at dt_s (torsion.laws.closed_loop)."""
+    from torsion.figures import analytic_response
+    return analytic_response(_params(jl), law, dt_s)
+
+
+def predicted_smc_sampled(jl: float) -> Callable[..., np.ndarray]:
+    """The sampled SMC's small-signal closed loop (inside its boundary layer, signals -> 0; the
+    reference carries its derivatives, as in the sweep): torsion.laws.smc.SMCLaw.linearized."""
+    from torsion.laws.closed_loop import sampled_loop
+    from torsion.model import ChainModel
+    sl = sampled_loop(ChainModel(_params(jl), "torque"), smc_law(jl).linearized(), SMC_DT_S)
+
+    def response(w: Any) -> np.ndarray:
+        return sl.response(w, derivatives=True)
+    return response
+
+
+def ideal_sliding(w: Any) -> np.ndarray:
+    """Eq. 56's design intent: on the surface s = x~' + lambda x~ = 0 from x~(0) = 0, th_a = r exactly."""
+    return np.ones(np.size(w), complex)
+
+
+def figure_closed(out: Path, name: str, title: str,
+                  loops: list[tuple[str, str, Callable[..., Any], tuple[str, Callable[..., Any]]]],
+                  ol_result: SweepResult, summary: dict[str, Any] | None,
+                  w_rad_s: Iterable[float] | None = None) -> dict[str, Any]:
+    """Each closed loop r -> th_a measured at 20..1000 rad/s (denser around TR) against its own
+    predicted closed loop, one figure per loop, each on its own gain and phase scale, the measured
+    open loop th_a/T in a panel of its own. ``loops`` = [(suffix, label, sweeper, (prediction label,
+    fn(w) -> complex))]: ``<name><suffix>.png``; the first loop's band ranges are reported;
+    ``summary``: the table row's figures for lofaro2008 (same definitions); ``w_rad_s``: the measured
+    frequencies (default 41 log-spaced over 20..1000 rad/s and 31 over 100..300)."""
+    from torsion.plots import Curve, save_bode, transfer_unit
+    w = (np.union1d(np.geomspace(20.0, 1000.0, 41), np.geomspace(100.0, 300.0, 31)) if w_rad_s is None
+         else np.sort(np.asarray(list(w_rad_s), float)))
+    wd = np.union1d(np.geomspace(20.0, 1000.0, 800), w)
+    a = ol_result.arrays()
+    p = _params(0.0033)
+    open_loop = [Curve(a["w_rad_s"], a["gain_db"], a["phase_deg"], "open loop th_a/T, measured (stepped sine, "
+                       "Figure 6)", "o", "-")]
+    marks = {"w_ar": ol_result.w_ar_rad_s, "w_r": ol_result.w_r_rad_s}
+    band = (w >= 129.1 / 2) & (w <= 2 * 201.44)
+    res: dict[str, Any] = {"curves": [], "loops": {}}
+    for suffix, label, sweeper, (pred_label, pred) in loops:
         g = Measured(sweeper)(w)
         ph = np.degrees(np.unwrap(np.angle(g)))
-        drawn.append(Curve(w, 20 * np.log10(np.abs(g)), ph, label, "o", "-"))
-        first = (g, ph) if first is None else first
-    a = ol_result.arrays()
-    save_bode(out / name, drawn + [Curve(a["w_rad_s"], a["gain_db"], a["phase_deg"], "open loop th_a/T, measured",
-                                         "", "--")], title=title, marks={"w_ar": 129.1, "w_r": 201.44})
-    g, ph = cast("tuple[np.ndarray, np.ndarray]", first)  # curves has at least one
-    band = (w >= 129.1 / 2) & (w <= 2 * 201.44)
-    res = {"gain_db_range": [float(20 * np.log10(np.abs(g[band])).min()), float(20 * np.log10(np.abs(g[band])).max())],
-           "phase_deg_range": [float(ph[band].min()), float(ph[band].max())], "curves": [c[0] for c in curves]}
+        gp, gpd = np.asarray(pred(w)), np.asarray(pred(wd))
+        php = np.degrees(np.unwrap(np.angle(gpd)))
+        php += 360.0 * round((ph[0] - php[0]) / 360.0)          # the prediction on the measured branch
+        err = g / gp
+        file = f"{name}{suffix}"
+        save_bode(out / file, [Curve(w, 20 * np.log10(np.abs(g)), ph, f"{label}, measured", "o", ""),
+                               Curve(wd, 20 * np.log10(np.abs(gpd)), php, f"predicted: {pred_label}", "", "-")],
+                  title=f"{title}: {label}", marks=marks, gain_unit=transfer_unit("position[0]", "rad"),
+                  reference=open_loop, reference_title="open loop th_a/T of the same plant (its own dB axis)",
+                  reference_unit=transfer_unit("position[0]", p.units if p.units == "oz-in" else "N m"))
+        gdb = 20 * np.log10(np.abs(g[band]))
+        res["curves"].append(label)
+        res["loops"][suffix or "main"] = {
+            "label": label, "prediction": pred_label, "file": f"{file}.png",
+            "gain_db_range": [float(gdb.min()), float(gdb.max())],
+            "phase_deg_range": [float(ph[band].min()), float(ph[band].max())],
+            "max_gain_error_db": float(np.max(np.abs(20 * np.log10(np.abs(err))))),
+            "max_phase_error_deg": float(np.max(np.abs(np.degrees(np.angle(err)))))}
+    first = res["loops"][loops[0][0] or "main"]
+    res.update({"gain_db_range": first["gain_db_range"], "phase_deg_range": first["phase_deg_range"]})
     if summary is not None:
         res.update({k: summary[k] for k in ("tr_mag_change_db", "tr_phase_change_deg")})
     return res
@@ -331,7 +380,7 @@ def run(args: Namespace) -> int:
     ratios = [float(r) for r in args.ratios.split(",") if r.strip()] or list(TABLE3)
     ol_cache: dict[float, Any] = {}
     print("[report] Figure 6 (open loop stepped sine, per-sample lockstep simulation)", flush=True)
-    f6 = figure6(out)
+    f6, ol = figure6(out)
     doc: dict[str, Any] = {"method": __doc__.split("\n\n")[1].replace("\n", " "), "figure6": f6}
     t3 = []
     for r in ratios:
@@ -349,23 +398,28 @@ def run(args: Namespace) -> int:
     doc["table4"] = t4
     doc["table5"] = ([{**x, "column": "measured"} for x in t3 if x["ratio"] in TABLE4]
                      + [{**x, "column": "continuous"} for x in t4])
-    ol = locate_open_loop(0.0033)["result"]
     print("[report] Figure 30 (RE closed loop)", flush=True)
     def pick(rows: list[dict[str, Any]]) -> dict[str, Any] | None:
         return next((x for x in rows if x["ratio"] == 1.435), None)
     r3 = pick(t3)
     doc["figure30"] = figure_closed(
-        out, "figure30", "Figure 30 analogue: lofaro2008 + RE (continuous, and digital at 0.1 ms)",
-        [("continuous RE (dt 2 us), measured", re_sweeper(0.0033)),
-         ("digital RE (dt 0.1 ms), measured", re_digital_sweeper(0.0033))], ol, r3["measured"] if r3 else None)
+        out, "figure30", "Figure 30 analogue: lofaro2008 + RE",
+        [("", "continuous RE (dt 2 us)", re_sweeper(0.0033),
+          ("the sampled closed loop at 2 us (torsion.laws.closed_loop)", predicted_re(0.0033, re_law(), RE_DT_S))),
+         ("_digital", "digital RE (dt 0.1 ms)", re_digital_sweeper(0.0033),
+          ("the sampled closed loop at 0.1 ms (ZOH model)",
+           predicted_re(0.0033, re_digital_law(0.0033), RE_DIGITAL_DT_S)))],
+        ol, r3["measured"] if r3 else None)
     if not args.no_smc:
         print("[report] Figure 35 (SMC closed loop)", flush=True)
         r4 = pick(t4)
         doc["figure35"] = figure_closed(
             out, "figure35", "Figure 35 analogue: lofaro2008 + SMC eta 0.3 lambda 30000",
-            [("Eq. 56 as written (continuous), measured", smc_continuous_sweeper(0.0033)),
-             ("bench's sampled law (dt 0.1 ms), measured", smc_sweeper(0.0033))], ol,
-            r4["continuous"] if r4 else None)
+            [("", "Eq. 56 as written (continuous)", smc_continuous_sweeper(0.0033),
+              ("ideal sliding, s = 0 (th_a = r)", ideal_sliding)),
+             ("_sampled", "bench's sampled law (dt 0.1 ms)", smc_sweeper(0.0033),
+              ("its small-signal closed loop (boundary layer, signals -> 0)", predicted_smc_sampled(0.0033)))],
+            ol, r4["continuous"] if r4 else None)
         doc["figure35"]["thesis"] = {"gain_db_range": [-1.8, 8.4], "phase_deg_range": [-12.01, 11.76]}
     if t4:
         doc["table4_why"] = table4_why(t4)
@@ -376,7 +430,8 @@ def run(args: Namespace) -> int:
         print(dump_json(doc))
     else:
         print((out / "thesis.md").read_text())
-    print(f"[report] wrote {out}/thesis.md, thesis.json, figure6/30/35 .png/.svg in {doc['wall_s']:.0f} s")
+    print(f"[report] wrote {out}/thesis.md, thesis.json, figure6, figure30(_digital), figure35(_sampled) "
+          f".png/.svg in {doc['wall_s']:.0f} s")
     return 0
 
 
@@ -457,13 +512,18 @@ def markdown(doc: dict[str, Any]) -> str:
     for key, name in (("figure30", "Figure 30 (RE)"), ("figure35", "Figure 35 (SMC)")):
         f = doc.get(key)
         if f:
-            L += [f"## {name} analogue (`{key}.png`)", "",
+            L += [f"## {name} analogue", "",
                   f"Closed loop r -> th_a around TR (w_ar/2 .. 2 w_r), {f['curves'][0]}: gain "
                   f"{f['gain_db_range'][0]:.2f} .. {f['gain_db_range'][1]:.2f} dB, phase "
                   f"{f['phase_deg_range'][0]:.2f} .. {f['phase_deg_range'][1]:.2f} deg"
                   + (f"; TR magnitude change {f['tr_mag_change_db']:.3f} dB, TR phase change "
                      f"{f['tr_phase_change_deg']:.3f} deg" if "tr_mag_change_db" in f else "") + "."
-                  + (f" Thesis: {f['thesis']}." if f.get("thesis") else ""), ""]
+                  + (f" Thesis: {f['thesis']}." if f.get("thesis") else ""), "",
+                  "Each loop against its predicted closed loop (20..1000 rad/s), the open loop in its own panel:", ""]
+            for lp in f.get("loops", {}).values():
+                L.append(f"- `{lp['file']}`: {lp['label']} against {lp['prediction']}: largest difference "
+                         f"{lp['max_gain_error_db']:.3f} dB, {lp['max_phase_error_deg']:.2f} deg.")
+            L.append("")
     L += ["Known causes of the larger differences (measured, not tuned away):", "",
           "- RE closed-loop dB separation at J_L:J_a <= 0.1: the definition reads the high-frequency level at "
           "10 w_r (5-15 krad/s), beyond the RE loop's own 7.9 krad/s electromechanical mode, so that level is "
