@@ -96,7 +96,7 @@ law_section() {
 
 # progress lines of the analyzer, as they come
 progress() {
-  grep --line-buffered -E "\[analyzer\].*(settling|refining|sweep (complete|aborted))|FATAL|ERROR" \
+  grep --line-buffered -E "\[analyzer\].*(settling|refining|measuring|sweep (complete|aborted))|FATAL|ERROR" \
     | sed -u -E 's/^\[[A-Z]+\] \[[0-9.]+\] \[analyzer\]: /  /'
 }
 

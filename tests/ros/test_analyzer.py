@@ -4,6 +4,7 @@ trip on an unstable loop, and bad plans rejected at start-up."""
 from __future__ import annotations
 
 import json
+import re
 
 import numpy as np
 import pytest
@@ -40,7 +41,7 @@ def test_open_loop_sweep_matches_zoh_model_and_bag_recomputation(spawn, tmp_path
     an = spawn("torsion_control", "analyzer", ros_args=_ros(
         injection="plant_input", input="torque", control_period_s=0.001, frequencies_rad_s="40.0,150.0,201.4,500.0",
         amplitude=0.05, settle_s=0.4, refine="false", loop_w_rad_s=20.0, result_file=str(res_file),
-        wait_subscribers=1, start_delay_s=0.5))
+        wait_subscribers=1, start_delay_s=0.5, progress_every_s=0.1))
     plant = spawn("torsion_plant", "plant", ros_args=_ros(params="lofaro2008", input="torque",
                                                           control_period_s=0.001, joint_states_every=0))
     assert _finish(spawn, an, 120) == 0, spawn.log(an)[-3000:]
@@ -54,9 +55,17 @@ def test_open_loop_sweep_matches_zoh_model_and_bag_recomputation(spawn, tmp_path
     assert w.size == 4
     c = compare(w, g, ph, model_response(ChainModel(load("lofaro2008")), w, dt_s=0.001))
     assert np.max(np.abs(c["gain_error_db"])) < 0.1 and np.max(np.abs(c["phase_error_deg"])) < 1.0
-    # progress and points were logged
+    # progress and points were logged: point i of the planned total, ETA and elapsed in wall-clock
+    # seconds, and a line at least every progress_every_s (0.1 s here) within a point
     log = spawn.log(an)
-    assert "point 4/4" in log and "ETA" in log and "sweep complete" in log
+    assert "point 1/4 settling" in log and "point 4/4" in log and "sweep complete" in log
+    lines = re.findall(r"\[(\d+\.\d+)\] \[analyzer\]: (point \d+/\d+ .*)", log)
+    assert all(re.search(r"(ETA \d+ s|ETA -- \(rate not measured yet\)), elapsed [\d.]+ s \(wall clock\)", ln)
+               for _, ln in lines), lines
+    assert any("ETA -- " not in ln for _, ln in lines[1:]), "no wall-clock ETA once the sweep ran"
+    assert any("(still)" in ln for _, ln in lines), "no progress line within a point"
+    gaps = np.diff([float(t) for t, _ in lines])
+    assert gaps.max() < 0.1 + 1.0, gaps.max()          # timer and sample granularity under load
     # offline, from the raw signals in the bag: the same points within 0.05 dB
     off = recompute_bag(bag)
     og = np.array([p["gain_db"] for p in off["points"]])

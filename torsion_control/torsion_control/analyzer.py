@@ -88,6 +88,7 @@ SCHEMA = ParamSchema({
     "start_delay_s": (0.0, "hold the answer to the first State this long (wall s) and until `state` has "
                            "1 + wait_subscribers subscribers, so a recorder matches the plant first (lockstep: nothing is lost)"),
     "linger_s": (0.5, "wall-clock s to keep answering (zero) after the sweep, so results are delivered"),
+    "progress_every_s": (10.0, "log a progress line at least this often (wall s) within a long point"),
 })
 
 
@@ -111,7 +112,8 @@ class Analyzer(Node):
             frequencies_rad_s=tuple(float(w) for w in p["frequencies_rad_s"].split(",") if w.strip()),
             amplitude_max=p["amplitude_max"] or math.inf)
         self.inj = INJECTIONS[p["injection"]]       # torsion.sim.Injection: the command and the response's pair
-        self.sweep = SweepMachine(plan, output_name=p["output"], input_name=self.inj.input_name)
+        self.sweep = SweepMachine(plan, output_name=p["output"], input_name=self.inj.input_name,
+                                  progress_every_s=p["progress_every_s"])
         if self.inj is PLANT_INPUT:
             self.loop = (gains_for(params_mod.load(p["params"]), p["loop_w_rad_s"], p["loop_zeta"], p["input"])
                          if p["loop_w_rad_s"] > 0 else StabilizingLoop(p["loop_kp"], p["loop_kd"]))
@@ -255,11 +257,10 @@ class Analyzer(Node):
     def on_progress(self, pr) -> None:
         self.prog_pub.publish(SweepProgress(point_index=pr.point_index, point_count=pr.point_count,
                                             w_rad_s=float(pr.w_rad_s), phase=pr.phase, eta_s=float(pr.eta_s),
-                                            elapsed_s=float(pr.elapsed_s)))
-        if pr.phase in ("settling", "refining"):
-            self.get_logger().info(f"point {pr.point_index + 1}/{pr.point_count} {pr.phase} w = {pr.w_rad_s:.5g} rad/s, "
-                                   f"elapsed {pr.elapsed_s:.1f} s sim, ETA {pr.eta_s:.1f} s sim, "
-                                   f"{time.monotonic() - self.wall0:.1f} s wall")
+                                            elapsed_s=float(pr.elapsed_s), eta_wall_s=float(pr.eta_wall_s),
+                                            elapsed_wall_s=float(pr.elapsed_wall_s)))
+        if pr.phase in ("settling", "refining") or pr.heartbeat:
+            self.get_logger().info(progress_line(pr))
 
     def on_point(self, pt) -> None:
         e, sp = pt.estimate, pt.spec
@@ -305,6 +306,8 @@ class Analyzer(Node):
                 self.on_state(s)      # lockstep: the plant waits for this answer
             # stamps: the plant samples on its own; start from the next (fresh) State
             return
+        if self.seen_state and self.sweep.heartbeat():
+            self.drain()       # no State for progress_every_s (a stalled plant): say where the sweep is
         if self.finished_wall is not None and time.monotonic() - self.finished_wall >= self.p["linger_s"]:
             self.done = True
         elif not self.seen_state and self.held is None and time.monotonic() - self.wall0 > 1.0 + self.kicks:
@@ -322,6 +325,15 @@ class Analyzer(Node):
         if self.inj.uses_command:
             self.cmd.value = 0.0
             self.cmd_pub.publish(self.cmd)
+
+
+def progress_line(pr) -> str:
+    """One progress line: point i of the planned total, phase, frequency, ETA and elapsed in wall-clock
+    seconds, the simulated time beside them."""
+    eta = f"ETA {pr.eta_wall_s:.0f} s" if math.isfinite(pr.eta_wall_s) else "ETA -- (rate not measured yet)"
+    return (f"point {pr.point_index + 1}/{pr.point_count} {pr.phase}{' (still)' if pr.heartbeat else ''} "
+            f"w = {pr.w_rad_s:.5g} rad/s: {eta}, elapsed {pr.elapsed_wall_s:.1f} s (wall clock); simulated "
+            f"{pr.elapsed_s:.2f} s, {pr.eta_s:.2f} s to go")
 
 
 def main(args=None) -> int:

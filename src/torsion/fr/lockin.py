@@ -20,8 +20,8 @@ Quality figures, all from the same window:
 * ``thd``: total harmonic distortion of the output, harmonics 2..5 (those
   below Nyquist) over the fundamental;
 * ``coherence``: the window is split in P one-period segments; each segment's
-  input and output are fitted by least squares with offset + cos + sin (exact
-  for a sinusoid whatever the segment length), and
+  input and output are fitted by least squares with offset + cos + sin
+  (:func:`period_fits`: exact for a sinusoid whatever the segment length), and
   |sum Y_i U_i*|^2 / (sum |U_i|^2 sum |Y_i|^2) is 1 when the ratio is the same
   in every period and drops with transients, drift, noise or nonlinearity.
 
@@ -78,19 +78,30 @@ def fundamental(x: np.ndarray, w_rad_s: float, dt_s: float, harmonic: int = 1) -
     return complex(2.0 / x.size * np.dot(x, np.exp(-1j * harmonic * w_rad_s * dt_s * n)))
 
 
-def _segment_fits(x: np.ndarray, w_rad_s: float, dt_s: float, periods: int) -> np.ndarray:
-    """Per-period complex amplitude by least squares on [1, cos, sin]."""
-    n = np.arange(x.size)
-    edges = np.round(np.linspace(0, x.size, periods + 1)).astype(int)
-    out = np.empty(periods, complex)
-    ph = w_rad_s * dt_s * n
-    c, s = np.cos(ph), np.sin(ph)
-    for i in range(periods):
-        a, b = edges[i], edges[i + 1]
-        M = np.column_stack([np.ones(b - a), c[a:b], s[a:b]])
-        coef, *_ = np.linalg.lstsq(M, x[a:b], rcond=None)
-        out[i] = coef[1] - 1j * coef[2]   # x ~ Re(X e^{j w t}) = Xr cos - Xi sin
+def period_fits(x: np.ndarray, ph: np.ndarray, segments) -> np.ndarray:
+    """Complex amplitude of x on each segment, least squares with an offset of its own:
+
+        x[n] ~ c_i + Re(X_i e^{j ph[n]}) = c_i + a cos ph[n] + b sin ph[n],   X_i = a - j b,   n in segment i
+
+    exact for an offset plus a sinusoid on any subset of its samples, whatever the segment
+    length. ``ph`` is the excitation phase at each sample (w n dt on a uniform grid, w t at
+    measured times); a segment is a slice (possibly strided) or an index or mask array into x and
+    ph. The one period fit: the coherence of both estimators (one segment per period) and the
+    sweep's settled test (its last two periods, :class:`torsion.fr.windows.SampleWindow`)."""
+    out = np.empty(len(segments), complex)
+    for i, seg in enumerate(segments):
+        p = ph[seg]
+        M = np.column_stack([np.ones(p.size), np.cos(p), np.sin(p)])
+        coef, *_ = np.linalg.lstsq(M, x[seg], rcond=None)
+        out[i] = complex(coef[1], -coef[2])   # x ~ Re(X e^{j w t}) = Xr cos - Xi sin
     return out
+
+
+def coherence(Us: np.ndarray, Ys: np.ndarray) -> float:
+    """|sum Y_i U_i*|^2 / (sum |U_i|^2 sum |Y_i|^2) of per-period amplitudes (1 when the ratio is the
+    same in every period)."""
+    den = float(np.sum(np.abs(Us) ** 2) * np.sum(np.abs(Ys) ** 2))
+    return float(abs(np.sum(Ys * np.conj(Us))) ** 2 / den) if den > 0 else 0.0
 
 
 def estimate_point(u: np.ndarray, y: np.ndarray, w_rad_s: float, dt_s: float, periods: int) -> PointEstimate:
@@ -126,10 +137,10 @@ def estimate_point(u: np.ndarray, y: np.ndarray, w_rad_s: float, dt_s: float, pe
     harm = [abs(fundamental(yc, w_rad_s, dt_s, h)) for h in range(2, 6) if h * w_rad_s < nyq]
     thd = float(np.sqrt(np.sum(np.square(harm))) / abs(Y)) if harm and abs(Y) > 0 else 0.0
     if periods >= 2:
-        Us = _segment_fits(uc, w_rad_s, dt_s, periods)
-        Ys = _segment_fits(yc, w_rad_s, dt_s, periods)
-        den = float(np.sum(np.abs(Us) ** 2) * np.sum(np.abs(Ys) ** 2))
-        coh = float(abs(np.sum(Ys * np.conj(Us))) ** 2 / den) if den > 0 else 0.0
+        edges = np.round(np.linspace(0, y.size, periods + 1)).astype(int)
+        segs = [slice(edges[i], edges[i + 1]) for i in range(periods)]
+        ph = w_rad_s * dt_s * n
+        coh = coherence(period_fits(uc, ph, segs), period_fits(yc, ph, segs))
     else:
         coh = float("nan")
     return PointEstimate(
@@ -211,20 +222,9 @@ def estimate_point_t(t_s: np.ndarray, u: np.ndarray, y: np.ndarray, w_rad_s: flo
     if periods >= 2:
         span = t[-1] - t[0] + dt_med
         seg = np.minimum(np.floor(tc / span * periods + 1e-9).astype(int), periods - 1)
-        Us, Ys = [], []
-        for i in range(periods):
-            m = seg == i
-            if m.sum() < 4:
-                continue
-            Ms = np.column_stack([np.ones(m.sum()), np.cos(ph[m]), np.sin(ph[m])])
-            a, _ = _ls_phasor(Ms, u[m])
-            b, _ = _ls_phasor(Ms, y[m])
-            Us.append(complex(a[1], -a[2]))
-            Ys.append(complex(b[1], -b[2]))
-        if len(Us) >= 2:
-            Us, Ys = np.array(Us), np.array(Ys)
-            den = float(np.sum(np.abs(Us) ** 2) * np.sum(np.abs(Ys) ** 2))
-            coh = float(abs(np.sum(Ys * np.conj(Us))) ** 2 / den) if den > 0 else 0.0
+        segs = [m for m in (seg == i for i in range(periods)) if m.sum() >= 4]
+        if len(segs) >= 2:
+            coh = coherence(period_fits(u, ph, segs), period_fits(y, ph, segs))
     return PointEstimate(
         w_rad_s=float(w_rad_s), response=complex(G), gain_db=20.0 * math.log10(abs(G)) if abs(G) > 0 else -math.inf,
         phase_deg=math.degrees(math.atan2(G.imag, G.real)), input_amplitude=abs(U), output_amplitude=abs(Y),
@@ -256,4 +256,4 @@ def wrap_deg(d: np.ndarray | float) -> np.ndarray | float:
     return (np.asarray(d, float) + 180.0) % 360.0 - 180.0
 
 
-__all__ = ["PointEstimate", "estimate_point", "estimate_point_t", "fundamental", "unwrap_deg", "wrap_deg", "QUALITY_CAP_DB"]
+__all__ = ["PointEstimate", "estimate_point", "estimate_point_t", "fundamental", "period_fits", "coherence", "unwrap_deg", "wrap_deg", "QUALITY_CAP_DB"]

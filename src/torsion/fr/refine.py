@@ -91,6 +91,17 @@ def golden_search(kind: str, a: tuple[float, float], b: tuple[float, float], c: 
     return vertex(kind, (math.exp(xa), sign * fa), (math.exp(xb), sign * fb), (math.exp(xc), sign * fc), n)
 
 
+def golden_steps(bracket_ratio: float, tol: float) -> int:
+    """Probes :func:`golden_search` plans for a bracket w_hi / w_lo = ``bracket_ratio``: each
+    narrows the bracket by about the golden ratio 1 / (1 - R) until its log width is below
+    log(1 + tol), ceil(ln(ln(ratio) / ln(1 + tol)) / ln(1 / (1 - R))) (exact to +-1 step: the first
+    probes depend on where the middle point sits)."""
+    width, tol_log = math.log(bracket_ratio), math.log1p(tol)
+    if not width > tol_log:
+        return 0
+    return int(math.ceil(math.log(width / tol_log) / math.log(1.0 / (1.0 - _R))))
+
+
 def vertex(kind: str, a: tuple[float, float], b: tuple[float, float], c: tuple[float, float],
            evaluations: int = 0) -> Extremum:
     """Extremum of the parabola (gain dB against log w) through a < b < c, clipped to [a, c]."""
@@ -120,4 +131,4 @@ def locate(w_rad_s, gain_db, min_prominence_db: float) -> dict[str, Extremum]:
     return out
 
 
-__all__ = ["Extremum", "candidates", "golden_search", "vertex", "locate"]
+__all__ = ["Extremum", "candidates", "golden_search", "golden_steps", "vertex", "locate"]

@@ -41,8 +41,10 @@ class Recording:
 
 def simulate_sweep(model: ChainModel, plan: SweepPlan, *, output: str = "position[0]",
                    loop: StabilizingLoop | None = None, controller: Any = None,
-                   record: bool = False, max_samples: int = 50_000_000) -> tuple[SweepResult, Recording | None]:
-    """Sweep ``model`` with ``plan``; returns the result (and the raw signals).
+                   record: bool = False, max_samples: int = 50_000_000,
+                   on_event: Callable[[str, Any], None] | None = None) -> tuple[SweepResult, Recording | None]:
+    """Sweep ``model`` with ``plan``; returns the result (and the raw signals). ``on_event(kind, event)``
+    gets the machine's events as they come (progress, point, done).
 
     plant_input: u = loop.command(r, th_a, th_a') (loop None = plain open loop), or with a
     controller u = controller.step(meas, Reference(), dt) + r.
@@ -93,8 +95,14 @@ def simulate_sweep(model: ChainModel, plan: SweepPlan, *, output: str = "positio
             rec["w_rad_s"].append(cur.w_rad_s if cur else math.nan)
         sim.step(0.0 if sweep.aborted else u)   # the guard's safe state: zero command
         k += 1
+        if on_event is not None and sweep.events:
+            for ev in sweep.pop_events():
+                on_event(*ev)
     if not sweep.finished:
         sweep.abort(f"sample budget {max_samples} exhausted", k)
+    if on_event is not None:
+        for ev in sweep.pop_events():
+            on_event(*ev)
     out = Recording(**{n: np.asarray(v) for n, v in rec.items()}) if record else None
     return sweep.result, out
 

@@ -1,0 +1,102 @@
+"""What a stepped-sine sweep reports: each point, its progress, the whole result.
+
+:class:`PointResult` (one measured point, phase unwrapped along the sweep),
+:class:`Progress` (what the sweep is doing, its planned total and ETA, for the
+analyzer's ``sweep_progress`` topic and log) and :class:`SweepResult` (every
+point sorted by frequency, the located resonance and anti-resonance, status).
+"""
+from __future__ import annotations
+
+import dataclasses
+import math
+from typing import Any
+
+import numpy as np
+
+from torsion.fr.lockin import PointEstimate
+from torsion.fr.plan import PointSpec
+from torsion.fr.refine import Extremum
+
+
+@dataclasses.dataclass(frozen=True)
+class PointResult:
+    spec: PointSpec
+    estimate: PointEstimate
+    phase_deg: float          # unwrapped along the sweep
+    refined: bool             # measured by the refinement, not the base grid
+
+    @property
+    def w_rad_s(self) -> float:
+        return self.spec.w_rad_s
+
+    @property
+    def gain_db(self) -> float:
+        return self.estimate.gain_db
+
+    def as_dict(self) -> dict[str, Any]:
+        e = self.estimate
+        return {"point_index": self.spec.index, "w_rad_s": self.spec.w_rad_s, "gain_db": e.gain_db,
+                "phase_deg": self.phase_deg, "amplitude": self.spec.amplitude, "periods": e.periods,
+                "settle_s": self.spec.settle_s, "quality_db": e.quality_db, "coherence": e.coherence,
+                "thd": e.thd, "refined": self.refined}
+
+
+@dataclasses.dataclass(frozen=True)
+class Progress:
+    """One progress report. ``point_count`` is the planned total: the base grid plus the refinement
+    points planned (each bracket's golden-section steps to ``refine_tol``; it moves only when a
+    search ends sooner or needs more than planned). Times: simulated (the sweep's own clock) and
+    wall-clock (the ETA extrapolates the wall seconds per simulated second so far; NaN until a rate
+    is measured). ``heartbeat``: sent because ``progress_every_s`` of wall time passed within a point."""
+
+    point_index: int
+    point_count: int
+    w_rad_s: float
+    phase: str                # settling, measuring, refining, done, aborted
+    eta_s: float              # simulated s left
+    elapsed_s: float          # simulated s so far
+    eta_wall_s: float = math.nan
+    elapsed_wall_s: float = 0.0
+    heartbeat: bool = False
+
+
+@dataclasses.dataclass
+class SweepResult:
+    status: str               # "complete" or "aborted"
+    reason: str
+    failed_point_index: int
+    points: list[PointResult]         # sorted by frequency, phase unwrapped in that order
+    peak: Extremum | None
+    dip: Extremum | None
+    elapsed_s: float
+
+    @property
+    def w_r_rad_s(self) -> float:
+        return self.peak.w_rad_s if self.peak else math.nan
+
+    @property
+    def w_ar_rad_s(self) -> float:
+        return self.dip.w_rad_s if self.dip else math.nan
+
+    @property
+    def peak_to_dip_db(self) -> float:
+        return self.peak.gain_db - self.dip.gain_db if (self.peak and self.dip) else math.nan
+
+    def arrays(self) -> dict[str, np.ndarray]:
+        return {"w_rad_s": np.array([p.w_rad_s for p in self.points]),
+                "gain_db": np.array([p.gain_db for p in self.points]),
+                "phase_deg": np.array([p.phase_deg for p in self.points]),
+                "quality_db": np.array([p.estimate.quality_db for p in self.points]),
+                "coherence": np.array([p.estimate.coherence for p in self.points]),
+                "thd": np.array([p.estimate.thd for p in self.points])}
+
+    def as_dict(self) -> dict[str, Any]:
+        return {"status": self.status, "reason": self.reason, "failed_point_index": self.failed_point_index,
+                "w_r_rad_s": self.w_r_rad_s, "w_ar_rad_s": self.w_ar_rad_s,
+                "peak_db": self.peak.gain_db if self.peak else math.nan,
+                "dip_db": self.dip.gain_db if self.dip else math.nan,
+                "peak_to_dip_db": self.peak_to_dip_db, "elapsed_s": self.elapsed_s,
+                "points": [p.as_dict() for p in self.points]}
+
+
+__all__ = ["PointResult", "Progress", "SweepResult"]
