@@ -1,5 +1,6 @@
-"""What every control law shares: the measurement and reference it is given,
-the period check, and the linear-law machinery (a discrete LTI realization
+"""What every control law shares: the measurement and reference it is given
+(:class:`Measurement`, :class:`Reference`, defined with the plant kernel in
+:mod:`torsion.sim.signals`), the period check, and the linear-law machinery (a discrete LTI realization
 per period, cached, stepped with explicit state).
 
 Error policy (as control_toolbox's Pid): dt <= 0 or non-finite raises
@@ -22,41 +23,9 @@ import numpy as np
 
 from torsion.checks import number
 from torsion.errors import LawError
+from torsion.sim.signals import Measurement, Reference   # what a law is given (re-exported here)
 
 MODES = ("torque", "voltage", "duty")  # duty: the rig's MVP 2001 open-loop PWM, -1..1
-
-
-@dataclasses.dataclass(frozen=True)
-class Measurement:
-    """One sample of the drive: arrays index 0 = actuator; rad, rad/s, rad/s^2, A, V, torque units.
-
-    ``torsion.sim.PlantSim.measurement()`` gives the simulated plant's; ``torque`` (the drive
-    torque, what State.torque reports) is NaN where nothing reports it."""
-
-    position: np.ndarray
-    velocity: np.ndarray
-    acceleration: np.ndarray
-    current: float = math.nan
-    voltage: float = math.nan
-    torque: float = math.nan
-
-    @classmethod
-    def of(cls, position: Sequence[float], velocity: Sequence[float] | None = None,
-           acceleration: Sequence[float] | None = None, current: float = math.nan,
-           voltage: float = math.nan) -> "Measurement":
-        pos = np.asarray(position, float)
-        z = np.zeros_like(pos)
-        return cls(pos, z if velocity is None else np.asarray(velocity, float),
-                   z if acceleration is None else np.asarray(acceleration, float), float(current), float(voltage))
-
-
-@dataclasses.dataclass(frozen=True)
-class Reference:
-    """Set point (rad) with its first and second derivatives (rad/s, rad/s^2)."""
-
-    position: float = 0.0
-    velocity: float = 0.0
-    acceleration: float = 0.0
 
 
 def signal(meas: Measurement, ref: Reference, name: str) -> float:

@@ -28,7 +28,7 @@ import dataclasses
 from typing import Any
 
 from torsion.errors import ParameterError
-from torsion.laws.base import Reference
+from torsion.sim.signals import Reference
 
 _ZERO_REFERENCE = Reference()
 

@@ -18,7 +18,7 @@ for a torque-driven model it is just a zero input.
 
 The measurement at sample k is y_k = C x_k + D u with u the input held over
 the last step (the accelerations and the torque depend on it), split into the
-named signals of :class:`torsion.laws.base.Measurement`: positions,
+named signals of :class:`torsion.sim.signals.Measurement`: positions,
 velocities, accelerations, the motor current (NaN without motor electrics),
 the terminal voltage applied over the last step (NaN for a torque input; V =
 duty x supply for a duty input) and the drive torque.
@@ -40,7 +40,7 @@ import math
 import numpy as np
 
 from torsion.errors import ParameterError
-from torsion.laws.base import Measurement
+from torsion.sim.signals import Measurement
 from torsion.model import ChainModel
 
 
