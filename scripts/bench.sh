@@ -15,8 +15,8 @@
 # recomputed offline from the raw signals, compared with the ZOH model and with the analyzer's
 # online points), analyzer.json (online result) and the nodes' log(s).
 # Options: --quick (fewer points), --runs "open_loop smc" (a subset), --out DIR (default bags),
-# --separate. ROS_DOMAIN_ID: yours if set, else a free one is claimed. Progress (point i of n,
-# frequency, ETA) is printed as it runs.
+# --separate. ROS_DOMAIN_ID: yours if set, else a free one is claimed. Progress (point i of the planned n,
+# frequency, ETA in wall seconds) is printed as it runs.
 set -euo pipefail
 ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 OUT="$ROOT/bags"

@@ -22,3 +22,4 @@ analyzer:
     params: lofaro2008
     loop_w_rad_s: 20.0            # weak PD loop: rigid-body poles near 20 rad/s (see torsion.fr.loop)
     loop_zeta: 1.0
+    progress_every_s: 10.0        # log a progress line at least this often (wall s) within a long point

@@ -12,7 +12,7 @@ Timebase (parameter ``timebase``): ``samples`` (default; a lockstep plant with a
 first State's dt_s must equal ``control_period_s``) or ``stamps`` (a plant sampled at the rate it
 achieves, e.g. the rig driver: the excitation is A sin(w t) with t the State's header stamp since
 the point start, windows in seconds, a least-squares estimate at the actual sample times,
-``control_period_s`` the nominal period; see torsion.fr.sweep). With ``stamps`` the Excitation
+``control_period_s`` the nominal period; see torsion.fr.windows). With ``stamps`` the Excitation
 messages carry header.frame_id "timebase=stamps" so an offline recompute uses the same estimator.
 For the rig use ``input: duty`` (it accepts only MODE_DUTY).
 
