@@ -63,7 +63,7 @@ from torsion.fr.windows import SampleWindow, StampWindow, WindowAbort
 #: Wall seconds between progress events within a long point, by default.
 PROGRESS_EVERY_S = 10.0
 #: Wall seconds measured before the wall-clock ETA is given (the rate of the first instants is noise).
-RATE_MIN_WALL_S = 1.0
+RATE_MIN_WALL_S = 0.2
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
