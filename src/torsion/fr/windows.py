@@ -54,7 +54,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from typing import Generator
+from collections.abc import Generator
 
 import numpy as np
 

@@ -23,7 +23,8 @@ import numpy as np
 
 from torsion.checks import number
 from torsion.errors import LawError
-from torsion.sim.signals import Measurement, Reference   # what a law is given (re-exported here)
+from torsion.sim.signals import Measurement as Measurement  # what a law is given (re-exported here)
+from torsion.sim.signals import Reference as Reference
 
 MODES = ("torque", "voltage", "duty")  # duty: the rig's MVP 2001 open-loop PWM, -1..1
 

@@ -16,5 +16,6 @@ from torsion.sim.injection import CONTROLLER_OUTPUT, INJECTIONS, PLANT_INPUT, RE
 from torsion.sim.plant import PlantSim, signal_getter
 from torsion.sim.signals import Measurement, Reference
 
-__all__ = ["PlantSim", "signal_getter", "Measurement", "Reference", "CommandGate", "GateCounters", "Verdict", "MODE_OF_INPUT", "UNIT_OF_INPUT",
-           "Injection", "INJECTIONS", "PLANT_INPUT", "REFERENCE", "CONTROLLER_OUTPUT", "injection"]
+__all__ = ["PlantSim", "signal_getter", "Measurement", "Reference", "CommandGate", "GateCounters", "Verdict",
+           "MODE_OF_INPUT", "UNIT_OF_INPUT", "Injection", "INJECTIONS", "PLANT_INPUT", "REFERENCE",
+           "CONTROLLER_OUTPUT", "injection"]

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from typing import Sequence
+from collections.abc import Sequence
 
 import numpy as np
 
@@ -31,7 +31,7 @@ class Measurement:
     @classmethod
     def of(cls, position: Sequence[float], velocity: Sequence[float] | None = None,
            acceleration: Sequence[float] | None = None, current: float = math.nan,
-           voltage: float = math.nan) -> "Measurement":
+           voltage: float = math.nan) -> Measurement:
         pos = np.asarray(position, float)
         z = np.zeros_like(pos)
         return cls(pos, z if velocity is None else np.asarray(velocity, float),

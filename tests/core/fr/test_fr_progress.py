@@ -1,11 +1,11 @@
 """Sweep progress (issue 13): the planned total of points, the wall-clock ETA, a report at least every
 progress_every_s of wall time within a long point; and the machine's parts: settling search,
 period fits, block feeding."""
-from fr_fixtures import lofaro  # noqa: F401 (fixture)
 import math
 
 import numpy as np
 import pytest
+from fr_fixtures import lofaro  # noqa: F401 (fixture)
 
 from torsion.fr import SweepMachine, SweepPlan, gains_for
 from torsion.fr.lockin import period_fits
