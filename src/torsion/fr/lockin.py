@@ -256,4 +256,5 @@ def wrap_deg(d: np.ndarray | float) -> np.ndarray | float:
     return (np.asarray(d, float) + 180.0) % 360.0 - 180.0
 
 
-__all__ = ["PointEstimate", "estimate_point", "estimate_point_t", "fundamental", "period_fits", "coherence", "unwrap_deg", "wrap_deg", "QUALITY_CAP_DB"]
+__all__ = ["PointEstimate", "estimate_point", "estimate_point_t", "fundamental", "period_fits", "coherence",
+           "unwrap_deg", "wrap_deg", "QUALITY_CAP_DB"]

@@ -12,9 +12,10 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from typing import Generator
+from collections.abc import Generator
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 _R = 0.3819660112501051  # 2 - golden ratio
 
@@ -117,7 +118,7 @@ def vertex(kind: str, a: tuple[float, float], b: tuple[float, float], c: tuple[f
                     bracket_rad_s=(math.exp(xa), math.exp(xc)), evaluations=evaluations)
 
 
-def locate(w_rad_s, gain_db, min_prominence_db: float) -> dict[str, Extremum]:
+def locate(w_rad_s: ArrayLike, gain_db: ArrayLike, min_prominence_db: float) -> dict[str, Extremum]:
     """Peak and dip from a set of measured points (e.g. recomputed offline): the
     most prominent local extrema and the parabola through each and its two
     neighbours (what the online refinement's final bracket is)."""

@@ -17,7 +17,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from typing import Sequence
+from collections.abc import Sequence
 
 import numpy as np
 
@@ -125,7 +125,7 @@ class LawLTI:
 
     @property
     def n_states(self) -> int:
-        return self.A.shape[0]
+        return int(self.A.shape[0])
 
 
 def static_lti(gains: dict[str, float], dt_s: float) -> LawLTI:

@@ -40,8 +40,8 @@ import math
 import numpy as np
 
 from torsion.errors import ParameterError
-from torsion.sim.signals import Measurement
 from torsion.model import ChainModel
+from torsion.sim.signals import Measurement
 
 
 class PlantSim:
@@ -54,7 +54,8 @@ class PlantSim:
         h = control_period_s if not integration_step_s else integration_step_s
         n = control_period_s / h
         if h <= 0 or abs(n - round(n)) > 1e-9 * n:
-            raise ParameterError(f"parameter 'integration_step_s' ({h!r}) must divide control_period_s ({control_period_s!r})")
+            raise ParameterError(f"parameter 'integration_step_s' ({h!r}) must divide "
+                                 f"control_period_s ({control_period_s!r})")
         self.model, self.T, self.h, self.n_sub = model, float(control_period_s), float(h), int(round(n))
         self.d = model.discretize(self.T)
         self.m = model.params.m
