@@ -51,7 +51,7 @@ import dataclasses
 import math
 import time
 from collections.abc import Callable
-from typing import Any
+from typing import Any, TypeVar
 
 import numpy as np
 
@@ -60,6 +60,10 @@ from torsion.fr.plan import PointSpec, SweepPlan
 from torsion.fr.results import PointResult, Progress, SweepResult
 from torsion.fr.schedule import Schedule
 from torsion.fr.windows import SampleWindow, StampWindow, WindowAbort
+from torsion.sim.injection import PLANT_INPUT, injection
+
+#: A signal the guards check: one sample's value, or a block's array.
+_Signal = TypeVar("_Signal", float, np.ndarray)
 
 #: Wall seconds between progress events within a long point, by default.
 PROGRESS_EVERY_S = 10.0
@@ -87,10 +91,10 @@ class SweepMachine:
     def __init__(self, plan: SweepPlan, *, output_name: str = "position[0]", input_name: str | None = None,
                  seekable: bool = False, clock: Callable[[], float] = time.monotonic,
                  progress_every_s: float = PROGRESS_EVERY_S) -> None:
-        from torsion.sim.injection import injection
         self.plan = plan
+        self._inj = injection(plan.injection)
         self.output_name = output_name
-        self.input_name = input_name or injection(plan.injection).input_name
+        self.input_name = input_name or self._inj.input_name
         self.stamps = plan.timebase == "stamps"
         if seekable and self.stamps:
             raise SweepStateError("blocks need the samples timebase (a stamp run is fed sample by sample)")
@@ -280,7 +284,7 @@ class SweepMachine:
             i = int(np.argmax(bad))
             k = block.k0 + int(block.index[i])
             return self.abort(f"non-finite signal at sample {k} (input {u[i]!r}, output {y[i]!r})", k)
-        cmd = command if command is not None else (u if self.plan.injection == "plant_input" else None)
+        cmd = self._command_of(command, u)
         why = self._limits(float(np.max(np.abs(y))) if y.size else 0.0,
                            float(np.max(np.abs(cmd))) if cmd is not None and np.size(cmd) else None)
         if why:
@@ -325,8 +329,10 @@ class SweepMachine:
         self.value = self.rate = self.accel = 0.0
         return 0.0
 
-    def _command_of(self, command: float | None, input_value: float) -> float | None:
-        return command if command is not None else (input_value if self.plan.injection == "plant_input" else None)
+    def _command_of(self, command: _Signal | None, input_value: _Signal) -> _Signal | None:
+        """The plant command the command limit checks: the one fed, else the input when it is the
+        command (plant input injection), else none."""
+        return command if command is not None else (input_value if self._inj is PLANT_INPUT else None)
 
     def _limits(self, out_abs: float, cmd: float | None) -> str:
         lim = self.plan.output_limit
