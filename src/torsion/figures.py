@@ -390,36 +390,32 @@ def _step_linear(params: DriveParams, law: LinearLaw, dt_s: float, amplitude: fl
                  max_duration_s: float, head: int = 20000) -> dict[str, np.ndarray]:
     """Exact samples of the sampled loop's step response: every sample for the first ``head``,
     then every s-th (x_{k+s} = A^s x_k + sum_{i<s} A^i B r, one augmented matrix power)."""
-    from torsion.laws.closed_loop import _measurement_rows, sampled_loop
-    model = ChainModel(params, law.mode)
-    loop = sampled_loop(model, law, dt_s)
-    k = law.lti(dt_s)
-    Ey, Er = _measurement_rows(model, k.inputs)
-    n, nc = model.n_states, k.n_states
-    cy = np.concatenate([model.C[model.output_index(output)], np.zeros(nc)])
-    cu = np.concatenate([(k.D @ Ey)[0], k.C[0]])
-    du = float((k.D @ Er)[0])
+    from torsion.laws.closed_loop import sampled_loop
+    loop = sampled_loop(ChainModel(params, law.mode), law, dt_s)
+    cy = loop.output_row(output)[0]            # the loop's own rows (the plant's delayed commands included)
+    cu, du = loop.command_row
     A, b = loop.A, loop.B[:, 0] * amplitude
+    ns = A.shape[0]
     # duration: 12 time constants of the slowest decaying pole (the rate loop's integrator aside)
     s = loop.poles_s.real
     decay = -s[s < -1e-9]
     T = max_duration_s if decay.size == 0 else min(max_duration_s, 12.0 / float(decay.min()))
     N = max(2, int(math.ceil(T / dt_s)))
     k1 = min(N, head)
-    X = np.empty((k1, n + nc))
-    x = np.zeros(n + nc)
+    X = np.empty((k1, ns))
+    x = np.zeros(ns)
     for j in range(k1):
         X[j] = x
         x = A @ x + b
     idx = [np.arange(k1)]
     if N > k1:
         stride = int(math.ceil((N - k1) / head))
-        M = np.zeros((n + nc + 1, n + nc + 1))
+        M = np.zeros((ns + 1, ns + 1))
         M[:-1, :-1], M[:-1, -1], M[-1, -1] = A, b, 1.0
         Ms = np.linalg.matrix_power(M, stride)
         Phi, Gam = Ms[:-1, :-1], Ms[:-1, -1]
         m_tail = (N - k1) // stride + 1
-        Xt = np.empty((m_tail, n + nc))
+        Xt = np.empty((m_tail, ns))
         for j in range(m_tail):
             Xt[j] = x
             x = Phi @ x + Gam

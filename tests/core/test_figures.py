@@ -9,12 +9,16 @@ from torsion.laws import build_law
 from torsion.params import load
 
 
-def test_exact_step_equals_the_lockstep_loop():
-    """The strided closed-form step response is the sample-by-sample lockstep loop (torsion.laws.simulate)."""
+@pytest.mark.parametrize("delay_s", [0.0, 1.5e-3])
+def test_exact_step_equals_the_lockstep_loop(delay_s):
+    """The strided closed-form step response is the sample-by-sample lockstep loop (torsion.laws.simulate),
+    also with an input delay (the sampled loop's delayed-command states: its own output and command rows)."""
+    import dataclasses
+
     from torsion.laws.base import Reference
     from torsion.laws.simulate import simulate
     from torsion.model import ChainModel
-    p = load("lofaro2008")
+    p = dataclasses.replace(load("lofaro2008"), delay_s=delay_s)
     law = build_law({"law": "notch", "kp": 0.3, "kd": 0.01})
     r = F._step_linear(p, law, 1e-3, 0.1, "position[0]", max_duration_s=6.0, head=1500)
     k = np.rint(r["t_s"] / 1e-3).astype(int)
