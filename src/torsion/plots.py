@@ -11,7 +11,8 @@ What the figure guarantees (tests/core/test_plots.py reads it back):
 * the gain axis says its unit: ``gain (dB re 1 <unit>)``, the unit of the
   transfer function (output unit per input unit, e.g. rad/(oz-in));
 * the frequency axis labels every decade and the 2x and 5x ticks between
-  (20, 50, 100, 200, ...), rad/s;
+  (20, 50, 100, 200, ...), rad/s; on an axis narrower than 1.2 decades every
+  integer multiple (70, 80, 90, 100, 200, 300);
 * phase ticks every 45 deg, or at a divisor of 45 (15, 5, 1 deg) when the
   phase spans less than three 45-deg steps, so a small closed-loop phase
   excursion is readable;
@@ -64,11 +65,14 @@ class Curve:
     line: str = "-"
 
 
-def _freq_axis(ax: Axes) -> None:
-    """Log axis in rad/s with the decades and the 2x, 5x ticks between labelled as plain numbers."""
+def _freq_axis(ax: Axes, decades: float = 2.0) -> None:
+    """Log axis in rad/s with the decades and the 2x, 5x ticks between labelled as plain numbers
+    (every integer multiple when the axis spans less than 1.2 decades, so a narrow band has labels)."""
     ax.set_xscale("log")
-    ax.xaxis.set_major_locator(mticker.LogLocator(base=10.0, subs=(1.0, 2.0, 5.0)))
-    ax.xaxis.set_minor_locator(mticker.LogLocator(base=10.0, subs=(3.0, 4.0, 6.0, 7.0, 8.0, 9.0)))
+    major = (1.0, 2.0, 5.0) if decades >= 1.2 else tuple(float(k) for k in range(1, 10))
+    ax.xaxis.set_major_locator(mticker.LogLocator(base=10.0, subs=major))
+    ax.xaxis.set_minor_locator(mticker.LogLocator(base=10.0, subs=tuple(float(k) for k in range(1, 10)
+                                                                        if float(k) not in major)))
     ax.xaxis.set_major_formatter(mticker.FuncFormatter(lambda v, _: f"{v:g}"))
     ax.xaxis.set_minor_formatter(mticker.NullFormatter())
 
@@ -160,8 +164,11 @@ def bode_figure(curves: Sequence[Curve], *, title: str = "", marks: Mapping[str,
         ax_r.set_ylabel(f"gain (dB re 1 {reference_unit})" if reference_unit else "gain (dB)")
         if reference_title:
             ax_r.set_title(reference_title, fontsize=9, loc="left")
+    w_all = np.concatenate([_finite(c.w_rad_s) for c in (*curves, *reference)] or [np.array([1.0, 10.0])])
+    w_all = w_all[w_all > 0]
+    decades = math.log10(w_all.max() / w_all.min()) if w_all.size else 2.0
     for ax in axes:
-        _freq_axis(ax)
+        _freq_axis(ax, decades)
         ax.grid(True, which="major", alpha=0.35)
         ax.grid(True, which="minor", alpha=0.12)
         for w in (marks or {}).values():

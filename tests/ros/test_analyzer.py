@@ -66,6 +66,8 @@ def test_open_loop_sweep_matches_zoh_model_and_bag_recomputation(spawn, tmp_path
     assert any("(still)" in ln for _, ln in lines), "no progress line within a point"
     gaps = np.diff([float(t) for t, _ in lines])
     assert gaps.max() < 0.1 + 1.0, gaps.max()          # timer and sample granularity under load
+    done = [ln for ln in log.splitlines() if "sweep complete" in ln][0]
+    assert not re.search(r"\bnan\b", done) and "w_r not located" in done and "(refine: false" in done, done
     # offline, from the raw signals in the bag: the same points within 0.05 dB
     off = recompute_bag(bag)
     og = np.array([p["gain_db"] for p in off["points"]])

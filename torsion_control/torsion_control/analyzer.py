@@ -281,8 +281,7 @@ class Analyzer(Node):
         self.result_pub.publish(msg)
         log = self.get_logger().info if res.status == "complete" else self.get_logger().error
         log(f"sweep {res.status}{': ' + res.reason if res.reason else ''}; {len(res.points)} points, "
-            f"w_r = {res.w_r_rad_s:.5g} rad/s, w_ar = {res.w_ar_rad_s:.5g} rad/s, "
-            f"peak-to-dip = {res.peak_to_dip_db:.3f} dB, {res.elapsed_s:.2f} s simulated in "
+            f"{extrema_text(res, self.p['refine'])}, {res.elapsed_s:.2f} s simulated in "
             f"{time.monotonic() - self.wall0:.1f} s wall")
         if self.p["result_file"]:
             with open(self.p["result_file"], "w") as fh:
@@ -334,6 +333,18 @@ def progress_line(pr) -> str:
     return (f"point {pr.point_index + 1}/{pr.point_count} {pr.phase}{' (still)' if pr.heartbeat else ''} "
             f"w = {pr.w_rad_s:.5g} rad/s: {eta}, elapsed {pr.elapsed_wall_s:.1f} s (wall clock); simulated "
             f"{pr.elapsed_s:.2f} s, {pr.eta_s:.2f} s to go")
+
+
+def extrema_text(res, refine: bool) -> str:
+    """w_r, w_ar and the peak-to-dip of a sweep result, or why they are not given (never nan)."""
+    figs = [("w_r", res.w_r_rad_s, "{:.5g} rad/s"), ("w_ar", res.w_ar_rad_s, "{:.5g} rad/s"),
+            ("peak-to-dip", res.peak_to_dip_db, "{:.3f} dB")]
+    text = ", ".join(f"{n} = {f.format(v)}" if math.isfinite(v) else f"{n} not located" for n, v, f in figs)
+    if all(math.isfinite(v) for _, v, _ in figs):
+        return text
+    why = ("refine: false, and a grid does not resolve them; `torsion bode` on the bag says where they are"
+           if not refine else "no resonance peak / anti-resonance dip stands out 3 dB from the grid's trend")
+    return f"{text} ({why})"
 
 
 def main(args=None) -> int:

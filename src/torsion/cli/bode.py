@@ -193,11 +193,13 @@ def missing_figures(res: dict[str, Any], min_prominence_db: float = 3.0) -> dict
 def headline(res: dict[str, Any]) -> str:
     """The summary line: figures where they exist, and why each missing one is missing; for a closed
     loop its gain and phase ranges and how far they are from the predicted closed loop."""
-    n = len(res["points"])
+    lossy = [sp for sp in res.get("skipped_points", []) if "cut_short_periods" not in sp]
+    n = f"{len(res['points'])} points" + (f" (+{len(lossy)} not recomputed: samples missing from the bag, see "
+                                          f"report.md)" if lossy else "")
     if res["injection"] != "plant_input" and res["points"]:
         g = np.array([p["gain_db"] for p in res["points"]])
         ph = np.array([p["phase_deg"] for p in res["points"]])
-        text = (f"{n} points, {res['injection']} -> {res['output']}: gain {g.min():.3f} .. {g.max():.3f} dB, "
+        text = (f"{n}, {res['injection']} -> {res['output']}: gain {g.min():.3f} .. {g.max():.3f} dB, "
                 f"phase {ph.min():.2f} .. {ph.max():.2f} deg")
         m = res.get("model") or {}
         if "gain_error_db" in res["points"][0]:
@@ -227,7 +229,7 @@ def headline(res: dict[str, Any]) -> str:
     if u:
         why.append(f"the recording ends inside point {u['point_index']} ({u['w_rad_s']:.4g} rad/s, while "
                    f"{'measuring' if u['measured'] else 'settling'}): the sweep did not finish")
-    return f"{n} points; " + ", ".join(parts) + "".join(f"\n  {line}" for line in why)
+    return f"{n}; " + ", ".join(parts) + "".join(f"\n  {line}" for line in why)
 
 
 def _units_and_input(bag: str) -> dict[str, Any]:
@@ -287,7 +289,8 @@ def write_outputs(res: dict[str, Any], out: Path, title: str = "") -> list[Path]
     closed = res["injection"] != "plant_input"
     marks = {} if closed else {"w_ar": res["w_ar_rad_s"], "w_r": res["w_r_rad_s"]}
     if not any(math.isfinite(v) for v in marks.values()) and m.get("w_r_rad_s"):
-        marks = {"w_ar": m["w_ar_rad_s"], "w_r": m["w_r_rad_s"]}    # the plant's (the model's)
+        tag = "plant" if closed else "model"     # not measured: the model plant's, and labelled so
+        marks = {f"w_ar ({tag})": m["w_ar_rad_s"], f"w_r ({tag})": m["w_r_rad_s"]}
     in_unit = _input_unit(m.get("input", "torque"), m.get("units", ""))
     gain_unit = {"reference": transfer_unit(res["output"], "rad"), "controller_output": "1"
                  }.get(res["injection"], transfer_unit(res["output"], in_unit))
