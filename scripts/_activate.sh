@@ -17,3 +17,12 @@ export RMW_IMPLEMENTATION=${RMW_IMPLEMENTATION:-rmw_fastrtps_cpp}
 # Synchronous publishing: an asynchronous writer drops bursts before sending them (measured, bag issue).
 export RMW_FASTRTPS_PUBLICATION_MODE=${RMW_FASTRTPS_PUBLICATION_MODE:-SYNCHRONOUS}
 export ROS_AUTOMATIC_DISCOVERY_RANGE=${ROS_AUTOMATIC_DISCOVERY_RANGE:-LOCALHOST}
+# LOCALHOST with Fast DDS: the sockets too. rmw_fastrtps still binds every interface for LOCALHOST,
+# so the bench's profile carries it out (UDP on 127.0.0.1 only + shared memory, no multicast) and
+# rmw is told to leave the profile alone (SYSTEM_DEFAULT). A profile file of your own is kept.
+# tests/conftest.py makes the same choice; scripts/fastdds_localhost.xml says why each setting.
+if [ "$ROS_AUTOMATIC_DISCOVERY_RANGE" = LOCALHOST ] && [ "$RMW_IMPLEMENTATION" = rmw_fastrtps_cpp ] \
+   && [ -z "${FASTRTPS_DEFAULT_PROFILES_FILE:-}${FASTDDS_DEFAULT_PROFILES_FILE:-}" ]; then
+  export FASTRTPS_DEFAULT_PROFILES_FILE="$TORSION_ROOT/scripts/fastdds_localhost.xml"
+  export ROS_AUTOMATIC_DISCOVERY_RANGE=SYSTEM_DEFAULT
+fi

@@ -3,7 +3,8 @@
 - A ROS_DOMAIN_ID unique on this machine for this pytest session, claimed with
   an flock'ed file under /tmp so that concurrent sessions never share one, and
   set before anything imports rclpy (subprocess nodes inherit it).
-- Discovery limited to localhost.
+- Discovery limited to localhost, and every DDS socket bound to 127.0.0.1
+  (scripts/fastdds_localhost.xml with Fast DDS).
 - ``ros_context``: an rclpy Context per test, shut down afterwards.
 - Helpers (``executable``, ``wait_for``, ``Spawner``, ``ROOT``) live in
   ``tests/torsion_testing.py``; import them from there.
@@ -23,14 +24,22 @@ from torsion.bench._proc import claim_domain  # noqa: E402
 from torsion_testing import ROOT, Spawner, executable, wait_for  # noqa: E402,F401  (re-exported)
 
 _DOMAIN = claim_domain(1, 100, honour_env=False, seed=os.getpid())
-os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
 os.environ.pop("ROS_LOCALHOST_ONLY", None)
 os.environ.setdefault("RMW_IMPLEMENTATION", "rmw_fastrtps_cpp")
+if os.environ["RMW_IMPLEMENTATION"] == "rmw_fastrtps_cpp":
+    # localhost, sockets included: the bench's loopback profile, which rmw leaves alone under
+    # SYSTEM_DEFAULT (its own LOCALHOST still binds every interface; scripts/_activate.sh, the same choice)
+    os.environ["FASTRTPS_DEFAULT_PROFILES_FILE"] = str(ROOT / "scripts" / "fastdds_localhost.xml")
+    os.environ.pop("FASTDDS_DEFAULT_PROFILES_FILE", None)
+    os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "SYSTEM_DEFAULT"
+else:
+    os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
 os.environ.setdefault("MPLBACKEND", "Agg")
 
 
 def pytest_report_header(config):
-    return f"torsion bench: ROS_DOMAIN_ID={_DOMAIN}, discovery LOCALHOST"
+    return (f"torsion bench: ROS_DOMAIN_ID={_DOMAIN}, discovery LOCALHOST"
+            f" ({os.environ.get('FASTRTPS_DEFAULT_PROFILES_FILE') or 'rmw setting'})")
 
 
 @pytest.fixture(scope="session")
