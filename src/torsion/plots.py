@@ -65,7 +65,7 @@ class Curve:
     line: str = "-"
 
 
-def _freq_axis(ax: Axes, decades: float = 2.0) -> None:
+def frequency_axis(ax: Axes, decades: float = 2.0) -> None:
     """Log axis in rad/s with the decades and the 2x, 5x ticks between labelled as plain numbers
     (every integer multiple when the axis spans less than 1.2 decades, so a narrow band has labels)."""
     ax.set_xscale("log")
@@ -102,7 +102,12 @@ def _scale_gain(ax: Axes, curves: Sequence[Curve]) -> None:
 
 
 def _scale_phase(ax: Axes, curves: Sequence[Curve]) -> None:
-    p = np.concatenate([_finite(c.phase_deg) for c in curves]) if curves else np.array([])
+    phase_axis(ax, np.concatenate([_finite(c.phase_deg) for c in curves]) if curves else np.array([]))
+
+
+def phase_axis(ax: Axes, values: ArrayLike) -> None:
+    """Scale a phase axis (deg) to ``values`` and put its ticks on the 45-deg grid (see phase_step_deg)."""
+    p = _finite(values)
     if p.size == 0:
         return
     lo, hi = float(p.min()), float(p.max())
@@ -168,7 +173,7 @@ def bode_figure(curves: Sequence[Curve], *, title: str = "", marks: Mapping[str,
     w_all = w_all[w_all > 0]
     decades = math.log10(w_all.max() / w_all.min()) if w_all.size else 2.0
     for ax in axes:
-        _freq_axis(ax, decades)
+        frequency_axis(ax, decades)
         ax.grid(True, which="major", alpha=0.35)
         ax.grid(True, which="minor", alpha=0.12)
         for w in (marks or {}).values():
@@ -204,6 +209,11 @@ def save_bode(stem: str | Path, curves: Sequence[Curve], *, title: str = "",
     return out
 
 
+def input_unit(input: str, units: str | None) -> str:
+    """Unit of a plant input: torque in the parameter set's system (oz-in or N m), V, or duty (1 = 100 %)."""
+    return {"torque": "oz-in" if units == "oz-in" else "N m", "voltage": "V", "duty": "duty"}.get(input, input)
+
+
 def transfer_unit(output: str, input_unit: str) -> str:
     """The unit of output/input for a gain axis: e.g. ("position[0]", "oz-in") -> "rad/(oz-in)"."""
     base = output.split("[")[0]
@@ -215,4 +225,5 @@ def transfer_unit(output: str, input_unit: str) -> str:
     return f"{out}/({input_unit})" if any(ch in input_unit for ch in " -/*^") else f"{out}/{input_unit}"
 
 
-__all__ = ["Curve", "bode_figure", "save_bode", "transfer_unit", "phase_step_deg"]
+__all__ = ["Curve", "bode_figure", "save_bode", "transfer_unit", "input_unit", "phase_step_deg", "frequency_axis",
+           "phase_axis"]

@@ -263,13 +263,8 @@ def _dense(resp_fn: _Response, w: np.ndarray, pts: list[dict[str, Any]] | None) 
     return {"w_rad_s": wd, "gain_db": 20 * np.log10(np.abs(mr)), "phase_deg": ph}
 
 
-def _input_unit(input: str, units: str) -> str:
-    """Unit of a plant input: torque in the parameter set's system, V, or duty (1 = 100 %)."""
-    return {"torque": "oz-in" if units == "oz-in" else "N m", "voltage": "V", "duty": "duty"}.get(input, input)
-
-
 def write_outputs(res: dict[str, Any], out: Path, title: str = "") -> list[Path]:
-    from torsion.plots import Curve, save_bode, transfer_unit
+    from torsion.plots import Curve, input_unit, save_bode, transfer_unit
     out.mkdir(parents=True, exist_ok=True)
     pts = res["points"]
     m = res.get("model") or {}
@@ -291,7 +286,7 @@ def write_outputs(res: dict[str, Any], out: Path, title: str = "") -> list[Path]
     if not any(math.isfinite(v) for v in marks.values()) and m.get("w_r_rad_s"):
         tag = "plant" if closed else "model"     # not measured: the model plant's, and labelled so
         marks = {f"w_ar ({tag})": m["w_ar_rad_s"], f"w_r ({tag})": m["w_r_rad_s"]}
-    in_unit = _input_unit(m.get("input", "torque"), m.get("units", ""))
+    in_unit = input_unit(m.get("input", "torque"), m.get("units", ""))
     gain_unit = {"reference": transfer_unit(res["output"], "rad"), "controller_output": "1"
                  }.get(res["injection"], transfer_unit(res["output"], in_unit))
     what = {"plant_input": "open loop", "reference": "closed loop, reference ->",

@@ -63,9 +63,16 @@ def write_yaml(res: FitResult, path: Path) -> Path:
 
 
 def plot(res: FitResult, path: Path) -> Path:
+    """fit.png: measured points and the fitted model (gain, phase), and the residuals. As every Bode
+    plot of the bench (torsion.plots): the gain axis in dB re 1 <output unit>/<input unit>, decades
+    and 2x/5x frequencies labelled, phase ticks on the 45-deg grid, the fitted w_ar / w_r as lines
+    named in the legend, and the legend below the panels (nothing written on the data)."""
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+    from matplotlib.lines import Line2D
+
+    from torsion.plots import frequency_axis, input_unit, phase_axis, transfer_unit
     d = res.data
     w = d.w_rad_s
     hi = min(w[-1] * 1.5, 0.999 * math.pi / d.dt_s) if d.dt_s else w[-1] * 1.5
@@ -77,7 +84,7 @@ def plot(res: FitResult, path: Path) -> Path:
     i0 = int(np.searchsorted(wd, w[0]))
     ph_mod += 360.0 * round((ph_meas[0] - ph_mod[i0]) / 360.0)
     e = np.log(gp / d.response)
-    fig, (ag, ap, ar) = plt.subplots(3, 1, sharex=True, figsize=(8, 8.5), constrained_layout=True,
+    fig, (ag, ap, ar) = plt.subplots(3, 1, sharex=True, figsize=(8, 9.2), layout="constrained",
                                      gridspec_kw={"height_ratios": [3, 2.2, 1.6]})
     lab = f"fitted {structure_name(res)} ({res.space.input} input" + \
           (f", ZOH dt = {d.dt_s:g} s" if d.dt_s else ", continuous") + \
@@ -88,10 +95,10 @@ def plot(res: FitResult, path: Path) -> Path:
     ap.semilogx(wd, ph_mod, "-", color="C1", lw=1.3)
     ap.semilogx(w, ph_meas, "o", color="C0", ms=3.5)
     ar.semilogx(w, -e.real * 20 / math.log(10), "o-", color="C0", ms=3, lw=0.8,
-                label=f"gain, rms {res.residual_gain_db_rms:.3g} dB")
+                label=f"gain residual, rms {res.residual_gain_db_rms:.3g} dB")
     ar2 = ar.twinx()
     ar2.semilogx(w, -np.degrees(e.imag), "s-", color="C3", ms=3, lw=0.8,
-                 label=f"phase, rms {res.residual_phase_deg_rms:.3g} deg")
+                 label=f"phase residual, rms {res.residual_phase_deg_rms:.3g} deg")
     ar.axhline(0, color="0.5", lw=0.8)
     for ax, v in ((ar, e.real * 20 / math.log(10)), (ar2, np.degrees(e.imag))):   # both zeros on the same line
         lim = 1.15 * float(np.max(np.abs(v))) or 1.0
@@ -103,20 +110,27 @@ def plot(res: FitResult, path: Path) -> Path:
                 ax.axvline(wx, color="0.4", ls=style, lw=0.9)
     def fmt(ws: Sequence[float] | np.ndarray) -> str:
         return ", ".join(f"{x:.2f}" for x in ws)
-    ag.text(0.99, 0.97, f"fitted w_ar (dotted): {fmt(ar_w)} rad/s\nfitted w_r (dashed): {fmt(r_w)} rad/s",
-            transform=ag.transAxes, ha="right", va="top", fontsize=8, color="0.2",
-            bbox=dict(boxstyle="round", fc="white", ec="0.8", alpha=0.9))
-    ag.set_ylabel("gain (dB)")
+    unit = transfer_unit(d.output, input_unit(res.space.input, res.units))
+    ag.set_ylabel(f"gain (dB re 1 {unit})")
     ap.set_ylabel("phase (deg)")
+    phase_axis(ap, np.concatenate([ph_meas, ph_mod]))
     ar.set_ylabel("gain residual (dB)", color="C0")
     ar2.set_ylabel("phase residual (deg)", color="C3")
     ar.set_xlabel("frequency w (rad/s)")
+    frequency_axis(ag, math.log10(wd[-1] / wd[0]))
     for ax in (ag, ap, ar):
-        ax.grid(True, which="both", alpha=0.3)
-    ag.legend(fontsize=8, loc="best")
-    h1, l1 = ar.get_legend_handles_labels()
-    h2, l2 = ar2.get_legend_handles_labels()
-    ar.legend(h1 + h2, l1 + l2, fontsize=7, loc="best")
+        ax.grid(True, which="major", alpha=0.35)
+        ax.grid(True, which="minor", alpha=0.12)
+    handles, labels = ag.get_legend_handles_labels()
+    for ws, style, name in ((ar_w, ":", "w_ar"), (r_w, "--", "w_r")):
+        if len(ws):
+            handles.append(Line2D([], [], color="0.4", ls=style, lw=0.9))
+            labels.append(f"fitted {name}: {fmt(ws)} rad/s")
+    for ax in (ar, ar2):
+        h, lab_ = ax.get_legend_handles_labels()
+        handles += h
+        labels += lab_
+    fig.legend(handles, labels, loc="outside lower center", fontsize=8, ncols=2, frameon=False)
     ag.set_title(f"torsion fit: {Path(d.source).name} ({d.output}), measured vs fitted; residual = measured - fitted",
                  fontsize=10)
     fig.savefig(path, dpi=120)
