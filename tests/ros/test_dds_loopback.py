@@ -18,8 +18,8 @@ from pathlib import Path
 
 import pytest
 
-from torsion_testing import ROOT, executable, wait_for
 from torsion.bench._proc import stop_group
+from torsion_testing import ROOT, executable, wait_for
 
 pytestmark = pytest.mark.ros
 

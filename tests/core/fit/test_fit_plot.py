@@ -5,8 +5,8 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-
 from synth import SETS, synthetic
+
 from torsion import plots
 from torsion.fit import Space, fit
 from torsion.fit.report import plot
