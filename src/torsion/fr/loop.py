@@ -22,9 +22,9 @@ approximation, inertia J_total).
 from __future__ import annotations
 
 import dataclasses
-import math
 from typing import TYPE_CHECKING
 
+from torsion.checks import number
 from torsion.fr.errors import PlanError
 from torsion.params import DriveParams
 
@@ -42,8 +42,9 @@ class StabilizingLoop:
     def __post_init__(self) -> None:
         for name in ("kp", "kd"):
             v = getattr(self, name)
-            if not (isinstance(v, (int, float)) and math.isfinite(v) and v >= 0):
-                raise PlanError(f"stabilizing loop gain '{name}' must be finite and >= 0, got {v!r}")
+            f = number(v, name, kind="stabilizing loop gain", error=PlanError, nonneg=True)
+            if isinstance(v, str):       # a float literal: keep the number
+                object.__setattr__(self, name, f)
 
     def command(self, r: float, position_rad: float, velocity_rad_s: float) -> float:
         return r - self.kp * position_rad - self.kd * velocity_rad_s
@@ -63,8 +64,7 @@ def gains_for(params: DriveParams, w_rad_s: float, zeta: float = 1.0, input: str
     or duty input: the same torque gains through the motor's static torque per
     volt K_t / R (and per duty K_t V_s / R); back EMF only adds damping.
     """
-    if not (w_rad_s > 0 and math.isfinite(w_rad_s)):
-        raise PlanError(f"stabilizing loop frequency must be > 0 rad/s, got {w_rad_s!r}")
+    w_rad_s = number(w_rad_s, "w_rad_s", kind="stabilizing loop frequency", error=PlanError, positive=True)
     J = sum(params.inertias)
     kp, kd = J * w_rad_s ** 2, 2.0 * zeta * w_rad_s * J
     if input != "torque":

@@ -127,6 +127,9 @@ class SweepPlan:
                 object.__setattr__(self, name, f)
             return f
 
+        def item(v: Any, name: str) -> float:
+            return number(v, name, kind="plan field", error=PlanError, positive=True)
+
         dt = num("dt_s", pos=True)
         nyq = math.pi / dt
         num("settle_periods", nonneg=True)
@@ -160,19 +163,17 @@ class SweepPlan:
         for i, pair in enumerate(self.amplitude_schedule):
             if len(pair) != 2:
                 raise PlanError(f"amplitude_schedule[{i}] must be a (w_rad_s, amplitude) pair, got {pair!r}")
-            w, a = float(pair[0]), float(pair[1])
-            if not (w > 0 and math.isfinite(w)):
-                raise PlanError(f"amplitude_schedule[{i}] frequency must be > 0 rad/s, got {w!r}")
-            if not (a > 0 and math.isfinite(a)):
-                raise PlanError(f"amplitude_schedule[{i}] amplitude must be > 0 (zero measures nothing), got {a!r}")
+            item(pair[0], f"amplitude_schedule[{i}] w_rad_s")
+            if number(pair[1], f"amplitude_schedule[{i}] amplitude", kind="plan field", error=PlanError,
+                      nonneg=True) == 0:
+                raise PlanError(f"plan field 'amplitude_schedule[{i}] amplitude' is zero: a zero excitation "
+                                f"measures nothing")
         ws = [float(p[0]) for p in self.amplitude_schedule]
         if ws != sorted(ws) or len(set(ws)) != len(ws):
             raise PlanError("amplitude_schedule frequencies must be strictly increasing")
         if self.frequencies_rad_s:
-            fr = [float(w) for w in self.frequencies_rad_s]
-            for i, w in enumerate(fr):
-                if not (w > 0 and math.isfinite(w)):
-                    raise PlanError(f"frequencies_rad_s[{i}] must be > 0 rad/s, got {w!r}")
+            for i, w in enumerate(self.frequencies_rad_s):
+                w = item(w, f"frequencies_rad_s[{i}]")
                 if w >= nyq:
                     raise PlanError(f"frequencies_rad_s[{i}] = {w:g} rad/s is at or above the loop's Nyquist "
                                     f"frequency pi/dt = {nyq:g} rad/s (dt_s = {dt:g} s)")
@@ -237,9 +238,8 @@ class SweepPlan:
             snap_tol = self.snap_tol
         ws, p, n = self.snap(float(w_rad_s), snap_tol)
         settle = max(self.settle_periods * 2 * math.pi / ws, self.settle_s)
-        amp = self.amplitude_at(ws) if amplitude is None else float(amplitude)
-        if not (amp > 0 and math.isfinite(amp)):
-            raise PlanError(f"amplitude at {ws:g} rad/s must be > 0, got {amp!r}")
+        amp = number(self.amplitude_at(ws) if amplitude is None else amplitude, f"amplitude at {ws:g} rad/s",
+                     kind="point", error=PlanError, positive=True)
         return PointSpec(index=index, w_rad_s=ws, w_target_rad_s=float(w_rad_s), amplitude=amp,
                          settle_samples=int(math.ceil(settle / self.dt_s - 1e-9)), measure_samples=n,
                          periods=p, dt_s=self.dt_s)

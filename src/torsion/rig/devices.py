@@ -16,6 +16,7 @@ from __future__ import annotations
 import dataclasses
 import math
 
+from torsion.checks import number
 from torsion.model import ChainModel
 from torsion.params import DriveParams
 from torsion.rig import ad4, mvp
@@ -31,8 +32,7 @@ class RigPlant(PlantSim):
     def __init__(self, params: DriveParams, step_s: float = 1e-4, t0_s: float = 0.0) -> None:
         if params.motor is None:
             raise RigConfigError("the rig emulator needs a parameter set with motor electrics ('motor' key)")
-        if not (step_s > 0 and math.isfinite(step_s)):
-            raise RigConfigError(f"emulator option 'step_s' must be > 0, got {step_s!r}")
+        step_s = number(step_s, "step_s", kind="emulator option", error=RigConfigError, positive=True)
         super().__init__(ChainModel(params, input="duty"), step_s, t0_s=t0_s)
         self.step_s = self.T
         self.hold(0.0, enabled=False)

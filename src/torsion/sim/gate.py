@@ -10,6 +10,7 @@ from __future__ import annotations
 import dataclasses
 import math
 
+from torsion.checks import number
 from torsion.errors import ParameterError
 
 #: Command.mode values (torsion_msgs/Command), by the plant input they drive.
@@ -41,8 +42,7 @@ class CommandGate:
     def __init__(self, input: str, limit: float = 0.0) -> None:
         if input not in MODE_OF_INPUT:
             raise ParameterError(f"parameter 'input' must be one of {sorted(MODE_OF_INPUT)}, got {input!r}")
-        if not math.isfinite(limit) or limit < 0:
-            raise ParameterError(f"parameter 'command_limit' must be >= 0 and finite, got {limit!r}")
+        limit = number(limit, "command_limit", nonneg=True)
         self.input, self.mode = input, MODE_OF_INPUT[input]
         self.limit = min(limit, 1.0) if (input == "duty" and limit > 0) else (1.0 if input == "duty" else limit)
         self.counters = GateCounters()

@@ -39,6 +39,7 @@ import math
 
 import numpy as np
 
+from torsion.checks import number
 from torsion.errors import ParameterError
 from torsion.model import ChainModel
 from torsion.sim.signals import Measurement
@@ -49,8 +50,7 @@ class PlantSim:
 
     def __init__(self, model: ChainModel, control_period_s: float, integration_step_s: float | None = None,
                  *, t0_s: float = 0.0) -> None:
-        if not (control_period_s > 0 and math.isfinite(control_period_s)):
-            raise ParameterError(f"parameter 'control_period_s' must be > 0, got {control_period_s!r}")
+        control_period_s = number(control_period_s, "control_period_s", positive=True)
         h = control_period_s if not integration_step_s else integration_step_s
         n = control_period_s / h
         if h <= 0 or abs(n - round(n)) > 1e-9 * n:

@@ -52,6 +52,10 @@ def test_amplitude_schedule_log_log():
     (dict(points_per_decade=0), r"points_per_decade.*> 0"),
     (dict(settle_s=float("nan")), r"settle_s.*finite"),
     (dict(dt_s=0.0), r"dt_s.*> 0"),
+    # the elements of the lists go through the same one number check (torsion.checks.number)
+    (dict(frequencies_rad_s=(10.0, "fast")), r"^plan field 'frequencies_rad_s\[1\]' must be a number, got 'fast'$"),
+    (dict(frequencies_rad_s=(10.0, -5.0)), r"^plan field 'frequencies_rad_s\[1\]' must be > 0, got -5.0$"),
+    (dict(amplitude_schedule=((10.0, 1.0), (float("nan"), 0.5))), r"amplitude_schedule\[1\] w_rad_s' must be finite"),
 ])
 def test_bad_plans_rejected(kwargs, match):
     args = dict(dt_s=1e-3)

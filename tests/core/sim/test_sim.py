@@ -68,6 +68,12 @@ def test_plant_sim_rejects_bad_steps():
         PlantSim(mdl, 1e-3, 3e-4)
     with pytest.raises(ParameterError, match="control_period_s"):
         PlantSim(mdl, 0.0)
+    # the one number check (torsion.checks.number): a float literal is the number, anything else one line
+    assert PlantSim(mdl, "1e-3").T == 1e-3
+    with pytest.raises(ParameterError, match=r"^parameter 'control_period_s' must be finite, got nan$"):
+        PlantSim(mdl, float("nan"))
+    with pytest.raises(ParameterError, match=r"^parameter 'command_limit' must be a number, got 'high'$"):
+        CommandGate("torque", limit="high")
 
 
 def test_measurement_is_c_x_plus_d_u_with_the_held_input():
