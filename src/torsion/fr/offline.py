@@ -19,8 +19,8 @@ number of samples); a window with up to 5 % of its samples missing from the
 recording is still estimated (the count is reported in the point).
 
 A chirp survey (Excitation header.frame_id "excitation=chirp ...", which names the
-chirp) is recomputed by :func:`torsion.fr.chirp.recompute_chirp`: the same H1 over
-its measured sweeps, one point per DFT bin.
+chirp) is recomputed by :func:`recompute_chirp`: the same H1 over its measured
+sweeps, one point per DFT bin, on the same injection pair.
 """
 from __future__ import annotations
 
@@ -30,7 +30,8 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from torsion.fr.chirp import CHIRP_MARK
+from torsion.fr.broadband import h1_estimate
+from torsion.fr.chirp import CHIRP_MARK, ChirpPlan, chirp_result
 from torsion.fr.errors import EstimateError
 from torsion.fr.lockin import estimate_point, estimate_point_t, unwrap_deg
 from torsion.fr.refine import locate
@@ -63,7 +64,6 @@ def recompute(excitation: dict[str, np.ndarray], command: dict[str, np.ndarray],
     inj = BY_CODE.get(int(np.asarray(excitation["injection"])[0]), PLANT_INPUT)
     frames = excitation.get("header.frame_id")
     if frames is not None and len(frames) and str(np.asarray(frames)[0]).startswith(CHIRP_MARK):
-        from torsion.fr.chirp import recompute_chirp  # a chirp survey: H1 over its measured sweeps
         return recompute_chirp(excitation, command, state, output=output, injection=inj.name)
     sk = np.asarray(state["sample_index"], np.int64)
     yv = np.asarray(state[state_field(output)], float)
@@ -159,6 +159,49 @@ def _stamp_point(p: int, w: float, ks: np.ndarray, sel: np.ndarray, missing: lis
             "samples_missing_from_recording": len(missing)}
 
 
+def recompute_chirp(excitation: dict[str, np.ndarray], command: dict[str, np.ndarray], state: dict[str, np.ndarray],
+                    *, output: str = "position[0]", injection: str = "plant_input") -> dict[str, Any]:
+    """A chirp run recomputed from its raw signals (torsion bode's path): the measured sweeps'
+    input and output (the injection point's recorded pair, as for a stepped sine), the same H1 on
+    the same chirp (rebuilt from the Excitation frame_id). Returns what :func:`recompute` returns."""
+    inj = injection_point(injection)
+    if inj.loop_gain:
+        raise EstimateError("chirp run: controller_output injection is not recomputed offline")
+    ek = np.asarray(excitation["sample_index"], np.int64)
+    frames = [str(f) for f in np.asarray(excitation["header.frame_id"]).tolist()]
+    dts = np.asarray(state.get("dt_s", []), float)
+    dts = dts[np.isfinite(dts) & (dts > 0)]
+    if dts.size == 0:
+        raise EstimateError("no State dt_s recorded: cannot tell the sample period")
+    dt = float(np.median(dts))
+    plan = ChirpPlan.from_frame_id(next(f for f in frames if f.startswith(CHIRP_MARK)), dt, inj.name)
+    ch = plan.chirp()
+    meas = np.asarray(excitation["measuring"], bool)
+    ks = np.sort(ek[meas])
+    need = plan.measure_periods * ch.period_samples
+    if ks.size < need or np.any(np.diff(ks[:need]) != 1):
+        raise EstimateError(f"chirp run: {ks.size} measured samples recorded (contiguous: "
+                            f"{bool(ks.size and np.all(np.diff(ks) == 1))}), {need} needed: the recording is "
+                            f"incomplete or lost samples")
+    ks = ks[:need]
+    y_of = dict(zip(np.asarray(state["sample_index"], np.int64).tolist(),
+                    np.asarray(state[state_field(output)], float).tolist()))
+    cmd_of = dict(zip(np.asarray(command["state_index"], np.int64).tolist(),
+                      np.asarray(command["value"], float).tolist())) if inj.uses_command else {}
+    missing = [int(k) for k in ks if k not in y_of or (inj.uses_command and k not in cmd_of)]
+    if missing:
+        raise EstimateError(f"chirp run: {len(missing)} measured samples without State or input in the bag")
+    e_of = dict(zip(ek.tolist(), np.asarray(excitation["value"], float).tolist()))
+    u, y = _io_signals(inj, ks, np.array([e_of[int(k)] for k in ks]), y_of, cmd_of)
+    elapsed_s = (plan.settle_periods + plan.measure_periods) * ch.period_samples * dt
+    res = chirp_result(h1_estimate(u, y, ch), ch, plan, elapsed_s)
+    pts = [{**p.as_dict(), "response": p.estimate.response} for p in res.points]
+    return {"injection": inj.name, "dt_s": dt, "timebase": "samples", "excitation": "chirp", "output": output,
+            "points": pts, "skipped_points": [], "w_r_rad_s": res.w_r_rad_s, "w_ar_rad_s": res.w_ar_rad_s,
+            "peak_db": res.peak.gain_db if res.peak else math.nan, "dip_db": res.dip.gain_db if res.dip else math.nan,
+            "peak_to_dip_db": res.peak_to_dip_db}
+
+
 _Signals = dict[str, np.ndarray]  # field name -> column, as torsion.bag.field_arrays gives
 
 
@@ -228,7 +271,8 @@ def write_recording_bag(rec: Recording, path: str | os.PathLike[str], *, dt_s: f
             bag.write("command", t_ns, store.serialize_cdr(cm, names["Command"]))
 
 
-__all__ = ["recompute", "recompute_bag", "read_bag_signals", "write_recording_bag", "INJECTION_NAMES", "state_field"]
+__all__ = ["recompute", "recompute_chirp", "recompute_bag", "read_bag_signals", "write_recording_bag",
+           "INJECTION_NAMES", "state_field"]
 
 
 def _io_signals(inj: Injection, ks: np.ndarray, e: np.ndarray, y_of: dict[int, float],
