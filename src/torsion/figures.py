@@ -64,6 +64,7 @@ class SweepSettings:
     max_settle_s: float | None = None
     output_limit: float | None = None
     settle_tol: float | None = None
+    refine_tol: float | None = None
 
 
 #: Defaults per law kind. Linear laws: the closed-form sampled simulation (torsion.fr.blocksim),
@@ -172,18 +173,28 @@ def swept_sweeper(params: DriveParams, law: Law, dt_s: float,
 
         def fn(w: Iterable[float], snap_tol: float = 0.0) -> SweepResult:
             loop = reference_loop(model, law, dt_s)
-            settle = settle_free_s(loop, dt_s) if s["settle_s"] is None else s["settle_s"]
-            return sweep_linear(loop, _plan(dt_s, w, s["amplitude"], measure_periods=s["measure_periods"],
-                                            settle_s=settle, settle_periods=s["settle_periods"],
-                                            max_settle_s=s["max_settle_s"], output_limit=s["output_limit"],
-                                            settle_tol=s["settle_tol"], snap_tol=snap_tol))
+            return sweep_linear(loop, sweep_plan(law, dt_s, w, s, snap_tol, loop))
         return fn
     from torsion.fr.simulate import simulate_sweep
 
     def fn_nl(w: Iterable[float], snap_tol: float = 0.0) -> SweepResult:
-        res, _ = simulate_sweep(model, nonlinear_plan(dt_s, w, s, snap_tol), controller=law)
+        res, _ = simulate_sweep(model, sweep_plan(law, dt_s, w, s, snap_tol), controller=law)
         return res
     return fn_nl
+
+
+def sweep_plan(law: Law, dt_s: float, w: Iterable[float], s: dict[str, Any], snap_tol: float = 0.0,
+               loop: Any = None) -> SweepPlan:
+    """The closed-loop sweep plan at frequencies ``w`` (``s``: :func:`sweep_defaults`): the one a
+    core sweep runs (:func:`swept_sweeper`) and the analyzer of a campaign member run through the
+    nodes is given (torsion.campaign.nodes). A linear law's settling ``settle_s`` None is
+    :func:`settle_free_s` of its closed-form ``loop`` (torsion.fr.blocksim.reference_loop)."""
+    if is_linear(law):
+        settle = settle_free_s(loop, dt_s) if s["settle_s"] is None else s["settle_s"]
+        return _plan(dt_s, w, s["amplitude"], measure_periods=s["measure_periods"], settle_s=settle,
+                     settle_periods=s["settle_periods"], max_settle_s=s["max_settle_s"],
+                     output_limit=s["output_limit"], settle_tol=s["settle_tol"], snap_tol=snap_tol)
+    return nonlinear_plan(dt_s, w, s, snap_tol)
 
 
 def nonlinear_plan(dt_s: float, w: Iterable[float], s: dict[str, Any], snap_tol: float = 0.0) -> SweepPlan:
@@ -461,4 +472,4 @@ class Diverged(RuntimeError):
 __all__ = ["SweepSettings", "SWEEP_DEFAULTS", "Measured", "SweepAborted", "Diverged", "sweep_defaults",
            "swept_sweeper", "swept_response", "analytic_response", "open_loop_sweeper", "locate_open_loop",
            "open_loop_figures", "tr_metrics", "tr_figures", "refined_metrics", "exact_tr_figures", "detrended",
-           "settle_free_s", "nonlinear_plan", "stability_figures", "step_figures", "OL_DT_S"]
+           "settle_free_s", "sweep_plan", "nonlinear_plan", "stability_figures", "step_figures", "OL_DT_S"]

@@ -31,11 +31,12 @@ def executable(package: str, name: str) -> Path:
 class Proc:
     """One node process in its own session, output to a log file: ``log_dir/<name>.log`` when
     given (kept), else a temp file removed when the process is stopped (its text stays readable
-    with ``log()``), so a benchmark leaves no /tmp/torsion-*.log behind."""
+    with ``log()``), so a benchmark leaves no /tmp/torsion-*.log behind. ``pass_fds``: open
+    descriptors the process inherits (e.g. :func:`domain_lock_fd`)."""
 
     def __init__(self, package: str, name: str, params: dict[str, Any] | None = None, args: list[str] | None = None,
                  env: dict[str, Any] | None = None, remap: dict[str, Any] | None = None, cpu: int | None = None,
-                 log_dir: Path | str | None = None) -> None:
+                 log_dir: Path | str | None = None, pass_fds: tuple[int, ...] = ()) -> None:
         cmd = [str(executable(package, name)), *(args or [])]
         ros = []
         for k, v in (params or {}).items():
@@ -54,7 +55,7 @@ class Proc:
         self._fh = open(self.log_path, "w")
         pin = None if cpu is None or len(os.sched_getaffinity(0)) < 2 else (lambda: os.sched_setaffinity(0, {cpu}))
         self.popen = subprocess.Popen(cmd, stdout=self._fh, stderr=subprocess.STDOUT, start_new_session=True,
-                                      env={**os.environ, **(env or {})}, preexec_fn=pin)
+                                      env={**os.environ, **(env or {})}, preexec_fn=pin, pass_fds=pass_fds)
         self.name = name
 
     @property
@@ -139,6 +140,12 @@ def claim_domain(lo: int = 101, hi: int = 200, *, honour_env: bool = True, seed:
         os.environ["ROS_DOMAIN_ID"] = str(i)
         return i
     raise TorsionError(f"no free ROS_DOMAIN_ID in {lo}..{hi}")
+
+
+def domain_lock_fd() -> int | None:
+    """The file descriptor of this process's ``claim_domain`` lock (None before a claim): a child
+    started with it (``Proc(..., pass_fds=(fd,))``) holds the claim for as long as it lives."""
+    return None if _DOMAIN_LOCK is None else _DOMAIN_LOCK.fileno()
 
 
 def _ros_value(v: Any) -> str:

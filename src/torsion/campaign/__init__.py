@@ -2,12 +2,14 @@
 
 * :mod:`torsion.campaign.spec`    the spec (YAML) and its validation, plants and gain grids
 * :mod:`torsion.campaign.member`  one member's figures (torsion.figures, as ``torsion report thesis``)
+* :mod:`torsion.campaign.nodes`   --through-nodes: a member as a composed lockstep run of the nodes
 * :mod:`torsion.campaign.execute` members on dask.distributed (LocalCluster or a running scheduler)
 * :mod:`torsion.campaign.store`   one Parquet file per finished member; resume
 * :mod:`torsion.campaign.pictures` robustness maps, summaries, report.md
 """
 from __future__ import annotations
 
+import dataclasses
 import time
 from pathlib import Path
 from typing import Any
@@ -45,18 +47,21 @@ def run(spec: Spec, out: str | Path, *, workers: int | None = None, scheduler: s
     """Run (or continue) a campaign into ``out``; returns a summary (see torsion.cli.campaign)."""
     from torsion.campaign.execute import Progress, execute
     from torsion.campaign.store import Store
-    if through_nodes:
-        raise SpecError("--through-nodes needs composed runs of the nodes (one container process per member), "
-                        "which this version does not have yet: members run as core computations only")
     todo_all = members(spec)
+    if through_nodes:       # each member a composed run of the nodes, its bag in DIR/members/m<member>
+        from torsion.campaign.nodes import check_workspace
+        check_workspace()
+        nodes_dir = str((Path(out) / "members").resolve())
+        todo_all = [dataclasses.replace(m, nodes_dir=nodes_dir) for m in todo_all]
     store = Store(out, table_schema(spec))
     plan = {"name": spec.name, "members": len(todo_all), "laws": [le.name for le in spec.laws],
-            "varied": list(spec.varied), "seed": spec.seed}
+            "varied": list(spec.varied), "seed": spec.seed, "through_nodes": through_nodes}
     run_no = store.open(spec.digest(), spec.text, plan, resume)
     done = store.done()
     todo = [m for m in todo_all if m.index not in done]
     progress = Progress(len(todo_all), len(done))
     where = f"scheduler {scheduler}" if scheduler else f"{workers or 'one per core'} local workers"
+    where += ", each member through the nodes (composed runs, bags in DIR/members)" if through_nodes else ""
     print(f"[campaign] {spec.name}: {len(todo_all)} members ({len(done)} finished before, {len(todo)} to run), "
           f"run {run_no}, {where}", flush=True)
     t0 = time.time()

@@ -8,6 +8,7 @@ fails is a row with ``stable`` false (or null when unknown) and its ``reason``:
     unstable: ...   a sampled-loop pole outside the unit circle, or a simulated response diverged
     guard: ...      a sweep stopped by its guards (output or command limit, divergence growth)
     parameter: ...  the sampled parameters are not a valid plant (e.g. a negative inertia drawn)
+    nodes: ...      --through-nodes: the composed run gave no result (the container's exit and last error)
     error: ...      anything else (solver error), with its type
 """
 from __future__ import annotations
@@ -39,6 +40,7 @@ class Member:
     nominal: dict[str, Any]       # params.to_mapping of the nominal set
     nominal_ref: str              # how build_law finds the nominal set (its defaults written as 0)
     figures: FigureSettings
+    nodes_dir: str = ""           # --through-nodes: the members' folder (DIR/members); "" = core computation
 
 
 def command_unit(law_mode: str, units: str) -> str:
@@ -66,7 +68,7 @@ def compute(m: Member, law: Any, p: DriveParams) -> dict[str, Any]:
     fs = m.figures
     out: dict[str, Any] = {}
     linear = F.is_linear(law)
-    method = fs.method if fs.method != "auto" else ("analytic" if linear else "swept")
+    method = "nodes" if m.nodes_dir else fs.method if fs.method != "auto" else ("analytic" if linear else "swept")
     out["method"] = method
     ol = F.open_loop_figures(p, fs.open_loop)
     out.update({k: v for k, v in ol.items() if not k.startswith("model_")})
@@ -77,8 +79,12 @@ def compute(m: Member, law: Any, p: DriveParams) -> dict[str, Any]:
             out.update(stable=False, reason=f"unstable: largest |pole z| {out['max_abs_pole_z']:.9g} "
                                             f"(rightmost pole real part {s:.6g} 1/s)")
             return out
-    resp = F.analytic_response(p, law, m.dt_s) if method == "analytic" else \
-        F.swept_response(p, law, m.dt_s, fs.sweep)
+    if method == "nodes":
+        from torsion.campaign.nodes import node_response
+        resp = node_response(m, p, law)
+    else:
+        resp = F.analytic_response(p, law, m.dt_s) if method == "analytic" else \
+            F.swept_response(p, law, m.dt_s, fs.sweep)
     try:
         out.update(F.tr_figures(resp, ol, fs.points))
     except F.SweepAborted as err:
@@ -122,6 +128,9 @@ def run_member(m: Member, run: int = 1) -> dict[str, Any]:
         else:
             try:
                 row.update(compute(m, law, p))
+            except TorsionError as err:    # a node run without a result (nodes: container exited, time-out)
+                row.update(stable=None, reason=str(err) if str(err).startswith("nodes:") else
+                           f"error: {type(err).__name__}: {' '.join(str(err).split())}")
             except Exception as err:       # a member's failure is its row, not the campaign's crash
                 row.update(stable=None, reason=f"error: {type(err).__name__}: {' '.join(str(err).split())}")
     row = {k: _clean(v) for k, v in row.items()}

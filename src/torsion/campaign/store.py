@@ -45,6 +45,10 @@ class Store:
             if meta.get("digest") != digest:
                 raise StoreError(f"{self.out} holds a campaign of another spec (digest {meta.get('digest')}, this "
                                  f"spec {digest}): choose another --out")
+            was = bool(meta.get("plan", {}).get("through_nodes", False))
+            if was != bool(plan.get("through_nodes", False)):
+                raise StoreError(f"{self.out} holds a campaign run {'with' if was else 'without'} --through-nodes: "
+                                 f"resume it the same way, or choose another --out")
         else:
             if self.out.exists() and any(self.out.iterdir()):
                 raise StoreError(f"{self.out} is not empty and holds no campaign: choose another --out")

@@ -4,6 +4,7 @@
     torsion campaign campaigns/table3.yaml --out out/table3 --workers 1
     torsion campaign SPEC.yaml --out DIR --scheduler tcp://host:8786           # a running dask scheduler
     torsion campaign SPEC.yaml --out DIR --resume                              # continue a stopped campaign
+    torsion campaign SPEC.yaml --out DIR --through-nodes                       # each member a composed run of the nodes
 
 The spec (torsion.campaign.spec, docs/campaign.md) names the nominal parameter set, the uncertain
 parameters with their distributions (uniform / normal / grid, with units), the laws with their gain
@@ -31,8 +32,9 @@ def add_parser(sub: Subparsers) -> None:
     g.add_argument("--scheduler", default=None, help="address of a running dask scheduler, e.g. tcp://host:8786")
     p.add_argument("--resume", action="store_true", help="continue the campaign in --out (same spec)")
     p.add_argument("--through-nodes", action="store_true",
-                   help="run each member through the real nodes (a composed lockstep run in its own ROS domain, "
-                        "recorded as a bag): not available yet, it needs the composed-run container")
+                   help="run each member's sweeps through the real nodes: composed lockstep runs (torsion_ros "
+                        "container: recorder, analyzer, the law's controller, plant), a ROS domain per worker, a bag "
+                        "per sweep in DIR/members/m<member>/ (needs the workspace: . scripts/env.sh)")
     p.add_argument("--dry-run", action="store_true", help="print the members planned and exit")
     p.add_argument("--json", action="store_true", help="print the summary as JSON")
     p.set_defaults(func=run)
