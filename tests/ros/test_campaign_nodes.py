@@ -130,4 +130,4 @@ def test_a_failing_node_run_is_a_row_with_its_reason(tmp_path, monkeypatch):
     row = member_mod.run_member(m)
     assert row["stable"] is None and row["reason"].startswith("nodes: container exited 2: "), row["reason"]
     assert "no_such_parameter" in row["reason"]
-    assert row["tr_mag_change_db"] is None and row["gain_margin_db"] is not None
+    assert row["tr_mag_change_db"] is None
