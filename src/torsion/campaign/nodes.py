@@ -21,12 +21,13 @@ the frequencies and the plan of the core sweep (:func:`torsion.figures.sweep_pla
 kind's settling and measuring, at the reference), and the member's TR figures are computed from
 its points by the same function as a core member's (:func:`torsion.figures.tr_figures`). The
 closed-loop refinement (golden-section steps on the measured extrema, one measured point each)
-is not run through the nodes: each step would be a composed run of its own. The other figures (open-loop band, poles and margins of
-the sampled loop, step response) are the core's, from the member's model. The analyzer's reference
-carries the sine's exact derivatives (r', r''), as in the core's sample-by-sample sweep of a
-nonlinear law; the core's linear-law sweeps drive reference.position only, so for a law that
-reads reference.velocity (p, notch, lowpass with kd != 0) the node figures are those of the loop
-with a rate reference (``torsion.laws.closed_loop.SampledLoop.response(derivatives=True)``).
+is not run through the nodes: each step would be a composed run of its own. The other figures
+(open-loop band, poles and margins of the sampled loop, step response) are the core's, from the
+member's model. The analyzer's reference carries the sine's exact derivatives (r', r''), as in
+the core's sample-by-sample sweep of a nonlinear law; the core's linear-law sweeps drive
+reference.position only, so for a law that reads reference.velocity (p, notch, lowpass with
+kd != 0) the node figures are those of the loop with a rate reference
+(``torsion.laws.closed_loop.SampledLoop.response(derivatives=True)``).
 
 Domains: each worker process claims one ROS_DOMAIN_ID for its life (torsion.bench._proc.
 claim_domain: an flock'ed /tmp file, the mechanism the tests and benchmarks use; never the
