@@ -75,6 +75,47 @@ def test_open_loop_sweep_matches_zoh_model_and_bag_recomputation(spawn, tmp_path
     assert np.max(np.abs(og - g)) < 0.05
 
 
+def test_chirp_through_the_nodes_matches_zoh_model_and_bag_recomputation(spawn, tmp_path):
+    """The chirp survey (excitation: chirp) through the plant node, lofaro2008 open loop 20..1000 rad/s:
+    every bin is the exact sampled response (lockstep, noise-free: periodic steady state), the
+    coherence is 1 to within rounding, and the recorded bag recomputes to the same bins."""
+    from torsion.fr.compare import compare, model_response
+    from torsion.fr.offline import recompute_bag
+    from torsion.model import ChainModel
+    from torsion.params import load
+
+    bag, res_file = tmp_path / "chirp", tmp_path / "online.json"
+    rec = spawn("torsion_control", "recorder", ros_args=_ros(bag=str(bag), topics=TOPICS))
+    an = spawn("torsion_control", "analyzer", ros_args=_ros(
+        injection="plant_input", input="torque", control_period_s=0.001, excitation="chirp", w_min_rad_s=20.0,
+        w_max_rad_s=1000.0, amplitude=0.05, chirp_resolution_rad_s=2.0, chirp_sweeps=2, loop_w_rad_s=20.0,
+        result_file=str(res_file), wait_subscribers=1, start_delay_s=0.5))
+    plant = spawn("torsion_plant", "plant", ros_args=_ros(params="lofaro2008", input="torque",
+                                                          control_period_s=0.001, joint_states_every=0))
+    assert _finish(spawn, an, 180) == 0, spawn.log(an)[-3000:]
+    spawn.stop(plant)
+    spawn.stop(rec)
+    online = json.loads(res_file.read_text())
+    assert online["status"] == "complete"
+    w = np.array([p["w_rad_s"] for p in online["points"]])
+    g = np.array([p["gain_db"] for p in online["points"]])
+    ph = np.array([p["phase_deg"] for p in online["points"]])
+    coh = np.array([p["coherence"] for p in online["points"]])
+    np.testing.assert_allclose(np.diff(w), 2.0, rtol=1e-2)          # DFT bins 2 rad/s apart (whole turns)
+    assert w[0] >= 20.0 and w[-1] <= 1000.0 and w.size > 480
+    mdl = ChainModel(load("lofaro2008"))
+    c = compare(w, g, ph, model_response(mdl, w, dt_s=0.001))
+    assert np.max(np.abs(c["gain_error_db"])) < 1e-3 and np.max(np.abs(c["phase_error_deg"])) < 1e-2
+    assert coh.min() > 0.9999
+    assert abs(online["w_r_rad_s"] / mdl.w_r_rad_s - 1) < 0.01 and abs(online["w_ar_rad_s"] / mdl.w_ar_rad_s - 1) < 0.01
+    log = spawn.log(an)
+    assert "chirp plant_input" in log and "point 3/3 measuring" in log and "sweep complete" in log
+    off = recompute_bag(bag)
+    assert off["excitation"] == "chirp"
+    np.testing.assert_allclose([p["w_rad_s"] for p in off["points"]], w, rtol=1e-12)
+    assert np.max(np.abs(np.array([p["gain_db"] for p in off["points"]]) - g)) < 1e-9
+
+
 def test_guard_trips_on_unstable_loop_and_commands_zero(spawn, tmp_path):
     """Controller-output injection around a P loop with a gain that the 1 ms sampling makes unstable:
     the output limit trips, the analyzer commands zero from then on and the result names the point."""
@@ -109,6 +150,9 @@ def test_guard_trips_on_unstable_loop_and_commands_zero(spawn, tmp_path):
     (dict(w_max_rad_s=5000.0), "Nyquist"),
     (dict(amplitude=0.0), "zero"),
     (dict(injection="torque"), "injection must be one of"),
+    (dict(excitation="chirp", timebase="stamps"), "evenly spaced samples"),
+    (dict(excitation="chirp", chirp_sweeps=1), "coherence needs two measured sweeps"),
+    (dict(excitation="noise"), "excitation must be stepped or chirp"),
 ])
 def test_bad_plans_rejected_at_start(spawn, params, match):
     an = spawn("torsion_control", "analyzer", ros_args=_ros(control_period_s=0.001, **params))

@@ -1,4 +1,13 @@
-"""Frequency-response analyzer node: a stepped-sine sweep (torsion.fr.SweepMachine) wired to topics.
+"""Frequency-response analyzer node: a stepped-sine sweep (torsion.fr.SweepMachine) or a chirp survey
+(torsion.fr.ChirpMachine) wired to topics.
+
+Excitation (parameter ``excitation``): ``stepped`` (default; the stepped sine: one frequency at a time,
+settled, refined at w_r and w_ar) or ``chirp`` (the fast survey: a periodic logarithmic chirp from
+w_min_rad_s to w_max_rad_s, ``chirp_settle_sweeps`` sweeps to reach periodic steady state, then
+``chirp_sweeps`` measured sweeps; H1 and coherence on every DFT bin of the sweep, bins
+``chirp_resolution_rad_s`` apart; timebase samples only; see torsion.fr.chirp). A chirp run's
+Excitation messages carry header.frame_id "excitation=chirp ..." (the chirp's numbers) so that
+``torsion bode`` recomputes it offline with the same estimator.
 
 Injection points (parameter ``injection``; the command and the response's pair are torsion.sim.Injection's):
   plant_input        open loop: answers every State k with Command(k) = excitation - weak PD loop
@@ -33,6 +42,7 @@ from rclpy.node import Node
 
 from torsion import params as params_mod
 from torsion.fr import INJECTIONS, StabilizingLoop, SweepMachine, gains_for, plan_from_mapping
+from torsion.fr.chirp import ChirpMachine, ChirpPlan
 from torsion.jsonio import dump_json
 from torsion.sim import CONTROLLER_OUTPUT, PLANT_INPUT, REFERENCE, signal_getter
 from torsion_msgs.msg import Command, Excitation, FrequencyPoint, FrequencyResponse, Reference, State, SweepProgress
@@ -54,6 +64,10 @@ MODES = {"torque": Command.MODE_TORQUE, "voltage": Command.MODE_VOLTAGE, "duty":
 
 SCHEMA = ParamSchema({
     "injection": ("plant_input", "plant_input | reference | controller_output"),
+    "excitation": ("stepped", "stepped (stepped sine) | chirp (periodic log chirp survey, H1 on the DFT bins)"),
+    "chirp_resolution_rad_s": (2.0, "chirp: bin spacing, rad/s (the sweep lasts 2 pi / this s)"),
+    "chirp_settle_sweeps": (1, "chirp: sweeps before the measurement (periodic steady state)"),
+    "chirp_sweeps": (2, "chirp: measured sweeps (>= 2: the coherence compares them)"),
     "input": ("torque", "command kind the plant takes: torque | voltage | duty (plant_input, controller_output)"),
     "control_period_s": (1e-3, "loop period, s; timebase samples: must equal State.dt_s; stamps: the nominal period"),
     "timebase": ("samples", "samples (uniform, lockstep) | stamps (State header stamps: non-uniform sampling, the rig)"),
@@ -103,17 +117,20 @@ class Analyzer(Node):
         if p["injection"] not in INJECTIONS or p["input"] not in MODES:
             raise ValueError(f"injection must be one of {sorted(INJECTIONS)} and input one of {sorted(MODES)}; "
                              f"got {p['injection']!r}, {p['input']!r}")
-        plan = plan_from_mapping({
-            k: p[k] for k in ("w_min_rad_s", "w_max_rad_s", "points_per_decade", "amplitude", "settle_periods",
-                              "settle_s", "settle_tol", "max_settle_s", "measure_periods", "refine", "refine_tol",
-                              "output_limit", "command_limit", "divergence_growth", "output_target", "injection", "timebase",
-                              "dt_factor")},
-            dt_s=p["control_period_s"], amplitude_schedule=_pairs(p["amplitude_schedule"]),
-            frequencies_rad_s=tuple(float(w) for w in p["frequencies_rad_s"].split(",") if w.strip()),
-            amplitude_max=p["amplitude_max"] or math.inf)
+        if p["excitation"] not in ("stepped", "chirp"):
+            raise ValueError(f"excitation must be stepped or chirp, got {p['excitation']!r}")
         self.inj = INJECTIONS[p["injection"]]       # torsion.sim.Injection: the command and the response's pair
-        self.sweep = SweepMachine(plan, output_name=p["output"], input_name=self.inj.input_name,
-                                  progress_every_s=p["progress_every_s"])
+        if p["excitation"] == "chirp":
+            plan = ChirpPlan(dt_s=p["control_period_s"], w_min_rad_s=p["w_min_rad_s"], w_max_rad_s=p["w_max_rad_s"],
+                             amplitude=p["amplitude"], resolution_rad_s=p["chirp_resolution_rad_s"],
+                             settle_periods=p["chirp_settle_sweeps"], measure_periods=p["chirp_sweeps"],
+                             injection=p["injection"], output_limit=p["output_limit"],
+                             command_limit=p["command_limit"], timebase=p["timebase"])
+            self.sweep = ChirpMachine(plan, output_name=p["output"], input_name=self.inj.input_name)
+        else:
+            self.sweep = self.stepped_sweep(p)
+        plan = self.sweep.plan
+        self.chirp = isinstance(plan, ChirpPlan)
         if self.inj is PLANT_INPUT:
             self.loop = (gains_for(params_mod.load(p["params"]), p["loop_w_rad_s"], p["loop_zeta"], p["input"])
                          if p["loop_w_rad_s"] > 0 else StabilizingLoop(p["loop_kp"], p["loop_kd"]))
@@ -126,6 +143,8 @@ class Analyzer(Node):
         self.stamps = p["timebase"] == "stamps"
         if self.stamps:
             self.exc.header.frame_id = "timebase=stamps"     # offline recompute: the stamp estimator
+        elif self.chirp:
+            self.exc.header.frame_id = plan.frame_id()       # offline recompute: the same chirp, the same H1
         self.t0_ns = None
         self.ref = Reference()
         self.cmd_pub = self.create_publisher(Command, COMMAND_TOPIC, RECORDED_QOS)
@@ -144,10 +163,23 @@ class Analyzer(Node):
         self.kicks = 0
         self.held, self.held_wall = None, None
         self.create_timer(0.1, self.on_timer)
+        what = (f"chirp {self.inj.name}: {self.sweep.base_count} bins" if self.chirp
+                else f"sweep {self.inj.name}: {self.sweep.base_count} points")
         self.get_logger().info(
-            f"sweep {self.inj.name}: {self.sweep.base_count} points {plan.grid()[0]:.4g}..{plan.grid()[-1]:.4g} rad/s, "
-            f"base grid {plan.duration_s():.1f} s simulated, output {p['output']}, dt {plan.dt_s:g} s, "
-            f"timebase {p['timebase']}")
+            f"{what} {plan.grid()[0]:.4g}..{plan.grid()[-1]:.4g} rad/s, {'sweeps' if self.chirp else 'base grid'} "
+            f"{plan.duration_s():.1f} s simulated, output {p['output']}, dt {plan.dt_s:g} s, timebase {p['timebase']}")
+
+    def stepped_sweep(self, p: dict) -> SweepMachine:
+        plan = plan_from_mapping({
+            k: p[k] for k in ("w_min_rad_s", "w_max_rad_s", "points_per_decade", "amplitude", "settle_periods",
+                              "settle_s", "settle_tol", "max_settle_s", "measure_periods", "refine", "refine_tol",
+                              "output_limit", "command_limit", "divergence_growth", "output_target", "injection", "timebase",
+                              "dt_factor")},
+            dt_s=p["control_period_s"], amplitude_schedule=_pairs(p["amplitude_schedule"]),
+            frequencies_rad_s=tuple(float(w) for w in p["frequencies_rad_s"].split(",") if w.strip()),
+            amplitude_max=p["amplitude_max"] or math.inf)
+        return SweepMachine(plan, output_name=p["output"], input_name=self.inj.input_name,
+                            progress_every_s=p["progress_every_s"])
 
     def wait_for_subscribers(self, pubs, n: int) -> None:
         """Block until every publisher has n subscribers (graph updates need no spinning)."""
@@ -259,7 +291,7 @@ class Analyzer(Node):
                                             w_rad_s=float(pr.w_rad_s), phase=pr.phase, eta_s=float(pr.eta_s),
                                             elapsed_s=float(pr.elapsed_s), eta_wall_s=float(pr.eta_wall_s),
                                             elapsed_wall_s=float(pr.elapsed_wall_s)))
-        if pr.phase in ("settling", "refining") or pr.heartbeat:
+        if pr.phase in ("settling", "refining") or pr.heartbeat or (self.chirp and pr.phase == "measuring"):
             self.get_logger().info(progress_line(pr))
 
     def on_point(self, pt) -> None:

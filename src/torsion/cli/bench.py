@@ -1,6 +1,6 @@
 """``torsion bench NAME [--json]``: run a benchmark of ``torsion.bench.NAME`` and print its figures.
 
-Benchmarks: lockstep, realtime (foundation), controllers, sweep, record, rig.
+Benchmarks: lockstep, realtime (foundation), controllers, sweep, record, rig, chirp.
 Each prints one JSON object with ``--json``; keys end in their unit. Unless
 ROS_DOMAIN_ID is set, a run claims a free domain in 101..200 for its nodes.
 """

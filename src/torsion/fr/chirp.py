@@ -213,6 +213,7 @@ class ChirpMachine:
         self._spec = None
         self.value = self.rate = self.accel = 0.0
         self._clock = clock
+        self._wall0: float | None = None
 
     # --- what the node asks ----------------------------------------------------
     @property
@@ -257,6 +258,7 @@ class ChirpMachine:
             return 0.0
         if self._k0 is None:
             self._k0 = int(k)
+            self._wall0 = self._clock()
         if k != self.next_sample:
             raise SweepStateError(f"chirp: excitation asked for sample {k}, expected {self.next_sample}")
         i = self._fed % self.n
@@ -311,11 +313,14 @@ class ChirpMachine:
 
     def _progress(self, phase: str) -> None:
         from torsion.fr import Progress
-        left = (self.total - self._fed) * self.plan.dt_s
+        left, done = (self.total - self._fed) * self.plan.dt_s, self._fed * self.plan.dt_s
+        wall = self._clock() - self._wall0 if self._wall0 is not None else 0.0
+        eta_wall = left * wall / done if done > 0 and wall > 0 else math.nan     # wall s per simulated s so far
         w = float(self.chirp.w_inst[self._fed % self.n]) if self._fed < self.total else self.plan.w_max_rad_s
         self.events.append(("progress", Progress(point_index=self.sweep_index, point_count=self.plan.settle_periods
                                                  + self.plan.measure_periods, w_rad_s=w, phase=phase,
-                                                 eta_s=left, elapsed_s=self._fed * self.plan.dt_s)))
+                                                 eta_s=left, elapsed_s=done, eta_wall_s=eta_wall,
+                                                 elapsed_wall_s=wall)))
 
 
 __all__ = ["log_chirp", "period_for", "Chirp", "ChirpPlan", "ChirpMachine", "chirp_result", "CHIRP_MARK"]
