@@ -160,6 +160,7 @@ class Analyzer(Node):
         self.hot_subscriptions = subs
         self.wall0 = time.monotonic()
         self.seen_state = False
+        self.sweep_wall0 = math.nan
         self.kicks = 0
         self.held, self.held_wall = None, None
         self.create_timer(0.1, self.on_timer)
@@ -216,6 +217,7 @@ class Analyzer(Node):
             t = (stamp_ns(s.header.stamp) - self.t0_ns) * 1e-9
         if not self.seen_state:
             self.seen_state = True
+            self.sweep_wall0 = time.monotonic()      # the sweep's own wall time starts at its first sample
             if not self.stamps and abs(s.dt_s - self.sweep.plan.dt_s) > 1e-9 * self.sweep.plan.dt_s:
                 self.sweep.abort(f"State.dt_s = {s.dt_s:g} s but control_period_s = {self.sweep.plan.dt_s:g} s")
         meas = measurement(s)
@@ -318,7 +320,8 @@ class Analyzer(Node):
         if self.p["result_file"]:
             with open(self.p["result_file"], "w") as fh:
                 fh.write(dump_json({**res.as_dict(), "injection": self.inj.name, "output": self.p["output"],
-                                    "wall_s": time.monotonic() - self.wall0}))
+                                    "wall_s": time.monotonic() - self.wall0,
+                                    "sweep_wall_s": time.monotonic() - self.sweep_wall0}))
         if res.status != "complete":
             self.exit_code = 3
         self.finished_wall = time.monotonic()
