@@ -4,6 +4,10 @@
 analyzer:
   ros__parameters:
     injection: plant_input        # plant_input | reference | controller_output
+    excitation: stepped           # stepped (stepped sine) | chirp (the fast survey, docs/analyzer.md)
+    chirp_resolution_rad_s: 2.0   # chirp: bin spacing (one sweep lasts 2 pi / this s)
+    chirp_settle_sweeps: 1        # chirp: sweeps to periodic steady state
+    chirp_sweeps: 2               # chirp: measured sweeps (>= 2, for the coherence)
     input: torque                 # torque | voltage | duty
     control_period_s: 0.001
     timebase: samples             # samples (lockstep plant) | stamps (the rig: measured sample times)
