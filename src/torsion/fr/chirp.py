@@ -29,12 +29,16 @@ from __future__ import annotations
 import dataclasses
 import math
 import time
-from typing import Any, Callable
+from typing import TYPE_CHECKING, Any, Callable
 
 import numpy as np
 
 from torsion.fr.broadband import Multisine, h1_estimate
 from torsion.fr.errors import EstimateError, PlanError, SweepStateError
+
+if TYPE_CHECKING:
+    from torsion.fr.plan import PointSpec
+    from torsion.fr.results import SweepResult
 
 #: Excitation header.frame_id of a chirp run starts with this (the offline recompute reads the rest).
 CHIRP_MARK = "excitation=chirp"
@@ -160,8 +164,8 @@ class ChirpPlan:
             raise EstimateError(f"chirp run: Excitation frame_id {text!r} lacks {err}") from None
 
 
-def chirp_result(h: dict, chirp: Chirp, plan: ChirpPlan, elapsed_s: float, status: str = "complete",
-                 reason: str = ""):
+def chirp_result(h: dict[str, np.ndarray], chirp: Chirp, plan: ChirpPlan, elapsed_s: float, status: str = "complete",
+                 reason: str = "") -> SweepResult:
     """A :class:`torsion.fr.SweepResult` of the chirp's bins (one point per bin, phase unwrapped
     along the bins; quality_db is the signal-to-noise ratio the coherence implies,
     10 log10(coh / (1 - coh)); THD is not measured: NaN), the resonance and anti-resonance located
@@ -197,7 +201,7 @@ class ChirpMachine:
     ``result`` (a SweepResult of the bins)."""
 
     def __init__(self, plan: ChirpPlan, *, output_name: str = "position[0]", input_name: str | None = None,
-                 clock: Callable[[], float] = time.monotonic, progress_every_s: float = 10.0, **_ignored) -> None:
+                 clock: Callable[[], float] = time.monotonic, progress_every_s: float = 10.0, **_ignored: Any) -> None:
         from torsion.sim.injection import injection
         self.plan, self.output_name = plan, output_name
         self.input_name = input_name or injection(plan.injection).input_name
@@ -207,10 +211,10 @@ class ChirpMachine:
         m = plan.measure_periods * self.n
         self.u, self.y = np.empty(m), np.empty(m)
         self.events: list[tuple[str, Any]] = []
-        self.result = None
+        self.result: SweepResult | None = None
         self._k0: int | None = None
         self._fed = 0
-        self._spec = None
+        self._spec: PointSpec | None = None
         self.value = self.rate = self.accel = 0.0
         self._clock = clock
         self._wall0: float | None = None
@@ -241,7 +245,7 @@ class ChirpMachine:
         return not self.finished and self.sweep_index >= self.plan.settle_periods
 
     @property
-    def current(self):
+    def current(self) -> PointSpec | None:
         return None if self.finished else self._spec
 
     def pop_events(self) -> list[tuple[str, Any]]:
