@@ -174,8 +174,8 @@ class Analyzer(Node):
         plan = plan_from_mapping({
             k: p[k] for k in ("w_min_rad_s", "w_max_rad_s", "points_per_decade", "amplitude", "settle_periods",
                               "settle_s", "settle_tol", "max_settle_s", "measure_periods", "refine", "refine_tol",
-                              "output_limit", "command_limit", "divergence_growth", "output_target", "injection", "timebase",
-                              "dt_factor")},
+                              "output_limit", "command_limit", "divergence_growth", "output_target", "injection",
+                              "timebase", "dt_factor")},
             dt_s=p["control_period_s"], amplitude_schedule=_pairs(p["amplitude_schedule"]),
             frequencies_rad_s=tuple(float(w) for w in p["frequencies_rad_s"].split(",") if w.strip()),
             amplitude_max=p["amplitude_max"] or math.inf)

@@ -29,7 +29,8 @@ from __future__ import annotations
 import dataclasses
 import math
 import time
-from typing import TYPE_CHECKING, Any, Callable
+from collections.abc import Callable
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -81,7 +82,8 @@ def log_chirp(dt_s: float, w_min_rad_s: float, w_max_rad_s: float, period_s: flo
     w *= round(turns) / turns                     # a whole number of turns per period
     phi = np.concatenate([[0.0], np.cumsum(w[:-1]) * dt_s])
     k = np.arange(int(math.ceil(w_min_rad_s / res)), int(math.floor(w_max_rad_s / res)) + 1)
-    return Chirp(signal=amplitude * np.sin(phi), bins=k, dt_s=float(dt_s), w_inst=w, phi=phi, amplitude=float(amplitude))
+    return Chirp(signal=amplitude * np.sin(phi), bins=k, dt_s=float(dt_s), w_inst=w, phi=phi,
+                 amplitude=float(amplitude))
 
 
 def period_for(w_min_rad_s: float, features_width_rad_s: float, bins_across: float = 3.0) -> float:
@@ -125,7 +127,8 @@ class ChirpPlan:
             raise PlanError(f"chirp: injection must be one of {sorted(INJECTIONS)}, got {self.injection!r}")
         for name in ("settle_periods", "measure_periods"):
             v = getattr(self, name)
-            if not isinstance(v, (int, np.integer)) or isinstance(v, bool) or v < (1 if name == "settle_periods" else 2):
+            least = 1 if name == "settle_periods" else 2
+            if not isinstance(v, (int, np.integer)) or isinstance(v, bool) or v < least:
                 raise PlanError(f"chirp: {name} must be an integer >= {1 if name == 'settle_periods' else 2} "
                                 f"(coherence needs two measured sweeps), got {v!r}")
         self.chirp()      # validates the band, the period and the amplitude
@@ -151,7 +154,7 @@ class ChirpPlan:
                 f"settle_periods={self.settle_periods} measure_periods={self.measure_periods}")
 
     @staticmethod
-    def from_frame_id(text: str, dt_s: float, injection: str = "plant_input") -> "ChirpPlan":
+    def from_frame_id(text: str, dt_s: float, injection: str = "plant_input") -> ChirpPlan:
         if not text.startswith(CHIRP_MARK):
             raise EstimateError(f"not a chirp run: Excitation frame_id {text!r}")
         kv = dict(item.split("=", 1) for item in text[len(CHIRP_MARK):].split())
