@@ -37,6 +37,7 @@ from __future__ import annotations
 
 import math
 import time
+from typing import Any
 
 from rclpy.node import Node
 
@@ -315,7 +316,7 @@ class Analyzer(Node):
         self.result_pub.publish(msg)
         log = self.get_logger().info if res.status == "complete" else self.get_logger().error
         log(f"sweep {res.status}{': ' + res.reason if res.reason else ''}; {len(res.points)} points, "
-            f"{extrema_text(res, self.p['refine'])}, {res.elapsed_s:.2f} s simulated in "
+            f"{extrema_text(res, self.p['refine'], a)}, {res.elapsed_s:.2f} s simulated in "
             f"{time.monotonic() - self.wall0:.1f} s wall")
         if self.p["result_file"]:
             with open(self.p["result_file"], "w") as fh:
@@ -370,8 +371,10 @@ def progress_line(pr) -> str:
             f"{pr.elapsed_s:.2f} s, {pr.eta_s:.2f} s to go")
 
 
-def extrema_text(res, refine: bool) -> str:
-    """w_r, w_ar and the peak-to-dip of a sweep result, or why they are not given (never nan)."""
+def extrema_text(res: Any, refine: bool, a: dict[str, Any] | None = None) -> str:
+    """w_r, w_ar and the peak-to-dip of a sweep result, or why they are not given (never nan); when
+    they are not, the gain and phase ranges of the points ``a`` (``res.arrays()``): what an
+    equalized closed loop (no resonant peak, no anti-resonant dip) does show."""
     figs = [("w_r", res.w_r_rad_s, "{:.5g} rad/s"), ("w_ar", res.w_ar_rad_s, "{:.5g} rad/s"),
             ("peak-to-dip", res.peak_to_dip_db, "{:.3f} dB")]
     text = ", ".join(f"{n} = {f.format(v)}" if math.isfinite(v) else f"{n} not located" for n, v, f in figs)
@@ -379,6 +382,9 @@ def extrema_text(res, refine: bool) -> str:
         return text
     why = ("refine: false, and a grid does not resolve them; `torsion bode` on the bag says where they are"
            if not refine else "no resonance peak / anti-resonance dip stands out 3 dB from the grid's trend")
+    if a is not None and len(a["w_rad_s"]):
+        text += (f"; gain {a['gain_db'].min():.3f} .. {a['gain_db'].max():.3f} dB, phase "
+                 f"{a['phase_deg'].min():.2f} .. {a['phase_deg'].max():.2f} deg")
     return f"{text} ({why})"
 
 
