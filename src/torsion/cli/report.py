@@ -139,7 +139,7 @@ def smc_continuous_sweeper(jl: float, substeps: int = SMC_SUBSTEPS) -> Callable[
     sampled law's (torsion.figures' nonlinear defaults). ``fn.stats``: simulated time, time
     sliding, switches."""
     from torsion.figures import nonlinear_plan, sweep_defaults
-    from torsion.laws.smc_continuous import sweep_continuous
+    from torsion.fr.continuous import sweep_continuous
     from torsion.model import ChainModel
     model = ChainModel(_params(jl), "torque")
     law = smc_law(jl)

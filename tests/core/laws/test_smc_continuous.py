@@ -7,8 +7,9 @@ import pytest
 
 from torsion import params as params_mod
 from torsion.fr import SweepPlan
+from torsion.fr.continuous import sweep_continuous
 from torsion.laws.smc import SMCLaw
-from torsion.laws.smc_continuous import ContinuousSMC, sweep_continuous
+from torsion.laws.smc_continuous import ContinuousSMC
 from torsion.model import ChainModel
 
 
