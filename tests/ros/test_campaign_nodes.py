@@ -8,6 +8,7 @@ from __future__ import annotations
 import dataclasses
 import json
 import math
+import os
 import re
 from pathlib import Path
 
@@ -113,9 +114,11 @@ def test_bags_whole_and_readable_domains_apart(runs):
     assert len(set(workers.values())) == 2 and len({min(d) for d in domains.values()}) == 2
 
 
-def test_a_failing_node_run_is_a_row_with_its_reason(tmp_path, monkeypatch):
+def test_a_failing_node_run_is_a_row_with_its_reason(tmp_path, monkeypatch, ros_domain_id):
     """The container refuses the run (here: an analyzer parameter it does not know): the member is
-    a row whose reason is the container's exit and its one-line error, not a crash."""
+    a row whose reason is the container's exit and its one-line error, not a crash. A member run in
+    this process claims its own domain for its container and leaves the session's ROS_DOMAIN_ID
+    (and its claim) as they were: later tests of the session stay on their domain."""
     from torsion.campaign import member as member_mod
     from torsion.campaign import nodes
 
@@ -131,3 +134,4 @@ def test_a_failing_node_run_is_a_row_with_its_reason(tmp_path, monkeypatch):
     assert row["stable"] is None and row["reason"].startswith("nodes: container exited 2: "), row["reason"]
     assert "no_such_parameter" in row["reason"]
     assert row["tr_mag_change_db"] is None
+    assert nodes.member_domain() != ros_domain_id and os.environ["ROS_DOMAIN_ID"] == str(ros_domain_id)

@@ -10,7 +10,7 @@ import tempfile
 import time
 from collections.abc import Iterable
 from pathlib import Path
-from typing import Any
+from typing import IO, Any
 
 from torsion.errors import TorsionError
 
@@ -108,18 +108,22 @@ def stop_group(popen: subprocess.Popen[bytes], timeout: float = 5.0, kill_timeou
     return popen.returncode
 
 
-_DOMAIN_LOCK = None
+_DOMAIN_LOCKS: dict[int, IO[str]] = {}
+_DOMAIN_LAST: int | None = None
 
 
-def claim_domain(lo: int = 101, hi: int = 200, *, honour_env: bool = True, seed: int | None = None) -> int:
+def claim_domain(lo: int = 101, hi: int = 200, *, honour_env: bool = True, seed: int | None = None,
+                 set_env: bool = True) -> int:
     """Give this run a ROS_DOMAIN_ID of its own (with ``honour_env``, unless one is set) and set it.
 
     Claimed with an flock'ed /tmp file held for the life of the process: benchmarks use 101..200,
     test sessions 1..100 (``honour_env=False``: tests always isolate themselves), so a stray node on
     the default domain 0 cannot answer a run's states. ``seed``: try the ids in a shuffled order
-    (concurrent sessions then rarely race for the same one).
+    (concurrent sessions then rarely race for the same one). Every claim of a process is kept (a
+    second claim never releases the first); ``set_env=False`` claims a domain for children started
+    with an explicit environment (campaign members) and leaves this process's ROS_DOMAIN_ID as it is.
     """
-    global _DOMAIN_LOCK
+    global _DOMAIN_LAST
     if honour_env and os.environ.get("ROS_DOMAIN_ID"):
         return int(os.environ["ROS_DOMAIN_ID"])
     import fcntl
@@ -128,24 +132,29 @@ def claim_domain(lo: int = 101, hi: int = 200, *, honour_env: bool = True, seed:
     if seed is not None:
         random.Random(seed).shuffle(ids)
     for i in ids:
+        if i in _DOMAIN_LOCKS:
+            continue
         fh = open(f"/tmp/torsion-ros-domain-{i}.lock", "w")
         try:
             fcntl.flock(fh, fcntl.LOCK_EX | fcntl.LOCK_NB)
         except OSError:
             fh.close()
             continue
-        if _DOMAIN_LOCK is not None:
-            _DOMAIN_LOCK.close()
-        _DOMAIN_LOCK = fh
-        os.environ["ROS_DOMAIN_ID"] = str(i)
+        _DOMAIN_LOCKS[i] = fh
+        _DOMAIN_LAST = i
+        if set_env:
+            os.environ["ROS_DOMAIN_ID"] = str(i)
         return i
     raise TorsionError(f"no free ROS_DOMAIN_ID in {lo}..{hi}")
 
 
-def domain_lock_fd() -> int | None:
-    """The file descriptor of this process's ``claim_domain`` lock (None before a claim): a child
-    started with it (``Proc(..., pass_fds=(fd,))``) holds the claim for as long as it lives."""
-    return None if _DOMAIN_LOCK is None else _DOMAIN_LOCK.fileno()
+def domain_lock_fd(domain: int | None = None) -> int | None:
+    """The file descriptor of this process's ``claim_domain`` lock of ``domain`` (default: the last
+    claimed; None when not claimed here): a child started with it (``Proc(..., pass_fds=(fd,))``)
+    holds the claim for as long as it lives."""
+    key = _DOMAIN_LAST if domain is None else domain
+    fh = None if key is None else _DOMAIN_LOCKS.get(key)
+    return None if fh is None else fh.fileno()
 
 
 def _ros_value(v: Any) -> str:

@@ -80,7 +80,7 @@ def member_domain() -> int:
     global _DOMAIN
     if _DOMAIN is None:
         from torsion.bench._proc import claim_domain
-        _DOMAIN = claim_domain(*DOMAINS, honour_env=False, seed=os.getpid())
+        _DOMAIN = claim_domain(*DOMAINS, honour_env=False, seed=os.getpid(), set_env=False)
     return _DOMAIN
 
 
@@ -194,7 +194,7 @@ class NodeSweep:
         nodes, sec = sections(m, self.law, plan, folder)
         pf = write_params(folder / "params.yaml", sec)
         domain = member_domain()
-        fd = domain_lock_fd()
+        fd = domain_lock_fd(domain)
         env = {"ROS_DOMAIN_ID": str(domain),
                "ROS_AUTOMATIC_DISCOVERY_RANGE": os.environ.get("ROS_AUTOMATIC_DISCOVERY_RANGE") or "LOCALHOST"}
         proc = Proc("torsion_ros", "container", args=[*nodes, "--until", "analyzer", "--ros-args", "--params-file",
