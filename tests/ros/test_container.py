@@ -66,25 +66,39 @@ def test_recorder_in_the_container_is_lossless_and_records_what_two_processes_re
 
 
 def test_a_long_composed_run_does_not_leak(spawn, tmp_path):
-    """20,000 lockstep steps with the recorder in the container: after a full collection the run
-    leaves < 1,000 more tracked Python objects (one leaked object per 20 steps would exceed it) and
-    the process < 4 MiB more resident memory (measured: +1.7 MiB over 50,000 steps, the bag writer's
-    buffers and DDS histories; a leaked 100 B per message would be +4 MB); every State recorded."""
+    """Lockstep runs of 2,000 and 20,000 steps with the recorder in the container, each measured
+    after a full collection: the first steps' growth (rclpy/DDS/MCAP warm-up: ~1,100-1,400 tracked
+    objects, ~2 MiB, not growing with the run: +1,394 after 2,000 steps, +1,160 after 30,000 on a
+    quiet machine, varying by a few hundred from run to run) cancels, and the 18,000 extra steps
+    leave < 900 more tracked Python objects (one leaked object per 20 steps would exceed it;
+    measured +300..+355) and < 2 MiB more resident memory (a leaked 100 B per message would be
+    +3.6 MB; measured +0.1 MiB); every State recorded."""
     import re
-    n = 20000
-    pf = _params(tmp_path / "run.yaml", {
-        "plant": {"duration_s": n * 1e-3, "control_period_s": 1e-3, "wait_for_subscribers": 2},
-        "trivial_controller": {"kp": 1.0, "kd": 0.01},
-        "recorder": {"bag": str(tmp_path / "bag"), "topics": TOPICS}})
-    c = spawn("torsion_ros", "container", "recorder", "trivial_controller", "plant", "--stats",
-              ros_args=["--params-file", str(pf)])
-    assert c.wait(600) == 0, spawn.log(c)
-    log = spawn.log(c)
-    figs = {k: float(v) for k, v in re.findall(r"(container_\w+)=([-0-9.]+)", log)}
-    assert figs["container_objects_end"] - figs["container_objects_start"] < 1000, figs
-    assert figs["container_rss_end_mib"] - figs["container_rss_start_mib"] < 4.0, figs
-    assert figs["container_gc_collections"] >= 1, figs      # the loop's own collections ran
-    assert f"per_topic={{'/state': {n}, '/command': {n}}}" in log, log[-2000:]
+
+    def run(n: int) -> dict[str, float]:
+        pf = _params(tmp_path / f"run{n}.yaml", {
+            "plant": {"duration_s": n * 1e-3, "control_period_s": 1e-3, "wait_for_subscribers": 2},
+            "trivial_controller": {"kp": 1.0, "kd": 0.01},
+            "recorder": {"bag": str(tmp_path / f"bag{n}"), "topics": TOPICS}})
+        c = spawn("torsion_ros", "container", "recorder", "trivial_controller", "plant", "--stats",
+                  ros_args=["--params-file", str(pf)])
+        assert c.wait(600) == 0, spawn.log(c)
+        log = spawn.log(c)
+        assert f"per_topic={{'/state': {n}, '/command': {n}}}" in log, log[-2000:]
+        figs = {k: float(v) for k, v in re.findall(r"(container_\w+)=([-0-9.]+)", log)}
+        assert figs["container_gc_collections"] >= 1, figs      # the loop's own collections ran
+        return figs
+
+    short, long_ = run(2000), run(20000)
+    def growth(f: dict[str, float]) -> tuple[float, float]:
+        return (f["container_objects_end"] - f["container_objects_start"],
+                f["container_rss_end_mib"] - f["container_rss_start_mib"])
+    (o2, r2), (o1, r1) = growth(long_), growth(short)
+    grow = {"objects": o2 - o1, "rss": r2 - r1}
+    print(f"growth 20,000 - 2,000 steps: {grow['objects']:+.0f} objects, {grow['rss']:+.2f} MiB "
+          f"(warm-up of the short run: {short['container_objects_end'] - short['container_objects_start']:+.0f} objects)")
+    assert grow["objects"] < 900, (grow, short, long_)
+    assert grow["rss"] < 2.0, (grow, short, long_)
 
 
 def test_each_node_keeps_name_section_remaps_and_topics(spawn, ros_context, tmp_path):
