@@ -74,7 +74,10 @@ def test_clock_drives_a_use_sim_time_node(spawn, ros_context, tmp_path, rate):
     ex.add_node(node)
     player = spawn("torsion_control", "player",
                    ros_args=_ros(bag=str(bag), rate=rate, remap="/state:/replay/state", wait_for_subscribers_s=20.0,
-                                 clock_period_s=0.01))
+                                 clock_period_s=0.01, start_delay_s=1.0))
+    # start_delay_s: the player sees this test's reader before this reader has matched the player's writer;
+    # messages sent in between reach the reader late, in one burst (reliable resend), which is no pacing
+    # (clean-clone CI: 100 messages at rate 2 spanned 0.167 s of 0.495 s)
     try:
         ok = wait_for(lambda: len(got) >= n or player.poll() is not None, 60, spin=lambda: ex.spin_once(timeout_sec=0.01))
         wait_for(lambda: len(got) >= n, 2, spin=lambda: ex.spin_once(timeout_sec=0.01))
@@ -93,7 +96,7 @@ def test_clock_drives_a_use_sim_time_node(spawn, ros_context, tmp_path, rate):
         assert np.all(np.diff(clocks) <= DT_NS)  # one /clock per 10 ms of bag time at least
         # wall pacing: original timing / rate
         wall = got[-1][2] - got[0][2]
-        assert wall == pytest.approx((n - 1) * DT_NS / 1e9 / rate, rel=0.25), wall
+        assert wall == pytest.approx((n - 1) * DT_NS / 1e9 / rate, rel=0.25), (wall, spawn.log(player))
     finally:
         ex.shutdown()
         node.destroy_node()
