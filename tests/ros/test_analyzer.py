@@ -158,3 +158,46 @@ def test_bad_plans_rejected_at_start(spawn, params, match):
     an = spawn("torsion_control", "analyzer", ros_args=_ros(control_period_s=0.001, **params))
     assert _finish(spawn, an, 30) == 2
     assert match in spawn.log(an)
+
+
+def test_controller_fault_ends_a_closed_loop_sweep(spawn, tmp_path):
+    """A law that faults mid-sweep commands 0 from then on: the analyzer (reference injection) aborts,
+    names the controller's reason, exits 3 and sends a zero reference, instead of sweeping the open
+    plant and calling the result complete. Composed run: analyzer, PD law and lockstep plant."""
+    import yaml
+
+    from torsion.bag import field_arrays
+
+    res_file, bag = tmp_path / "fault.json", tmp_path / "bag"
+    # |command| of the PD law on a 0.02 rad reference sine stays near kp * 0.02 = 6e-3 oz-in at 20 rad/s
+    # and grows towards the rigid-body resonance; 4e-3 is crossed during point 0's settling
+    sections = {
+        "recorder": {"bag": str(bag), "topics": "state:torsion_msgs/msg/State,reference:torsion_msgs/msg/Reference,"
+                                               "excitation:torsion_msgs/msg/Excitation,"
+                                               "controller_status:torsion_msgs/msg/ControllerStatus"},
+        "analyzer": {"injection": "reference", "input": "torque", "control_period_s": 0.001,
+                     "frequencies_rad_s": "20.0,40.0", "amplitude": 0.02, "settle_s": 0.3, "refine": False,
+                     "result_file": str(res_file), "wait_subscribers": 1, "start_delay_s": 0.2},
+        "p_controller": {"law": "p", "params": "lofaro2008", "kp": 0.3, "kd": 0.05, "reference_lockstep": True,
+                         "divergence_command": 4e-3},
+        "plant": {"params": "lofaro2008", "input": "torque", "mode": "lockstep", "control_period_s": 0.001,
+                  "wait_for_subscribers": 3, "joint_states_every": 0},
+    }
+    pf = tmp_path / "run.yaml"
+    pf.write_text(yaml.safe_dump({k: {"ros__parameters": v} for k, v in sections.items()}))
+    c = spawn("torsion_ros", "container", "recorder", "analyzer", "p_controller", "plant", "--until", "analyzer",
+              ros_args=["--params-file", str(pf)])
+    assert _finish(spawn, c, 120) == 3, spawn.log(c)[-3000:]
+    res = json.loads(res_file.read_text())
+    log = spawn.log(c)
+    assert res["status"] == "aborted", res
+    assert "p controller is in FAULT: divergence: |command|" in res["reason"] and "point 0" in res["reason"], res
+    assert "sweep aborted" in log and "Traceback" not in log, log[-3000:]
+    assert res["points"] == [], res["points"]        # nothing measured on the faulted loop
+    st = field_arrays(bag, "/controller_status", ["state"])["state"]
+    assert st[-1] == 2                                  # ControllerStatus.STATE_FAULT
+    ref = field_arrays(bag, "/reference", ["sample_index", "position"])
+    # the controller faulted within a few samples of the last nonzero reference; after it the reference is 0
+    k_last = int(ref["sample_index"][np.nonzero(ref["position"])[0][-1]])
+    assert np.all(ref["position"][ref["sample_index"] > k_last] == 0.0)
+    assert np.count_nonzero(ref["sample_index"] > k_last) > 10

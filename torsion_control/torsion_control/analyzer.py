@@ -28,7 +28,9 @@ For the rig use ``input: duty`` (it accepts only MODE_DUTY).
 Publishes ``excitation`` (torsion_msgs/Excitation, every sample, the raw input for offline Bode),
 ``sweep_progress`` (SweepProgress, also logged), ``frequency_point`` (one per point) and
 ``frequency_response`` (final). A guard trip stops the excitation, commands zero (plant_input,
-controller_output) or a zero reference, and the final result says which point and why. Exits when
+controller_output) or a zero reference, and the final result says which point and why; in closed loop
+(reference, controller_output) a FAULT on the controller's ``controller_status`` aborts the same way,
+with the controller's reason (a faulted law commands 0: the loop under test is gone). Exits when
 done (after ``linger_s``), so scripts can chain.
 
     ros2 run torsion_control analyzer --ros-args --params-file share/torsion_control/config/analyzer.yaml
@@ -46,7 +48,16 @@ from torsion.fr import INJECTIONS, StabilizingLoop, SweepMachine, gains_for, pla
 from torsion.fr.chirp import ChirpMachine, ChirpPlan
 from torsion.jsonio import dump_json
 from torsion.sim import CONTROLLER_OUTPUT, PLANT_INPUT, REFERENCE, signal_getter
-from torsion_msgs.msg import Command, Excitation, FrequencyPoint, FrequencyResponse, Reference, State, SweepProgress
+from torsion_msgs.msg import (
+    Command,
+    ControllerStatus,
+    Excitation,
+    FrequencyPoint,
+    FrequencyResponse,
+    Reference,
+    State,
+    SweepProgress,
+)
 from torsion_ros import (
     COMMAND_TOPIC,
     CONTROL_QOS,
@@ -159,6 +170,8 @@ class Analyzer(Node):
         if self.inj is CONTROLLER_OUTPUT:
             subs.append(self.create_subscription(Command, "command_raw", self.on_command_raw, CONTROL_QOS))
         self.hot_subscriptions = subs
+        if self.inj is not PLANT_INPUT:      # a controller is in the loop: its faults end the sweep
+            self.create_subscription(ControllerStatus, "controller_status", self.on_controller_status, LATCHED_QOS)
         self.wall0 = time.monotonic()
         self.seen_state = False
         self.sweep_wall0 = math.nan
@@ -242,6 +255,13 @@ class Analyzer(Node):
             self.y_of[k] = y
             self.join(k)
         self.drain()
+
+    def on_controller_status(self, st: ControllerStatus) -> None:
+        """A faulted law commands 0 from then on: the loop under test is gone, so the sweep aborts and
+        says why instead of measuring the open plant and calling it complete."""
+        if st.state == ControllerStatus.STATE_FAULT and not self.sweep.finished:
+            self.sweep.abort(f"{st.law or 'the'} controller is in FAULT: {st.reason or 'no reason given'}")
+            self.drain()
 
     def on_command_raw(self, c: Command) -> None:
         self.raw_of[c.state_index] = c
