@@ -41,7 +41,9 @@ def _sweep(params: dict[str, Any], timeout: float) -> tuple[dict[str, Any], floa
         res_file = Path(tmp) / "result.json"
         full = {"injection": "plant_input", "input": "torque", "control_period_s": 1e-3, "loop_w_rad_s": 20.0,
                 "result_file": str(res_file), "linger_s": 0.2, **params}
-        env = {"ROS_DOMAIN_ID": str(claim_domain()), "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST"}
+        # the discovery range and DDS profile are the environment's (scripts/_activate.sh: localhost, loopback
+        # sockets); forcing LOCALHOST here brought back rmw's all-interface sockets
+        env = {"ROS_DOMAIN_ID": str(claim_domain())}
         t0 = time.monotonic()
         with Proc("torsion_control", "analyzer", params=full, env=env) as an, \
                 Proc("torsion_plant", "plant", params={"params": "lofaro2008", "joint_states_every": 0}, env=env):

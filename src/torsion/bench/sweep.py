@@ -47,7 +47,9 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
         res_file = Path(tmp) / "result.json"
         params = {**kw, "refine": False, "injection": "plant_input", "input": "torque", "control_period_s": 1e-3,
                   "loop_w_rad_s": 20.0, "result_file": str(res_file), "linger_s": 0.2}
-        env = {"ROS_DOMAIN_ID": str(claim_domain()), "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST"}
+        # the discovery range and DDS profile are the environment's (scripts/_activate.sh: localhost, loopback
+        # sockets); forcing LOCALHOST here brought back rmw's all-interface sockets
+        env = {"ROS_DOMAIN_ID": str(claim_domain())}
         t0 = time.monotonic()
         with Proc("torsion_control", "analyzer", params=params, env=env) as an, \
                 Proc("torsion_plant", "plant", params={"params": "lofaro2008", "joint_states_every": 0}, env=env):
