@@ -109,8 +109,10 @@ if [ "$CTL" != none ]; then
   if [ -x "$LIB/torsion_control/lib/torsion_control/$CTL" ]; then
     CFG=${CCFG:-$LIB/torsion_control/share/torsion_control/config/${CTL%_controller}.yaml}
     # the controller file's parameters (whatever its section is called: /** reaches every node of a
-    # container) as this controller's own section, then the -p overrides
-    python - "$CTL" "$CFG" "${OVR[@]:-}" >> "$PARAMS" <<'PY'
+    # container) as this controller's own section, then the -p overrides. With the analyzer sweeping
+    # its reference: reference_lockstep true (State k answered with Reference k; without it the
+    # controller may answer before Reference k is in, with k-1: one period of extra phase lag)
+    python - "$CTL" "$CFG" "$ANALYZER" "${OVR[@]:-}" >> "$PARAMS" <<'PY'
 import os
 import sys
 
@@ -118,8 +120,10 @@ import yaml
 
 from torsion.laws import read_node_yaml
 
-node, cfg, *ovr = sys.argv[1:]
+node, cfg, analyzer, *ovr = sys.argv[1:]
 params = read_node_yaml(cfg) if os.path.isfile(cfg) else {}
+if analyzer == "1":
+    params["reference_lockstep"] = True
 for kv in (a for a in ovr if ":=" in a):            # -p key:=value, the value as YAML reads it
     k, _, v = kv.partition(":=")
     params[k] = yaml.safe_load(v)

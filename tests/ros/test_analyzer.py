@@ -30,34 +30,39 @@ def _finish(spawn, proc, timeout):
     return proc.returncode
 
 
+def _open_loop_sweep(spawn, tmp_path, name: str, timeout: float, **analyzer):
+    """Recorder + analyzer (plant_input, torque, 1 ms) + lockstep lofaro2008 plant, run to the
+    analyzer's end: (online result, w, gain dB, phase deg, analyzer log, bag folder)."""
+    bag, res_file = tmp_path / name, tmp_path / "online.json"
+    rec = spawn("torsion_control", "recorder", ros_args=_ros(bag=str(bag), topics=TOPICS))
+    an = spawn("torsion_control", "analyzer", ros_args=_ros(
+        injection="plant_input", input="torque", control_period_s=0.001, loop_w_rad_s=20.0,
+        result_file=str(res_file), wait_subscribers=1, start_delay_s=0.5, **analyzer))
+    plant = spawn("torsion_plant", "plant", ros_args=_ros(params="lofaro2008", input="torque",
+                                                          control_period_s=0.001, joint_states_every=0))
+    assert _finish(spawn, an, timeout) == 0, spawn.log(an)[-3000:]
+    spawn.stop(plant)
+    spawn.stop(rec)
+    online = json.loads(res_file.read_text())
+    assert online["status"] == "complete"
+    w, g, ph = (np.array([p[k] for p in online["points"]]) for k in ("w_rad_s", "gain_db", "phase_deg"))
+    return online, w, g, ph, spawn.log(an), bag
+
+
 def test_open_loop_sweep_matches_zoh_model_and_bag_recomputation(spawn, tmp_path):
     from torsion.fr.compare import compare, model_response
     from torsion.fr.offline import recompute_bag
     from torsion.model import ChainModel
     from torsion.params import load
 
-    bag, res_file = tmp_path / "sweep", tmp_path / "online.json"
-    rec = spawn("torsion_control", "recorder", ros_args=_ros(bag=str(bag), topics=TOPICS))
-    an = spawn("torsion_control", "analyzer", ros_args=_ros(
-        injection="plant_input", input="torque", control_period_s=0.001, frequencies_rad_s="40.0,150.0,201.4,500.0",
-        amplitude=0.05, settle_s=0.4, refine="false", loop_w_rad_s=20.0, result_file=str(res_file),
-        wait_subscribers=1, start_delay_s=0.5, progress_every_s=0.1))
-    plant = spawn("torsion_plant", "plant", ros_args=_ros(params="lofaro2008", input="torque",
-                                                          control_period_s=0.001, joint_states_every=0))
-    assert _finish(spawn, an, 120) == 0, spawn.log(an)[-3000:]
-    spawn.stop(plant)
-    spawn.stop(rec)
-    online = json.loads(res_file.read_text())
-    assert online["status"] == "complete"
-    w = np.array([p["w_rad_s"] for p in online["points"]])
-    g = np.array([p["gain_db"] for p in online["points"]])
-    ph = np.array([p["phase_deg"] for p in online["points"]])
+    online, w, g, ph, log, bag = _open_loop_sweep(
+        spawn, tmp_path, "sweep", 120, frequencies_rad_s="40.0,150.0,201.4,500.0", amplitude=0.05, settle_s=0.4,
+        refine="false", progress_every_s=0.1)
     assert w.size == 4
     c = compare(w, g, ph, model_response(ChainModel(load("lofaro2008")), w, dt_s=0.001))
     assert np.max(np.abs(c["gain_error_db"])) < 0.1 and np.max(np.abs(c["phase_error_deg"])) < 1.0
     # progress and points were logged: point i of the planned total, ETA and elapsed in wall-clock
     # seconds, and a line at least every progress_every_s (0.1 s here) within a point
-    log = spawn.log(an)
     assert "point 1/4 settling" in log and "point 4/4" in log and "sweep complete" in log
     lines = re.findall(r"\[(\d+\.\d+)\] \[analyzer\]: (point \d+/\d+ .*)", log)
     assert all(re.search(r"(ETA \d+ s|ETA -- \(rate not measured yet\)), elapsed [\d.]+ s \(wall clock\)", ln)
@@ -84,22 +89,9 @@ def test_chirp_through_the_nodes_matches_zoh_model_and_bag_recomputation(spawn, 
     from torsion.model import ChainModel
     from torsion.params import load
 
-    bag, res_file = tmp_path / "chirp", tmp_path / "online.json"
-    rec = spawn("torsion_control", "recorder", ros_args=_ros(bag=str(bag), topics=TOPICS))
-    an = spawn("torsion_control", "analyzer", ros_args=_ros(
-        injection="plant_input", input="torque", control_period_s=0.001, excitation="chirp", w_min_rad_s=20.0,
-        w_max_rad_s=1000.0, amplitude=0.05, chirp_resolution_rad_s=2.0, chirp_sweeps=2, loop_w_rad_s=20.0,
-        result_file=str(res_file), wait_subscribers=1, start_delay_s=0.5))
-    plant = spawn("torsion_plant", "plant", ros_args=_ros(params="lofaro2008", input="torque",
-                                                          control_period_s=0.001, joint_states_every=0))
-    assert _finish(spawn, an, 180) == 0, spawn.log(an)[-3000:]
-    spawn.stop(plant)
-    spawn.stop(rec)
-    online = json.loads(res_file.read_text())
-    assert online["status"] == "complete"
-    w = np.array([p["w_rad_s"] for p in online["points"]])
-    g = np.array([p["gain_db"] for p in online["points"]])
-    ph = np.array([p["phase_deg"] for p in online["points"]])
+    online, w, g, ph, log, bag = _open_loop_sweep(
+        spawn, tmp_path, "chirp", 180, excitation="chirp", w_min_rad_s=20.0, w_max_rad_s=1000.0, amplitude=0.05,
+        chirp_resolution_rad_s=2.0, chirp_sweeps=2)
     coh = np.array([p["coherence"] for p in online["points"]])
     np.testing.assert_allclose(np.diff(w), 2.0, rtol=1e-2)          # DFT bins 2 rad/s apart (whole turns)
     assert w[0] >= 20.0 and w[-1] <= 1000.0 and w.size > 480
@@ -108,7 +100,6 @@ def test_chirp_through_the_nodes_matches_zoh_model_and_bag_recomputation(spawn, 
     assert np.max(np.abs(c["gain_error_db"])) < 1e-3 and np.max(np.abs(c["phase_error_deg"])) < 1e-2
     assert coh.min() > 0.9999
     assert abs(online["w_r_rad_s"] / mdl.w_r_rad_s - 1) < 0.01 and abs(online["w_ar_rad_s"] / mdl.w_ar_rad_s - 1) < 0.01
-    log = spawn.log(an)
     assert "chirp plant_input" in log and "point 3/3 measuring" in log and "sweep complete" in log
     off = recompute_bag(bag)
     assert off["excitation"] == "chirp"

@@ -78,7 +78,7 @@ def test_digital_re_on_the_emulated_rig_matches_its_predicted_closed_loop(spawn,
             rt_priority=5))
         ctl = spawn("torsion_control", "re_digital_controller", ros_args=_ros(
             **{k: v for k, v in LAW.items() if k != "law"}, law="re_digital", command_limit=0.9,
-            reference_lockstep="false"))
+            reference_lockstep="true"))
         rec = spawn("torsion_control", "recorder", ros_args=_ros(bag=str(bag), topics=TOPICS))
         an = spawn("torsion_control", "analyzer", ros_args=_ros(
             injection="reference", input="duty", timebase="stamps", control_period_s=PERIOD_S,
@@ -102,15 +102,9 @@ def test_digital_re_on_the_emulated_rig_matches_its_predicted_closed_loop(spawn,
     st = field_arrays(bag, "state", ["sample_index", "header.stamp", "current_measured"])
     cm = field_arrays(bag, "command", ["state_index", "value"])
     ex = field_arrays(bag, "excitation", ["sample_index", "point_index", "measuring"])
-    rf = field_arrays(bag, "reference", ["sample_index"])
-    # the reference each command was computed with: the analyzer and the controller both answer State k,
-    # so (not in reference lockstep) the controller uses the latest reference it has, one published for
-    # an earlier State; its lag in samples, from the recorder's receive order (the recorder as the proxy)
-    order = np.argsort(rf["log_time_ns"], kind="stable")
-    rf = {k: v[order] for k, v in rf.items()}
-    j = np.searchsorted(rf["log_time_ns"], cm["log_time_ns"], side="right") - 1
-    lag_of = dict(zip(cm["state_index"].tolist(),
-                      np.where(j >= 0, cm["state_index"] - rf["sample_index"][np.maximum(j, 0)], 0).tolist()))
+    # reference lockstep: the controller answers State k with the analyzer's Reference k (without it, the
+    # controller answers State k before Reference k has arrived, with Reference k-1: a phase lag of
+    # w x one period against the prediction, -4.7/-9.5/-15.4 deg at 20/40/64.6 rad/s at a 4.1 ms period)
     assert not st["current_measured"].any()                 # the rig: the law ran on its observer
     t_of = dict(zip(st["sample_index"].tolist(), ((st["header.stamp"] - offset_ns) * 1e-9).tolist()))
     u_of = dict(zip(cm["state_index"].tolist(), cm["value"].tolist()))
@@ -128,17 +122,15 @@ def test_digital_re_on_the_emulated_rig_matches_its_predicted_closed_loop(spawn,
         u = np.array([u_of[k] for k in ks])
         dt = float(np.mean(np.diff(t)))
         lat = command_latency_s(changes, t, u, t[0], t[-1])
-        lag = int(np.median([lag_of[k] for k in ks]))
         pred = sampled_loop(ChainModel(plant.replace(delay_s=lat), "duty"), law, dt).response([p["w_rad_s"]])[0]
-        pred *= np.exp(-1j * p["w_rad_s"] * lag * dt)            # the reference's lag, lag samples
         meas = 10 ** (p["gain_db"] / 20) * np.exp(1j * math.radians(p["phase_deg"]))
         r = meas / pred
         g, ph = 20 * math.log10(abs(r)), math.degrees(np.angle(r))
         coherent = p["coherence"] >= COHERENCE_MIN
-        rows.append((p["w_rad_s"], meas, dt, lat, coherent, lag))
+        rows.append((p["w_rad_s"], meas, dt, lat, coherent))
         print(f"w {p['w_rad_s']:g} rad/s: measured {p['gain_db']:.2f} dB {p['phase_deg']:.1f} deg (coherence "
               f"{p['coherence']:.4f}, quality {p['quality_db']:.1f} dB); vs predicted (dt {dt * 1e3:.2f} ms, "
-              f"latency {lat * 1e3:.2f} ms, reference lag {lag}): {g:+.2f} dB {ph:+.1f} deg{'' if coherent else ' (coherence low: not compared)'}")
+              f"latency {lat * 1e3:.2f} ms): {g:+.2f} dB {ph:+.1f} deg{'' if coherent else ' (coherence low: not compared)'}")
         if coherent:
             good += 1
             assert abs(g) < 1.0 and abs(ph) < 10.0, (p["w_rad_s"], g, ph)
@@ -146,7 +138,6 @@ def test_digital_re_on_the_emulated_rig_matches_its_predicted_closed_loop(spawn,
     # what the rig's rate allows: the TR magnitude change of the predicted loop at the achieved timing
     dt_all = float(np.mean([x[2] for x in rows]))
     lat_all = float(np.median([x[3] for x in rows]))
-    lag_all = int(np.median([x[5] for x in rows]))
     rig = ChainModel(plant.replace(delay_s=lat_all), "duty")
     loop = sampled_loop(rig, law, dt_all)
     allows = exact_tr_figures(loop.response, W_AR, W_R)
@@ -160,7 +151,7 @@ def test_digital_re_on_the_emulated_rig_matches_its_predicted_closed_loop(spawn,
         w = np.array([x[0] for x in band])
         m = np.array([x[1] for x in band])
         q_m = detrended(w[1:-1], m[1:-1], w[0], w[-1], m[0], m[-1])[0]
-        gp = loop.response(w) * np.exp(-1j * w * lag_all * dt_all)
+        gp = loop.response(w)
         q_p = detrended(w[1:-1], gp[1:-1], w[0], w[-1], gp[0], gp[-1])[0]
         print(f"on this {len(w)}-point band grid: measured TR magnitude change {np.ptp(q_m):.2f} dB, "
               f"predicted {np.ptp(q_p):.2f} dB")

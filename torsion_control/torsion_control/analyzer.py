@@ -70,6 +70,7 @@ from torsion_ros import (
     run,
     stamp_ns,
     stop_requested,
+    wait_acked,
 )
 
 MODES = {"torque": Command.MODE_TORQUE, "voltage": Command.MODE_VOLTAGE, "duty": Command.MODE_DUTY}
@@ -375,6 +376,13 @@ class Analyzer(Node):
             elif self.inj is PLANT_INPUT and self.cmd_pub.get_subscription_count() > 0:
                 self.cmd.state_index, self.cmd.value = 0, 0.0
                 self.cmd_pub.publish(self.cmd)
+
+    def close(self) -> None:
+        """Before the node goes: a recorder that lags gets the tail of the sweep (excitation, command,
+        reference: what this writer still holds dies with the process)."""
+        late = wait_acked((self.exc_pub, self.cmd_pub, self.ref_pub, self.point_pub, self.result_pub), 5.0)
+        if late:
+            self.get_logger().warning(f"not acknowledged by every subscriber within 5 s: {late}")
 
     def on_fatal(self, err) -> None:
         if self.inj.uses_command:

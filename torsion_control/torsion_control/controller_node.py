@@ -25,11 +25,13 @@ from torsion_ros import (
     COMMAND_TOPIC,
     CONTROL_QOS,
     LATCHED_QOS,
+    RECORDED_QOS,
     REFERENCE_TOPIC,
     STATE_TOPIC,
     ParamSchema,
     measurement,
     run,
+    wait_acked,
 )
 
 STATUS_TOPIC = "controller_status"
@@ -48,12 +50,16 @@ class ControllerNode(Node):
         self.cmd = Command(mode=MODE[self.sup.mode])
         self.status = ControllerStatus(law=law)
         self.every = max(1, int(self.p["status_every"]))
-        self.cmd_pub = self.create_publisher(Command, COMMAND_TOPIC, CONTROL_QOS)
+        self.cmd_pub = self.create_publisher(Command, COMMAND_TOPIC, RECORDED_QOS)
         self.status_pub = self.create_publisher(ControllerStatus, STATUS_TOPIC, LATCHED_QOS)
         self.pending_stamp = None
         self.last_stamp = None
-        self.hot_subscriptions = [self.create_subscription(State, STATE_TOPIC, self.on_state, CONTROL_QOS),
-                                  self.create_subscription(Reference, REFERENCE_TOPIC, self.on_reference, CONTROL_QOS)]
+        # Reference first: in one process the hot loop drains the subscriptions in this order, and the
+        # analyzer (before this node) has just published Reference k for State k; taken after State k,
+        # State k would be answered with Reference k-1, one sample late (on the rig, without
+        # reference_lockstep: a phase lag of w x one loop period against the designed closed loop)
+        self.hot_subscriptions = [self.create_subscription(Reference, REFERENCE_TOPIC, self.on_reference, CONTROL_QOS),
+                                  self.create_subscription(State, STATE_TOPIC, self.on_state, CONTROL_QOS)]
         self.add_on_set_parameters_callback(self.on_set_parameters)
         self.publish_status()
         self.get_logger().info(f"{law} law, {self.sup.mode} command, {self.sup.state_name}, "
@@ -102,6 +108,9 @@ class ControllerNode(Node):
                 self.get_logger().info(f"{'enabled' if prm.value else 'disabled'}: {self.sup.state_name}")
                 self.publish_status()
         return SetParametersResult(successful=True)
+
+    def close(self) -> None:
+        wait_acked((self.cmd_pub,), 2.0)        # a recorder that lags gets the last commands
 
     def on_fatal(self, err: Exception) -> None:
         """Escaped exception: zero command for the last sample, FAULT status with the reason."""

@@ -14,12 +14,11 @@ from __future__ import annotations
 
 import time
 
-from rclpy.duration import Duration
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 
 from torsion.bag import BagError, Player
-from torsion_ros import CLOCK_QOS, ParamSchema, message_class, rclpy_qos, run, stop_requested, time_msg
+from torsion_ros import CLOCK_QOS, ParamSchema, message_class, rclpy_qos, run, stop_requested, time_msg, wait_acked
 
 SCHEMA = ParamSchema({
     "bag": ("", "bag folder or lone .mcap to play"),
@@ -101,9 +100,7 @@ class PlayerNode(Node):
                 n += 1
         wall = time.monotonic() - t0
         # reliable subscribers get what is still in flight before this process ends
-        ack = Duration(seconds=self.p["ack_timeout_s"])
-        unacked = [] if stop_requested() else [
-            name for name, pub in self.pubs.items() if not pub.wait_for_all_acked(ack)]
+        unacked = [] if stop_requested() else wait_acked(self.pubs.values(), self.p["ack_timeout_s"])
         if unacked:
             self.get_logger().warn(f"not acknowledged by every subscriber within {self.p['ack_timeout_s']:g} s: {unacked}")
         print(f"played_messages={n} wall_s={wall:.3f}", flush=True)

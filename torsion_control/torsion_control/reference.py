@@ -16,7 +16,7 @@ from rclpy.node import Node
 from torsion.errors import TorsionError
 from torsion.laws.trajectory import Trajectory
 from torsion_msgs.msg import Reference, State
-from torsion_ros import CONTROL_QOS, REFERENCE_TOPIC, STATE_TOPIC, ParamSchema, run, stamp_ns
+from torsion_ros import CONTROL_QOS, RECORDED_QOS, REFERENCE_TOPIC, STATE_TOPIC, ParamSchema, run, stamp_ns
 
 SCHEMA = ParamSchema({
     "kind": ("step", "step | sine"),
@@ -39,7 +39,7 @@ class ReferenceNode(Node):
         except TorsionError as err:
             raise ValueError(f"reference: {err}") from err
         self.msg = Reference()
-        self.pub = self.create_publisher(Reference, REFERENCE_TOPIC, CONTROL_QOS)
+        self.pub = self.create_publisher(Reference, REFERENCE_TOPIC, RECORDED_QOS)
         if p["lockstep"]:
             self.hot_subscriptions = [self.create_subscription(State, STATE_TOPIC, self.on_state, CONTROL_QOS)]
             self.last_wall = None

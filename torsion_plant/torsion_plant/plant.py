@@ -28,6 +28,7 @@ from torsion_ros import (
     COMMAND_TOPIC,
     CONTROL_QOS,
     JOINT_STATES_TOPIC,
+    RECORDED_QOS,
     STATE_TOPIC,
     Every,
     ParamSchema,
@@ -35,6 +36,7 @@ from torsion_ros import (
     joint_names,
     run,
     set_stamp,
+    wait_acked,
 )
 
 SCHEMA = ParamSchema({
@@ -80,7 +82,7 @@ class PlantNode(Node):
         self.k_end = math.inf if p["duration_s"] <= 0 else int(round(p["duration_s"] / self.sim.T))
         self.names = joint_names(model.params.m)
         self.units = model.params.units
-        self.state_pub = self.create_publisher(State, STATE_TOPIC, CONTROL_QOS)
+        self.state_pub = self.create_publisher(State, STATE_TOPIC, RECORDED_QOS)
         self.js_pub = self.create_publisher(JointState, JOINT_STATES_TOPIC, 10) if p["joint_states_every"] > 0 else None
         self.clock_pub = self.create_publisher(Clock, "/clock", CLOCK_QOS) if p["publish_clock"] else None
         # /clock and JointState are written only while someone reads them (each write sits on the
@@ -228,13 +230,9 @@ class PlantNode(Node):
 
     def close(self) -> None:
         """Before the node goes: let every subscriber (a recorder) acknowledge what was sent."""
-        from rclpy.duration import Duration
-        for pub in (self.state_pub, self.js_pub, self.clock_pub):
-            if pub is not None:
-                try:
-                    pub.wait_for_all_acked(Duration(seconds=2.0))
-                except Exception:  # noqa: BLE001 - context already shut down (SIGINT): nothing to wait for
-                    pass
+        late = wait_acked((self.state_pub, self.js_pub, self.clock_pub), 5.0)
+        if late:
+            self.get_logger().warning(f"not acknowledged by every subscriber within 5 s: {late}")
 
 
 def main(args=None) -> int:

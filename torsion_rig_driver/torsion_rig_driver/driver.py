@@ -32,11 +32,13 @@ from torsion_ros import (
     COMMAND_TOPIC,
     CONTROL_QOS,
     JOINT_STATES_TOPIC,
+    RECORDED_QOS,
     STATE_TOPIC,
     ParamSchema,
     joint_names,
     run,
     time_msg,
+    wait_acked,
 )
 
 _DOC = {
@@ -72,7 +74,7 @@ class RigDriverNode(Node):
             cfg.validate()
         except RigConfigError as err:
             raise ValueError(str(err)) from err
-        self.state_pub = self.create_publisher(State, STATE_TOPIC, CONTROL_QOS)
+        self.state_pub = self.create_publisher(State, STATE_TOPIC, RECORDED_QOS)
         self.js_pub = self.create_publisher(JointState, JOINT_STATES_TOPIC, 10)
         self.diag_pub = self.create_publisher(DiagnosticArray, "diagnostics", 10)
         self.create_subscription(Command, COMMAND_TOPIC, self.on_command, CONTROL_QOS)
@@ -136,6 +138,7 @@ class RigDriverNode(Node):
 
     def close(self) -> None:
         self.driver.stop()
+        wait_acked((self.state_pub,), 2.0)      # a recorder that lags gets the last States
 
 
 def main(args=None) -> int:

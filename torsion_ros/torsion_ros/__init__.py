@@ -19,10 +19,11 @@ from torsion_ros.qos import (
     REFERENCE_TOPIC,
     STATE_TOPIC,
     rclpy_qos,
+    wait_acked,
 )
 from torsion_ros.runner import run, run_nodes, stop_requested
 
 __all__ = ["CLOCK_QOS", "COMMAND_TOPIC", "CONTROL_QOS", "Every", "Hot", "HotLoop", "JOINT_STATES_TOPIC",
            "LATCHED_QOS", "ParamSchema", "RECORDED_QOS", "REFERENCE_TOPIC", "STATE_TOPIC", "fill_state", "finite",
            "joint_names", "measurement", "message_class", "rclpy_qos", "run", "run_nodes", "set_stamp", "spin_hot",
-           "stamp_ns", "stop_requested", "time_msg"]
+           "stamp_ns", "stop_requested", "time_msg", "wait_acked"]

@@ -9,6 +9,8 @@ Topics (relative names, so a namespace or remapping moves a whole bench):
 """
 from __future__ import annotations
 
+import time
+from collections.abc import Iterable
 from typing import Any
 
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
@@ -18,8 +20,8 @@ JOINT_STATES_TOPIC = "joint_states"
 COMMAND_TOPIC = "command"
 REFERENCE_TOPIC = "reference"
 
-#: Lockstep traffic must not drop a sample: reliable, keep-last with room for a
-#: recorder (not in the loop) that falls behind for a moment to get resends.
+#: Lockstep traffic must not drop a sample: reliable, keep-last (the readers' profile, and the
+#: writers' of signals nobody records).
 CONTROL_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000,
                          reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
 #: Status/progress/results: reliable, a late joiner gets the last one.
@@ -27,8 +29,9 @@ LATCHED_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
                          reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
 #: /clock: reliable with room, so a recorder that falls behind briefly gets every tick resent.
 CLOCK_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000, reliability=ReliabilityPolicy.RELIABLE)
-#: Per-sample signals a recorder must get whole (excitation, the analyzer's command/reference):
-#: a deep writer history, so a reader that falls behind for a while is still served by resends.
+#: Writers of the per-sample signals a recorder must get whole (state, command, reference,
+#: excitation): a deep writer history (20 s at 1 kHz), so a recorder that falls behind for a while
+#: (a lockstep run is not paced by it; at load 9 one lagged 1.4 s) is still served by resends.
 RECORDED_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=20000, reliability=ReliabilityPolicy.RELIABLE,
                           durability=DurabilityPolicy.VOLATILE)
 
@@ -48,3 +51,21 @@ def rclpy_qos(profile: Any, *, depth: int | None = None, keep_all: bool = False)
                       depth=int(depth if depth is not None else d) or 1,
                       reliability=ReliabilityPolicy.RELIABLE if reliable else ReliabilityPolicy.BEST_EFFORT,
                       durability=DurabilityPolicy.TRANSIENT_LOCAL if transient else DurabilityPolicy.VOLATILE)
+
+
+def wait_acked(publishers: Iterable[Any], timeout_s: float) -> list[str]:
+    """Before a node goes: wait (``timeout_s`` in all) until every reliable subscriber of each
+    publisher has acknowledged everything sent, so a recorder that lags gets the tail of the run
+    (what a writer still holds dies with its process). Returns the topics not acknowledged in time."""
+    from rclpy.duration import Duration
+    end = time.monotonic() + timeout_s
+    late = []
+    for pub in publishers:
+        if pub is None:
+            continue
+        try:
+            if not pub.wait_for_all_acked(Duration(seconds=max(0.0, end - time.monotonic()))):
+                late.append(pub.topic_name)
+        except Exception:  # noqa: BLE001 - the context is already shut down: nothing left to wait for
+            pass
+    return late
