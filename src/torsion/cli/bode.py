@@ -190,6 +190,28 @@ def missing_figures(res: dict[str, Any], min_prominence_db: float = 3.0) -> dict
     return out
 
 
+#: a point whose per-period estimates agree this well is a measurement of the loop, not of the noise
+COHERENT = 0.99
+
+
+def error_text(pts: list[dict[str, Any]]) -> str:
+    """Measured minus predicted: the largest gain and phase errors and where, and (when some points are
+    not coherent: a loaded host, a point at a deep dip) the same over the coherent points only."""
+    def worst(sel: list[dict[str, Any]]) -> str:
+        g = max(sel, key=lambda p: abs(p["gain_error_db"]))
+        ph = max(sel, key=lambda p: abs(p["phase_error_deg"]))
+        return (f"max |gain error| {abs(g['gain_error_db']):.3f} dB (at {g['w_rad_s']:.4g} rad/s), "
+                f"max |phase error| {abs(ph['phase_error_deg']):.2f} deg (at {ph['w_rad_s']:.4g} rad/s)")
+    coherent = [p for p in pts if (p.get("coherence") is not None and p["coherence"] >= COHERENT)]
+    text = worst(pts)
+    if not any(p.get("coherence") is not None for p in pts) or len(coherent) == len(pts):
+        return text
+    if not coherent:
+        return text + f"; no point has coherence >= {COHERENT:g}"
+    return (text + f"\n  at the {len(coherent)} of {len(pts)} points with coherence >= {COHERENT:g}: "
+            + worst(coherent))
+
+
 def headline(res: dict[str, Any]) -> str:
     """The summary line: figures where they exist, and why each missing one is missing; for a closed
     loop its gain and phase ranges and how far they are from the predicted closed loop."""
@@ -203,10 +225,7 @@ def headline(res: dict[str, Any]) -> str:
                 f"phase {ph.min():.2f} .. {ph.max():.2f} deg")
         m = res.get("model") or {}
         if "gain_error_db" in res["points"][0]:
-            ge = max(abs(p["gain_error_db"]) for p in res["points"])
-            pe = max(abs(p["phase_error_deg"]) for p in res["points"])
-            text += f"\n  against the predicted closed loop ({m.get('prediction')}): max |gain error| {ge:.3f} dB, " \
-                    f"max |phase error| {pe:.2f} deg"
+            text += f"\n  against the predicted closed loop ({m.get('prediction')}): " + error_text(res["points"])
         elif res.get("model_note"):
             text += f"\n  {res['model_note']}"
         if res.get("unfinished"):

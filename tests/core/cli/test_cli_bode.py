@@ -60,3 +60,21 @@ def test_good_run_still_works(bag, tmp_path):
     r = torsion("bode", bag, "--model", "lofaro2008", "--out", tmp_path / "out")
     assert r.returncode == 0, r.stderr
     assert r.stdout.startswith("3 points;") and (tmp_path / "out" / "bode.png").is_file()
+
+
+def test_closed_loop_errors_are_located_and_given_over_the_coherent_points():
+    """The headline's measured-vs-predicted line names where the largest errors are and, when some
+    points are not coherent (a loaded host, a deep dip), gives the errors of the coherent ones too."""
+    from torsion.cli.bode import error_text
+    pts = [{"w_rad_s": 10.0, "gain_error_db": 0.1, "phase_error_deg": -1.5, "coherence": 0.9999},
+           {"w_rad_s": 50.0, "gain_error_db": -0.3, "phase_error_deg": 0.5, "coherence": 0.995},
+           {"w_rad_s": 189.0, "gain_error_db": 8.8, "phase_error_deg": 74.1, "coherence": 0.71}]
+    text = error_text(pts)
+    assert text.splitlines()[0] == ("max |gain error| 8.800 dB (at 189 rad/s), "
+                                    "max |phase error| 74.10 deg (at 189 rad/s)")
+    assert text.splitlines()[1].strip() == ("at the 2 of 3 points with coherence >= 0.99: max |gain error| "
+                                            "0.300 dB (at 50 rad/s), max |phase error| 1.50 deg (at 10 rad/s)")
+    assert "\n" not in error_text(pts[:2])                          # all coherent: one line
+    assert "no point has coherence" in error_text(pts[2:])
+    no_coh = [{k: v for k, v in p.items() if k != "coherence"} for p in pts]
+    assert "\n" not in error_text(no_coh)                           # a run without coherence: one line
