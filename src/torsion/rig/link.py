@@ -30,6 +30,7 @@ class LinkCounters:
     garbage_bytes: int = 0     # stray bytes found before a request or skipped by the decoder
     requests: int = 0
     replies: int = 0
+    late_replies: int = 0      # whole replies that came after their request had timed out (dropped)
 
 
 class SerialPort:

@@ -217,7 +217,10 @@ def test_random_dropped_bytes_garbage_and_stalls_are_counted_and_bounded(tmp_pat
                          folder=tmp_path) as emu:
         cfg = DriverConfig(motor_port=emu.info["motor_encoder"], load_port=emu.info["load_encoder"],
                            drive_port=emu.info["drive"], encoder_baud=38400, drive_baud=115200,
-                           command_timeout_s=0.5, lost_after_timeouts=50)
+                           command_timeout_s=0.5, lost_after_timeouts=50, rt_priority=5)
+        # rt_priority as on a control PC (and in the node tests): what is counted here is the driver's
+        # fault handling, not how much CPU a normal-priority thread gets on a loaded machine (at load
+        # 11.6 one got 181 cycles in 3 s, 151 samples)
         samples = []
         drv = RigDriver(cfg, samples.append)
         drv.start()
@@ -233,6 +236,8 @@ def test_random_dropped_bytes_garbage_and_stalls_are_counted_and_bounded(tmp_pat
     # every dropped byte costs a reply timeout (21 ms): the loop slows down but keeps going
     assert drv.counters.missed_cycles > 0 and drv.counters.implausible_reads > 0 and len(samples) > 200
     assert any(h["level"] == 1 for h in health if h["name"] != "rig/loop")   # WARN: counted faults
+    # the stalled replies came late and were dropped as late, not taken for the next request's
+    assert sum(c.late_replies for c in enc) > 0
     # What was published is consistent. Per step, each shaft moved no more than the plausibility
     # bound allows (max_speed over 2 x interval + 2 ms). A corrupt count inside that bound is not
     # detectable (the AD4 reply has no redundancy; README, known gaps), so the check on the run is
@@ -242,12 +247,49 @@ def test_random_dropped_bytes_garbage_and_stalls_are_counted_and_bounded(tmp_pat
     steady = t > t[0] + 0.5
     ts, ps = t[steady], pos[steady]
     dts = np.diff(ts)
-    # The driver bounds each shaft by its own latch-time interval, the published t is the mean of the two
-    # shafts' latch times: after a stalled reply the two differ, and one corrupt count that the driver's
-    # (wider) per-shaft bound let through can exceed this bound at one step (seen once in ~10 full runs).
-    # Allow that one step, as the mean-speed check below allows one such count; never more.
+    # A reply that comes after its request timed out (the 30 ms stalls) is told apart from the next
+    # request's and dropped (counted as late); before that was so, such a count was published with the
+    # next request's time, up to ~8 rad off at this speed (twice in one run). What is left: a garbage-
+    # shifted count that falls inside the speed bound is not detectable (see above); allow one such
+    # step, as the mean-speed check below allows one such count; never more.
     over = np.abs(np.diff(ps, axis=0)) > cfg.max_speed_rad_s * (2 * dts[:, None] + 2e-3) + 1e-3
     assert np.count_nonzero(over.any(axis=1)) <= 1, np.flatnonzero(over.any(axis=1))
     w_ss = 0.5 * 24.0 / 0.042685
     slack = cfg.max_speed_rad_s * (2 * np.median(dts) + 2e-3) / (w_ss * (ts[-1] - ts[0]))
     assert (ps[-1, 0] - ps[0, 0]) / (ts[-1] - ts[0]) == pytest.approx(w_ss, rel=0.01 + slack)
+
+
+def test_a_reply_later_than_its_timeout_is_not_taken_for_the_next_requests(tmp_path):
+    """The motor-side AD4-B stalls 60 ms (reply timeout 21 ms) eight times at constant speed: its late
+    replies arrive after the driver has asked again, ahead of the new request's reply. They are counted
+    as late and dropped; no published position is off. (Before, a late count was published with the
+    next request's time: the twist jumped by 7-15 rad, 24 samples in such a run.)"""
+    with EmulatorProcess("--encoder-baud", "38400", "--drive-baud", "115200", folder=tmp_path) as emu:
+        cfg = DriverConfig(motor_port=emu.info["motor_encoder"], load_port=emu.info["load_encoder"],
+                           drive_port=emu.info["drive"], encoder_baud=38400, drive_baud=115200,
+                           command_timeout_s=0.5, rt_priority=5)
+        samples = []
+        drv = RigDriver(cfg, samples.append)
+        drv.start()
+        t0 = time.monotonic()
+        stalls: list[float] = []
+        while time.monotonic() - t0 < 4.0:
+            if samples:
+                drv.command(2, 0.5, samples[-1].index)
+            if time.monotonic() - t0 > 1.5 and len(stalls) < 8 and time.monotonic() - (stalls or [0.0])[-1] > 0.25:
+                emu.fault(fault="stall", port="motor_encoder", for_s=0.06)
+                stalls.append(time.monotonic())
+            time.sleep(0.01)
+        drv.stop()
+    c = drv.ports["motor_encoder"].counters
+    assert len(stalls) == 8 and c.timeouts >= 8 and c.late_replies >= 8, c
+    t = np.array([s.t_s for s in samples])
+    pos = np.array([s.position_rad for s in samples])
+    steady = t > t0 + 1.2
+    assert np.count_nonzero(steady & (t > stalls[-1])) > 50, "the loop goes on after the stalls"
+    # At 0.5 duty the actuator turns at ~281 rad/s and the coupler's twist is steady. Both encoders
+    # are asked at the same instant, up to the host's scheduling between the two writes (a few ms
+    # here; 14 ms would be 4 rad); a stale count would be 7-15 rad off.
+    twist = pos[steady, 0] - pos[steady, 1]
+    dev = np.abs(twist - np.median(twist))
+    assert dev.max() < 4.0, (dev.max(), np.round(t[steady][dev > 4.0] - t0, 3), np.round(np.array(stalls) - t0, 3))
