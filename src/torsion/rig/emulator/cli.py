@@ -87,6 +87,11 @@ def config_from_args(a: argparse.Namespace) -> EmulatorConfig:
 
 def main(argv: list[str] | None = None) -> int:
     a = build_parser().parse_args(argv)
+    # Real-time first: sched_setscheduler(0, ...) sets the calling thread only, and a thread inherits
+    # the policy of the thread that creates it. The trace writer is created with the emulator; at
+    # normal priority it shares the GIL and the trace lock with the real-time device loop, which then
+    # has to wait whenever the writer is preempted holding either (a priority inversion).
+    sched = _set_realtime(a.rt_priority)
     try:
         emu = RigEmulator(config_from_args(a), Path(a.dir) if a.dir else None, Path(a.trace) if a.trace else None)
     except (RigConfigError, ParameterError) as err:
@@ -94,7 +99,6 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     signal.signal(signal.SIGINT, emu.stop)
     signal.signal(signal.SIGTERM, emu.stop)
-    sched = _set_realtime(a.rt_priority)
     info = emu.paths()
     pole = cast(Motor, emu.plant.model.params.motor).drive_pole_rad_s  # drive_params() requires a motor
     print(f"rig emulator ready: params {a.params}, drive pole {pole if pole else 'none'} rad/s, "
