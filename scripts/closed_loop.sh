@@ -62,6 +62,8 @@ mkdir -p "$LOG_DIR"
 rm -rf "$LOG_DIR/bag"
 LIB="$ROOT/install"
 LOCK=true; [ "$MODE" = lockstep ] || LOCK=false
+# the plant starts once its State readers are matched: recorder, controller and (lockstep) reference
+READERS=3; [ "$MODE" = lockstep ] || READERS=2
 # one section per node: the controller file's parameters as the controller's own section (whatever
 # that file's section is called: a /** section would reach every node of the container), then
 # params.yaml with this run's settings for every node (read after it)
@@ -70,7 +72,7 @@ python -c "import sys, yaml; from torsion.laws import read_node_yaml; print(yaml
 cat > "$LOG_DIR/params.yaml" <<YAML
 plant:
   ros__parameters: {params: "$PARAMS", input: $INPUT, mode: $MODE, control_period_s: $PERIOD, duration_s: $DURATION,
-                    wait_for_subscribers: 3}
+                    wait_for_subscribers: $READERS}
 ${LAW}_controller:
   ros__parameters:
     reference_lockstep: $LOCK
@@ -104,12 +106,9 @@ else
   setsid "$LIB/torsion_control/lib/torsion_control/${LAW}_controller" --ros-args "${ARGS[@]}" \
     >"$LOG_DIR/controller.log" 2>&1 & pids+=($!)
   setsid "$LIB/torsion_control/lib/torsion_control/reference" --ros-args "${ARGS[@]}" >"$LOG_DIR/reference.log" 2>&1 & pids+=($!)
-  # the plant once the others are up (a realtime plant does not wait for its readers)
-  for _ in $(seq 300); do
-    grep -q "recording /state" "$LOG_DIR/recorder.log" && grep -q "reference_lockstep" "$LOG_DIR/controller.log" \
-      && grep -q "\[reference\]" "$LOG_DIR/reference.log" && break
-    sleep 0.1
-  done
+  # the plant (lockstep and realtime) starts once the others' State readers have matched it; a
+  # free-running reference reads no State, so the plant is started once it is up
+  for _ in $(seq 300); do grep -q "\[reference\]" "$LOG_DIR/reference.log" && break; sleep 0.1; done
   "$LIB/torsion_plant/lib/torsion_plant/plant" --ros-args "${ARGS[@]}" >"$LOG_DIR/plant.log" 2>&1
   rc=$?
   cleanup

@@ -50,7 +50,8 @@ def _kinds(tmp: Path, tag: str) -> dict[str, tuple[str, str, list[str], str]]:
         "plant_idle": ("torsion_plant", "plant", ns("idle"), "plant lofaro2008"),
         "plant_running": ("torsion_plant", "plant", ns("run") + ["-p", "joint_states_every:=1"], "plant lofaro2008"),
         "trivial_controller": ("torsion_plant", "trivial_controller", ns("run") + ["-p", "kp:=1.0"], ""),
-        "plant_realtime": ("torsion_plant", "plant", ns("rt") + ["-p", "mode:=realtime"], "plant lofaro2008"),
+        "plant_realtime": ("torsion_plant", "plant", ns("rt") + ["-p", "mode:=realtime", "-p", "wait_for_subscribers:=0"],
+                           "plant lofaro2008"),   # ticking with no reader
         "p_controller": ("torsion_control", "p_controller", ns("ctl") + ["--params-file", str(CONFIG / "p.yaml")],
                          "p law"),
         "reference": ("torsion_control", "reference", ns("ctl") + ["-p", "lockstep:=false"], "free-running"),

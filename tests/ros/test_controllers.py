@@ -294,16 +294,15 @@ def test_unknown_parameter_is_rejected(spawn):
 
 @pytest.mark.parametrize("separate", [False, True], ids=["composed", "separate"])
 def test_script_realtime(tmp_path, separate):
-    """scripts/closed_loop.sh: plant free-running at 1 kHz (wall clock), P + notch, sine reference, 1 s
-    composed; one container process (default) or each node its own (--separate); it says what the
-    loop did. A realtime plant does not wait for its readers, and separate processes take time to
-    discover it (once > 1.04 s on a quiet machine: the recorder matched /state after the 1 s run had
-    ended, "no State recorded"), so the separate run lasts 3 s."""
+    """scripts/closed_loop.sh: plant free-running at 1 kHz (wall clock), P + notch, sine reference, 1 s;
+    one container process (default) or each node its own (--separate); it says what the loop did. The
+    realtime plant starts its clock once its State readers (recorder, controller) have matched, so a
+    separately started recorder has the whole run (before, on a quiet machine: "no State recorded")."""
     r = subprocess.run(["bash", str(ROOT / "scripts" / "closed_loop.sh"), "notch", "--mode", "realtime", "--ref", "sine",
-                        "--duration", "3" if separate else "1", *(["--separate"] if separate else [])], capture_output=True, text=True,
+                        "--duration", "1", *(["--separate"] if separate else [])], capture_output=True, text=True,
                        timeout=180, env={**os.environ, "LOG_DIR": str(tmp_path)})
     assert r.returncode == 0, r.stdout + r.stderr
-    assert f"duration reached: {3000 if separate else 1000} samples" in r.stdout
+    assert "duration reached: 1000 samples" in r.stdout
     result = [ln for ln in r.stdout.splitlines() if ln.startswith("result: ")]
     assert len(result) == 1 and "faults: none" in result[0] and "settled error" in result[0], r.stdout
     logs = (tmp_path / "controller.log") if separate else (tmp_path / "container.log")

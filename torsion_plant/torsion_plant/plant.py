@@ -51,8 +51,9 @@ SCHEMA = ParamSchema({
                                "visualization tools and costs the lockstep loop a DDS write on its critical path"),
     "duration_s": (0.0, "stop (exit 0) after this much simulated time, s (0 = run forever)"),
     "publish_clock": (True, "publish /clock (simulated time) for use_sim_time nodes"),
-    "wait_for_subscribers": (1, "lockstep: start (publish State 0) once `state` has this many subscribers, "
-                                "e.g. 2 for controller + recorder, so a recorder misses nothing"),
+    "wait_for_subscribers": (1, "start once `state` has this many subscribers (matched readers), e.g. 2 for "
+                                "controller + recorder, so a recorder misses nothing: lockstep publishes State 0 "
+                                "(and waits for a command publisher too), realtime starts its clock (0: at once)"),
     "rt_priority": (0, "realtime: SCHED_FIFO priority of the loop thread (0 = normal scheduling); when refused "
                        "the plant says so and runs at normal priority"),
 })
@@ -97,7 +98,10 @@ class PlantNode(Node):
         self.clock = Clock()
         self.js = JointState(name=self.names, effort=[0.0] * self.m)
         self.last_valid_wall = self.wall_start = time.monotonic()
-        self.started = p["mode"] == "realtime"
+        # realtime: the clock starts once `state` has its readers (a free-running plant does not wait
+        # for answers, so a reader matched late would miss the run's start; a real drive's recorder
+        # is started first for the same reason)
+        self.started = p["mode"] == "realtime" and p["wait_for_subscribers"] <= 0
         self.paused_said = False
         self.held = 0.0
         if p["mode"] == "lockstep":
@@ -218,6 +222,14 @@ class PlantNode(Node):
     def tick_realtime(self) -> None:
         if self.done:
             return
+        if not self.started:
+            n = self.state_pub.get_subscription_count()
+            if n < self.p["wait_for_subscribers"]:
+                return
+            self.started = True
+            self.last_valid_wall = self.wall_start = time.monotonic()
+            self.look_for_readers()
+            self.get_logger().info(f"realtime clock started: {n} state reader(s) matched")
         if self.sim.k < self.tick_wall.size:
             self.tick_wall[self.sim.k] = time.monotonic()
         if time.monotonic() - self.last_valid_wall > self.p["command_timeout_s"] and self.held != 0.0:
