@@ -33,6 +33,8 @@ class Driver:
         self.node = rclpy.create_node("test_driver", context=ctx)
         self.pub = self.node.create_publisher(Command, "command", CONTROL_QOS)
         self.states: list = []
+        self.written_s: list[float] = []     # each State's DDS source timestamp: when the plant wrote it, s
+        self.answered_s = math.nan           # system time just before the last command's write, s
         self.command_for, self.mode, self.Command = command_for, mode, Command
         self.answer = True
         self.node.create_subscription(State, "state", self.on_state, CONTROL_QOS)
@@ -42,10 +44,12 @@ class Driver:
         self.ex = SingleThreadedExecutor(context=ctx)
         self.ex.add_node(self.node)
 
-    def on_state(self, s):
+    def on_state(self, s, info):
         self.states.append(s)
+        self.written_s.append(info["source_timestamp"] * 1e-9)
         if self.answer:
             mode, value, index = self.command_for(s)
+            self.answered_s = time.time()    # before the write: the plant cannot have it earlier
             self.pub.publish(self.Command(state_index=index, mode=mode, value=value))
 
     def spin_until(self, pred, timeout):
@@ -159,24 +163,43 @@ def test_bad_parameter_set_is_a_clear_error(spawn):
 
 
 def test_realtime_holds_last_command_then_goes_safe(spawn, ros_context):
-    """Free-running: wall-clock ticks with the last command held; silence -> zero torque, logged."""
-    proc = spawn("torsion_plant", "plant", ros_args=["-p", "mode:=realtime", "-p", "control_period_s:=0.002",
-                                                     "-p", "command_timeout_s:=0.3"])
+    """Free-running: wall-clock ticks with the last command held; silence -> zero torque once
+    command_timeout_s has passed, logged.
+
+    Timed on the plant's own clock: each State's DDS source timestamp (when the plant wrote it), not
+    when this process took it. A loaded host delays what a Python receiver takes by up to ~0.9 s and
+    drops part of it (6 busy loops, load ~12: 19-104 States/s received, sample_index advancing at
+    245-454/s over the receiver's 2 s, while the plant's stamps said 386-430 ticks/s): the receiver's
+    count failed this test at '199 states/s' twice under load.
+    """
+    T, timeout_s = 0.002, 0.5
+    proc = spawn("torsion_plant", "plant", ros_args=["-p", "mode:=realtime", "-p", f"control_period_s:={T}",
+                                                     "-p", f"command_timeout_s:={timeout_s}"])
     d = Driver(ros_context, lambda s: (0, 0.02, s.sample_index))
     assert d.spin_until(lambda: len(d.states) >= 200, 30), spawn.log(proc)
-    # the plant's own tick count (sample_index) over 2 s of wall time: not the count this test
-    # process happened to receive, which drops whenever the (shared, 2-core) host stalls the
-    # receiver. Bounds: paced by the wall clock (not lockstep-fast: < 1.12 x 500 Hz) and ticking
-    # without a command request (> 0.3 x 500 Hz even on a host at load ~20, where a Python 500 Hz
-    # loop misses periods). Period quality (jitter, missed periods) is `torsion bench realtime`'s job.
-    t0, k0 = time.monotonic(), d.states[-1].sample_index
+    i0 = len(d.states)
     d.spin_until(lambda: False, 2.0)
-    rate = (d.states[-1].sample_index - k0) / (time.monotonic() - t0)
-    assert 150 < rate < 560, f"{rate:.0f} plant ticks/s at a 500 Hz plant"
-    assert all(s.dt_s == 0.002 for s in d.states)
+    k = np.array([s.sample_index for s in d.states[i0:]])
+    t = np.array(d.written_s[i0:])
+    # paced by the wall clock: consecutive ticks T apart (median: a late tick is skipped, not bursted,
+    # and moves only its own two intervals), ticking without command requests, and on average not
+    # faster than 1/T (a lockstep-fast plant would be many times faster)
+    step = np.diff(t)[np.diff(k) == 1]
+    assert step.size > 50 and abs(np.median(step) - T) < 0.1 * T, f"median tick interval {np.median(step) * 1e3:.3f} ms"
+    rate = (k[-1] - k[0]) / (t[-1] - t[0])
+    print(f"[realtime] {rate:.0f} ticks/s, median interval {np.median(step) * 1e3:.3f} ms, {k.size} States taken")
+    assert 300 < rate < 560, f"{rate:.0f} plant ticks/s at a 500 Hz plant ({t[-1] - t[0]:.2f} s of its clock)"
+    assert all(s.dt_s == T for s in d.states)
     assert d.states[-1].torque == pytest.approx(0.02)       # held
     d.answer = False
-    d.spin_until(lambda: False, 1.2)
+    t_stop = time.time()
+    assert d.spin_until(lambda: any(s.torque == 0.0 and w > t_stop for s, w in zip(d.states, d.written_s)), 30), \
+        "the plant never went to zero torque"
     d.close()
-    assert d.states[-1].torque == 0.0, "after command_timeout_s the plant holds zero"
+    w_zero = next(w for s, w in zip(d.states, d.written_s) if s.torque == 0.0 and w > t_stop)
+    # the plant heard the last command no earlier than it was sent: zero no sooner than the timeout after it
+    quiet = w_zero - d.answered_s
+    print(f"[realtime] zero torque {quiet:.3f} s after the last command (timeout {timeout_s} s)")
+    assert timeout_s <= quiet < timeout_s + 0.5, f"zero torque {quiet:.3f} s after the last command"
+    assert all(s.torque == pytest.approx(0.02) for s, w in zip(d.states, d.written_s) if t_stop < w < d.answered_s + timeout_s)
     assert "holding 0 (safe state)" in spawn.log(proc)
