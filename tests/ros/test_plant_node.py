@@ -37,6 +37,8 @@ class Driver:
         self.answered_s = math.nan           # system time just before the last command's write, s
         self.command_for, self.mode, self.Command = command_for, mode, Command
         self.answer = True
+        self.resent = 0
+        self.last_command = None
         self.node.create_subscription(State, "state", self.on_state, CONTROL_QOS)
         from sensor_msgs.msg import JointState
         self.joint_states: list = []
@@ -45,12 +47,20 @@ class Driver:
         self.ex.add_node(self.node)
 
     def on_state(self, s, info):
+        if self.states and s.sample_index == self.states[-1].sample_index and self.answer:
+            # a lockstep plant re-sends the State it waits on when no answer came within its
+            # command_timeout_s (an answer lost at the DDS match, a stalled host): the same
+            # sample, answered again, not a new one
+            self.resent += 1
+            self.pub.publish(self.last_command)
+            return
         self.states.append(s)
         self.written_s.append(info["source_timestamp"] * 1e-9)
         if self.answer:
             mode, value, index = self.command_for(s)
             self.answered_s = time.time()    # before the write: the plant cannot have it earlier
-            self.pub.publish(self.Command(state_index=index, mode=mode, value=value))
+            self.last_command = self.Command(state_index=index, mode=mode, value=value)
+            self.pub.publish(self.last_command)
 
     def spin_until(self, pred, timeout):
         end = time.monotonic() + timeout

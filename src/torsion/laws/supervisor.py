@@ -55,6 +55,7 @@ class Supervisor:
         self.last_command = 0.0
         self.error = 0.0
         self.current_measured: bool | None = None
+        self.last: Decision | None = None
 
     # --- inputs -------------------------------------------------------------
     def enable(self, on: bool) -> bool:
@@ -105,6 +106,13 @@ class Supervisor:
             sensors = getattr(self.law, "sensors", None)
             if sensors is not None:
                 sensors(self.current_measured)
+        last = self.last
+        if last is not None and int(sample_index) == last.sample_index:
+            # The sample just answered, again: a lockstep plant re-sends the State it waits on when the
+            # answer did not reach it (a command written before this writer had matched the plant's
+            # reader, a stall longer than its command_timeout_s). The same answer again; the law is not
+            # stepped twice for one sample (its filter or observer state would run one sample ahead).
+            return dataclasses.replace(last, changed=False, log="")
         args = (int(sample_index), float(dt_s), meas)
         if self.reference_lockstep and self.state == RUNNING and self.ref_index < sample_index:
             self.pending = args
@@ -150,7 +158,8 @@ class Supervisor:
 
     def _out(self, k: int, u: float, sat: bool, changed: bool, log: bool = False) -> Decision:
         self.last_command = u
-        return Decision(k, u, sat, changed, self.reason if (log and changed) else "")
+        self.last = Decision(k, u, sat, changed, self.reason if (log and changed) else "")
+        return self.last
 
     @property
     def state_name(self) -> str:

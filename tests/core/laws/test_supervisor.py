@@ -69,3 +69,23 @@ def test_reference_lockstep_holds_the_state():
 def test_bad_limits_rejected():
     with pytest.raises(TorsionError, match="command_limit"):
         _sup(command_limit=-1.0)
+
+
+def test_a_state_sent_again_gets_the_same_answer_and_the_law_steps_once():
+    """A lockstep plant re-sends the State it waits on when its answer was lost: the notch's filter
+    must not run a sample ahead, so every later command is the one of a run without the repeat."""
+    from torsion.laws import read_node_yaml
+    from torsion_testing import ROOT
+    cfg = read_node_yaml(ROOT / "torsion_control" / "config" / "notch.yaml")
+    once, twice = Supervisor("notch", cfg), Supervisor("notch", cfg)
+    for s in (once, twice):
+        s.on_reference(0, 0.01, 0.0, 0.0)
+    a, b = [], []
+    for k in range(40):
+        pos = 0.001 * math.sin(0.3 * k)
+        a.append(_state(once, k, pos).value)
+        b.append(_state(twice, k, pos).value)
+        if k == 7:
+            again = _state(twice, k, pos)
+            assert again.value == b[-1] and again.sample_index == 7 and not again.changed
+    assert a == b and twice.steps == once.steps == 40
