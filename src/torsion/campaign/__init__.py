@@ -59,7 +59,7 @@ def run(spec: Spec, out: str | Path, *, workers: int | None = None, scheduler: s
     run_no = store.open(spec.digest(), spec.text, plan, resume)
     done = store.done()
     todo = [m for m in todo_all if m.index not in done]
-    progress = Progress(len(todo_all), len(done))
+    progress = Progress(len(todo_all), len(done), laws=[m.law for m in todo])
     where = f"scheduler {scheduler}" if scheduler else f"{workers or 'one per core'} local workers"
     where += ", each member through the nodes (composed runs, bags in DIR/members)" if through_nodes else ""
     print(f"[campaign] {spec.name}: {len(todo_all)} members ({len(done)} finished before, {len(todo)} to run), "
@@ -73,7 +73,7 @@ def run(spec: Spec, out: str | Path, *, workers: int | None = None, scheduler: s
                          tag=f"{spec.digest()}-r{run_no}")
     except KeyboardInterrupt:
         stopped = True
-    n_workers = ex["workers"]
+    n_workers = ex["workers"] or progress.workers        # stopped: the workers it had
     wall = time.time() - t0
     table = store.consolidate()
     store.finish_run(wall_s=wall, members_run=progress.done, workers=n_workers, scheduler=scheduler or "local",

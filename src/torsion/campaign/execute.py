@@ -23,11 +23,22 @@ class ExecutionError(TorsionError, RuntimeError):
 
 class Progress:
     """members done, failed, rate and ETA in wall seconds: a line per member, at most every
-    ``every_s`` (and always the last one)."""
+    ``every_s`` (and always the last one).
 
-    def __init__(self, total: int, already: int, every_s: float = 2.0, stream: TextIO = sys.stderr) -> None:
+    Members of different laws cost very different times (an SMC member at 1e-4 s: minutes; a P
+    member: a fraction of a second), so the ETA is per law: the members left of each law times
+    that law's mean compute time so far, over the workers; while a law has no finished member yet
+    the line says so and counts it at the mean of the others (a lower bound, marked ">=")."""
+
+    def __init__(self, total: int, already: int, every_s: float = 2.0, stream: TextIO = sys.stderr,
+                 laws: Iterable[str] = ()) -> None:
         self.total, self.already, self.every_s, self.stream = total, already, every_s, stream
         self.done = self.failed = 0
+        self.workers = 0                               # set once the cluster is up
+        self.left: dict[str, int] = {}
+        for law in laws:
+            self.left[law] = self.left.get(law, 0) + 1
+        self.spent: dict[str, list[float]] = {}        # law -> [compute s summed, members]
         self.t0 = time.monotonic()
         self._last = -1e9
 
@@ -35,20 +46,36 @@ class Progress:
         dt = time.monotonic() - self.t0
         return self.done / dt if dt > 0 else 0.0
 
-    def eta_s(self) -> float:
-        r = self.rate()
-        left = self.total - self.already - self.done
-        return left / r if r > 0 else float("inf")
+    def eta_s(self) -> tuple[float, list[str]]:
+        """(wall seconds left, the laws not timed yet)."""
+        timed = {law: s / n for law, (s, n) in self.spent.items() if n}
+        if not self.left or not timed:             # no per-law times: the overall rate
+            r = self.rate()
+            left = self.total - self.already - self.done
+            return (left / r if r > 0 else float("inf")), []
+        mean = sum(timed.values()) / len(timed)
+        untimed = sorted(law for law, n in self.left.items() if n and law not in timed)
+        work = sum(n * timed.get(law, mean) for law, n in self.left.items())
+        return work / max(self.workers, 1), untimed
 
     def line(self) -> str:
         n = self.already + self.done
-        eta = self.eta_s()
+        eta, untimed = self.eta_s()
+        when = "n/a" if eta == float("inf") else f"{'>= ' if untimed else ''}{eta:.0f} s"
+        note = f" ({', '.join(untimed)} not timed yet)" if untimed else ""
         return (f"[campaign] {n}/{self.total} members done ({self.failed} failed), "
-                f"{60 * self.rate():.1f} members/min, ETA {'n/a' if eta == float('inf') else f'{eta:.0f} s'}")
+                f"{60 * self.rate():.1f} members/min, ETA {when}{note}")
 
-    def update(self, ok: bool) -> None:
+    def update(self, ok: bool, law: str | None = None, compute_s: float | None = None) -> None:
         self.done += 1
         self.failed += 0 if ok else 1
+        if law is not None:
+            if self.left.get(law):
+                self.left[law] -= 1
+            if compute_s is not None:
+                s = self.spent.setdefault(law, [0.0, 0])
+                s[0] += float(compute_s)
+                s[1] += 1
         now = time.monotonic()
         if now - self._last >= self.every_s or self.already + self.done == self.total:
             self._last = now
@@ -87,6 +114,7 @@ def execute(members: Iterable[Member], run: int, on_row: Callable[[dict[str, Any
     t1 = time.monotonic()
     try:
         n_workers = len(client.scheduler_info().get("workers", {}))
+        progress.workers = n_workers
         futs = [client.submit(run_member, m, run, key=f"torsion-campaign-{tag}-m{m.index}", pure=False,
                               retries=0) for m in members]
         by_key = {f.key: m for f, m in zip(futs, members)}
@@ -98,7 +126,7 @@ def execute(members: Iterable[Member], run: int, on_row: Callable[[dict[str, Any
                 row = failed_row(m, run, f"error: {type(err).__name__}: {' '.join(str(err).split())}")
             fut.release()
             on_row(row)
-            progress.update(bool(row.get("stable")))
+            progress.update(bool(row.get("stable")), m.law, row.get("compute_s"))
         return {"workers": n_workers, "startup_s": t1 - t0, "compute_wall_s": time.monotonic() - t1}
     finally:
         client.close()
