@@ -113,11 +113,18 @@ def test_js_decodes_every_message_the_recorder_wrote(js_reader, spawn, ros_conte
     ex.add_node(node)
     pubs = {"state": node.create_publisher(State, "state", CONTROL_QOS),
             "command": node.create_publisher(Command, "command", CONTROL_QOS),
-            "joint_states": node.create_publisher(JointState, "joint_states", 10),
-            "clock": node.create_publisher(Clock, "/clock", 10)}
+            # deep writer histories: this test is about decoding every message, so none may be overwritten
+            # in a writer's history while the recorder is behind (depth 10 can lose a burst)
+            "joint_states": node.create_publisher(JointState, "joint_states", CONTROL_QOS),
+            "clock": node.create_publisher(Clock, "/clock", CONTROL_QOS)}
     n = 300
     try:
-        ok = wait_for(lambda: all(f"matched /{t}: 1 publisher(s)" in spawn.log(rec) for t in pubs), 30,
+        # both ends of every match: the recorder's readers have matched these writers (its log) and these
+        # writers have matched its readers; a writer that has not yet sends nothing to that reader, and a
+        # volatile reader matched later gets none of it (clean-clone CI, the session's first ROS test:
+        # 0 of 300 States, 128 of 300 Commands recorded)
+        ok = wait_for(lambda: all(f"matched /{t}: 1 publisher(s)" in spawn.log(rec) for t in pubs)
+                      and all(p.get_subscription_count() >= 1 for p in pubs.values()), 30,
                       spin=lambda: ex.spin_once(timeout_sec=0.01))
         assert ok, spawn.log(rec)
         wait_for(lambda: False, 0.5, spin=lambda: ex.spin_once(timeout_sec=0.01))
