@@ -32,5 +32,6 @@ setup(
     maintainer_email="bench@torsion-bench.org",
     description=(HERE / "package.xml").read_text().split("<description>")[1].split("</description>")[0],
     license="Apache-2.0",
-    entry_points={"console_scripts": [f"{m} = {PACKAGE}.{m}:main" for m in EXECUTABLES]},
+    # each executable through {PACKAGE}._main: stop signals handled before its imports (torsion_ros.stop)
+    entry_points={"console_scripts": [f"{m} = {PACKAGE}._main:{m}" for m in EXECUTABLES]},
 )

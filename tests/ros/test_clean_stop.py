@@ -110,3 +110,43 @@ def test_every_node_stops_quietly_with_exit_0(sig, tmp_path):
             if p.poll() is None:
                 os.killpg(p.pid, signal.SIGKILL)
                 p.wait(5)
+
+
+def _catches(pid: int, sig: int) -> bool:
+    """Whether process ``pid`` has a handler installed for ``sig`` (SigCgt of /proc/<pid>/status)."""
+    for line in Path(f"/proc/{pid}/status").read_text().splitlines():
+        if line.startswith("SigCgt:"):
+            return bool(int(line.split()[1], 16) >> (sig - 1) & 1)
+    return False
+
+
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM], ids=["SIGINT", "SIGTERM"])
+@pytest.mark.parametrize("exe", [("torsion_plant", "plant"), ("torsion_ros", "container")], ids=["plant", "container"])
+def test_a_stop_while_the_node_is_still_importing_exits_0(sig, exe, tmp_path):
+    """Signalled during its imports (3-4 s idle, ~10 s loaded: rclpy, numpy, python-control, the core),
+    as a shell's background job (SIGINT ignored at exec): the executable's handler is installed first
+    (torsion_ros.stop.launch), so the stop is kept and the process exits 0 once the imports are done,
+    building no node. Before, SIGINT was lost (still running 20 s later), SIGTERM killed it (exit -15),
+    and a terminal's Ctrl-C was a KeyboardInterrupt traceback."""
+    def pre() -> None:
+        if sig == signal.SIGINT:
+            signal.signal(signal.SIGINT, signal.SIG_IGN)
+    log = tmp_path / "node.log"
+    args = ["trivial_controller", "plant"] if exe[1] == "container" else []
+    p = subprocess.Popen([str(executable(*exe)), *args, "--ros-args", "-r", "__ns:=/early"], stdout=open(log, "w"),
+                         stderr=subprocess.STDOUT, start_new_session=True, preexec_fn=pre)
+    try:
+        assert wait_for(lambda: p.poll() is not None or _catches(p.pid, sig), 30, interval=0.002), log.read_text()
+        # installed before the bulk of the imports: scipy (via the core) is not loaded yet
+        mapped = Path(f"/proc/{p.pid}/maps").read_text()
+        assert "/scipy/" not in mapped, "the stop handler came only after the node's imports"
+        assert p.poll() is None and "plant lofaro2008" not in log.read_text(), log.read_text()   # still importing
+        os.killpg(p.pid, sig)
+        code = p.wait(60)
+    finally:
+        if p.poll() is None:
+            os.killpg(p.pid, signal.SIGKILL)
+            p.wait(5)
+    text = log.read_text()
+    assert code == 0 and "Traceback" not in text and "FATAL" not in text, (code, text)
+    assert "plant lofaro2008" not in text, text            # stopped before any node was built

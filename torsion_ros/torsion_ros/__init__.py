@@ -4,26 +4,34 @@
 - ``torsion_ros.params``: ``ParamSchema`` (declared parameters, one-line errors)
 - ``torsion_ros.msgs``: message lookup, stamps, joint names, State <-> Measurement
 - ``torsion_ros.loop``: the hot loop (``HotLoop``, ``Hot``, ``Every``, ``spin_hot``)
-- ``torsion_ros.runner``: ``run`` (the standard main), ``run_nodes``, ``stop_requested``
-"""
-from torsion_ros.loop import Every, Hot, HotLoop, spin_hot
-from torsion_ros.msgs import fill_state, finite, joint_names, measurement, message_class, set_stamp, stamp_ns, time_msg
-from torsion_ros.params import ParamSchema
-from torsion_ros.qos import (
-    CLOCK_QOS,
-    COMMAND_TOPIC,
-    CONTROL_QOS,
-    JOINT_STATES_TOPIC,
-    LATCHED_QOS,
-    RECORDED_QOS,
-    REFERENCE_TOPIC,
-    STATE_TOPIC,
-    rclpy_qos,
-    wait_acked,
-)
-from torsion_ros.runner import run, run_nodes, stop_requested
+- ``torsion_ros.runner``: ``run`` (the standard main), ``run_nodes``
+- ``torsion_ros.stop``: SIGINT/SIGTERM from an executable's first instant, ``stop_requested``
 
-__all__ = ["CLOCK_QOS", "COMMAND_TOPIC", "CONTROL_QOS", "Every", "Hot", "HotLoop", "JOINT_STATES_TOPIC",
-           "LATCHED_QOS", "ParamSchema", "RECORDED_QOS", "REFERENCE_TOPIC", "STATE_TOPIC", "fill_state", "finite",
-           "joint_names", "measurement", "message_class", "rclpy_qos", "run", "run_nodes", "set_stamp", "spin_hot",
-           "stamp_ns", "stop_requested", "time_msg", "wait_acked"]
+The names below are loaded when first used (``from torsion_ros import CONTROL_QOS`` imports
+``torsion_ros.qos``), so ``torsion_ros.stop`` can be imported before rclpy, numpy and the core.
+"""
+from __future__ import annotations
+
+import importlib
+from typing import Any
+
+_WHERE = {
+    "Every": "loop", "Hot": "loop", "HotLoop": "loop", "spin_hot": "loop",
+    "fill_state": "msgs", "finite": "msgs", "joint_names": "msgs", "measurement": "msgs", "message_class": "msgs",
+    "set_stamp": "msgs", "stamp_ns": "msgs", "time_msg": "msgs",
+    "ParamSchema": "params",
+    "CLOCK_QOS": "qos", "COMMAND_TOPIC": "qos", "CONTROL_QOS": "qos", "JOINT_STATES_TOPIC": "qos",
+    "LATCHED_QOS": "qos", "RECORDED_QOS": "qos", "REFERENCE_TOPIC": "qos", "STATE_TOPIC": "qos", "rclpy_qos": "qos",
+    "wait_acked": "qos",
+    "run": "runner", "run_nodes": "runner",
+    "stop_requested": "stop",
+}
+__all__ = sorted(_WHERE)
+
+
+def __getattr__(name: str) -> Any:
+    if name not in _WHERE:
+        raise AttributeError(f"module 'torsion_ros' has no attribute {name!r}")
+    value = getattr(importlib.import_module(f"torsion_ros.{_WHERE[name]}"), name)
+    globals()[name] = value
+    return value

@@ -18,12 +18,12 @@ acknowledgements), then the context is shut down. A signal while the nodes are s
 built stops once the node being built is done (so every node that exists is closed: a recorder's
 bag is whole), a second signal stops at once; both exit 0. ``stop_requested()`` tells what waits
 inside a constructor or a callback (the analyzer's wait for its subscribers, the player's
-playback) to return.
+playback) to return. The handlers are ``torsion_ros.stop``'s, installed by the executables
+before their imports (a signal then stops the process once they are done) and again here.
 """
 from __future__ import annotations
 
 import os
-import signal
 import sys
 from collections.abc import Callable, Sequence
 
@@ -32,33 +32,9 @@ from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
 
 from torsion_ros.loop import HotLoop
+from torsion_ros.stop import _STOP, install_signal_handlers, stop_requested
 
-
-class _Stop:
-    requested = False
-    signum: int | None = None
-
-
-_STOP = _Stop()
-
-
-def stop_requested() -> bool:
-    """True once SIGINT or SIGTERM asked this process to stop."""
-    return _STOP.requested
-
-
-def _on_signal(signum, frame) -> None:
-    again = _STOP.requested
-    _STOP.requested, _STOP.signum = True, signum
-    if again:
-        raise KeyboardInterrupt
-
-
-def install_signal_handlers() -> None:
-    """SIGINT and SIGTERM ask for a clean stop (see the module docstring)."""
-    _STOP.requested, _STOP.signum = False, None
-    signal.signal(signal.SIGINT, _on_signal)
-    signal.signal(signal.SIGTERM, _on_signal)
+__all__ = ["run", "run_nodes", "stop_requested"]
 
 
 def _executor(nodes, kind: str):
