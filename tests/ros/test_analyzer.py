@@ -38,8 +38,12 @@ def _open_loop_sweep(spawn, tmp_path, name: str, timeout: float, **analyzer):
     an = spawn("torsion_control", "analyzer", ros_args=_ros(
         injection="plant_input", input="torque", control_period_s=0.001, loop_w_rad_s=20.0,
         result_file=str(res_file), wait_subscribers=1, start_delay_s=0.5, **analyzer))
+    # the plant starts once its writer has matched both State readers (analyzer, recorder): a State
+    # written before the recorder's reader is matched never reaches it (the analyzer's own wait sees
+    # the recorder in its graph, not in the plant's matches: one bag lacked States 0..3744)
     plant = spawn("torsion_plant", "plant", ros_args=_ros(params="lofaro2008", input="torque",
-                                                          control_period_s=0.001, joint_states_every=0))
+                                                          control_period_s=0.001, joint_states_every=0,
+                                                          wait_for_subscribers=2))
     assert _finish(spawn, an, timeout) == 0, spawn.log(an)[-3000:]
     spawn.stop(plant)
     spawn.stop(rec)
@@ -120,7 +124,8 @@ def test_guard_trips_on_unstable_loop_and_commands_zero(spawn, tmp_path):
         wait_subscribers=1, start_delay_s=0.5, linger_s=0.5))
     ctl = spawn("torsion_plant", "trivial_controller", ros_args=_ros(kp=400.0) + ["-r", "command:=command_raw"])
     plant = spawn("torsion_plant", "plant", ros_args=_ros(params="lofaro2008", input="torque",
-                                                          control_period_s=0.001, joint_states_every=0))
+                                                          control_period_s=0.001, joint_states_every=0,
+                                                          wait_for_subscribers=3))   # analyzer, recorder, controller
     assert _finish(spawn, an, 120) == 3, spawn.log(an)[-3000:]
     for p in (plant, ctl, rec):
         spawn.stop(p)
