@@ -123,6 +123,10 @@ def test_each_node_keeps_name_section_remaps_and_topics(spawn, ros_context, tmp_
         assert wait_for(lambda: len(got) > 50 or c.poll() is not None, 60, spin=lambda: ex.spin_once(0.05)), \
             spawn.log(c)
         assert c.poll() is None, spawn.log(c)
+        # the ROS graph (node names: each context's ros_discovery_info) can arrive after the data does
+        # (clean-clone CI at load ~3: 50 States received, the probe's graph held only itself)
+        wait_for(lambda: {"plant", "trivial_controller"} <= set(node.get_node_names())
+                 and len(node.get_publishers_info_by_topic("/command")) > 0, 20, spin=lambda: ex.spin_once(0.05))
         names = set(node.get_node_names())
         assert {"plant", "trivial_controller"} <= names, names
         topics = dict(node.get_topic_names_and_types())
