@@ -63,7 +63,7 @@ def test_fit_finds_the_hidden_drive_pole_and_the_resonances(spawn, tmp_path, cap
             encoder_baud=ENC_BAUD, drive_baud=DRIVE_BAUD, period_s=PERIOD_S, command_timeout_s=1.0, rt_priority=5))
         # two bands: below w_ar a few periods per point; above it many (the host's sample-time
         # jitter is a position error of w x jitter: averaged over more periods there)
-        for name, lo, hi, periods in (("low", 20.0, 110.0, 6), ("high", 110.0, 350.0, 20)):
+        for name, lo, hi, periods in (("low", 20.0, 110.0, 6), ("high", 110.0, 350.0, 40)):
             bag, res_file = tmp_path / name, tmp_path / f"{name}.json"
             rec = spawn("torsion_control", "recorder", ros_args=_ros(bag=str(bag), topics=TOPICS))
             an = spawn("torsion_control", "analyzer", ros_args=_ros(
