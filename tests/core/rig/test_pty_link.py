@@ -16,6 +16,12 @@ from torsion.rig.errors import ReplyTimeout
 from torsion.rig.link import SerialPort
 
 
+def _config(emu: EmulatorProcess, encoder_baud: int = 38400, **kw) -> DriverConfig:
+    """The driver on the emulator's three ports (drive at 115200 baud)."""
+    return DriverConfig(motor_port=emu.info["motor_encoder"], load_port=emu.info["load_encoder"],
+                        drive_port=emu.info["drive"], encoder_baud=encoder_baud, drive_baud=115200, **kw)
+
+
 def roundtrips_ms(port: SerialPort, request: bytes, decode, n: int) -> np.ndarray:
     out = []
     for _ in range(n):
@@ -81,9 +87,7 @@ def test_banner_node_filter_garbage_and_checksum_over_the_wire(tmp_path):
 
 def test_drive_power_cycle_is_noticed_and_the_duty_restored(tmp_path):
     with EmulatorProcess("--encoder-baud", "38400", "--drive-baud", "115200", folder=tmp_path) as emu:
-        cfg = DriverConfig(motor_port=emu.info["motor_encoder"], load_port=emu.info["load_encoder"],
-                           drive_port=emu.info["drive"], encoder_baud=38400, drive_baud=115200,
-                           command_timeout_s=0.5, status_every_s=0.05)
+        cfg = _config(emu, command_timeout_s=0.5, status_every_s=0.05)
         samples = []
         drv = RigDriver(cfg, samples.append)
         drv.start()
@@ -110,9 +114,7 @@ def test_drive_power_cycle_is_noticed_and_the_duty_restored(tmp_path):
 def _constant_speed_run(tmp_path, run_s, emu_args, encoder_baud):
     with EmulatorProcess(*emu_args, "--encoder-baud", str(encoder_baud), "--drive-baud", "115200",
                          folder=tmp_path) as emu:
-        cfg = DriverConfig(motor_port=emu.info["motor_encoder"], load_port=emu.info["load_encoder"],
-                           drive_port=emu.info["drive"], encoder_baud=encoder_baud, drive_baud=115200,
-                           command_timeout_s=0.5)
+        cfg = _config(emu, encoder_baud=encoder_baud, command_timeout_s=0.5)
         samples = []
         drv = RigDriver(cfg, samples.append)
         drv.start()
@@ -166,9 +168,7 @@ def test_loop_diagnostics_say_ok_only_while_samples_arrive(tmp_path):
     import signal
 
     with EmulatorProcess("--encoder-baud", "38400", "--drive-baud", "115200", folder=tmp_path) as emu:
-        cfg = DriverConfig(motor_port=emu.info["motor_encoder"], load_port=emu.info["load_encoder"],
-                           drive_port=emu.info["drive"], encoder_baud=38400, drive_baud=115200,
-                           command_timeout_s=0.5)
+        cfg = _config(emu, command_timeout_s=0.5)
         samples = []
         drv = RigDriver(cfg, samples.append)
         loop = lambda: drv.health()[-1]  # noqa: E731
@@ -215,9 +215,7 @@ def test_random_dropped_bytes_garbage_and_stalls_are_counted_and_bounded(tmp_pat
     with EmulatorProcess("--encoder-baud", "38400", "--drive-baud", "115200", "--drop-rate", "0.01",
                          "--garbage-rate", "0.02", "--stall-rate", "0.01", "--stall-s", "0.03", "--seed", "3",
                          folder=tmp_path) as emu:
-        cfg = DriverConfig(motor_port=emu.info["motor_encoder"], load_port=emu.info["load_encoder"],
-                           drive_port=emu.info["drive"], encoder_baud=38400, drive_baud=115200,
-                           command_timeout_s=0.5, lost_after_timeouts=50, rt_priority=5)
+        cfg = _config(emu, command_timeout_s=0.5, lost_after_timeouts=50, rt_priority=5)
         # rt_priority as on a control PC (and in the node tests): what is counted here is the driver's
         # fault handling, not how much CPU a normal-priority thread gets on a loaded machine (at load
         # 11.6 one got 181 cycles in 3 s, 151 samples)
@@ -265,9 +263,7 @@ def test_a_reply_later_than_its_timeout_is_not_taken_for_the_next_requests(tmp_p
     as late and dropped; no published position is off. (Before, a late count was published with the
     next request's time: the twist jumped by 7-15 rad, 24 samples in such a run.)"""
     with EmulatorProcess("--encoder-baud", "38400", "--drive-baud", "115200", folder=tmp_path) as emu:
-        cfg = DriverConfig(motor_port=emu.info["motor_encoder"], load_port=emu.info["load_encoder"],
-                           drive_port=emu.info["drive"], encoder_baud=38400, drive_baud=115200,
-                           command_timeout_s=0.5, rt_priority=5)
+        cfg = _config(emu, command_timeout_s=0.5, rt_priority=5)
         samples = []
         drv = RigDriver(cfg, samples.append)
         drv.start()
