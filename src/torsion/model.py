@@ -3,8 +3,10 @@
     J th'' + C th' + K th = e_1 T                      (mechanics)
     L di/dt = V - K_e th_1' - R i,   T = K_t i          (optional motor)
     v_d' = p (V_cmd - v_d)                              (optional drive lag pole p)
+    T' = p_T (T_cmd - T)                                (torque input: optional current-loop lag p_T)
 
-State x = [th_1..th_m, w_1..w_m, (i), (v_d)]. Input u is the torque T
+State x = [th_1..th_m, w_1..w_m, (i), (v_d)], or with a torque input and a
+``torque_lag_rad_s`` x = [th, w, T]. Input u is the torque T
 (``input="torque"``), the terminal voltage V (``"voltage"``) or the PWM duty
 (``"duty"``, V = duty * supply). Outputs y = [positions (m), velocities (m),
 accelerations (m), current, torque], named in ``output_names``.
@@ -82,7 +84,8 @@ class ChainModel:
         J, C, K = chain_matrices(params)
         Ji = np.linalg.inv(J)
         mot = params.motor if input != "torque" else None
-        n_el = 0 if mot is None else (1 + (mot.drive_pole_rad_s is not None))
+        lag = params.torque_lag_rad_s if input == "torque" else None
+        n_el = (0 if lag is None else 1) if mot is None else (1 + (mot.drive_pole_rad_s is not None))
         n = 2 * m + n_el
         A = np.zeros((n, n))
         B = np.zeros((n, 1))
@@ -91,7 +94,13 @@ class ChainModel:
         A[m:2 * m, m:2 * m] = -Ji @ C
         torque_row = np.zeros(n)  # T = torque_row @ x + torque_d * u
         torque_d = 0.0
-        if mot is None:
+        if mot is None and lag is not None:   # the applied torque lags the command: T' = p_T (u - T)
+            it = 2 * m
+            A[m, it] = 1.0 / J[0, 0]
+            A[it, it] = -lag
+            B[it, 0] = lag
+            torque_row[it] = 1.0
+        elif mot is None:
             B[m, 0] = 1.0 / J[0, 0]
             torque_d = 1.0
         else:

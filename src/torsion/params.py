@@ -9,6 +9,8 @@ A file has the keys::
     damping: [b_1, ..., b_m]         # to ground (bearing, brake, tacho)
     motor: {resistance, inductance, back_emf, torque_constant[, supply_voltage, drive_pole_rad_s]}  # optional
     delay_s: 0.0                     # optional pure input delay, s (e.g. fitted to a rig sweep by torsion fit)
+    torque_lag_rad_s: 2000.0         # optional: a torque-commanded drive applies its torque through the
+                                     # first-order lag p/(s + p) of its current loop (bandwidth p, rad/s)
     description / source: free text  # optional
 
 Every number is checked by :func:`torsion.checks.number` (ints, floats and
@@ -39,7 +41,8 @@ UNIT_SYSTEMS = {
 #: Lofaro (2008) Table 3: the J_L values swept with J_a = 0.0023 and K_c = 55 fixed.
 TABLE3_JL = (0.23, 0.023, 0.0046, 0.0033, 0.00115, 0.00023, 0.000023)
 
-_TOP_KEYS = {"name", "units", "inertias", "couplers", "damping", "motor", "delay_s", "description", "source"}
+_TOP_KEYS = {"name", "units", "inertias", "couplers", "damping", "motor", "delay_s", "torque_lag_rad_s", "description",
+             "source"}
 _REQUIRED = ("units", "inertias", "couplers", "damping")
 _COUPLER_KEYS = {"stiffness", "damping"}
 _MOTOR_REQUIRED = ("resistance", "inductance", "back_emf", "torque_constant")
@@ -70,6 +73,7 @@ class DriveParams:
     motor: Motor | None = None
     name: str = "custom"
     delay_s: float = 0.0       # pure input delay, s: the command acts on the plant this much later
+    torque_lag_rad_s: float | None = None  # torque input: the drive's current-loop lag p/(s + p), rad/s
 
     @property
     def m(self) -> int:
@@ -156,7 +160,9 @@ def from_mapping(data: Mapping[str, Any], *, name: str = "custom") -> DriveParam
             drive_pole_rad_s=None if pole is None else number(pole, "motor.drive_pole_rad_s", positive=True),
         )
     delay = number(data.get("delay_s", 0.0), "delay_s", nonneg=True)
-    return DriveParams(J, tuple(k), tuple(c), b, units, motor, str(data.get("name", name)), delay)
+    lag = data.get("torque_lag_rad_s")
+    lag = None if lag is None else number(lag, "torque_lag_rad_s", positive=True)
+    return DriveParams(J, tuple(k), tuple(c), b, units, motor, str(data.get("name", name)), delay, lag)
 
 
 def to_mapping(p: DriveParams) -> dict[str, Any]:
@@ -170,6 +176,8 @@ def to_mapping(p: DriveParams) -> dict[str, Any]:
         out["motor"] = {k: v for k, v in dataclasses.asdict(p.motor).items() if v is not None}
     if p.delay_s:
         out["delay_s"] = p.delay_s
+    if p.torque_lag_rad_s is not None:
+        out["torque_lag_rad_s"] = p.torque_lag_rad_s
     return out
 
 

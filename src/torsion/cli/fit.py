@@ -47,7 +47,8 @@ def add_parser(sub: Subparsers) -> None:
     p.add_argument("--input", choices=("torque", "voltage", "duty"),
                    help="plant input of the data (default: the data's, else torque)")
     p.add_argument("--motor", help="parameter set (name or YAML) whose motor electrics are held (voltage/duty input)")
-    p.add_argument("--drive-pole", action="store_true", help="fit a first-order drive lag p/(s + p) (voltage/duty)")
+    p.add_argument("--drive-pole", action="store_true", help="fit a first-order drive lag p/(s + p): voltage/duty: "
+                   "on the applied voltage (motor.drive_pole_rad_s); torque: the current loop's lag (torque_lag_rad_s)")
     p.add_argument("--delay", action="store_true", help="fit a pure input delay")
     p.add_argument("--fix", action="append", default=[], metavar="NAME=VALUE",
                    help="hold a parameter (YAML path such as damping[1], couplers[0].damping, or J_a, B_L, K_t, p, "
@@ -85,9 +86,6 @@ def prepare(args: Namespace) -> tuple[FrequencyData, Space, str, dict[str, Any]]
     inp = args.input or data.input or "torque"
     if args.input and data.input and args.input != data.input:
         raise FitError(f"--input {args.input} but {data.source} was swept with {data.input} input")
-    if args.drive_pole and inp == "torque":
-        raise FitError("--drive-pole needs --input voltage or duty: the parameter file keeps the drive pole in the "
-                       "motor electrics")
     space = Space(m, inp, drive_pole=args.drive_pole, delay=args.delay)
     fixed = {space.canonical(k): v for k, v in _fixes(args.fix).items()}
     units = data.units or args.units
@@ -114,9 +112,14 @@ def prepare(args: Namespace) -> tuple[FrequencyData, Space, str, dict[str, Any]]
 
 
 def run(args: Namespace) -> int:
+    import sys
+
     from torsion.fit import fit
     from torsion.fit.report import summary, write_outputs
     data, space, units, fixed = prepare(args)
+    for x in data.left_out:
+        print(f"torsion fit: warning: {x['source']}: point at {x['w_rad_s']:.4g} rad/s left out: {x['reason']}",
+              file=sys.stderr)
     res = fit(data, space, units=units, fixed=fixed, free_extra=tuple(args.free))
     src = Path(args.source[0])
     out = Path(args.out) if args.out else (src if src.is_dir() else src.parent) / "fit"
@@ -132,6 +135,9 @@ def run(args: Namespace) -> int:
     print(f"  w_ar {s['w_ar_rad_s']:.3f} rad/s, w_r {s['w_r_rad_s']:.3f} rad/s")
     if res.poorly_determined:
         print(f"  poorly determined (std > 50 %): {', '.join(res.poorly_determined)}: --fix them or widen the band")
+    for ns in res.not_separated:
+        print(f"  not separated by the data: {', '.join(ns['parameters'])} (correlation up to "
+              f"{ns['max_correlation']:.3f}): --fix one of them")
     for f in files:
         print(f"wrote {f}")
     return 0

@@ -13,17 +13,30 @@
     injection                        must be plant_input when present (a closed loop is not the plant)
     units                            SI | oz-in (absent: --units, or the motor set's)
 
-Each point's weight is 1/sigma with the relative uncertainty
+Each point's weight is 1/sigma with the relative uncertainty of its estimate
 
-    sigma^2 = SIGMA_FLOOR^2 + (1 - coherence) / coherence      (coherence given)
-    sigma^2 = SIGMA_FLOOR^2 + 10^(-quality_db/10)              (only the quality given)
+    sigma^2 = SIGMA_FLOOR^2 + (1 - coherence) / (coherence (P - 1))   (coherence of P >= 2 periods given)
+    sigma^2 = SIGMA_FLOOR^2 + (1 - coherence) / coherence              (coherence, no period count)
+    sigma^2 = SIGMA_FLOOR^2 + 10^(-quality_db/10)                      (only the quality given)
 
 (dimensionless, relative to |G|; only the ratios between points matter: the
 standard errors are scaled by the residuals, see torsion.fit.solve). The
-coherence measures the scatter of the point's per-period (or per-sweep)
-estimates, which is the point's error; the quality also counts what does not
-bias the fundamental (harmonics, slow drift over a long window: on the rig a
-40-period window has a worse quality than a 6-period one, and a better estimate).
+coherence measures the scatter of the point's P per-period estimates about
+their common ratio: (1 - c) / c is one period's relative variance (P - 1 degrees
+of freedom), and the window's estimate averages P of them. The quality also
+counts what does not bias the fundamental (harmonics, slow drift over a long
+window: on the rig a 40-period window has a worse quality than a 6-period one,
+and a better estimate), so it weights a point only where there is no coherence.
+
+Points left out, each listed in ``left_out`` with its reason (the CLI prints them):
+
+- at or above its source's Nyquist frequency pi/dt_s (a sampled response there is aliased);
+- below the coherence floor COHERENCE_FLOOR (a point whose periods disagree that much is not a
+  steady-state response of a linear plant: a host stall, a drive fault, a transient).
+
+Several sources (e.g. a low band and a high band, each swept at the period the rig achieved in
+that run) keep their own sample period: ``group`` gives each point's source, ``group_dt_s`` the
+sources' periods, and the model is sampled through each source's own ZOH.
 """
 from __future__ import annotations
 
@@ -31,7 +44,7 @@ import dataclasses
 import json
 import math
 from pathlib import Path
-from typing import Any, cast
+from typing import Any
 
 import numpy as np
 
@@ -39,6 +52,8 @@ from torsion.fit.errors import FitError
 
 #: relative uncertainty floor of a point (0.01 dB, 0.06 deg): no point is trusted beyond it.
 SIGMA_FLOOR = 1e-3
+#: a point whose coherence is below this is left out (see the module docstring)
+COHERENCE_FLOOR = 0.5
 _INPUT_OF_MODE = {0: "torque", 1: "voltage", 2: "duty"}
 
 
@@ -50,12 +65,26 @@ class FrequencyData:
     response: np.ndarray            # complex G(j w) as measured
     sigma: np.ndarray               # relative uncertainty per point (see the module docstring)
     coherence: np.ndarray           # NaN where not given
-    dt_s: float | None
+    dt_s: float | None              # one source: its sample period; several: the point-weighted mean
     input: str | None
     output: str
     units: str | None
     source: str
     dropped: int = 0                # non-finite points left out
+    group: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros(0, int))   # source index per point
+    group_dt_s: tuple[float | None, ...] = ()       # each source's sample period, s
+    group_source: tuple[str, ...] = ()
+    left_out: tuple[dict[str, Any], ...] = ()       # points left out: source, w_rad_s, reason
+
+    def __post_init__(self) -> None:
+        if self.group.size != self.w_rad_s.size:           # one source
+            object.__setattr__(self, "group", np.zeros(self.w_rad_s.size, int))
+            object.__setattr__(self, "group_dt_s", (self.dt_s,))
+            object.__setattr__(self, "group_source", (self.source,))
+
+    def groups(self) -> list[tuple[np.ndarray, float | None]]:
+        """(point indices, sample period) of each source."""
+        return [(np.flatnonzero(self.group == g), dt) for g, dt in enumerate(self.group_dt_s)]
 
     @property
     def gain_db(self) -> np.ndarray:
@@ -69,33 +98,49 @@ class FrequencyData:
 
 
 def from_points(w: Any, gain_db: Any, phase_deg: Any, *, coherence: Any = None, quality_db: Any = None,
-                dt_s: float | None = None, input: str | None = None, output: str = "position[0]",
+                periods: Any = None, dt_s: float | None = None, input: str | None = None, output: str = "position[0]",
                 units: str | None = None, source: str = "points") -> FrequencyData:
-    """Validate and weight raw points; every error names what is missing."""
+    """Validate and weight raw points; every error names what is missing (see the module docstring)."""
     w = np.asarray([_num(v) for v in w], float)
     n = w.size
     if n == 0:
         raise FitError(f"{source}: no frequency points")
     g = np.asarray([_num(v) for v in gain_db], float)
     p = np.asarray([_num(v) for v in phase_deg], float)
-    coh = np.asarray([_num(v) for v in coherence], float) if coherence is not None else np.full(n, math.nan)
-    q = np.asarray([_num(v) for v in quality_db], float) if quality_db is not None else np.full(n, math.nan)
-    if not (g.size == p.size == coh.size == q.size == n):
+    def column(values: Any) -> np.ndarray:
+        return np.asarray([_num(v) for v in values], float) if values is not None else np.full(n, math.nan)
+    coh, q, per = column(coherence), column(quality_db), column(periods)
+    if not (g.size == p.size == coh.size == q.size == per.size == n):
         raise FitError(f"{source}: points have different numbers of w_rad_s, gain_db, phase_deg values")
     ok = np.isfinite(w) & (w > 0) & np.isfinite(g) & np.isfinite(p)
     if not ok.any():
         raise FitError(f"{source}: all {n} points have a non-finite w_rad_s, gain_db or phase_deg: nothing to fit")
     if dt_s is not None and not (math.isfinite(dt_s) and dt_s > 0):
         raise FitError(f"{source}: dt_s must be > 0 and finite, got {dt_s!r}")
-    if dt_s is not None and np.any(w[ok] >= math.pi / dt_s):
-        raise FitError(f"{source}: points at or above Nyquist pi/dt_s = {math.pi / dt_s:.4g} rad/s")
+    dropped = int(n - ok.sum())
+    left: list[dict[str, Any]] = []
+    if dt_s is not None:
+        nyq = math.pi / dt_s
+        for i in np.flatnonzero(ok & (w >= nyq)):
+            left.append({"source": source, "w_rad_s": float(w[i]),
+                         "reason": f"at or above Nyquist pi/dt_s = {nyq:.4g} rad/s (dt_s {dt_s:.6g} s)"})
+        ok &= ~(w >= nyq)
+    for i in np.flatnonzero(ok & (coh < COHERENCE_FLOOR)):
+        left.append({"source": source, "w_rad_s": float(w[i]),
+                     "reason": f"coherence {coh[i]:.3f} below the floor {COHERENCE_FLOOR:g}"
+                               + (f" (quality {q[i]:.1f} dB)" if math.isfinite(q[i]) else "")})
+    ok &= ~(coh < COHERENCE_FLOOR)
+    if not ok.any():
+        raise FitError(f"{source}: every point was left out ({left[0]['reason']}, ...): nothing to fit")
     order = np.argsort(w[ok], kind="stable")      # repeated frequencies are repeated measurements
-    w, g, p, coh, q = (a[ok][order] for a in (w, g, p, coh, q))
+    w, g, p, coh, q, per = (a[ok][order] for a in (w, g, p, coh, q, per))
     G = 10 ** (g / 20) * np.exp(1j * np.radians(p))
     c = np.clip(coh, 1e-6, 1.0)
-    var = SIGMA_FLOOR ** 2 + np.where(np.isfinite(coh), (1 - c) / c,
+    dof = np.where(np.isfinite(per) & (per >= 2), per - 1, 1.0)
+    var = SIGMA_FLOOR ** 2 + np.where(np.isfinite(coh), (1 - c) / (c * dof),
                                       np.where(np.isfinite(q), 10 ** (-np.clip(q, -300, 300) / 10), 0.0))
-    return FrequencyData(w, G, np.sqrt(var), coh, dt_s, input, output, units, source, int(n - ok.sum()))
+    return FrequencyData(w, G, np.sqrt(var), coh, dt_s, input, output, units, source, dropped,
+                         left_out=tuple(sorted(left, key=lambda d: d["w_rad_s"])))
 
 
 def _num(v: Any) -> float:
@@ -123,8 +168,8 @@ def load(source: str | Path) -> FrequencyData:
 
 def merge(parts: list[FrequencyData]) -> FrequencyData:
     """Several measurements of one plant as one data set (e.g. a survey and a zoom on the resonances,
-    or a low band with few periods and a high band with many): the same input, output and units,
-    sample periods within 2 % (their point-weighted mean is the model's ZOH period)."""
+    or a low band with few periods and a high band with many): the same input, output and units; each
+    source keeps its own sample period (the model is sampled through each one's ZOH)."""
     if len(parts) == 1:
         return parts[0]
     first = parts[0]
@@ -134,26 +179,26 @@ def merge(parts: list[FrequencyData]) -> FrequencyData:
             if a and b and a != b:
                 raise FitError(f"{d.source}: {key} {b!r} differs from {first.source}'s {a!r}: one fit takes one plant "
                                f"measured one way")
-    dts = [d.dt_s for d in parts]
+    dts = [x for d in parts for x in d.group_dt_s]
     if any(x is None for x in dts) and not all(x is None for x in dts):
         raise FitError("some sources give dt_s and some do not: cannot tell the sample period of the model")
     dt = None
     if dts[0] is not None:
         n = np.array([d.w_rad_s.size for d in parts], float)
-        dt = float(np.sum(n * np.array(dts)) / n.sum())
-        known = cast("list[float]", dts)  # all given (checked above)
-        if max(known) / min(known) > 1.02:
-            raise FitError(f"the sources' sample periods {[f'{x:.6g}' for x in dts]} s differ by more than 2 %: "
-                           f"one ZOH model cannot fit them")
+        dt = float(np.sum(n * np.array([d.dt_s for d in parts])) / n.sum())
     def cat(k: str) -> np.ndarray:
         return np.concatenate([getattr(d, k) for d in parts])
+    offsets = np.cumsum([0] + [len(d.group_dt_s) for d in parts])
+    group = np.concatenate([d.group + off for d, off in zip(parts, offsets)])
     w = cat("w_rad_s")
     order = np.argsort(w, kind="stable")
     def pick(k: str) -> Any:
         return next((getattr(d, k) for d in parts if getattr(d, k)), None)
     return FrequencyData(w[order], cat("response")[order], cat("sigma")[order], cat("coherence")[order], dt,
                          pick("input"), first.output, pick("units"), " + ".join(d.source for d in parts),
-                         sum(d.dropped for d in parts))
+                         sum(d.dropped for d in parts), group=group[order], group_dt_s=tuple(dts),
+                         group_source=tuple(x for d in parts for x in d.group_source),
+                         left_out=tuple(sorted((x for d in parts for x in d.left_out), key=lambda x: x["w_rad_s"])))
 
 
 def from_json(doc: Any, *, source: str = "bode.json") -> FrequencyData:
@@ -174,6 +219,7 @@ def from_json(doc: Any, *, source: str = "bode.json") -> FrequencyData:
     dt = doc.get("dt_s")
     return from_points([pt["w_rad_s"] for pt in pts], [pt["gain_db"] for pt in pts], [pt["phase_deg"] for pt in pts],
                        coherence=[pt.get("coherence") for pt in pts], quality_db=qual,
+                       periods=[pt.get("periods") for pt in pts],
                        dt_s=None if dt is None else _num(dt), input=doc.get("input"),
                        output=doc.get("output") or "position[0]", units=doc.get("units"), source=source)
 
@@ -200,7 +246,8 @@ def _from_bag(path: Path) -> FrequencyData:
     pts = res["points"]
     return from_points([p["w_rad_s"] for p in pts], [p["gain_db"] for p in pts], [p["phase_deg"] for p in pts],
                        coherence=[p.get("coherence") for p in pts], quality_db=[p.get("quality_db") for p in pts],
-                       dt_s=res["dt_s"], input=mode, output=res["output"], units=units or None, source=str(path))
+                       periods=[p.get("periods") for p in pts], dt_s=res["dt_s"], input=mode, output=res["output"],
+                       units=units or None, source=str(path))
 
 
-__all__ = ["FrequencyData", "from_points", "from_json", "load", "merge", "SIGMA_FLOOR"]
+__all__ = ["FrequencyData", "from_points", "from_json", "load", "merge", "SIGMA_FLOOR", "COHERENCE_FLOOR"]

@@ -2,7 +2,7 @@
 
 The measured response is first turned into the mechanics' own torque response
 G_m(j w) (th_1 / T): the ZOH's half period and a delay tau are taken off,
-e^{j w (dt/2 + tau)}, a drive pole p/(s + p) is divided out, and with motor
+e^{j w (dt/2 + tau)}, a drive pole p/(s + p) (or a torque drive's lag) is divided out, and with motor
 electrics the known R, L, K_e, K_t (and the supply V_s for duty) are undone,
 
     G_m = H (L s + R) / (K_t (1 - K_e s H)),    H = th_1 / V = G_duty / V_s.
@@ -37,7 +37,7 @@ import numpy as np
 import scipy.signal
 
 from torsion.fit.errors import FitError
-from torsion.fit.space import DELAY, POLE
+from torsion.fit.space import DELAY, POLE, TORQUE_LAG
 from torsion.fr.refine import vertex
 
 #: a dip or peak must stand out this much (dB) from its surroundings
@@ -50,8 +50,9 @@ def torque_equivalent(w: np.ndarray, G: np.ndarray, values: dict[str, Any], inpu
     """The mechanics' torque response G_m implied by the measured G (module docstring)."""
     s = 1j * np.asarray(w, float)
     H = G * np.exp(s * ((dt_s or 0.0) / 2 + values.get(DELAY, 0.0)))
-    if POLE in values:
-        H = H * (s + values[POLE]) / values[POLE]
+    pole = values.get(POLE, values.get(TORQUE_LAG))
+    if pole is not None:
+        H = H * (s + pole) / pole
     if input == "torque":
         out: np.ndarray = H
         return out

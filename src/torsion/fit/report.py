@@ -3,14 +3,20 @@
 fit.json keys:
   params                 the fitted parameter set, as the parameter YAML (units as the data's)
   std                    standard errors, the same shape (null: held fixed)
-  drive_pole_rad_s       fitted drive pole p of p/(s + p), rad/s (null: not fitted)
+  drive_pole_rad_s       fitted drive lag p of p/(s + p), rad/s (voltage/duty: motor.drive_pole_rad_s; torque input:
+                         torque_lag_rad_s, the current loop's bandwidth; null: not fitted)
   delay_s                fitted input delay, s (null: not fitted)
   w_ar_rad_s, w_r_rad_s  antiresonance / resonance of the fitted mechanics (undamped, the lowest pair), rad/s
   w_ar_std_rad_s, w_r_std_rad_s   their standard errors (delta method on the parameters' covariance)
   residual_gain_db_rms, residual_phase_deg_rms   measured minus fitted, over the points
   converged              scipy least_squares reported convergence
-  also: structure, input, units, dt_s, source, points, dropped_points, free, fixed, initial,
-        modal_frequencies_rad_s, antiresonances_rad_s, poorly_determined, nfev, message
+  sources                each source: source, dt_s (its own ZOH period), points (fitted)
+  left_out               points not fitted: source, w_rad_s, reason (at/above Nyquist, below the coherence floor)
+  not_separated          parameter combinations the data do not separate (from the covariance): parameters,
+                         rel_std (the combination's relative standard error), max_correlation
+  also: structure, input, units, dt_s (the sources' point-weighted mean), source, points, dropped_points
+        (non-finite), free, fixed, initial, modal_frequencies_rad_s, antiresonances_rad_s,
+        poorly_determined, nfev, message
 """
 from __future__ import annotations
 
@@ -23,7 +29,7 @@ import numpy as np
 import yaml
 
 from torsion.fit.solve import FitResult
-from torsion.fit.space import DELAY, POLE
+from torsion.fit.space import DELAY
 
 
 def structure_name(res: FitResult) -> str:
@@ -35,7 +41,7 @@ def summary(res: FitResult) -> dict[str, Any]:
     ar, modal = res.antiresonances_rad_s, res.modal_frequencies_rad_s
     return {
         "params": res.mapping(), "std": sp.shaped(res.std),
-        "drive_pole_rad_s": res.values.get(POLE) if sp.drive_pole else None,
+        "drive_pole_rad_s": res.values.get(sp.pole) if sp.drive_pole else None,
         "delay_s": res.values.get(DELAY) if sp.delay else None,
         "w_ar_rad_s": float(ar[0]), "w_r_rad_s": float(modal[1]),
         "w_ar_std_rad_s": res.std_of(lambda v: res.w_ar_w_r(v)[0]),
@@ -44,6 +50,9 @@ def summary(res: FitResult) -> dict[str, Any]:
         "converged": res.converged,
         "structure": structure_name(res), "input": sp.input, "units": res.units, "dt_s": d.dt_s,
         "source": d.source, "points": int(d.w_rad_s.size), "dropped_points": d.dropped,
+        "sources": [{"source": src, "dt_s": dt, "points": int(np.sum(d.group == g))}
+                    for g, (src, dt) in enumerate(zip(d.group_source, d.group_dt_s))],
+        "left_out": [dict(x) for x in d.left_out], "not_separated": [dict(x) for x in res.not_separated],
         "free": list(res.free), "fixed": {k: v for k, v in res.values.items() if k not in res.free},
         "initial": {k: res.initial[k] for k in res.free},
         "modal_frequencies_rad_s": [float(x) for x in modal[1:]], "antiresonances_rad_s": [float(x) for x in ar],
@@ -54,12 +63,17 @@ def summary(res: FitResult) -> dict[str, Any]:
 def write_yaml(res: FitResult, path: Path) -> Path:
     sp = res.space
     head = [f"# Fitted by torsion fit from {res.data.source} ({structure_name(res)}, {sp.input} input, "
-            f"{res.data.w_rad_s.size} points, ZOH dt {res.data.dt_s if res.data.dt_s else 'none'} s).",
+            f"{res.data.w_rad_s.size} points, ZOH dt {_dts(res)} s).",
             f"# Units {res.units}; standard errors in fit.json (std). Fitted: {', '.join(res.free)}."]
     if sp.delay:
         head.append("# delay_s: the input delay seen from the sampled command (on the rig: host and link latency).")
     path.write_text("\n".join(head) + "\n" + yaml.safe_dump(res.mapping(), sort_keys=False, default_flow_style=None))
     return path
+
+
+def _dts(res: FitResult) -> str:
+    dts = res.data.group_dt_s
+    return "none" if dts[0] is None else ", ".join(f"{x:.6g}" for x in dts if x is not None)
 
 
 def plot(res: FitResult, path: Path) -> Path:
@@ -75,10 +89,10 @@ def plot(res: FitResult, path: Path) -> Path:
     from torsion.plots import frequency_axis, input_unit, phase_axis, transfer_unit
     d = res.data
     w = d.w_rad_s
-    hi = min(w[-1] * 1.5, 0.999 * math.pi / d.dt_s) if d.dt_s else w[-1] * 1.5
+    hi = min(w[-1] * 1.5, 0.999 * math.pi / max(x for x in d.group_dt_s if x)) if d.dt_s else w[-1] * 1.5
     wd = np.union1d(np.logspace(math.log10(w[0] / 1.5), math.log10(hi), 800), w)
-    gd = res.predict(wd)
-    gp = res.predict(w)
+    gd = res.predict(wd)            # the curve at the sources' mean period; the residuals at each one's own
+    gp = res.predict_points()
     ph_meas = d.phase_deg
     ph_mod = np.degrees(np.unwrap(np.angle(gd)))
     i0 = int(np.searchsorted(wd, w[0]))
@@ -87,8 +101,10 @@ def plot(res: FitResult, path: Path) -> Path:
     fig, (ag, ap, ar) = plt.subplots(3, 1, sharex=True, figsize=(8, 9.2), layout="constrained",
                                      gridspec_kw={"height_ratios": [3, 2.2, 1.6]})
     lab = f"fitted {structure_name(res)} ({res.space.input} input" + \
-          (f", ZOH dt = {d.dt_s:g} s" if d.dt_s else ", continuous") + \
-          (f", pole {res.values[POLE]:.4g} rad/s" if res.space.drive_pole else "") + \
+          (f", ZOH dt = {d.dt_s:.4g} s" + (" (mean of the sources')" if len(d.group_dt_s) > 1 else "")
+           if d.dt_s else ", continuous") + \
+          (f", {'torque lag' if res.space.input == 'torque' else 'pole'} {res.values[res.space.pole]:.4g} rad/s"
+           if res.space.drive_pole else "") + \
           (f", delay {res.values[DELAY] * 1e3:.3g} ms" if res.space.delay else "") + ")"
     ag.semilogx(wd, 20 * np.log10(np.abs(gd)), "-", color="C1", lw=1.3, label=lab)
     ag.semilogx(w, d.gain_db, "o", color="C0", ms=3.5, label=f"measured ({w.size} points)")
@@ -144,7 +160,7 @@ def markdown(res: FitResult, files: list[Path]) -> str:
     lines = [f"# Fit of {res.data.source}", "",
              f"Structure `{s['structure']}`, {sp.input} input, {s['points']} points"
              + (f" ({s['dropped_points']} non-finite dropped)" if s["dropped_points"] else "")
-             + (f", model sampled through a ZOH at dt = {res.data.dt_s:g} s." if res.data.dt_s
+             + (f", model sampled through each source's ZOH at dt = {_dts(res)} s." if res.data.dt_s
                 else ", continuous model (the data give no dt_s)."),
              f"Converged: {s['converged']} ({res.message.rstrip('.')}; {res.nfev} evaluations). Residual "
              f"(measured - fitted) rms {s['residual_gain_db_rms']:.3g} dB, {s['residual_phase_deg_rms']:.3g} deg.", "",
@@ -169,6 +185,15 @@ def markdown(res: FitResult, files: list[Path]) -> str:
                   + ", ".join(f"`{k}`" for k in res.poorly_determined)
                   + ". The band does not show them; hold them with `--fix NAME=VALUE` or widen the band"
                   " (ground damping shows below the rigid-body corner B/J_t)."]
+    for ns in res.not_separated:
+        lines += ["", "**Not separated by the data** (from the covariance): "
+                  + ", ".join(f"`{k}`" for k in ns["parameters"])
+                  + f" trade off against each other (their combination is known to {100 * ns['rel_std']:.2g} % only;"
+                  f" correlation up to {ns['max_correlation']:.3f}). Hold one with `--fix NAME=VALUE` or measure"
+                  " where they differ."]
+    if res.data.left_out:
+        lines += ["", f"Left out ({len(res.data.left_out)} points):", ""]
+        lines += [f"- {x['w_rad_s']:.4g} rad/s ({Path(x['source']).name}): {x['reason']}" for x in res.data.left_out]
     lines += ["", "| figure (fitted mechanics, undamped) | rad/s |", "|---|---|"]
     for i, x in enumerate(s["antiresonances_rad_s"]):
         pm = f" +- {s['w_ar_std_rad_s']:.3g}" if i == 0 and math.isfinite(s["w_ar_std_rad_s"]) else ""

@@ -38,7 +38,7 @@ from torsion.fit import initial
 from torsion.fit.data import FrequencyData
 from torsion.fit.errors import FitError
 from torsion.fit.response import sampled_response
-from torsion.fit.space import DELAY, POLE, Space
+from torsion.fit.space import DELAY, Space
 from torsion.model import ChainModel
 from torsion.params import DriveParams, from_mapping, to_mapping
 
@@ -46,6 +46,9 @@ from torsion.params import DriveParams, from_mapping, to_mapping
 RANK_TOL = 1e-5
 #: a standard error above this fraction of the value: "poorly determined" in the report
 POOR_REL_STD = 0.5
+#: a combination of parameters (relative changes) whose standard error exceeds this fraction and that
+#: moves two or more of them: the data do not separate them (see :func:`entangled`)
+UNSEPARATED_REL_STD = 0.1
 _POSITIVE_FLOOR = 1e-9      # lower bound of positive parameters, relative to their starting value
 
 
@@ -65,6 +68,7 @@ class FitResult:
     residual_phase_deg_rms: float
     poorly_determined: tuple[str, ...] = ()
     cov: np.ndarray | None = None     # covariance of the free parameters (physical units, order of ``free``)
+    not_separated: tuple[dict[str, Any], ...] = ()   # see :func:`entangled`
 
     def std_of(self, figure: Callable[[dict[str, float]], float]) -> float:
         """Standard error of ``figure(values) -> float`` (e.g. w_r of the fitted set), by the delta method."""
@@ -98,8 +102,13 @@ class FitResult:
     def model(self, input: str | None = None) -> ChainModel:
         return ChainModel(self.space.drive_params(self.values, self.units), input or self.space.input)
 
-    def predict(self, w: np.ndarray) -> np.ndarray:
-        return predict(self.space, self.values, self.units, w, self.data.dt_s, self.data.output)
+    def predict(self, w: np.ndarray, dt_s: float | None = None) -> np.ndarray:
+        """The fitted model at w, sampled at dt_s (default: the data's, the sources' mean period)."""
+        return predict(self.space, self.values, self.units, w, dt_s or self.data.dt_s, self.data.output)
+
+    def predict_points(self) -> np.ndarray:
+        """The fitted model at the data's points (each source's own ZOH)."""
+        return predict_data(self.space, self.values, self.units, self.data)
 
     @property
     def modal_frequencies_rad_s(self) -> np.ndarray:
@@ -119,6 +128,15 @@ def predict(space: Space, values: Mapping[str, float], units: str, w: np.ndarray
     return sampled_response(ChainModel(space.drive_params(values, units), space.input), w, dt_s, output=output)
 
 
+def predict_data(space: Space, values: Mapping[str, float], units: str, data: FrequencyData) -> np.ndarray:
+    """The model at the data's points, each source's through its own ZOH period."""
+    mdl = ChainModel(space.drive_params(values, units), space.input)
+    out = np.empty(data.w_rad_s.size, complex)
+    for idx, dt in data.groups():
+        out[idx] = sampled_response(mdl, data.w_rad_s[idx], dt, output=data.output)
+    return out
+
+
 class Problem:
     """The weighted residuals of one data set and one structure, over the free parameters."""
 
@@ -136,7 +154,7 @@ class Problem:
     def residual_of(self, v: Mapping[str, float]) -> np.ndarray:
         d = self.data
         with np.errstate(all="ignore"):
-            e = np.log(predict(self.space, v, self.units, d.w_rad_s, d.dt_s, d.output) / d.response)
+            e = np.log(predict_data(self.space, v, self.units, d) / d.response)
         r = np.concatenate([e.real / (d.sigma * self.part_scale[0]), e.imag / (d.sigma * self.part_scale[1])])
         return np.where(np.isfinite(r), r, 1e6)
 
@@ -161,7 +179,8 @@ def _fit(data: FrequencyData, space: Space, *, units: str, fixed: Mapping[str, f
          free_extra: tuple[str, ...], max_nfev: int) -> FitResult:
     fixed = {space.canonical(k): float(v) for k, v in (fixed or {}).items()}
     extra = tuple(space.canonical(n) for n in free_extra)
-    free = tuple(n for n in space.mechanics + ((POLE,) if space.drive_pole else ()) + ((DELAY,) if space.delay else ())
+    free = tuple(n for n in space.mechanics + ((space.pole,) if space.drive_pole else ())
+                 + ((DELAY,) if space.delay else ())
                  if n not in fixed) + tuple(dict.fromkeys(extra))
     missing = [n for n in space.electrics if n not in fixed]
     if missing:
@@ -207,13 +226,44 @@ def _fit(data: FrequencyData, space: Space, *, units: str, fixed: Mapping[str, f
     std_x = np.sqrt(np.clip(np.diag(cov), 0.0, None))
     std: dict[str, float | None] = {k: None for k in space.names}
     std.update({k: float(sx * s) for k, sx, s in zip(free, std_x, prob.scale)})
-    e = np.log(predict(space, values, units, data.w_rad_s, data.dt_s, data.output) / data.response)
+    e = np.log(predict_data(space, values, units, data) / data.response)
     poor = tuple(k for k in free if (sk := std[k]) is not None and sk > POOR_REL_STD * abs(values[k]))
+    cov_phys = cov * np.outer(prob.scale, prob.scale)
     return FitResult(space=space, units=units, values=values, std=std, free=free, initial=v0,
                      converged=bool(res.success), message=str(res.message), nfev=nfev, data=data,
                      residual_gain_db_rms=float(np.sqrt(np.mean((e.real * 20 / math.log(10)) ** 2))),
                      residual_phase_deg_rms=float(np.sqrt(np.mean(np.degrees(e.imag) ** 2))), poorly_determined=poor,
-                     cov=cov * np.outer(prob.scale, prob.scale))
+                     cov=cov_phys, not_separated=entangled(cov_phys, free, values))
+
+
+def entangled(cov: np.ndarray, free: tuple[str, ...], values: Mapping[str, float]) -> tuple[dict[str, Any], ...]:
+    """The parameter combinations the data do not separate, from the fit's covariance.
+
+    In relative terms (cov_ij / (v_i v_j), a parameter's change as a fraction of its value) each
+    eigenvector of the covariance is a combination of the parameters with the eigenvalue its variance.
+    A combination known no better than UNSEPARATED_REL_STD that moves two or more parameters
+    (components >= 0.3 of its largest) is one the data do not separate: the parameters in it trade
+    off against each other along it. Each: ``parameters``, ``rel_std`` (the combination's relative
+    standard error), ``max_correlation`` (between its parameters). A single parameter alone in such
+    a direction is "poorly determined" instead (its own standard error is large).
+    """
+    v = np.array([values[k] for k in free], float)
+    if v.size < 2 or not np.all(v != 0):
+        return ()
+    crel = cov / np.outer(v, v)
+    lam, vec = np.linalg.eigh((crel + crel.T) / 2)
+    d = np.sqrt(np.clip(np.diag(cov), 1e-300, None))
+    R = cov / np.outer(d, d)
+    out = []
+    for k in np.flatnonzero(np.sqrt(np.clip(lam, 0.0, None)) > UNSEPARATED_REL_STD):
+        u = vec[:, k] / np.max(np.abs(vec[:, k]))
+        idx = [int(i) for i in np.argsort(-np.abs(u)) if abs(u[i]) >= 0.3]
+        if len(idx) < 2:
+            continue
+        sub = np.abs(R[np.ix_(idx, idx)] - np.eye(len(idx)))
+        out.append({"parameters": [free[i] for i in idx], "rel_std": float(math.sqrt(lam[k])),
+                    "max_correlation": float(sub.max())})
+    return tuple(out)
 
 
 def _check_features_in_band(space: Space, values: Mapping[str, float], units: str, data: FrequencyData) -> None:
@@ -265,16 +315,16 @@ def start_values(prob: Problem, given: Mapping[str, float] | None = None) -> dic
     d, space = prob.data, prob.space
     band = f"{d.w_rad_s[0]:.4g}..{d.w_rad_s[-1]:.4g} rad/s"
     user = {**prob.fixed, **(given or {})}
-    if space.drive_pole and POLE not in user:
+    if space.drive_pole and space.pole not in user:
         hi = 10 * d.w_rad_s[-1] if d.dt_s is None else min(10 * d.w_rad_s[-1], 0.9 * math.pi / d.dt_s)
         poles = list(np.logspace(math.log10(d.w_rad_s[0] / 3), math.log10(hi), 16))
     else:
-        poles = [user.get(POLE)]
+        poles = [user.get(space.pole)]
     best, best_cost, last_err = None, math.inf, None
     for pole in poles:
         v = dict(user)
         if pole is not None:
-            v[POLE] = pole
+            v[space.pole] = pole
         if space.delay:
             v.setdefault(DELAY, 0.0)
         try:
@@ -287,7 +337,7 @@ def start_values(prob: Problem, given: Mapping[str, float] | None = None) -> dic
                 costs = [prob.cost(c) for c in cands]
                 v = cands[int(np.argmin(costs))]
                 if space.delay and DELAY not in user:
-                    g_mod = predict(space, v, prob.units, d.w_rad_s, d.dt_s, d.output)
+                    g_mod = predict_data(space, v, prob.units, d)
                     slope = initial.phase_slope_delay(d.w_rad_s, d.response, g_mod, d.sigma)
                     v[DELAY] = float(np.clip(v[DELAY] + slope,
                                              0.0, 0.5 * max_delay_s(d)))
@@ -302,4 +352,4 @@ def start_values(prob: Problem, given: Mapping[str, float] | None = None) -> dic
     return best
 
 
-__all__ = ["fit", "FitResult", "Problem", "predict", "start_values", "RANK_TOL"]
+__all__ = ["fit", "FitResult", "Problem", "predict", "predict_data", "start_values", "entangled", "RANK_TOL"]

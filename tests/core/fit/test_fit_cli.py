@@ -110,7 +110,7 @@ def test_closed_loop_sweep_refused(tmp_path, capsys):
 @pytest.mark.parametrize("args, says", [
     (["--fix", "J_x=1"], "unknown parameter 'J_x'"),
     (["--fix", "B_L"], "--fix wants NAME=VALUE"),
-    (["--drive-pole"], "--drive-pole needs --input voltage or duty"),
+    (["--fix", "motor.drive_pole_rad_s=70"], "(with torque input: torque_lag_rad_s)"),
     (["--input", "duty"], "--input duty but"),
 ])
 def test_bad_options(tmp_path, capsys, args, says):
