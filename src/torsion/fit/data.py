@@ -130,8 +130,7 @@ def from_points(w: Any, gain_db: Any, phase_deg: Any, *, coherence: Any = None, 
                      "reason": f"coherence {coh[i]:.3f} below the floor {COHERENCE_FLOOR:g}"
                                + (f" (quality {q[i]:.1f} dB)" if math.isfinite(q[i]) else "")})
     ok &= ~(coh < COHERENCE_FLOOR)
-    if not ok.any():
-        raise FitError(f"{source}: every point was left out ({left[0]['reason']}, ...): nothing to fit")
+    # a source whose every point is left out adds none (the fit refuses too few points, counting these)
     order = np.argsort(w[ok], kind="stable")      # repeated frequencies are repeated measurements
     w, g, p, coh, q, per = (a[ok][order] for a in (w, g, p, coh, q, per))
     G = 10 ** (g / 20) * np.exp(1j * np.radians(p))

@@ -188,7 +188,9 @@ def _fit(data: FrequencyData, space: Space, *, units: str, fixed: Mapping[str, f
                        f"starts from its value there): {', '.join(missing)} missing")
     n = data.w_rad_s.size
     if n < len(free):
-        raise FitError(f"too few points: {n} finite point(s) for {len(free)} free parameters "
+        why = (f" ({len(data.left_out)} left out: at or above Nyquist or below the coherence floor; "
+               f"{data.dropped} non-finite)" if data.left_out or data.dropped else "")
+        raise FitError(f"too few points: {n} point(s){why} for {len(free)} free parameters "
                        f"({', '.join(free)}); need at least {len(free)}")
     if data.output not in ("position[0]", "velocity[0]"):
         raise FitError(f"output {data.output!r}: the fit takes the actuator's collocated response (position[0])")

@@ -81,7 +81,7 @@ def _bad(tmp_path, capsys, data_fn, args=(), **top):
 
 def test_too_few_points(tmp_path, capsys):
     err = _bad(tmp_path, capsys, lambda d: d.update(points=d["points"][::15]))
-    assert "too few points: 4 finite point(s) for 6 free parameters" in err
+    assert "too few points: 4 point(s) for 6 free parameters" in err
 
 
 def test_no_antiresonance_in_the_band(tmp_path, capsys):

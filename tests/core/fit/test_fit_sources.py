@@ -129,3 +129,19 @@ def test_the_covariance_names_what_the_data_cannot_separate():
     assert res.not_separated[0]["max_correlation"] > 0.9
     truth, data = synthetic(mapping, band, dt, seed=0)
     assert fit(data, Space(2), units=truth.units).not_separated == ()
+
+
+def test_too_few_points_after_leaving_out_says_why():
+    """A rig at load ~14 (the walkthrough's high band: 4 points, every one below the floor) with a low
+    band cut short: the refusal counts what was left out, not only what is left."""
+    truth, parts = _rig_sources()
+    lo = parts[0]
+    short = from_points(lo.w_rad_s[:3], lo.gain_db[:3], lo.phase_deg[:3], coherence=[0.999] * 3, periods=[6] * 3,
+                        dt_s=lo.dt_s, input="duty", units="oz-in", source="low")
+    hi = parts[1]
+    wrecked = from_points(hi.w_rad_s[:4], hi.gain_db[:4], hi.phase_deg[:4], coherence=[0.02, 0.04, 0.1, 0.1],
+                          dt_s=hi.dt_s, input="duty", units="oz-in", source="high")
+    fixed = {f"motor.{k}": getattr(truth.motor, k) for k in ELECTRICS}
+    with pytest.raises(Exception, match=r"too few points: 3 point\(s\) \(4 left out: at or above Nyquist or below "
+                                        r"the coherence floor"):
+        fit(merge([short, wrecked]), Space(2, "duty", drive_pole=True, delay=True), units="oz-in", fixed=fixed)
