@@ -9,9 +9,11 @@ does) or a ``bode.json`` (keys read: ``points[].w_rad_s``, ``gain_db``,
 ``phase_deg``, and ``coherence`` / ``quality`` when present; ``dt_s``,
 ``input``, ``output``, ``injection``, ``units`` at the top level when present).
 STRUCT is ``two-inertia`` or ``chain:M``. The model is sampled through a ZOH at
-the data's dt_s. Weighted least squares (scipy least_squares) on the log
-response, weights from the coherence (or the quality); starting values from the measured
-w_ar, w_r and the low-frequency asymptote.
+each source's own dt_s; points at or above a source's Nyquist and points below the
+coherence floor are left out (printed as warnings, listed in fit.json). Weighted
+least squares (scipy least_squares) on the log response, weights from the coherence
+(or the quality); starting values from the measured w_ar, w_r and the low-frequency
+asymptote.
 
 --input voltage|duty adds the motor electrics, which the response cannot
 separate from the inertias (the torque constant scales with them): they are
