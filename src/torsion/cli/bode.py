@@ -30,15 +30,15 @@ import re
 from argparse import Namespace
 from collections.abc import Callable
 from pathlib import Path
-from typing import Any, cast
+from typing import Any
 
 import numpy as np
 
 from torsion.cli._common import Subparsers, dump_json
 from torsion.errors import UsageError
+from torsion.fr.compare import Response
 
 INPUT_OF_MODE = {0: "torque", 1: "voltage", 2: "duty"}
-_Response = Callable[[Any], Any]  # frequencies (rad/s) -> complex response
 
 
 def add_parser(sub: Subparsers) -> None:
@@ -97,47 +97,17 @@ def analyse(bag: str, *, model_name: str | None = None, input: str | None = None
 def _model_columns(res: dict[str, Any], bag: str, model_name: str, input: str | None, output: str, law: str | None,
                    delay_samples: int, delay_s: float) -> None:
     """What the points are compared with: the ZOH plant (open loop), or the predicted closed loop of
-    ``law`` (its sampled loop; SMC: linearized in its boundary layer), and the plant for reference."""
-    from torsion.fr.compare import compare, model_response
-    from torsion.model import ChainModel
-    from torsion.params import load
+    ``law`` (its sampled loop; SMC: linearized in its boundary layer), and the plant for reference
+    (torsion.fr.compare.prediction, the live view's too)."""
+    from torsion.fr.compare import compare, prediction
     pts, dt, inj = res["points"], res["dt_s"], res["injection"]
     if input is None:
         input = res.get("input") or "torque"       # the bag's Command mode (_units_and_input)
-    params = load(model_name)
-    pred, law_name, how = None, None, "ZOH plant"
-    if law:
-        from torsion.laws import LinearLaw, build_law, read_node_yaml
-        cfg = read_node_yaml(law)
-        cfg["params"] = model_name
-        built = build_law(cfg)
-        input, law_name = built.mode, built.name
-        if isinstance(built, LinearLaw):
-            pred, how = built, "sampled closed loop"
-        elif hasattr(built, "linearized"):
-            pred, how = built.linearized(), "sampled closed loop, the law linearized in its boundary layer"
-        else:
-            res["model_note"] = f"law {law_name} ({Path(law).name}) is nonlinear with no linearization: no prediction"
-    model = ChainModel(params, input)
-    delay: _Response = lambda ww: np.exp(-1j * np.asarray(ww, float) * (dt * delay_samples + delay_s))  # noqa: E731
-
-    def plant_fn(ww: Any) -> Any:
-        return model_response(model, ww, output=output, dt_s=dt) * delay(ww)
-    closed = inj != "plant_input"
-    if closed and pred is not None:
-        from torsion.laws.closed_loop import sampled_loop
-        sl = sampled_loop(model, pred, dt, injection=inj)
-        resp_fn: _Response | None
-        if inj == "controller_output":
-            resp_fn = lambda ww: sl.loop_response(ww) * delay(ww)  # noqa: E731
-        else:
-            resp_fn = lambda ww: sl.response(ww, output, derivatives=True) * delay(ww)  # noqa: E731
-    elif not closed:
-        resp_fn = plant_fn
-    else:
-        resp_fn = None
-        res.setdefault("model_note", "a closed-loop run without --law: no predicted closed loop to compare with; "
-                                     "the open-loop plant is drawn in its own panel, for reference")
+    pr = prediction(model_name, injection=inj, dt_s=dt, input=input, output=output, law=law,
+                    delay_samples=delay_samples, delay_s=delay_s)
+    if pr.note:
+        res["model_note"] = pr.note
+    resp_fn, model = pr.response, pr.model
     w = np.array([p["w_rad_s"] for p in pts])
     if resp_fn is not None and pts:
         c = compare(w, [p["gain_db"] for p in pts], [p["phase_deg"] for p in pts], resp_fn(w))
@@ -145,15 +115,15 @@ def _model_columns(res: dict[str, Any], bag: str, model_name: str, input: str | 
         for p, g, ph, ge, pe in zip(pts, c["model_gain_db"], mp, c["gain_error_db"], c["phase_error_deg"]):
             p.update(model_gain_db=float(g), model_phase_deg=float(ph), gain_error_db=float(ge),
                      phase_error_deg=float(pe))
-    res["model"] = {"name": params.name + (f" + {law_name} law ({Path(cast(str, law)).name})" if law_name else ""),
-                    "closed_loop": closed and pred is not None, "prediction": how if resp_fn is not None else None,
-                    "input": input, "output": output, "dt_s": dt, "delay_samples": delay_samples,
-                    "delay_s": delay_s, "zoh": True, "units": params.units}
-    if params.m == 2:
+    res["model"] = {"name": pr.name, "closed_loop": pr.closed_loop, "prediction": pr.how,
+                    "input": pr.input, "output": output, "dt_s": dt, "delay_samples": delay_samples,
+                    "delay_s": delay_s, "zoh": True, "units": model.params.units}
+    if model.params.m == 2:
         res["model"].update(w_ar_rad_s=model.w_ar_rad_s, w_r_rad_s=model.w_r_rad_s,
                             peak_dip=model.peak_dip(output) if output == "position[0]" else None)
+    closed = inj != "plant_input"
     res["model_dense"] = _dense(resp_fn, w, pts) if (pts and resp_fn is not None) else None
-    res["plant_dense"] = _dense(plant_fn, w, None) if (pts and closed) else None
+    res["plant_dense"] = _dense(pr.plant, w, None) if (pts and closed) else None
 
 
 #: the resolution offline.recompute asks of an extremum (its neighbours within 1 %: a refined sweep)
@@ -267,19 +237,15 @@ def _units_and_input(bag: str) -> dict[str, Any]:
     return out
 
 
-def _dense(resp_fn: _Response, w: np.ndarray, pts: list[dict[str, Any]] | None) -> dict[str, Any] | None:
+def _dense(resp_fn: Response, w: np.ndarray, pts: list[dict[str, Any]] | None) -> dict[str, Any] | None:
+    from torsion.fr.compare import dense
     if w.size == 0:
         return None
     lo, hi = w.min(), w.max()
     if hi / lo < 3:
         lo, hi = lo / 2, hi * 2
-    wd = np.union1d(np.logspace(math.log10(lo), math.log10(hi), 600), w)
-    mr = resp_fn(wd)
-    ph = np.degrees(np.unwrap(np.angle(mr)))
-    if pts:      # put the dense phase on the measured branch at the lowest point
-        i0 = int(np.argmin(np.abs(wd - pts[0]["w_rad_s"])))
-        ph += 360.0 * round((pts[0]["model_phase_deg"] - ph[i0]) / 360.0)
-    return {"w_rad_s": wd, "gain_db": 20 * np.log10(np.abs(mr)), "phase_deg": ph}
+    # the dense phase on the measured branch at the lowest point
+    return dense(resp_fn, lo, hi, w, phase_at_deg=(pts[0]["w_rad_s"], pts[0]["model_phase_deg"]) if pts else None)
 
 
 def write_outputs(res: dict[str, Any], out: Path, title: str = "") -> list[Path]:

@@ -8,6 +8,12 @@ continuous G(j w); ``delay_samples`` adds a pure loop delay e^{-j w d dt}
 """
 from __future__ import annotations
 
+import math
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
 import control
 import numpy as np
 from numpy.typing import ArrayLike
@@ -49,4 +55,84 @@ def model_phase_unwrapped(model_resp: np.ndarray, near_deg: float | None = None)
     return out
 
 
-__all__ = ["model_response", "compare", "model_phase_unwrapped"]
+#: frequencies (rad/s) -> complex response
+Response = Callable[[Any], Any]
+
+
+@dataclass(frozen=True)
+class Prediction:
+    """What a sweep's points are compared with (``torsion bode --model/--law`` and the live view)."""
+    response: Response | None    # the predicted response of the swept transfer; None: none (note says why)
+    plant: Response              # the ZOH plant's, for reference
+    name: str                    # "lofaro2008 + re law (re.yaml)"
+    how: str | None              # "ZOH plant", "sampled closed loop", ...; None with no response
+    input: str                   # the plant input the model takes
+    closed_loop: bool            # the response is a predicted closed loop
+    note: str | None             # why there is no prediction
+    model: ChainModel
+
+
+def prediction(model_name: str, *, injection: str, dt_s: float, input: str = "torque",
+               output: str = "position[0]", law: str | None = None, delay_samples: int = 0,
+               delay_s: float = 0.0) -> Prediction:
+    """The response a sweep at ``injection`` measures, predicted: the ZOH plant (``plant_input``), or
+    the sampled closed loop of ``law`` (a controller YAML; SMC: linearized in its boundary layer)
+    around the ``model_name`` plant (``reference`` / ``controller_output``); the law's mode is then the
+    plant input. ``delay_samples`` (of dt_s) and ``delay_s``: a pure delay on every response."""
+    from torsion.params import load
+    params = load(model_name)
+    pred: Any = None
+    law_name, note = None, None
+    how: str | None = "ZOH plant"
+    if law:
+        from torsion.laws import LinearLaw, build_law, read_node_yaml
+        cfg = read_node_yaml(law)
+        cfg["params"] = model_name
+        built = build_law(cfg)
+        input, law_name = built.mode, built.name
+        if isinstance(built, LinearLaw):
+            pred, how = built, "sampled closed loop"
+        elif hasattr(built, "linearized"):
+            pred, how = built.linearized(), "sampled closed loop, the law linearized in its boundary layer"
+        else:
+            note = f"law {law_name} ({Path(law).name}) is nonlinear with no linearization: no prediction"
+    model = ChainModel(params, input)
+    delay: Response = lambda ww: np.exp(-1j * np.asarray(ww, float) * (dt_s * delay_samples + delay_s))  # noqa: E731
+
+    def plant_fn(ww: Any) -> Any:
+        return model_response(model, ww, output=output, dt_s=dt_s) * delay(ww)
+    closed = injection != "plant_input"
+    resp_fn: Response | None
+    if closed and pred is not None:
+        from torsion.laws.closed_loop import sampled_loop
+        sl = sampled_loop(model, pred, dt_s, injection=injection)
+        if injection == "controller_output":
+            resp_fn = lambda ww: sl.loop_response(ww) * delay(ww)  # noqa: E731
+        else:
+            resp_fn = lambda ww: sl.response(ww, output, derivatives=True) * delay(ww)  # noqa: E731
+    elif not closed:
+        resp_fn = plant_fn
+    else:
+        resp_fn, how = None, None
+        note = note or ("a closed-loop run without --law: no predicted closed loop to compare with; "
+                        "the open-loop plant is drawn in its own panel, for reference")
+    name = params.name + (f" + {law_name} law ({Path(law).name})" if law and law_name else "")
+    return Prediction(resp_fn, plant_fn, name, how if resp_fn is not None else None, input,
+                      closed and resp_fn is not None, note, model)
+
+
+def dense(resp_fn: Response, w_lo_rad_s: float, w_hi_rad_s: float, w_rad_s: ArrayLike = (),
+          n: int = 600, phase_at_deg: tuple[float, float] | None = None) -> dict[str, np.ndarray]:
+    """``resp_fn`` on a log grid of ``n`` points over [lo, hi] (and at ``w_rad_s``): w, gain dB, phase
+    deg unwrapped along w; ``phase_at_deg`` = (w, phase): the branch of that phase at that w (the
+    measured branch at a measured point)."""
+    wd = np.union1d(np.logspace(math.log10(w_lo_rad_s), math.log10(w_hi_rad_s), n), np.asarray(w_rad_s, float))
+    mr = np.asarray(resp_fn(wd))
+    ph = np.degrees(np.unwrap(np.angle(mr)))
+    if phase_at_deg is not None:
+        i0 = int(np.argmin(np.abs(wd - phase_at_deg[0])))
+        ph += 360.0 * round((phase_at_deg[1] - ph[i0]) / 360.0)
+    return {"w_rad_s": wd, "gain_db": 20 * np.log10(np.abs(mr)), "phase_deg": ph}
+
+
+__all__ = ["model_response", "compare", "model_phase_unwrapped", "Prediction", "prediction", "dense", "Response"]
