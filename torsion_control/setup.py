@@ -24,7 +24,8 @@ setup(
         # the node classes the torsion_ros container can load (component name -> module:class [argument])
         ("share/ament_index/resource_index/torsion_components", [f"resource/torsion_components/{PACKAGE}"]),
         (f"share/{PACKAGE}", ["package.xml"]),
-        (f"share/{PACKAGE}/config", [str(p.relative_to(HERE)) for p in sorted((HERE / "config").glob("*.yaml"))]),
+        (f"share/{PACKAGE}/config", [str(p.relative_to(HERE)) for p in sorted((HERE / "config").glob("*.yaml"))
+                                      + sorted((HERE / "config").glob("*.json"))]),   # + the Foxglove layout
     ],
     install_requires=["setuptools"],
     zip_safe=True,

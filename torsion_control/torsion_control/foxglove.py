@@ -1,0 +1,142 @@
+"""Live view node: a run's topics over the Foxglove WebSocket protocol (torsion.live, foxglove-sdk).
+
+    ros2 run torsion_control foxglove                     # beside a run, or: torsion live
+    ros2 run torsion_ros container ... foxglove ...      # composed with the run's nodes
+
+Open it in the Foxglove app (open connection, ``ws://127.0.0.1:8765``) with the shipped layout
+(``share/torsion_control/config/foxglove_layout.json``; docs/live-view.md). Every topic of
+``topics`` is subscribed raw at start-up (no deserialization; reliable, volatile, so it matches any
+writer of the bench) and its CDR bytes are handed to the server as they are, with the receive time
+as log time, on a channel with the type's ros2msg schema. Each FrequencyPoint also makes a ``/bode``
+JSON message: the points so far and the predicted response (torsion.fr.compare.prediction:
+``params``, ``law``, ``injection``, ``control_period_s`` as the analyzer's and ``torsion bode
+--law``). ``port: 0`` takes a free port; the node logs ``serving ws://HOST:PORT``. Prints
+``live_messages=N`` (what it handed to the server), ``per_topic=`` and ``cpu_s=`` at exit.
+"""
+from __future__ import annotations
+
+import resource
+from pathlib import Path
+
+from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+from torsion.bag import MessageTypes
+from torsion.errors import TorsionError
+from torsion.live import BODE_SCHEMA, BODE_TOPIC, DEFAULT_BACKLOG, DEFAULT_PORT, BodeView, LiveServer
+from torsion_ros import Hot, ParamSchema, message_class, run
+
+TOPICS = ("state:torsion_msgs/msg/State,command:torsion_msgs/msg/Command,reference:torsion_msgs/msg/Reference,"
+          "sweep_progress:torsion_msgs/msg/SweepProgress,frequency_point:torsion_msgs/msg/FrequencyPoint,"
+          "joint_states:sensor_msgs/msg/JointState,/clock:rosgraph_msgs/msg/Clock")
+FREQUENCY_POINT = "torsion_msgs/msg/FrequencyPoint"
+
+SCHEMA = ParamSchema({
+    "host": ("127.0.0.1", "address the WebSocket server binds (127.0.0.1: this machine only; 0.0.0.0: every "
+                          "interface, with no authentication)"),
+    "port": (DEFAULT_PORT, "WebSocket port (0 = a free one, logged)"),
+    "topics": (TOPICS, "comma-separated name:pkg/msg/Type to serve"),
+    "depth": (10000, "subscription history depth (keep-last), messages"),
+    "backlog": (DEFAULT_BACKLOG, "messages queued per client before the server drops the oldest"),
+    "params": ("lofaro2008", "plant parameter set of the predicted response"),
+    "law": ("", "controller YAML of a closed-loop sweep (a path, or a name in torsion_control/config: re, smc, "
+                "...); '' = the ZOH plant"),
+    "injection": ("plant_input", "the analyzer's injection: plant_input | reference | controller_output"),
+    "input": ("torque", "plant input of the prediction without a law: torque | voltage | duty"),
+    "output": ("position[0]", "the analyzer's measured output"),
+    "control_period_s": (1e-3, "the run's loop period (the prediction's ZOH), s"),
+    "w_min_rad_s": (20.0, "predicted curve from, rad/s"),
+    "w_max_rad_s": (1000.0, "predicted curve to, rad/s"),
+})
+
+
+def law_file(law: str) -> str:
+    """A controller YAML path, or a law name looked up in this package's config/ (installed share)."""
+    if not law or "/" in law or law.endswith((".yaml", ".yml")):
+        return law
+    from ament_index_python.packages import get_package_share_directory
+    return str(Path(get_package_share_directory("torsion_control")) / "config" / f"{law}.yaml")
+
+
+class FoxgloveNode(Node):
+    def __init__(self) -> None:
+        super().__init__("foxglove", automatically_declare_parameters_from_overrides=False)
+        p = SCHEMA.declare(self)
+        self.done, self.counts = False, {}
+        types = MessageTypes()
+        wanted = []
+        for item in (t.strip() for t in p["topics"].split(",")):
+            if not item:
+                continue
+            name, sep, msgtype = item.partition(":")
+            if not sep or not name or not msgtype:
+                raise ValueError(f"parameter 'topics': {item!r} is not name:pkg/msg/Type")
+            try:
+                cls = message_class(msgtype)
+                types.definition(msgtype)
+            except (ImportError, AttributeError, TorsionError, ValueError) as err:
+                raise ValueError(f"parameter 'topics': {item!r}: {err}") from err
+            wanted.append((name, msgtype, cls))
+        self.bode = None
+        if any(m.endswith("FrequencyPoint") for _, m, _ in wanted):
+            self.bode = self._bode_view(p)
+        qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=int(p["depth"]),
+                         reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
+        try:
+            self.live = LiveServer(p["host"], int(p["port"]), types=types, backlog=int(p["backlog"]))
+        except OSError as err:
+            raise ValueError(f"parameters 'host'/'port': {err}") from err
+        self.bode_channel = self.live.json_topic(BODE_TOPIC, BODE_SCHEMA) if self.bode else None
+        self.hot_subscriptions: list[Hot] = []
+        for name, msgtype, cls in wanted:
+            sub = self.create_subscription(cls, name, lambda _m: None, qos, raw=True)
+            self.hot_subscriptions.append(Hot(sub, self._forward(sub.topic_name, msgtype), with_info=True))
+        self.get_logger().info(f"serving ws://{p['host']}:{self.live.port} "
+                               f"({', '.join(s.subscription.topic_name for s in self.hot_subscriptions)}"
+                               f"{', ' + BODE_TOPIC if self.bode else ''})")
+
+    def _bode_view(self, p: dict) -> BodeView:
+        from torsion.fr.compare import prediction
+        try:
+            pr = prediction(p["params"], injection=p["injection"], dt_s=float(p["control_period_s"]),
+                            input=p["input"], output=p["output"], law=law_file(p["law"]) or None)
+        except (TorsionError, OSError, KeyError, ValueError) as err:
+            raise ValueError(f"foxglove: no predicted response ({err})") from err
+        if pr.note:
+            self.get_logger().warn(pr.note)
+        return BodeView(pr.response, p["w_min_rad_s"], p["w_max_rad_s"], model=pr.name, how=pr.how or "")
+
+    def _forward(self, topic: str, msgtype: str):
+        log = self.live.topic(topic, msgtype)
+        counts = self.counts
+        counts[topic] = 0
+        is_point = msgtype.endswith("FrequencyPoint")
+
+        def forward(cdr: bytes, info: dict) -> None:
+            log(cdr, info["received_timestamp"])
+            counts[topic] += 1
+            if is_point and self.bode is not None:
+                self.on_point(cdr, info["received_timestamp"])
+        return forward
+
+    def on_point(self, cdr: bytes, t_ns: int) -> None:
+        from dataclasses import asdict, is_dataclass
+        ts = self.live.types.typestore
+        msg = ts.deserialize_cdr(cdr, FREQUENCY_POINT)
+        fields = asdict(msg) if is_dataclass(msg) else vars(msg)
+        assert self.bode is not None and self.bode_channel is not None
+        self.bode_channel.log(self.bode.point(fields), log_time=t_ns)
+
+    def close(self) -> None:
+        self.live.close()
+        ru = resource.getrusage(resource.RUSAGE_SELF)
+        print(f"live_messages={sum(self.counts.values())} per_topic={self.counts} "
+              f"cpu_s={ru.ru_utime + ru.ru_stime:.3f}", flush=True)
+
+
+def main(args=None) -> int:
+    return run(FoxgloveNode, args)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
