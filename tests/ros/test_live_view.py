@@ -1,16 +1,13 @@
 """The live view (torsion_control foxglove) seen by a real WebSocket client speaking the Foxglove
 protocol: its JSON control frames (serverInfo, advertise, subscribe) and binary message frames
 (opcode 1, subscription id, log time, payload), during a lockstep open-loop sweep of the plant and
-analyzer nodes over DDS. The CDR payloads are decoded with a typestore built from the advertised
-ros2msg schemas alone (torsion.bag.typestore_from_schemas), as a Foxglove client does."""
+analyzer nodes over DDS (the client: torsion.bench._ws, shared with ``torsion bench live``). The
+CDR payloads are decoded with a typestore built from the advertised ros2msg schemas alone
+(torsion.bag.typestore_from_schemas), as a Foxglove client does."""
 from __future__ import annotations
 
 import json
 import re
-import struct
-import threading
-import time
-from collections import defaultdict
 from pathlib import Path
 
 import numpy as np
@@ -20,10 +17,8 @@ from torsion_testing import ROOT, Spawner, wait_for
 
 pytestmark = pytest.mark.ros
 
-websockets_sync = pytest.importorskip("websockets.sync.client")
-#: the SDK's server answers the protocol's current name; the v1 spec's name is offered first
-SUBPROTOCOLS = ["foxglove.websocket.v1", "foxglove.sdk.v1"]
-OP_MESSAGE_DATA = 0x01
+pytest.importorskip("websockets.sync.client")
+from torsion.bench._ws import SUBPROTOCOLS, FoxgloveClient  # noqa: E402  (client side of the framing)
 
 
 def _ros(**params) -> list[str]:
@@ -31,65 +26,6 @@ def _ros(**params) -> list[str]:
     for k, v in params.items():
         out += ["-p", f"{k}:={v}"]
     return out
-
-
-class FoxgloveClient:
-    """The client side of the protocol: read serverInfo and the advertised channels, subscribe by
-    topic, then collect every message frame in a thread: {topic: [(log_time_ns, payload)]}."""
-
-    def __init__(self, port: int) -> None:
-        self.ws = websockets_sync.connect(f"ws://127.0.0.1:{port}", subprotocols=SUBPROTOCOLS, open_timeout=10,
-                                          max_size=None).__enter__()
-        self.channels: dict[str, dict] = {}
-        self.info = json.loads(self.ws.recv(timeout=10))
-        assert self.info["op"] == "serverInfo", self.info
-        self.messages: dict[str, list[tuple[int, bytes]]] = defaultdict(list)
-        self.subs: dict[int, str] = {}
-        self.last_rx = time.monotonic()
-        self._stop = threading.Event()
-        self._thread: threading.Thread | None = None
-
-    def read_advertise(self, topics: set[str], timeout: float = 10.0) -> None:
-        end = time.monotonic() + timeout
-        while not topics <= set(self.channels) and time.monotonic() < end:
-            frame = self.ws.recv(timeout=max(0.1, end - time.monotonic()))
-            msg = json.loads(frame)
-            if msg["op"] == "advertise":
-                self.channels.update({c["topic"]: c for c in msg["channels"]})
-        assert topics <= set(self.channels), f"not advertised: {topics - set(self.channels)}"
-
-    def subscribe(self, topics: list[str]) -> None:
-        subs = []
-        for i, t in enumerate(topics, start=1):
-            self.subs[i] = t
-            subs.append({"id": i, "channelId": self.channels[t]["id"]})
-        self.ws.send(json.dumps({"op": "subscribe", "subscriptions": subs}))
-        self._thread = threading.Thread(target=self._collect, daemon=True)
-        self._thread.start()
-
-    def _collect(self) -> None:
-        while not self._stop.is_set():
-            try:
-                frame = self.ws.recv(timeout=0.2)
-            except TimeoutError:
-                continue
-            except Exception:  # noqa: BLE001 - closed
-                return
-            if isinstance(frame, bytes) and frame[0] == OP_MESSAGE_DATA:
-                sub_id, log_time = struct.unpack_from("<IQ", frame, 1)
-                self.messages[self.subs[sub_id]].append((log_time, frame[13:]))
-                self.last_rx = time.monotonic()
-
-    def close(self) -> None:
-        self._stop.set()
-        if self._thread is not None:
-            self._thread.join(5)
-        self.ws.close()
-
-    def typestore(self):
-        from torsion.bag.msgdefs import typestore_from_schemas
-        return typestore_from_schemas((c["schemaName"], c["schemaEncoding"], c["schema"])
-                                      for c in self.channels.values() if c["encoding"] == "cdr")
 
 
 def _port(log: str) -> int | None:
@@ -125,8 +61,7 @@ def sweep(tmp_path_factory):
         assert wait_for(lambda: an.poll() is not None, 300), spawn.log(an)[-3000:]
         assert an.returncode == 0, spawn.log(an)[-3000:]
         spawn.stop(plant)
-        # what is still on its way: until nothing arrived for 1 s
-        wait_for(lambda: time.monotonic() - client.last_rx > 1.0, 30)
+        client.quiet_for(1.0)             # what is still on its way
         client.close()
         assert spawn.stop(fox) == 0, spawn.log(fox)[-2000:]
         yield {"client": client, "online": json.loads(res_file.read_text()), "fox_log": spawn.log(fox),
@@ -141,6 +76,7 @@ def test_state_over_websocket_is_every_sample_of_the_sweep(sweep):
     """Every State of the run, decoded from the CDR frames: >= 1,000, sample_index 0, 1, 2, ...
     with none missing or repeated, and the plant's own state in them (th_a moves, dt_s the period)."""
     c = sweep["client"]
+    assert c.subprotocol in SUBPROTOCOLS
     ch = c.channels["/state"]
     assert (ch["encoding"], ch["schemaEncoding"], ch["schemaName"]) == ("cdr", "ros2msg", "torsion_msgs/msg/State")
     ts = c.typestore()
