@@ -12,15 +12,18 @@
 
 The server binds ``127.0.0.1`` unless told otherwise; each server has its own foxglove Context, so
 two in one process never share channels. Channels are advertised when made: a client that connects
-later sees them all; a message logged while no client subscribes costs one check.
+later sees them all. ``watched()`` is the set of topics some client subscribes to (the SDK's
+listener, from its own threads), so a caller takes from DDS only what somebody watches.
 """
 from __future__ import annotations
 
 import math
+import threading
 from collections.abc import Callable
 from typing import Any
 
 import foxglove
+import foxglove.websocket
 import numpy as np
 
 from torsion.bag import MessageTypes
@@ -59,15 +62,22 @@ class LiveServer:
         self.context = foxglove.Context()
         self.types = types or MessageTypes()
         self.channels: dict[str, foxglove.Channel] = {}
+        self._lock = threading.Lock()
+        self._watchers: dict[str, set[int]] = {}
         try:
             self.server = foxglove.start_server(name=name, host=host, port=port, context=self.context,
-                                                message_backlog_size=backlog)
+                                                message_backlog_size=backlog, server_listener=_Watchers(self))
         except Exception as err:  # noqa: BLE001 - the SDK raises a plain RuntimeError (e.g. address in use)
             raise OSError(f"live view: cannot serve on {host}:{port}: {err}") from err
 
     @property
     def port(self) -> int:
         return int(self.server.port)
+
+    def watched(self) -> set[str]:
+        """The topics at least one client subscribes to now."""
+        with self._lock:
+            return {t for t, ids in self._watchers.items() if ids}
 
     def topic(self, name: str, msgtype: str) -> Callable[[bytes, int | None], None]:
         """A ``cdr`` channel of ``msgtype`` on ``name``; returns its ``log(cdr, log_time_ns)``."""
@@ -85,6 +95,21 @@ class LiveServer:
 
     def close(self) -> None:
         self.server.stop()
+
+
+class _Watchers(foxglove.websocket.ServerListener):
+    """Who subscribes to what (called from the server's own threads)."""
+
+    def __init__(self, live: LiveServer) -> None:
+        self.live = live
+
+    def on_subscribe(self, client: foxglove.websocket.Client, channel: foxglove.websocket.ChannelView) -> None:
+        with self.live._lock:
+            self.live._watchers.setdefault(channel.topic, set()).add(client.id)
+
+    def on_unsubscribe(self, client: foxglove.websocket.Client, channel: foxglove.websocket.ChannelView) -> None:
+        with self.live._lock:
+            self.live._watchers.get(channel.topic, set()).discard(client.id)
 
 
 class BodeView:

@@ -5,9 +5,13 @@
 
 Open it in the Foxglove app (open connection, ``ws://127.0.0.1:8765``) with the shipped layout
 (``share/torsion_control/config/foxglove_layout.json``; docs/live-view.md). Every topic of
-``topics`` is subscribed raw at start-up (no deserialization; reliable, volatile, so it matches any
-writer of the bench) and its CDR bytes are handed to the server as they are, with the receive time
-as log time, on a channel with the type's ros2msg schema. Each FrequencyPoint also makes a ``/bode``
+``topics`` is advertised at start-up as a channel with the type's ros2msg schema; the node
+subscribes to it on DDS (raw: no deserialization; reliable, volatile, so it matches any writer of
+the bench) while some client watches it (checked every ``sync_period_s``; /bode needs /frequency_point),
+and every ``drain_period_s`` hands what its readers hold to the server as it is, CDR bytes (log
+time: when the server takes them). The readers belong to a helper node ``<name>_dds`` that the hot
+loop does not wake for: one pass per period, not one wake-up per message. A topic nobody watches
+costs nothing (a run's /clock, /joint_states). Each FrequencyPoint also makes a ``/bode``
 JSON message: the points so far and the predicted response (torsion.fr.compare.prediction:
 ``params``, ``law``, ``injection``, ``control_period_s`` as the analyzer's and ``torsion bode
 --law``). ``port: 0`` takes a free port; the node logs ``serving ws://HOST:PORT``. Prints
@@ -16,15 +20,18 @@ JSON message: the points so far and the predicted response (torsion.fr.compare.p
 from __future__ import annotations
 
 import resource
+from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
+import rclpy
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 from torsion.bag import MessageTypes
 from torsion.errors import TorsionError
 from torsion.live import BODE_SCHEMA, BODE_TOPIC, DEFAULT_BACKLOG, DEFAULT_PORT, BodeView, LiveServer
-from torsion_ros import Hot, ParamSchema, message_class, run
+from torsion_ros import Every, ParamSchema, message_class, run
 
 TOPICS = ("state:torsion_msgs/msg/State,command:torsion_msgs/msg/Command,reference:torsion_msgs/msg/Reference,"
           "sweep_progress:torsion_msgs/msg/SweepProgress,frequency_point:torsion_msgs/msg/FrequencyPoint,"
@@ -37,6 +44,9 @@ SCHEMA = ParamSchema({
     "port": (DEFAULT_PORT, "WebSocket port (0 = a free one, logged)"),
     "topics": (TOPICS, "comma-separated name:pkg/msg/Type to serve"),
     "depth": (10000, "subscription history depth (keep-last), messages"),
+    "drain_period_s": (0.01, "how often what the DDS readers hold is handed to the server, s (the view's "
+                             "added latency; one wake-up per period instead of one per message)"),
+    "sync_period_s": (0.05, "how often to subscribe (on DDS) to what clients newly watch, and drop the rest, s"),
     "backlog": (DEFAULT_BACKLOG, "messages queued per client before the server drops the oldest"),
     "params": ("lofaro2008", "plant parameter set of the predicted response"),
     "law": ("", "controller YAML of a closed-loop sweep (a path, or a name in torsion_control/config: re, smc, "
@@ -48,6 +58,10 @@ SCHEMA = ParamSchema({
     "w_min_rad_s": (20.0, "predicted curve from, rad/s"),
     "w_max_rad_s": (1000.0, "predicted curve to, rad/s"),
 })
+
+
+def _unused(_msg: object) -> None:
+    """rclpy wants a callback; the hot loop calls the Hot entry's instead."""
 
 
 def law_file(law: str) -> str:
@@ -87,13 +101,46 @@ class FoxgloveNode(Node):
         except OSError as err:
             raise ValueError(f"parameters 'host'/'port': {err}") from err
         self.bode_channel = self.live.json_topic(BODE_TOPIC, BODE_SCHEMA) if self.bode else None
-        self.hot_subscriptions: list[Hot] = []
+        self.qos, self.wanted = qos, {}
         for name, msgtype, cls in wanted:
-            sub = self.create_subscription(cls, name, lambda _m: None, qos, raw=True)
-            self.hot_subscriptions.append(Hot(sub, self._forward(sub.topic_name, msgtype), with_info=True))
+            topic = self.resolve_topic_name(name)
+            self.wanted[topic] = (msgtype, cls, self._forward(topic, msgtype))
+        # the DDS readers belong to a helper node the hot loop does not serve: they are drained every
+        # drain_period_s (a live view needs no per-message wake-up; one pass takes what came since)
+        self.dds = rclpy.create_node(f"{self.get_name()}_dds", context=self.context,
+                                     enable_rosout=False, start_parameter_services=False)
+        self.subs: dict[str, tuple[Any, Callable[[bytes], None]]] = {}
+        self.hot_periodic = [Every(float(p["sync_period_s"]), self.sync, first_s=0.0),
+                             Every(float(p["drain_period_s"]), self.drain)]
         self.get_logger().info(f"serving ws://{p['host']}:{self.live.port} "
-                               f"({', '.join(s.subscription.topic_name for s in self.hot_subscriptions)}"
-                               f"{', ' + BODE_TOPIC if self.bode else ''})")
+                               f"({', '.join(self.wanted)}{', ' + BODE_TOPIC if self.bode else ''})")
+
+    def sync(self) -> None:
+        """Take from DDS what some client watches (and /frequency_point for /bode); drop the rest."""
+        watched = self.live.watched()
+        if BODE_TOPIC in watched:
+            watched |= {t for t, (m, _, _) in self.wanted.items() if m == FREQUENCY_POINT}
+        for topic in [t for t in self.subs if t not in watched]:
+            self.drain()
+            self.dds.destroy_subscription(self.subs.pop(topic)[0])
+            self.get_logger().info(f"unsubscribed {topic}: no client watches it")
+        for topic in sorted(watched - set(self.subs)):
+            if topic not in self.wanted:
+                continue
+            msgtype, cls, forward = self.wanted[topic]
+            self.subs[topic] = (self.dds.create_subscription(cls, topic, _unused, self.qos, raw=True), forward)
+            self.get_logger().info(f"subscribed {topic} [{msgtype}]: watched")
+
+    def drain(self) -> None:
+        """Hand the server everything the readers hold."""
+        for sub, forward in self.subs.values():
+            handle, mtype = sub.handle, sub.msg_type
+            while True:
+                with handle:
+                    r = handle.take_message(mtype, True)
+                if r is None:
+                    break
+                forward(r[0])
 
     def _bode_view(self, p: dict) -> BodeView:
         from torsion.fr.compare import prediction
@@ -112,23 +159,26 @@ class FoxgloveNode(Node):
         counts[topic] = 0
         is_point = msgtype.endswith("FrequencyPoint")
 
-        def forward(cdr: bytes, info: dict) -> None:
-            log(cdr, info["received_timestamp"])
+        def forward(cdr: bytes) -> None:
+            log(cdr, None)                   # log time: the server's clock as it takes the message
             counts[topic] += 1
             if is_point and self.bode is not None:
-                self.on_point(cdr, info["received_timestamp"])
+                self.on_point(cdr)
         return forward
 
-    def on_point(self, cdr: bytes, t_ns: int) -> None:
+    def on_point(self, cdr: bytes) -> None:
         from dataclasses import asdict, is_dataclass
         ts = self.live.types.typestore
         msg = ts.deserialize_cdr(cdr, FREQUENCY_POINT)
         fields = asdict(msg) if is_dataclass(msg) else vars(msg)
         assert self.bode is not None and self.bode_channel is not None
-        self.bode_channel.log(self.bode.point(fields), log_time=t_ns)
+        self.bode_channel.log(self.bode.point(fields))
 
     def close(self) -> None:
+        if self.context.ok():
+            self.drain()
         self.live.close()
+        self.dds.destroy_node()
         ru = resource.getrusage(resource.RUSAGE_SELF)
         print(f"live_messages={sum(self.counts.values())} per_topic={self.counts} "
               f"cpu_s={ru.ru_utime + ru.ru_stime:.3f}", flush=True)
