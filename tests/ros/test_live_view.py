@@ -185,3 +185,31 @@ def test_port_in_use_is_a_one_line_error(spawn):
     assert b.returncode == 2, log
     fatal = [ln for ln in log.splitlines() if "[FATAL]" in ln]
     assert len(fatal) == 1 and f"127.0.0.1:{port}" in fatal[0] and "Traceback" not in log, log
+
+
+def test_torsion_live_serves_a_closed_loop_prediction_and_stops_cleanly(tmp_path):
+    """``torsion live`` with a law: the node it runs serves /bode (the law's sampled closed loop
+    builds), a client sees the channels, and SIGINT stops it with exit 0 and no traceback."""
+    import os
+    import shutil
+    import signal
+    import subprocess
+    log = tmp_path / "live.log"
+    with open(log, "w") as fh:
+        p = subprocess.Popen([shutil.which("torsion") or "torsion", "live", "--port", "0", "--law", "smc",
+                              "--injection", "reference", "--period", "1e-4"], stdout=fh, stderr=subprocess.STDOUT,
+                             start_new_session=True)
+    try:
+        assert wait_for(lambda: _port(log.read_text()) or p.poll() is not None, 60), log.read_text()
+        port = _port(log.read_text())
+        assert port, log.read_text()
+        client = FoxgloveClient(port)
+        client.read_advertise({"/bode", "/state", "/frequency_point"})
+        assert client.channels["/bode"]["encoding"] == "json"
+        client.close()
+        os.killpg(p.pid, signal.SIGINT)
+        assert p.wait(30) == 0, log.read_text()
+        assert "Traceback" not in log.read_text() and "live_messages=" in log.read_text()
+    finally:
+        if p.poll() is None:
+            os.killpg(p.pid, signal.SIGKILL)

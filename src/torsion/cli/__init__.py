@@ -22,6 +22,7 @@ COMMANDS = {
     "report": "report",
     "bag": "bag",
     "bench": "bench",
+    "live": "live",
     "fit": "fit",
     "campaign": "campaign",
 }
