@@ -44,7 +44,7 @@ SCHEMA = ParamSchema({
     "port": (DEFAULT_PORT, "WebSocket port (0 = a free one, logged)"),
     "topics": (TOPICS, "comma-separated name:pkg/msg/Type to serve"),
     "depth": (10000, "subscription history depth (keep-last), messages"),
-    "drain_period_s": (0.01, "how often what the DDS readers hold is handed to the server, s (the view's "
+    "drain_period_s": (0.05, "how often what the DDS readers hold is handed to the server, s (the view's "
                              "added latency; one wake-up per period instead of one per message)"),
     "sync_period_s": (0.05, "how often to subscribe (on DDS) to what clients newly watch, and drop the rest, s"),
     "backlog": (DEFAULT_BACKLOG, "messages queued per client before the server drops the oldest"),
