@@ -213,3 +213,47 @@ def test_torsion_live_serves_a_closed_loop_prediction_and_stops_cleanly(tmp_path
     finally:
         if p.poll() is None:
             os.killpg(p.pid, signal.SIGKILL)
+
+
+def test_in_the_container_beside_the_run(tmp_path):
+    """``foxglove`` as a component of the torsion_ros container with the analyzer and a lockstep
+    plant (intra-process DDS): a client that subscribes while the analyzer holds its first answer
+    gets every State from its first one on, contiguous (a backlog as deep as the run: a composed
+    lockstep run outpaces realtime, and a Python client in a loaded test host may not)."""
+    import os
+    import signal
+    import subprocess
+
+    import yaml
+
+    from torsion.bench._proc import executable
+    pf = tmp_path / "params.yaml"
+    pf.write_text(yaml.safe_dump({
+        "foxglove": {"ros__parameters": {"port": 0, "backlog": 100000}},
+        "analyzer": {"ros__parameters": {"injection": "plant_input", "input": "torque", "control_period_s": 0.001,
+                                         "frequencies_rad_s": "60.0,150.0,400.0", "amplitude": 0.05,
+                                         "settle_s": 0.4, "refine": False, "start_delay_s": 4.0}},
+        "plant": {"ros__parameters": {"params": "lofaro2008", "input": "torque", "control_period_s": 0.001,
+                                      "joint_states_every": 0, "wait_for_subscribers": 1}}}))
+    log = tmp_path / "container.log"
+    with open(log, "w") as fh:
+        p = subprocess.Popen([str(executable("torsion_ros", "container")), "foxglove", "analyzer", "plant",
+                              "--until", "analyzer", "--ros-args", "--params-file", str(pf)],
+                             stdout=fh, stderr=subprocess.STDOUT, start_new_session=True)
+    client = None
+    try:
+        assert wait_for(lambda: _port(log.read_text()) or p.poll() is not None, 90), log.read_text()
+        client = FoxgloveClient(_port(log.read_text()))
+        client.read_advertise({"/state"})
+        client.subscribe(["/state"])
+        assert p.wait(300) == 0, log.read_text()[-3000:]
+        client.quiet_for(1.0)
+        ts = client.typestore()
+        k = np.array([ts.deserialize_cdr(m, "torsion_msgs/msg/State").sample_index
+                      for _, m in client.messages["/state"]], dtype=np.int64)
+        assert k.size >= 1000 and set(np.diff(k).tolist()) <= {0, 1}, (k.size, k[:3])
+    finally:
+        if client is not None:
+            client.close()
+        if p.poll() is None:
+            os.killpg(p.pid, signal.SIGKILL)
