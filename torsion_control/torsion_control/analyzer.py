@@ -42,6 +42,7 @@ import time
 from typing import Any
 
 from rclpy.node import Node
+from std_msgs.msg import Header
 
 from torsion import params as params_mod
 from torsion.fr import INJECTIONS, StabilizingLoop, SweepMachine, gains_for, plan_from_mapping
@@ -72,10 +73,11 @@ from torsion_ros import (
     stop_requested,
     wait_acked,
 )
+from torsion_ros.params import ParamError, explain
 
 MODES = {"torque": Command.MODE_TORQUE, "voltage": Command.MODE_VOLTAGE, "duty": Command.MODE_DUTY}
 
-SCHEMA = ParamSchema({
+ENTRIES = {
     "injection": ("plant_input", "plant_input | reference | controller_output"),
     "excitation": ("stepped", "stepped (stepped sine) | chirp (periodic log chirp survey, H1 on the DFT bins)"),
     "chirp_resolution_rad_s": (2.0, "chirp: bin spacing, rad/s (the sweep lasts 2 pi / this s)"),
@@ -116,22 +118,70 @@ SCHEMA = ParamSchema({
                            "1 + wait_subscribers subscribers, so a recorder matches the plant first (lockstep: nothing is lost)"),
     "linger_s": (0.5, "wall-clock s to keep answering (zero) after the sweep, so results are delivered"),
     "progress_every_s": (10.0, "log a progress line at least this often (wall s) within a long point"),
-})
+}
 
 
 def _pairs(text: str) -> tuple:
-    return tuple(tuple(float(v) for v in item.split(":")) for item in text.split(",") if item.strip())
+    try:
+        return tuple(tuple(float(v) for v in item.split(":")) for item in text.split(",") if item.strip())
+    except ValueError as err:
+        raise ParamError("amplitude_schedule", f"must be w_rad_s:amplitude pairs, got {text!r} ({err})") from err
+
+
+#: plan fields a stepped sweep takes from its parameters
+PLAN_KEYS = ("w_min_rad_s", "w_max_rad_s", "points_per_decade", "amplitude", "settle_periods", "settle_s", "settle_tol",
+             "max_settle_s", "measure_periods", "refine", "refine_tol", "output_limit", "command_limit",
+             "divergence_growth", "output_target", "injection", "timebase", "dt_factor")
+
+
+def stepped_plan(p: dict):
+    """The stepped sweep's plan from the node's parameters (PlanError names a bad field)."""
+    try:
+        freqs = tuple(float(w) for w in p["frequencies_rad_s"].split(",") if w.strip())
+    except ValueError as err:
+        raise ParamError("frequencies_rad_s", f"must be comma-separated numbers, got {p['frequencies_rad_s']!r}") from err
+    return plan_from_mapping({k: p[k] for k in PLAN_KEYS}, dt_s=p["control_period_s"],
+                             amplitude_schedule=_pairs(p["amplitude_schedule"]), frequencies_rad_s=freqs,
+                             amplitude_max=p["amplitude_max"] or math.inf)
+
+
+def check(p: dict) -> None:
+    """The analyzer's checks of its parameter values, at start-up and before a change at run time."""
+    if p["injection"] not in INJECTIONS:
+        raise ParamError("injection", f"must be one of {sorted(INJECTIONS)}, got {p['injection']!r}")
+    if p["input"] not in MODES:
+        raise ParamError("input", f"must be one of {sorted(MODES)}, got {p['input']!r}")
+    if p["excitation"] not in ("stepped", "chirp"):
+        raise ParamError("excitation", f"must be stepped or chirp, got {p['excitation']!r}")
+    if p["excitation"] == "stepped":
+        stepped_plan(p)
+    if not p["progress_every_s"] > 0:
+        raise ParamError("progress_every_s", f"must be > 0 s, got {p['progress_every_s']!r}")
+    if not p["linger_s"] >= 0:
+        raise ParamError("linger_s", f"must be >= 0 s, got {p['linger_s']!r}")
+
+
+#: what may change while a stepped sweep runs: how each point is excited, settled and guarded (from
+#: the next point on; the guards at once), not which points there are
+NEXT_POINT = "stepped sweep: from the next point on (the point being measured keeps its own)"
+LIVE = {**{k: NEXT_POINT for k in ("amplitude", "amplitude_schedule", "output_target", "amplitude_max",
+                                   "settle_periods", "settle_s", "settle_tol", "max_settle_s")},
+        **{k: "stepped sweep: at once (the guard of the point being measured too)"
+           for k in ("output_limit", "command_limit", "divergence_growth")},
+        "progress_every_s": "at once", "linger_s": "at once (while the sweep runs)"}
+SCHEMA = ParamSchema(ENTRIES, live=LIVE, check=check)
 
 
 class Analyzer(Node):
-    def __init__(self) -> None:
-        super().__init__("analyzer", automatically_declare_parameters_from_overrides=False)
-        p = self.p = SCHEMA.declare(self)
-        if p["injection"] not in INJECTIONS or p["input"] not in MODES:
-            raise ValueError(f"injection must be one of {sorted(INJECTIONS)} and input one of {sorted(MODES)}; "
-                             f"got {p['injection']!r}, {p['input']!r}")
-        if p["excitation"] not in ("stepped", "chirp"):
-            raise ValueError(f"excitation must be stepped or chirp, got {p['excitation']!r}")
+    def __init__(self, **node_kw) -> None:
+        super().__init__("analyzer", automatically_declare_parameters_from_overrides=False, **node_kw)
+        p = self.p = SCHEMA.declare(self, apply=self.apply_params)
+        try:
+            self.build(p)
+        except ValueError as err:
+            raise ValueError(explain(self, err, SCHEMA.entries)) from err
+
+    def build(self, p: dict) -> None:
         self.inj = INJECTIONS[p["injection"]]       # torsion.sim.Injection: the command and the response's pair
         if p["excitation"] == "chirp":
             plan = ChirpPlan(dt_s=p["control_period_s"], w_min_rad_s=p["w_min_rad_s"], w_max_rad_s=p["w_max_rad_s"],
@@ -159,6 +209,7 @@ class Analyzer(Node):
         elif self.chirp:
             self.exc.header.frame_id = plan.frame_id()       # offline recompute: the same chirp, the same H1
         self.t0_ns = None
+        self.stamp = None
         self.ref = Reference()
         self.cmd_pub = self.create_publisher(Command, COMMAND_TOPIC, RECORDED_QOS)
         self.exc_pub = self.create_publisher(Excitation, "excitation", RECORDED_QOS)
@@ -186,16 +237,21 @@ class Analyzer(Node):
             f"{plan.duration_s():.1f} s simulated, output {p['output']}, dt {plan.dt_s:g} s, timebase {p['timebase']}")
 
     def stepped_sweep(self, p: dict) -> SweepMachine:
-        plan = plan_from_mapping({
-            k: p[k] for k in ("w_min_rad_s", "w_max_rad_s", "points_per_decade", "amplitude", "settle_periods",
-                              "settle_s", "settle_tol", "max_settle_s", "measure_periods", "refine", "refine_tol",
-                              "output_limit", "command_limit", "divergence_growth", "output_target", "injection",
-                              "timebase", "dt_factor")},
-            dt_s=p["control_period_s"], amplitude_schedule=_pairs(p["amplitude_schedule"]),
-            frequencies_rad_s=tuple(float(w) for w in p["frequencies_rad_s"].split(",") if w.strip()),
-            amplitude_max=p["amplitude_max"] or math.inf)
-        return SweepMachine(plan, output_name=p["output"], input_name=self.inj.input_name,
+        return SweepMachine(stepped_plan(p), output_name=p["output"], input_name=self.inj.input_name,
                             progress_every_s=p["progress_every_s"])
+
+    def apply_params(self, changed: set[str]) -> None:
+        """A live change (torsion_ros.params), between two samples: the new plan for the points not
+        started yet (refinement probes included), the guards at once."""
+        sw = self.sweep
+        if changed & set(PLAN_KEYS + ("amplitude_schedule", "amplitude_max")):
+            if self.chirp:
+                raise ValueError(f"{sorted(changed)}: a chirp survey's excitation is fixed for the run "
+                                 "(excitation: stepped takes these at the next point)")
+            plan = stepped_plan(self.p)
+            sw.plan = sw.schedule.plan = plan
+            sw.schedule.queued[:] = [plan.point(q.index, q.w_target_rad_s) for q in sw.schedule.queued]
+        sw.progress_every_s = float(self.p["progress_every_s"])
 
     def wait_for_subscribers(self, pubs, n: int) -> None:
         """Block until every publisher has n subscribers (graph updates need no spinning)."""
@@ -213,6 +269,7 @@ class Analyzer(Node):
             self.held_wall = self.held_wall or time.monotonic()
             return
         k = s.sample_index
+        self.stamp = s.header.stamp      # the run's time (simulated in lockstep): progress, points, result
         nxt = self.sweep.next_sample
         if nxt is not None and k < nxt:
             # A State republished by a paused lockstep plant: already answered. Re-send the answer
@@ -310,8 +367,16 @@ class Analyzer(Node):
         for kind, ev in self.sweep.pop_events():
             getattr(self, f"on_{kind}")(ev)
 
+    def header(self) -> Header:
+        """Header of the progress, point and result messages: the time of the last State (simulated
+        time in lockstep, as the State's own stamp)."""
+        h = Header()
+        if self.stamp is not None:
+            h.stamp = self.stamp
+        return h
+
     def on_progress(self, pr) -> None:
-        self.prog_pub.publish(SweepProgress(point_index=pr.point_index, point_count=pr.point_count,
+        self.prog_pub.publish(SweepProgress(header=self.header(), point_index=pr.point_index, point_count=pr.point_count,
                                             w_rad_s=float(pr.w_rad_s), phase=pr.phase, eta_s=float(pr.eta_s),
                                             elapsed_s=float(pr.elapsed_s), eta_wall_s=float(pr.eta_wall_s),
                                             elapsed_wall_s=float(pr.elapsed_wall_s)))
@@ -321,7 +386,7 @@ class Analyzer(Node):
     def on_point(self, pt) -> None:
         e, sp = pt.estimate, pt.spec
         self.point_pub.publish(FrequencyPoint(
-            point_index=sp.index, w_rad_s=sp.w_rad_s, gain_db=e.gain_db, phase_deg=pt.phase_deg,
+            header=self.header(), point_index=sp.index, w_rad_s=sp.w_rad_s, gain_db=e.gain_db, phase_deg=pt.phase_deg,
             amplitude=sp.amplitude, periods=e.periods, settle_s=sp.settle_s, quality_db=e.quality_db,
             coherence=e.coherence, thd=e.thd, input_signal=self.sweep.input_name, output_signal=self.sweep.output_name))
         self.get_logger().info(f"point {sp.index}: w = {sp.w_rad_s:.5g} rad/s gain = {e.gain_db:.3f} dB "
@@ -330,7 +395,7 @@ class Analyzer(Node):
     def on_done(self, res) -> None:
         a = res.arrays()
         msg = FrequencyResponse(
-            status=FrequencyResponse.STATUS_COMPLETE if res.status == "complete" else FrequencyResponse.STATUS_ABORTED,
+            header=self.header(), status=FrequencyResponse.STATUS_COMPLETE if res.status == "complete" else FrequencyResponse.STATUS_ABORTED,
             reason=res.reason, failed_point_index=res.failed_point_index, w_rad_s=a["w_rad_s"].tolist(),
             gain_db=a["gain_db"].tolist(), phase_deg=a["phase_deg"].tolist(), quality_db=a["quality_db"].tolist(),
             w_r_rad_s=res.w_r_rad_s, w_ar_rad_s=res.w_ar_rad_s, peak_to_dip_db=res.peak_to_dip_db)

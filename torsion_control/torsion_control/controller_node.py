@@ -9,11 +9,10 @@ latched). Topic names are relative so a namespace or a remap (e.g.
 command:=command_raw) moves them. Parameters: torsion.laws.config NODE_KEYS
 plus the law's LAW_KEYS (one YAML file per law in config/); unknown ones are
 rejected. Only ``enabled`` may change at run time (true after false resets
-the law and clears a fault). All decisions are torsion.laws.supervisor's.
+the law and clears a fault); the others are read-only (torsion_ros.params). All decisions are torsion.laws.supervisor's.
 """
 from __future__ import annotations
 
-from rcl_interfaces.msg import SetParametersResult
 from rclpy.exceptions import ParameterException
 from rclpy.node import Node
 
@@ -39,11 +38,13 @@ MODE = {"torque": Command.MODE_TORQUE, "voltage": Command.MODE_VOLTAGE, "duty": 
 
 
 class ControllerNode(Node):
-    def __init__(self, law: str) -> None:
-        super().__init__(f"{law}_controller")
+    def __init__(self, law: str, **node_kw) -> None:
+        super().__init__(f"{law}_controller", **node_kw)
         self.law_name = law
         try:
-            self.p = ParamSchema({**NODE_KEYS, **LAW_KEYS[law]}).declare(self)
+            self.p = ParamSchema({**NODE_KEYS, **LAW_KEYS[law]}, live={
+                "enabled": "at once: false commands 0 (DISABLED), true after false resets the law and clears a fault"},
+            ).declare(self, apply=self.apply_params)
             self.sup = Supervisor(law, self.p)
         except (ParameterException, TorsionError) as err:
             raise ValueError(f"{law}_controller: {err}") from err
@@ -60,7 +61,6 @@ class ControllerNode(Node):
         # reference_lockstep: a phase lag of w x one loop period against the designed closed loop)
         self.hot_subscriptions = [self.create_subscription(Reference, REFERENCE_TOPIC, self.on_reference, CONTROL_QOS),
                                   self.create_subscription(State, STATE_TOPIC, self.on_state, CONTROL_QOS)]
-        self.add_on_set_parameters_callback(self.on_set_parameters)
         self.publish_status()
         self.get_logger().info(f"{law} law, {self.sup.mode} command, {self.sup.state_name}, "
                                f"reference_lockstep {self.sup.reference_lockstep}")
@@ -97,17 +97,11 @@ class ControllerNode(Node):
         st.last_command, st.error = float(sup.last_command), float(sup.error)
         self.status_pub.publish(st)
 
-    def on_set_parameters(self, params) -> SetParametersResult:
-        for prm in params:
-            if prm.name != "enabled":
-                return SetParametersResult(successful=False, reason=f"parameter '{prm.name}' is read-only at run time")
-            if not isinstance(prm.value, bool):
-                return SetParametersResult(successful=False, reason="parameter 'enabled' must be a bool")
-        for prm in params:
-            if self.sup.enable(prm.value):
-                self.get_logger().info(f"{'enabled' if prm.value else 'disabled'}: {self.sup.state_name}")
-                self.publish_status()
-        return SetParametersResult(successful=True)
+    def apply_params(self, changed: set[str]) -> None:
+        """A live change (torsion_ros.params; only ``enabled`` is live), between two States."""
+        if "enabled" in changed and self.sup.enable(self.p["enabled"]):
+            self.get_logger().info(f"{'enabled' if self.p['enabled'] else 'disabled'}: {self.sup.state_name}")
+            self.publish_status()
 
     def close(self) -> None:
         wait_acked((self.cmd_pub,), 2.0)        # a recorder that lags gets the last commands

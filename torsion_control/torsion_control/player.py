@@ -19,6 +19,7 @@ from rosgraph_msgs.msg import Clock
 
 from torsion.bag import BagError, Player
 from torsion_ros import CLOCK_QOS, ParamSchema, message_class, rclpy_qos, run, stop_requested, time_msg, wait_acked
+from torsion_ros.params import explain
 
 SCHEMA = ParamSchema({
     "bag": ("", "bag folder or lone .mcap to play"),
@@ -37,8 +38,8 @@ SCHEMA = ParamSchema({
 
 
 class PlayerNode(Node):
-    def __init__(self) -> None:
-        super().__init__("player", automatically_declare_parameters_from_overrides=False)
+    def __init__(self, **node_kw) -> None:
+        super().__init__("player", automatically_declare_parameters_from_overrides=False, **node_kw)
         p = SCHEMA.declare(self)
         if not p["bag"]:
             raise ValueError("parameter 'bag' must name a bag folder or .mcap file")
@@ -53,7 +54,7 @@ class PlayerNode(Node):
                                  rate=p["rate"], loop=p["loop"], start_offset_s=p["start_offset_s"],
                                  clock=p["publish_clock"], clock_period_s=p["clock_period_s"])
         except BagError as err:
-            raise ValueError(str(err)) from err
+            raise ValueError(explain(self, err, SCHEMA.entries)) from err
         self.p, self.done, self.exit_code = p, False, 0
         self.pubs = {}
         for t in self.player.topics:

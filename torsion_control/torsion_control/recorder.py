@@ -20,6 +20,7 @@ from rclpy.node import Node
 
 from torsion.bag import BagError, BagWriteError, Recorder
 from torsion_ros import Every, Hot, ParamSchema, message_class, rclpy_qos, run
+from torsion_ros.params import explain, origin_of
 
 SCHEMA = ParamSchema({
     "bag": ("", "bag folder to create (must not exist); '' = bags/run_<UTC time>"),
@@ -47,8 +48,8 @@ def renice_all_threads(niceness: int) -> None:
 
 
 class RecorderNode(Node):
-    def __init__(self) -> None:
-        super().__init__("recorder", automatically_declare_parameters_from_overrides=False)
+    def __init__(self, **node_kw) -> None:
+        super().__init__("recorder", automatically_declare_parameters_from_overrides=False, **node_kw)
         p = SCHEMA.declare(self)
         path = p["bag"] or time.strftime("bags/run_%Y%m%dT%H%M%SZ", time.gmtime())
         try:
@@ -57,9 +58,9 @@ class RecorderNode(Node):
                                 compression=p["compression"], max_file_size=p["max_file_size"],
                                 max_file_duration_s=p["max_file_duration_s"])
         except BagError as err:
-            raise ValueError(str(err)) from err
+            raise ValueError(explain(self, err, SCHEMA.entries)) from err
         except LookupError as err:
-            raise ValueError(f"parameter 'topics': {err}") from err
+            raise ValueError(f"parameter 'topics'{origin_of(self, 'topics')}: {err}") from err
         self.p, self.done, self.exit_code = p, False, 0
         if p["niceness"]:
             try:

@@ -17,7 +17,24 @@ from torsion.errors import TorsionError
 from torsion.laws.trajectory import Trajectory
 from torsion_msgs.msg import Reference, State
 from torsion_ros import CONTROL_QOS, RECORDED_QOS, REFERENCE_TOPIC, STATE_TOPIC, ParamSchema, run, stamp_ns
+from torsion_ros.params import ParamError
 
+
+def trajectory(p: dict) -> Trajectory:
+    try:
+        return Trajectory(p["kind"], p["amplitude"], p["w_rad_s"], p["offset"], p["start_s"])
+    except TorsionError as err:
+        raise ValueError(f"reference: {err}") from err
+
+
+def check(p: dict) -> None:
+    """The reference's checks, at start-up and before a change at run time."""
+    trajectory(p)
+    if not p["lockstep"] and not p["rate_hz"] > 0:
+        raise ParamError("rate_hz", f"must be > 0, got {p['rate_hz']!r}")
+
+
+TRAJECTORY = "from the next sample (the new trajectory at the same time t: a sine keeps its time origin)"
 SCHEMA = ParamSchema({
     "kind": ("step", "step | sine"),
     "amplitude": (0.1, "step height or sine amplitude, rad"),
@@ -27,17 +44,14 @@ SCHEMA = ParamSchema({
     "lockstep": (True, "answer each State with the reference for its sample (else free-running at rate_hz)"),
     "rate_hz": (100.0, "free-running publish rate, Hz"),
     "resend_s": (0.25, "lockstep: re-send the latest reference after this much wall time without a new state, s"),
-})
+}, live={k: TRAJECTORY for k in ("kind", "amplitude", "w_rad_s", "offset", "start_s")}, check=check)
 
 
 class ReferenceNode(Node):
-    def __init__(self) -> None:
-        super().__init__("reference")
-        p = SCHEMA.declare(self)
-        try:
-            self.traj = Trajectory(p["kind"], p["amplitude"], p["w_rad_s"], p["offset"], p["start_s"])
-        except TorsionError as err:
-            raise ValueError(f"reference: {err}") from err
+    def __init__(self, **node_kw) -> None:
+        super().__init__("reference", **node_kw)
+        p = self.p = SCHEMA.declare(self, apply=self.apply_params)
+        self.traj = trajectory(p)
         self.msg = Reference()
         self.pub = self.create_publisher(Reference, REFERENCE_TOPIC, RECORDED_QOS)
         if p["lockstep"]:
@@ -45,11 +59,14 @@ class ReferenceNode(Node):
             self.last_wall = None
             self.create_timer(p["resend_s"], self.resend, clock=Clock(clock_type=ClockType.STEADY_TIME))
         else:
-            if p["rate_hz"] <= 0:
-                raise ValueError(f"parameter 'rate_hz' must be > 0, got {p['rate_hz']!r}")
             self.t0 = None
             self.create_timer(1.0 / p["rate_hz"], self.on_timer)
         self.get_logger().info(f"{self.traj} ({'lockstep' if p['lockstep'] else 'free-running'})")
+
+    def apply_params(self, changed: set[str]) -> None:
+        """A live change (torsion_ros.params), between two States: the trajectory from then on."""
+        self.traj = trajectory(self.p)
+        self.get_logger().info(f"{self.traj}")
 
     def publish(self, k: int, t_s: float, stamp) -> None:
         r = self.traj.at(t_s)

@@ -38,6 +38,19 @@ from torsion_ros import (
     set_stamp,
     wait_acked,
 )
+from torsion_ros.params import ParamError, explain
+
+
+def check(p: dict) -> None:
+    """The plant's checks of its parameter values, at start-up and before a change at run time."""
+    if p["mode"] not in ("lockstep", "realtime"):
+        raise ParamError("mode", f"must be lockstep or realtime, got {p['mode']!r}")
+    for name in ("joint_states_every", "duration_s", "command_limit", "wait_for_subscribers"):
+        if not p[name] >= 0:
+            raise ParamError(name, f"must be >= 0, got {p[name]!r}")
+    if not p["command_timeout_s"] > 0:
+        raise ParamError("command_timeout_s", f"must be > 0 s, got {p['command_timeout_s']!r}")
+
 
 SCHEMA = ParamSchema({
     "params": ("lofaro2008", "parameter set: built-in name or YAML file (see `torsion model --help`)"),
@@ -56,7 +69,12 @@ SCHEMA = ParamSchema({
                                 "(and waits for a command publisher too), realtime starts its clock (0: at once)"),
     "rt_priority": (0, "realtime: SCHED_FIFO priority of the loop thread (0 = normal scheduling); when refused "
                        "the plant says so and runs at normal priority"),
-})
+}, live={
+    "joint_states_every": "from the next sample (0 stops JointState)",
+    "command_limit": "from the next command (the saturation and rejection counters go on)",
+    "command_timeout_s": "at once (the next watchdog look)",
+    "duration_s": "from the next sample (a duration already passed ends the run at the next step)",
+}, check=check)
 
 
 def ask_realtime(priority: int) -> tuple[bool, str]:
@@ -71,20 +89,21 @@ def ask_realtime(priority: int) -> tuple[bool, str]:
 
 
 class PlantNode(Node):
-    def __init__(self) -> None:
-        super().__init__("plant", automatically_declare_parameters_from_overrides=False)
-        p = SCHEMA.declare(self)
-        if p["mode"] not in ("lockstep", "realtime"):
-            raise ValueError(f"parameter 'mode' must be lockstep or realtime, got {p['mode']!r}")
-        model = ChainModel(params_mod.load(p["params"]), p["input"])
-        self.sim = PlantSim(model, p["control_period_s"], p["integration_step_s"] or None)
-        self.gate = CommandGate(p["input"], p["command_limit"])
+    def __init__(self, **node_kw) -> None:
+        super().__init__("plant", automatically_declare_parameters_from_overrides=False, **node_kw)
+        p = SCHEMA.declare(self, apply=self.apply_params)
+        try:
+            model = ChainModel(params_mod.load(p["params"]), p["input"])
+            self.sim = PlantSim(model, p["control_period_s"], p["integration_step_s"] or None)
+            self.gate = CommandGate(p["input"], p["command_limit"])
+        except ValueError as err:
+            raise ValueError(explain(self, err, SCHEMA.entries)) from err
         self.p, self.done, self.exit_code = p, False, 0
-        self.k_end = math.inf if p["duration_s"] <= 0 else int(round(p["duration_s"] / self.sim.T))
+        self.k_end = self.end_sample()
         self.names = joint_names(model.params.m)
         self.units = model.params.units
         self.state_pub = self.create_publisher(State, STATE_TOPIC, RECORDED_QOS)
-        self.js_pub = self.create_publisher(JointState, JOINT_STATES_TOPIC, 10) if p["joint_states_every"] > 0 else None
+        self.js_pub = None
         self.clock_pub = self.create_publisher(Clock, "/clock", CLOCK_QOS) if p["publish_clock"] else None
         # /clock and JointState are written only while someone reads them (each write sits on the
         # loop's critical path); the reader counts are looked at every 50 ms and before the start
@@ -97,6 +116,7 @@ class PlantNode(Node):
         self.msg.header.frame_id = ""
         self.clock = Clock()
         self.js = JointState(name=self.names, effort=[0.0] * self.m)
+        self.apply_params({"joint_states_every"})
         self.last_valid_wall = self.wall_start = time.monotonic()
         # realtime: the clock starts once `state` has its readers (a free-running plant does not wait
         # for answers, so a reader matched late would miss the run's start; a real drive's recorder
@@ -123,6 +143,22 @@ class PlantNode(Node):
             f"plant {model.params.name} ({self.units}), input {p['input']}, {p['mode']}, "
             f"T = {self.sim.T:g} s, {model.params.m} inertias {self.names}, w_r = "
             + (f"{model.w_r_rad_s:.2f} rad/s" if model.params.m == 2 else "n/a"))
+
+    def end_sample(self) -> float:
+        return math.inf if self.p["duration_s"] <= 0 else int(round(self.p["duration_s"] / self.sim.T))
+
+    def apply_params(self, changed: set[str]) -> None:
+        """A live change (torsion_ros.params), between two steps: the loop's executor turn."""
+        p = self.p
+        if "joint_states_every" in changed and p["joint_states_every"] > 0 and self.js_pub is None:
+            self.js_pub = self.create_publisher(JointState, JOINT_STATES_TOPIC, 10)
+        if "command_limit" in changed:
+            counters = self.gate.counters
+            self.gate = CommandGate(p["input"], p["command_limit"])
+            self.gate.counters = counters
+        if "duration_s" in changed:
+            self.k_end = self.end_sample()
+        self.look_for_readers()
 
     # --- publishing ------------------------------------------------------
     def publish_state(self) -> None:
@@ -197,7 +233,8 @@ class PlantNode(Node):
     # --- timers ------------------------------------------------------------
     def look_for_readers(self) -> None:
         self.clock_read = self.clock_pub is not None and self.clock_pub.get_subscription_count() > 0
-        self.js_read = self.js_pub is not None and self.js_pub.get_subscription_count() > 0
+        self.js_read = (self.js_pub is not None and self.p["joint_states_every"] > 0
+                        and self.js_pub.get_subscription_count() > 0)
 
     def watch_lockstep(self) -> None:
         now = time.monotonic()

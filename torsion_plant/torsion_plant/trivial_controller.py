@@ -16,12 +16,12 @@ SCHEMA = ParamSchema({
     "offset": (0.0, "constant added to the command (a torque step when kp = kd = 0), command units"),
     "mode": (0, "Command.mode: 0 torque, 1 voltage, 2 duty"),
     "executor": ("single", "single | events"),
-})
+}, live={k: "from the next State" for k in ("kp", "kd", "offset")})
 
 
 class TrivialController(Node):
-    def __init__(self) -> None:
-        super().__init__("trivial_controller")
+    def __init__(self, **node_kw) -> None:
+        super().__init__("trivial_controller", **node_kw)
         self.p = SCHEMA.declare(self)
         self.pub = self.create_publisher(Command, COMMAND_TOPIC, CONTROL_QOS)
         self.cmd = Command(mode=self.p["mode"])

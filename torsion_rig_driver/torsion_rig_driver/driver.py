@@ -40,6 +40,7 @@ from torsion_ros import (
     time_msg,
     wait_acked,
 )
+from torsion_ros.params import explain
 
 _DOC = {
     "motor_port": "serial port of the motor-side AD4-B (path)", "load_port": "serial port of the load-side AD4-B",
@@ -66,14 +67,14 @@ SCHEMA = ParamSchema({
 
 
 class RigDriverNode(Node):
-    def __init__(self) -> None:
-        super().__init__("rig_driver")
+    def __init__(self, **node_kw) -> None:
+        super().__init__("rig_driver", **node_kw)
         p = SCHEMA.declare(self)
         cfg = DriverConfig(**{f.name: type(f.default)(p[f.name]) for f in dataclasses.fields(DriverConfig)})
         try:
             cfg.validate()
         except RigConfigError as err:
-            raise ValueError(str(err)) from err
+            raise ValueError(explain(self, err, SCHEMA.entries)) from err
         self.state_pub = self.create_publisher(State, STATE_TOPIC, RECORDED_QOS)
         self.js_pub = self.create_publisher(JointState, JOINT_STATES_TOPIC, 10)
         self.diag_pub = self.create_publisher(DiagnosticArray, "diagnostics", 10)
