@@ -11,7 +11,8 @@
 #               pyserial), ruff + mypy and type stubs (requirements-tools.txt),
 #               all pinned by constraints.txt, and the core
 #               itself (src/, editable) with its `torsion` command.
-#   build/ install/ log/   colcon build of torsion_msgs and the node packages.
+#   build/ install/ log/   colcon build of torsion_msgs, composition_interfaces (not
+#               among the wheels) and the node packages.
 # Debian packages: socat (virtual serial pairs, used by tests) if missing.
 set -euo pipefail
 TORSION_ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
@@ -77,6 +78,9 @@ fi
 
 # 4. colcon build ------------------------------------------------------------
 PKGS="torsion_msgs torsion_ros torsion_plant torsion_control torsion_rig_driver"
+# composition_interfaces (the component container's services): not among the PyPI wheels; a full
+# ROS 2 install has its own
+[ $SYSTEM_ROS = 1 ] || PKGS="composition_interfaces $PKGS"
 want_build="$(find $PKGS colcon.meta -type f -not -path '*/__pycache__/*' -print0 | sort -z | xargs -0 sha256sum | sha256sum | cut -c1-16)-$want_venv"
 if [ ! -f install/local_setup.bash ] || [ "$(cat install/.torsion-stamp 2>/dev/null)" != "$want_build" ]; then
   log "colcon build ($PKGS)"; mkdir -p log

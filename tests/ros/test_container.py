@@ -174,3 +174,75 @@ def test_every_node_executable_is_a_component():
         module, _, cls = c.target.partition(":")
         import importlib
         assert issubclass(getattr(importlib.import_module(module), cls), Node), c
+
+
+def test_a_ros2_component_container_lists_loads_and_unloads(spawn, ros_context, tmp_path):
+    """The container serves composition_interfaces' ~/_container/list_nodes, load_node and unload_node
+    (what ros2 component list/load/unload call): it lists the nodes of its command line, loads
+    smc_controller with the request's remapping and parameter, which then answers the running
+    plant's States on the remapped topic, refuses a request with an unknown parameter (the node's own
+    one-line reason), unloads what it loaded and refuses to unload what its command line started."""
+    import rclpy
+    from rcl_interfaces.msg import Parameter as ParameterMsg
+    from rcl_interfaces.msg import ParameterType, ParameterValue
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.parameter import parameter_value_to_python
+    from rclpy.parameter_client import AsyncParameterClient
+
+    from composition_interfaces.srv import ListNodes, LoadNode, UnloadNode
+    from torsion_msgs.msg import Command
+    from torsion_ros import CONTROL_QOS
+    pf = _params(tmp_path / "run.yaml", {"plant": {"mode": "realtime", "wait_for_subscribers": 0,
+                                                   "command_timeout_s": 60.0}})
+    c = spawn("torsion_ros", "container", "trivial_controller", "plant", ros_args=["--params-file", str(pf)])
+    node = rclpy.create_node("probe", context=ros_context)
+    ex = SingleThreadedExecutor(context=ros_context)
+    ex.add_node(node)
+    raw: list = []
+    node.create_subscription(Command, "/command_raw", raw.append, CONTROL_QOS)
+    cl = {n: node.create_client(t, f"/ComponentManager/_container/{n}")
+          for n, t in (("list_nodes", ListNodes), ("load_node", LoadNode), ("unload_node", UnloadNode))}
+
+    def call(name, req):
+        fut = cl[name].call_async(req)
+        assert wait_for(fut.done, 30, spin=lambda: ex.spin_once(0.05)), spawn.log(c)
+        return fut.result()
+
+    def listed():
+        r = call("list_nodes", ListNodes.Request())
+        return dict(zip(r.unique_ids, r.full_node_names))
+    try:
+        assert wait_for(lambda: all(x.service_is_ready() for x in cl.values()) or c.poll() is not None, 60,
+                        spin=lambda: ex.spin_once(0.05)), spawn.log(c)
+        assert listed() == {1: "/trivial_controller", 2: "/plant"}
+        lam = ParameterMsg(name="lam", value=ParameterValue(type=ParameterType.PARAMETER_INTEGER, integer_value=40))
+        bad = call("load_node", LoadNode.Request(package_name="torsion_control", plugin_name="smc_controller",
+                                                 parameters=[ParameterMsg(name="kp", value=lam.value)]))
+        assert not bad.success and "unknown parameter(s) kp (load_node request)" in bad.error_message, bad
+        ok = call("load_node", LoadNode.Request(package_name="torsion_control", plugin_name="smc_controller",
+                                                remap_rules=["command:=command_raw"], parameters=[lam]))
+        assert ok.success and ok.full_node_name == "/smc_controller" and ok.unique_id == 3, ok
+        assert listed() == {1: "/trivial_controller", 2: "/plant", 3: "/smc_controller"}
+        # it runs on the container's loop: answers the realtime plant's States on the remapped topic
+        assert wait_for(lambda: len(raw) >= 50, 30, spin=lambda: ex.spin_once(0.05)), spawn.log(c)
+        assert all(m.state_index >= 0 for m in raw)
+        pc = AsyncParameterClient(node, "smc_controller")
+        fut = pc.get_parameters(["lam"])
+        assert wait_for(fut.done, 30, spin=lambda: ex.spin_once(0.05))
+        assert parameter_value_to_python(fut.result().values[0]) == 40.0      # the request's, as a float
+        refused = call("unload_node", UnloadNode.Request(unique_id=2))
+        assert not refused.success and "/plant was started with the container" in refused.error_message
+        assert call("unload_node", UnloadNode.Request(unique_id=3)).success
+        assert listed() == {1: "/trivial_controller", 2: "/plant"}
+        n = len(raw)
+        ex.spin_once(0.5)
+        wait_for(lambda: False, 0.5, spin=lambda: ex.spin_once(0.05))
+        assert len(raw) - n < 5, "commands after the unload"
+        assert not call("unload_node", UnloadNode.Request(unique_id=3)).success
+    finally:
+        ex.remove_node(node)
+        ex.shutdown()
+        node.destroy_node()
+    assert spawn.stop(c) == 0, spawn.log(c)
+    log = spawn.log(c)
+    assert "Traceback" not in log and "unloaded /smc_controller (unique_id 3)" in log, log

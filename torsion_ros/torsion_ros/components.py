@@ -10,6 +10,12 @@ Each node package installs ``share/ament_index/resource_index/torsion_components
 runs the same node in a process of its own), the class is built with the argument if any.
 The container (``torsion_ros.container``) imports a class only when asked for it, so this
 package depends on no node package.
+
+Not under ``rclcpp_components`` (the resource ``ros2 component types`` reads): a C++ container
+(``component_container``) takes every entry there as ``class;library`` and would try to dlopen a
+Python module; ``ros2 run torsion_ros container --list`` lists these instead, and the bench's
+container loads them by the same names (``ros2 component load /ComponentManager torsion_control
+smc_controller``).
 """
 from __future__ import annotations
 
@@ -28,9 +34,11 @@ class Component:
     args: tuple[str, ...] = ()
 
     def factory(self) -> Callable:
+        """The node class (or a callable building it with its argument); keyword arguments go to
+        rclpy's Node (``cli_args``, ``parameter_overrides``, ``use_global_arguments``: a load request)."""
         module, _, attr = self.target.partition(":")
         cls = getattr(importlib.import_module(module), attr)
-        return (lambda: cls(*self.args)) if self.args else cls
+        return (lambda **node_kw: cls(*self.args, **node_kw)) if self.args else cls
 
 
 def components() -> dict[str, Component]:

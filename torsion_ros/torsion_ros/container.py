@@ -23,6 +23,18 @@ same node in a process of its own). This is that for the bench's Python nodes:
 - one hot loop serves every node (``torsion_ros.loop``: take what is ready without
   blocking, then wait; garbage collection managed: see there).
 
+It is a ROS 2 component container too: a node ``ComponentManager`` (``--name`` renames it) serves
+composition_interfaces' ``~/_container/load_node``, ``unload_node`` and ``list_nodes``, as
+rclcpp_components' containers do, so ``ros2 component list`` shows the container's nodes and
+
+    ros2 component load /ComponentManager torsion_control smc_controller -r command:=command_raw -p kp:=2.0
+
+adds one to the running container (``torsion_ros.manager``): built with the request's name, namespace, remappings and parameters only (the container's own
+command line does not reach it, as in rclcpp's containers), on the same hot loop from the next
+pass. A loaded node that is done is unloaded; ``ros2 component unload`` unloads one (the nodes
+named on the command line stay until the run ends). ``container`` with no node names starts
+empty and runs until stopped.
+
 The run ends when the first node is done (``--until any``: the plant's ``duration_s``, the
 analyzer's sweep), when every node is (``--until all``) or the named ones are
 (``--until plant,analyzer``), or on SIGINT/SIGTERM (exit 0). Exit status: the first node's
@@ -63,6 +75,8 @@ def parse(argv: list[str]) -> tuple[argparse.Namespace, list[str]]:
     p.add_argument("--until", default="any", help="any (default) | all | comma-separated node names")
     p.add_argument("--list", action="store_true", help="list the components and exit")
     p.add_argument("--stats", action="store_true", help="print loop and memory figures at the end")
+    p.add_argument("--name", default="ComponentManager",
+                   help="name of the container's manager node (serves ~/_container/load_node ...)")
     return p.parse_args(own), ros
 
 
@@ -74,14 +88,18 @@ def main(argv: list[str] | None = None) -> int:
         for name, c in sorted(known.items()):
             print(f"{name:20s} {c.package}  {c.target} {' '.join(c.args)}".rstrip())
         return 0
-    if not opts.nodes:
-        print("[FATAL] container: name at least one node component (--list shows them)", file=sys.stderr)
-        return 2
     try:
         factories = [find(n, known).factory() for n in opts.nodes]
     except (ValueError, ImportError, AttributeError) as err:
         print(f"[FATAL] container: {err}", file=sys.stderr, flush=True)
         return 2
+    from torsion_ros.manager import ComponentManager
+    holder: list = []
+
+    def manager() -> ComponentManager:
+        holder.append(ComponentManager(opts.name, known))
+        return holder[0]
+    factories.insert(0, manager)
     comp = params_mod.Composition(ros)
     params_mod.COMPOSITION = comp
     until = opts.until
@@ -90,7 +108,7 @@ def main(argv: list[str] | None = None) -> int:
             return any(getattr(n, "done", False) for n in nodes)
     elif until == "all":
         def ended(nodes) -> bool:
-            return all(getattr(n, "done", False) for n in nodes)
+            return all(getattr(n, "done", False) for n in nodes[1:]) and len(nodes) > 1
     else:
         names = {x.strip() for x in until.split(",") if x.strip()}
 
@@ -105,6 +123,7 @@ def main(argv: list[str] | None = None) -> int:
                 raise ValueError(f"container: --until names {sorted(missing)}, not nodes of this container "
                                  f"({', '.join(n.get_name() for n in nodes)})")
         comp.check()
+        holder[0].started_with(nodes[1:])
         if opts.stats:
             gc.collect()
             start.update(rss=_rss_mib(), objects=len(gc.get_objects()))

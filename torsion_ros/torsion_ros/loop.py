@@ -115,7 +115,17 @@ class HotLoop:
         self.passes, self.waits, self.cpu_s, self.wall_s = 0, 0, 0.0, 0.0
 
     def add(self, node) -> None:
+        """Serve ``node`` too (also while the loop runs: it is taken in at the next executor turn).
+        A node with a ``hot_loop`` attribute is told the loop (the container's manager loads nodes)."""
         self.nodes.append(node)
+        if hasattr(node, "hot_loop"):
+            node.hot_loop = self
+        self._shape = ()
+
+    def remove(self, node) -> None:
+        """Stop serving ``node`` (from an executor turn: its subscriptions are let go before the next take)."""
+        self.nodes.remove(node)
+        self._shape = ()
 
     def _current_shape(self) -> tuple:
         return tuple((len(getattr(n, "hot_subscriptions", None) or ()), sum(1 for _ in n.subscriptions),
