@@ -172,6 +172,9 @@ def test_analyzer_amplitude_applies_from_the_next_point(spawn, ros_context):
     0 keeps 0.05 and point 1 is excited with 0.08 (its Excitation values reach 0.08); the points and
     the progress carry the run's simulated time (State k's stamp k T), not 0. injection is read-only;
     an amplitude the start-up check refuses is refused live."""
+    from rclpy.event_handler import SubscriptionEventCallbacks
+    from rclpy.qos import DurabilityPolicy, QoSPresetProfiles, ReliabilityPolicy
+
     from torsion import params as params_mod
     from torsion.model import ChainModel
     from torsion.sim import PlantSim
@@ -217,6 +220,15 @@ def test_analyzer_amplitude_applies_from_the_next_point(spawn, ros_context):
             step()
         assert p.spin_until(lambda: len(points) == 2, 10.0), spawn.log(an)
         p.spin_until(lambda: False, 0.3)
+        # a late subscriber as `ros2 topic echo` makes one (sensor_data adapted to the writer: reliable,
+        # transient local, depth 5) gets the last progress, and no lost-message event
+        q = QoSPresetProfiles.get_from_short_key("sensor_data")
+        q.reliability, q.durability = ReliabilityPolicy.RELIABLE, DurabilityPolicy.TRANSIENT_LOCAL
+        late: list = []
+        lost: list = []
+        p.node.create_subscription(SweepProgress, "sweep_progress", late.append, q,
+                                   event_callbacks=SubscriptionEventCallbacks(message_lost=lost.append))
+        p.spin_until(lambda: False, 1.0)
     finally:
         p.close()
     assert [pt.amplitude for pt in points] == [0.05, 0.08], points
@@ -235,6 +247,8 @@ def test_analyzer_amplitude_applies_from_the_next_point(spawn, ros_context):
         assert 0 < t <= last_ns and t % 1_000_000 == 0, t
     ts = [msgs.stamp_ns(m.header.stamp) for m in prog]
     assert ts and ts == sorted(ts) and ts[-1] > 0, ts
+    assert [m.phase for m in late] == ["done"] and late[0].header.stamp == prog[-1].header.stamp, late
+    assert lost == []
     assert spawn.stop(an) == 0
 
 
