@@ -145,10 +145,10 @@ def test_guard_trips_on_unstable_loop_and_commands_zero(spawn, tmp_path):
     (dict(w_min_rad_s=500.0, w_max_rad_s=100.0), "w_min_rad_s < w_max_rad_s"),
     (dict(w_max_rad_s=5000.0), "Nyquist"),
     (dict(amplitude=0.0), "zero"),
-    (dict(injection="torque"), "injection must be one of"),
+    (dict(injection="torque"), "parameter 'injection' (-p injection:=torque) must be one of"),
     (dict(excitation="chirp", timebase="stamps"), "evenly spaced samples"),
     (dict(excitation="chirp", chirp_sweeps=1), "coherence needs two measured sweeps"),
-    (dict(excitation="noise"), "excitation must be stepped or chirp"),
+    (dict(excitation="noise"), "parameter 'excitation' (-p excitation:=noise) must be stepped or chirp"),
 ])
 def test_bad_plans_rejected_at_start(spawn, params, match):
     an = spawn("torsion_control", "analyzer", ros_args=_ros(control_period_s=0.001, **params))

@@ -218,7 +218,7 @@ def test_a_ros2_component_container_lists_loads_and_unloads(spawn, ros_context, 
         lam = ParameterMsg(name="lam", value=ParameterValue(type=ParameterType.PARAMETER_INTEGER, integer_value=40))
         bad = call("load_node", LoadNode.Request(package_name="torsion_control", plugin_name="smc_controller",
                                                  parameters=[ParameterMsg(name="kp", value=lam.value)]))
-        assert not bad.success and "unknown parameter(s) kp (load_node request)" in bad.error_message, bad
+        assert not bad.success and "unknown parameter(s) ['kp'] (load_node request)" in bad.error_message, bad
         ok = call("load_node", LoadNode.Request(package_name="torsion_control", plugin_name="smc_controller",
                                                 remap_rules=["command:=command_raw"], parameters=[lam]))
         assert ok.success and ok.full_node_name == "/smc_controller" and ok.unique_id == 3, ok

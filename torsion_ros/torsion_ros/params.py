@@ -230,9 +230,9 @@ class ParamSchema:
                     comp.shared_unknown.setdefault(k.split(".")[0], []).append(node.get_name())
             unknown = [k for k in unknown if k.split(".")[0] not in shared]
         if unknown:
-            where = ", ".join(f"{k}{origin_of(node, k.split('.')[0])}" for k in unknown)
-            raise ValueError(f"unknown parameter(s) {where} for node {node.get_name()}; "
-                             f"known: {sorted(self.entries)}")
+            where = "; ".join(o[2:-1] for o in (origin_of(node, k.split('.')[0]) for k in unknown) if o)
+            raise ValueError(f"unknown parameter(s) {list(unknown)}{f' ({where})' if where else ''} for node "
+                             f"{node.get_name()}; known: {sorted(self.entries)}")
         for name, (default, desc) in self.entries.items():
             ov = overrides.get(name)
             if ov is not None:
