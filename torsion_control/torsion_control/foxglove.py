@@ -73,8 +73,8 @@ def law_file(law: str) -> str:
 
 
 class FoxgloveNode(Node):
-    def __init__(self) -> None:
-        super().__init__("foxglove", automatically_declare_parameters_from_overrides=False)
+    def __init__(self, **node_kw: Any) -> None:
+        super().__init__("foxglove", automatically_declare_parameters_from_overrides=False, **node_kw)
         p = SCHEMA.declare(self)
         self.done, self.counts = False, {}
         types = MessageTypes()
