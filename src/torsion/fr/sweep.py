@@ -111,6 +111,9 @@ class SweepMachine:
         self._clock, self.progress_every_s = clock, float(progress_every_s)
         self._wall0: float | None = None
         self._last_progress_wall = 0.0
+        self._planned_done = 0.0   # samples finished points were planned to take, and took (the ETA's scale)
+        self._taken_done = 0.0
+        self._point_plan = 0       # samples the current point is planned to take (its spec as opened)
         self.value = 0.0      # excitation at the last sample, its rate (/s) and acceleration (/s^2)
         self.rate = 0.0
         self.accel = 0.0
@@ -159,17 +162,22 @@ class SweepMachine:
         return (k - self._k0 + 1) * self.plan.dt_s
 
     def eta_s(self, k: int) -> float:
-        """Simulated time left, s (the refinement counted at its planned points, each the size of the
-        current point)."""
+        """Simulated time left, s: the work left as planned (the current point's rest, the queued
+        points, the refinement at its planned points, each the size of the current point), scaled by
+        what the finished points took against their plan (adaptive settling takes longer than the
+        planned minimum: a sweep with settle_s 0.02 and max_settle_s 1 takes many times its plan)."""
         win = self._win
         if win is None:
             return 0.0
-        rest = win.remaining(k - self._k_start, self._tau())
-        rest += sum(p.total_samples for p in self.schedule.queued)
+        scale = self._taken_done / self._planned_done if self._planned_done > 0 else 1.0
+        tau = self._tau()
+        done = tau / self.plan.dt_s if tau is not None else k - self._k_start
+        rest = max(self._point_plan * scale - done, win.remaining(k - self._k_start, tau), 0.0)
+        later = sum(p.total_samples for p in self.schedule.queued)
         sch = self.schedule
         left = sch.planned_refine_points() - sch.refine_points
-        rest += max(0, left) * (win.spec.settle_samples + win.spec.measure_samples)
-        return rest * self.plan.dt_s
+        later += max(0, left) * (win.spec.settle_samples + win.spec.measure_samples)
+        return (rest + later * scale) * self.plan.dt_s
 
     # --- sample by sample -------------------------------------------------------------
     def excitation(self, k: int, t_s: float | None = None) -> float:
@@ -353,13 +361,18 @@ class SweepMachine:
             return None
         self._k_start = k
         self._t_start = self._t_now
+        self._point_plan = spec.total_samples
         self._win = (StampWindow(spec, self.plan) if self.stamps
                      else SampleWindow(spec, self.plan, seekable=self.seekable))
         self._progress(k)
         return self._win
 
     def _close(self, est) -> None:
-        res = self.schedule.record(self._win.spec, est)
+        spec = self._win.spec
+        tau = self._tau()
+        self._planned_done += self._point_plan
+        self._taken_done += tau / self.plan.dt_s if tau is not None else max((self._next_k or 0) - self._k_start, 1)
+        res = self.schedule.record(spec, est)
         self.events.append(("point", res))
         self._win = None
 

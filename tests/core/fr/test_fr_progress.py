@@ -80,10 +80,13 @@ def test_eta_is_in_wall_clock_seconds(lofaro):
         assert pr.eta_wall_s == pytest.approx(2.5 * pr.eta_s, rel=0.01)
     # before a second of wall time the rate is not known yet: NaN, not a guess
     assert math.isnan(prog[0].eta_wall_s)
-    # ETA at the last point's start is its own length (no refinement planned)
+    # ETA at the last point's start is its length (no refinement planned): its plan scaled by what
+    # the points before it took against theirs (adaptive settling), within 15 % of what it took
     last = [pr for pr in prog if pr.phase == "settling"][-1]
     spec = plan.points()[-1]
-    assert last.eta_s == pytest.approx(spec.total_samples * DT_S, rel=0.05)
+    took = prog[-1].elapsed_s - last.elapsed_s
+    assert last.eta_s >= spec.total_samples * DT_S * 0.999
+    assert last.eta_s == pytest.approx(took, rel=0.15)
 
 
 def test_a_long_point_reports_at_least_every_progress_interval(lofaro):
@@ -150,3 +153,23 @@ def test_block_fed_machine_equals_sample_fed_with_adaptive_settling(lofaro):
     np.testing.assert_allclose(blk.arrays()["gain_db"], per.arrays()["gain_db"], rtol=0, atol=1e-9)
     # per sample, the sample that finds the sweep done is counted too
     assert blk.elapsed_s == pytest.approx(per.elapsed_s - DT_S, rel=1e-12)
+
+
+def test_eta_counts_what_adaptive_settling_takes(lofaro):
+    """Issue 18: "ETA 3 s at 16.9 s of a 55.9 s run". With adaptive settling the points take far more
+    than their planned minimum (2 periods here, up to max_settle_s 3); the ETA scales the work left by
+    what the finished points took against their plan, so from the third point on it is the wall time
+    actually left within 30 % (the plan alone gave about half of it)."""
+    p, model = lofaro
+    plan = SweepPlan(dt_s=DT_S, frequencies_rad_s=tuple(np.geomspace(25.0, 60.0, 8)), amplitude=0.05,
+                     settle_s=0.02, settle_periods=2.0, settle_tol=1e-6, max_settle_s=3.0, refine=False)
+    sweep, prog = run_open_loop(model, p, plan, FakeClock(2.0))
+    assert sweep.result.status == "complete"
+    end_wall = prog[-1].elapsed_wall_s
+    planned = sum(pt.total_samples for pt in plan.points()) * DT_S * 2.0
+    assert end_wall > 1.5 * planned      # the case: settling took far more than planned
+    starts = [pr for pr in prog if pr.phase == "settling" and pr.point_index >= 2 and not pr.heartbeat]
+    assert len(starts) >= 5
+    for pr in starts:
+        left = end_wall - pr.elapsed_wall_s
+        assert pr.eta_wall_s == pytest.approx(left, rel=0.3), (pr.point_index, pr.eta_wall_s, left)
