@@ -7,7 +7,11 @@ The controller FILE is a controller node's YAML (``<node>: ros__parameters:``
 with ``law:``) or a flat mapping; laws p, notch, lowpass, re, modal (SMC is
 nonlinear). The plant is --params (default: the file's ``params``), driven
 by the law's command (torque or voltage), sampled at --dt-s with the command
-held over each period, exactly as in lockstep (torsion.laws.closed_loop).
+held over each period, exactly as in lockstep (torsion.laws.closed_loop). The
+response r -> th_a is the one the nodes run and a sweep measures: the reference
+with its exact derivatives r' and r'' (as the analyzer sends them; a law with
+velocity feedback reads r'), the prediction ``torsion bode --law`` and
+``torsion sweep`` draw (torsion.fr.compare.predicted_response).
 
 JSON keys (``--json``):
   params, units, law, input, dt_s
@@ -26,7 +30,8 @@ JSON keys (``--json``):
                             every crossover of |L| = 1 and of arg L = -180 deg (negative margins included)
   nyquist_rad_s             pi / dt_s
   m = 2 only: resonant_peak_db, resonant_peak_w_rad_s
-                            max |th_a / r| in [w_ar/2, 1.5 w_r], dB
+                            max |th_a / r| in resonant_peak_band_rad_s = [w_ar/2, 1.5 w_r] of the plant, dB
+                            (the band is searched only: a maximum at its edge is the edge's gain)
               tr_mag_change_db, tr_phase_change_deg, db_separation_db, slope_order
                             torsion.laws.closed_loop.resonance_metrics of th_a / r
 """
@@ -76,9 +81,13 @@ def analyse(controller_file: str, params_spec: str | None = None, dt_s: float = 
     res["nyquist_rad_s"] = math.pi / dt_s
     res["reason"] = explain(loop, cross)
     if p.m == 2:
+        from torsion.fr.compare import predicted_response
         mt = ChainModel(p)
-        res.update(cl.resonant_peak(loop, (0.5 * mt.w_ar_rad_s, 1.5 * mt.w_r_rad_s)))
-        res.update(cl.resonance_metrics(loop.response, mt.w_ar_rad_s, mt.w_r_rad_s))
+        resp = predicted_response(loop)            # r with r' and r'', as the analyzer's sweep sends them
+        band = (0.5 * mt.w_ar_rad_s, 1.5 * mt.w_r_rad_s)
+        res.update(cl.resonant_peak(loop, band, response=resp))
+        res["resonant_peak_band_rad_s"] = [float(band[0]), float(band[1])]
+        res.update(cl.resonance_metrics(resp, mt.w_ar_rad_s, mt.w_r_rad_s))
     return res
 
 
@@ -173,7 +182,12 @@ def run(args: Namespace) -> int:
     for line in _margin_lines(res):
         print(line)
     if "resonant_peak_db" in res:
-        print(f"  resonant peak {res['resonant_peak_db']:.2f} dB at {res['resonant_peak_w_rad_s']:.2f} rad/s; "
+        lo, hi = res["resonant_peak_band_rad_s"]
+        at = res["resonant_peak_w_rad_s"]
+        edge = " (the band's edge: no peak inside it)" if min(abs(at / w - 1) for w in (lo, hi)) < 1e-3 else ""
+        print(f"  resonant peak {res['resonant_peak_db']:.2f} dB at {res['resonant_peak_w_rad_s']:.2f} rad/s{edge} "
+              f"(max |th_a/r|, r with r' and r'' as the analyzer sends them, over w_ar/2..1.5 w_r = "
+              f"{lo:.4g}..{hi:.4g} rad/s); "
               f"TR magnitude change {res['tr_mag_change_db']:.2f} dB, "
               f"phase change {res['tr_phase_change_deg']:.2f} deg")
     return 0

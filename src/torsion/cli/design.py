@@ -78,7 +78,8 @@ def add_parser(sub: Subparsers) -> None:
     n.add_argument("--width", type=float, default=0.04, help="notch pole damping ratio (+-4 %% band)")
     n.add_argument("--depth", type=float, default=0.0, help="notch zero damping ratio (0 = infinite)")
     n.add_argument("--command-limit", type=float, default=0.0, help="clip |command| (command units; 0 = none)")
-    n.add_argument("--out", required=True, help="controller config to write (YAML, as torsion_control/config/)")
+    n.add_argument("--out", required=True, help="controller config to write (YAML, as torsion_control/config/: "
+                   "a notch_controller section, for a run file's controller or the node's --params-file)")
     n.add_argument("--json", action="store_true", help="print the design and the predicted closed loop as JSON")
     n.set_defaults(func=run_notch)
 
@@ -173,7 +174,9 @@ def design_notch_file(params_spec: str, out: str, *, mode: str = "torque", dt_s:
                 notch_depth=depth, mode=mode, command_limit=float(command_limit), period_s=float(dt_s))
     path = Path(out)
     path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text(yaml.safe_dump({"/**": {"ros__parameters": keys}}, sort_keys=False))
+    # the notch controller's own section: a params file (a run file's controller, a container's
+    # --params-file) then reaches that node only, not the plant (whose 'mode' is lockstep | realtime)
+    path.write_text(yaml.safe_dump({"notch_controller": {"ros__parameters": keys}}, sort_keys=False))
     res = analyse(str(path), None, dt_s)
     if res["stability"] != "stable":
         path.unlink()
@@ -206,6 +209,11 @@ def run_notch(args: Namespace) -> int:
           f"kd {res['kd']:.6g} per rad/s, notch {res['notch_w_rad_s']:.4f} rad/s +-{100 * res['notch_width']:g} %")
     print(f"  predicted: {cl['stability']}, phase margin {cl['phase_margin_deg']:.3g} deg at "
           f"{cl['phase_margin_w_rad_s']:.4g} rad/s, gain margin {cl['gain_margin_db']:.3g} dB at "
-          f"{cl['gain_margin_w_rad_s']:.4g} rad/s, resonant peak {cl.get('resonant_peak_db', float('nan')):.2f} dB")
+          f"{cl['gain_margin_w_rad_s']:.4g} rad/s")
+    if "resonant_peak_band_rad_s" in cl:
+        lo, hi = cl["resonant_peak_band_rad_s"]
+        print(f"  resonant peak {cl['resonant_peak_db']:.2f} dB at {cl['resonant_peak_w_rad_s']:.2f} rad/s "
+              f"(max |th_a/r| with r' and r'' as the analyzer sends them, over w_ar/2..1.5 w_r = "
+              f"{lo:.4g}..{hi:.4g} rad/s)")
     print(f"wrote {res['file']}")
     return 0

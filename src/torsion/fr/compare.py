@@ -8,12 +8,25 @@ continuous G(j w); ``delay_samples`` adds a pure loop delay e^{-j w d dt}
 """
 from __future__ import annotations
 
+from typing import Any
+
 import control
 import numpy as np
 from numpy.typing import ArrayLike
 
 from torsion.fr.lockin import wrap_deg
 from torsion.model import ChainModel
+
+
+def predicted_response(loop: Any, injection: str = "reference", output: str = "position[0]") -> Any:
+    """The predicted response of a sampled closed loop (torsion.laws.closed_loop.SampledLoop) as the
+    nodes run it and the analyzer measures it: ``reference`` drives r with its exact derivatives
+    r' = j w r and r'' = -w^2 r (the analyzer's Reference carries them at every sample), ratio
+    output / r; ``controller_output``: the loop gain L. One prediction for ``torsion bode --law``,
+    ``torsion closed-loop``, ``torsion design`` and ``torsion sweep``."""
+    if injection == "controller_output":
+        return loop.loop_response
+    return lambda w: loop.response(w, output, derivatives=True)
 
 
 def model_response(model: ChainModel, w_rad_s: ArrayLike, *, output: str = "position[0]", dt_s: float | None = None,

@@ -288,9 +288,11 @@ def resonance_metrics(response: Callable[[np.ndarray], np.ndarray], w_ar_rad_s: 
             "slope_order": n, "db_separation_db": float(abs(lvl(lo) - lvl(hi)))}
 
 
-def resonant_peak(loop: SampledLoop, band: tuple[float, float], points: int = 4001) -> dict[str, float]:
-    """Maximum closed-loop gain r -> th_a (dB) in a band of frequencies (rad/s)."""
+def resonant_peak(loop: SampledLoop, band: tuple[float, float], points: int = 4001, *,
+                  response: Callable[[np.ndarray], np.ndarray] | None = None) -> dict[str, float]:
+    """Maximum closed-loop gain r -> th_a (dB) in a band of frequencies (rad/s); ``response``: the
+    response to search instead of ``loop.response`` (e.g. with the reference's derivatives)."""
     w = np.geomspace(band[0], band[1], points)
-    db = 20 * np.log10(np.abs(loop.response(w)))
+    db = 20 * np.log10(np.abs((response or loop.response)(w)))
     i = int(np.argmax(db))
     return {"resonant_peak_db": float(db[i]), "resonant_peak_w_rad_s": float(w[i])}

@@ -73,3 +73,35 @@ def test_text_never_prints_nan(capsys, law, dt):
     assert main(["closed-loop", "--controller", str(CONFIG / f"{law}.yaml"), "--dt-s", dt]) == 0
     out = capsys.readouterr().out
     assert not NAN.search(out), out
+
+
+def test_the_prediction_is_the_loop_the_nodes_run(tmp_path, capsys):
+    """Issue 18: `torsion closed-loop --controller notch_my.yaml` predicted -15.85 dB where the sweep
+    measured -8.7 dB: it drove r alone while the analyzer sends r' (and r'') too, which a PD + notch
+    reads. Its resonant peak is now the response a sweep measures: the core's sample-by-sample sweep
+    through the same law (the analyzer's machine, reference injection) at the predicted peak
+    frequency agrees within 0.05 dB; and the band it searched is said."""
+    from torsion.cli import main
+    from torsion.fr.plan import SweepPlan
+    from torsion.fr.simulate import simulate_sweep
+    from torsion.laws import build_law, read_node_yaml
+    from torsion.model import ChainModel
+    from torsion.params import load
+    f = tmp_path / "notch_my.yaml"
+    assert main(["design", "notch", "--params", "lofaro2008", "--pd", "--out", str(f)]) == 0
+    capsys.readouterr()
+    assert main(["closed-loop", "--controller", str(f), "--json"]) == 0
+    res = json.loads(capsys.readouterr().out)
+    w = res["resonant_peak_w_rad_s"]
+    law = build_law(read_node_yaml(f))
+    plan = SweepPlan(dt_s=1e-3, frequencies_rad_s=(w,), amplitude=0.01, injection="reference", settle_s=4.0,
+                     settle_tol=1e-7, max_settle_s=12.0, measure_periods=20, refine=False)
+    sw, _ = simulate_sweep(ChainModel(load("lofaro2008"), law.mode), plan, controller=law)
+    assert sw.status == "complete", sw.reason
+    measured_db = sw.points[0].gain_db
+    assert measured_db == pytest.approx(res["resonant_peak_db"], abs=0.05), (measured_db, res["resonant_peak_db"])
+    m = ChainModel(load("lofaro2008"))
+    assert res["resonant_peak_band_rad_s"] == pytest.approx([0.5 * m.w_ar_rad_s, 1.5 * m.w_r_rad_s])
+    assert main(["closed-loop", "--controller", str(f)]) == 0
+    text = capsys.readouterr().out
+    assert "r with r' and r'' as the analyzer sends them, over w_ar/2..1.5 w_r = 64.55..302.2 rad/s" in text
