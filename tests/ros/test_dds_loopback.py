@@ -172,12 +172,15 @@ def test_script_honours_the_users_domain_and_binds_loopback(tmp_path, ros_contex
 
 @pytest.mark.parametrize("user", [{"ROS_DOMAIN_ID": "77"}, {}])
 def test_bench_takes_the_users_domain_or_claims_one(tmp_path, user):
-    """bench.sh (no runs: it sets up, says its domain and ends) keeps a ROS_DOMAIN_ID the user set;
-    unset, it claims one of the benchmarks' 101..200."""
+    """bench.sh (no runs: it sets up, says its domains and ends) keeps a ROS_DOMAIN_ID the user set
+    (its runs then go one after another on it); unset, each run claims one of 101..200 (torsion
+    sweep: tests/ros/test_sweep_cli.py checks the domains of parallel runs)."""
     env = {k: v for k, v in os.environ.items() if k not in (*DDS_VARS, "ROS_DOMAIN_ID")} | user
     r = subprocess.run(["bash", str(ROOT / "scripts" / "bench.sh"), "--runs", "", "--out", str(tmp_path)],
                        env=env, capture_output=True, text=True, timeout=600)
     assert r.returncode == 0, r.stdout + r.stderr
     line = next(ln for ln in r.stdout.splitlines() if "ROS_DOMAIN_ID=" in ln)
-    domain = int(line.split("ROS_DOMAIN_ID=")[1].split(",")[0])
-    assert domain == 77 if user else 101 <= domain <= 200, line
+    if user:
+        assert "ROS_DOMAIN_ID=77 (yours), the runs one after another" in line, line
+    else:
+        assert "ROS_DOMAIN_ID=one claimed per run (101..200)" in line, line

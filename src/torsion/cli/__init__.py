@@ -19,6 +19,7 @@ COMMANDS = {
     "design": "design",
     "closed-loop": "closed_loop",
     "bode": "bode",
+    "sweep": "sweep",
     "report": "report",
     "bag": "bag",
     "bench": "bench",

@@ -128,16 +128,29 @@ def _model_columns(res: dict[str, Any], bag: str, model_name: str, input: str | 
         from torsion.laws.closed_loop import sampled_loop
         sl = sampled_loop(model, pred, dt, injection=inj)
         resp_fn: _Response | None
-        if inj == "controller_output":
-            resp_fn = lambda ww: sl.loop_response(ww) * delay(ww)  # noqa: E731
-        else:
-            resp_fn = lambda ww: sl.response(ww, output, derivatives=True) * delay(ww)  # noqa: E731
+        from torsion.fr.compare import predicted_response
+        pr = predicted_response(sl, inj, output)
+        resp_fn = lambda ww: pr(ww) * delay(ww)  # noqa: E731
     elif not closed:
         resp_fn = plant_fn
     else:
         resp_fn = None
         res.setdefault("model_note", "a closed-loop run without --law: no predicted closed loop to compare with; "
                                      "the open-loop plant is drawn in its own panel, for reference")
+    base_fn: _Response | None = None
+    base_name = None
+    if closed and pred is not None and law_name in REMEDY_BASE:
+        # without the remedy: the law's base loop (P/PD with the law's own gains, no filter)
+        from torsion.fr.compare import predicted_response
+        from torsion.laws import LinearLaw, build_law
+        from torsion.laws.closed_loop import sampled_loop
+        gains = cast(Any, pred)
+        kp, kd = float(gains.kp), float(gains.kd)
+        base = cast(LinearLaw, build_law({"law": "p", "kp": kp, "kd": kd, "mode": input, "params": model_name}))
+        bl = predicted_response(sampled_loop(model, base, dt, injection=inj), inj, output)
+        base_fn = lambda ww: bl(ww) * delay(ww)  # noqa: E731
+        base_name = f"{'PD' if kd else 'P'} alone (kp {kp:.4g}{f', kd {kd:.4g}' if kd else ''}: the {law_name} law " \
+                    f"without its {REMEDY_BASE[law_name]})"
     w = np.array([p["w_rad_s"] for p in pts])
     if resp_fn is not None and pts:
         c = compare(w, [p["gain_db"] for p in pts], [p["phase_deg"] for p in pts], resp_fn(w))
@@ -152,9 +165,18 @@ def _model_columns(res: dict[str, Any], bag: str, model_name: str, input: str | 
     if params.m == 2:
         res["model"].update(w_ar_rad_s=model.w_ar_rad_s, w_r_rad_s=model.w_r_rad_s,
                             peak_dip=model.peak_dip(output) if output == "position[0]" else None)
+    res["model"]["without_remedy"] = base_name or ("the open-loop plant" if closed and law_name else None)
     res["model_dense"] = _dense(resp_fn, w, pts) if (pts and resp_fn is not None) else None
+    res["base_dense"] = _dense(base_fn, w, pts) if (pts and base_fn is not None) else None
+    if base_fn is not None and res["base_dense"] is not None:
+        b = base_fn(w)
+        for p, g in zip(pts, 20 * np.log10(np.abs(b))):
+            p["without_remedy_gain_db"] = float(g)
     res["plant_dense"] = _dense(plant_fn, w, None) if (pts and closed) else None
 
+
+#: laws whose remedy is a filter on a P/PD loop: law -> the filter (the base loop is the P/PD alone)
+REMEDY_BASE = {"notch": "notch", "lowpass": "low-pass filter"}
 
 #: the resolution offline.recompute asks of an extremum (its neighbours within 1 %: a refined sweep)
 RESOLVED_WITHIN = 0.01
@@ -295,11 +317,17 @@ def write_outputs(res: dict[str, Any], out: Path, title: str = "") -> list[Path]
                             f"predicted: {m['prediction']}, {m['name']}, {m['input']} input, dt {res['dt_s']:g} s"
                             + (f", delay {m['delay_samples']} samples" if m.get("delay_samples") else "")
                             + (f" + {m['delay_s'] * 1e3:g} ms" if m.get("delay_s") else "")))
+    base = res.get("base_dense")
+    if base is not None:
+        curves.append(Curve(base["w_rad_s"], base["gain_db"], base["phase_deg"],
+                            f"without the remedy (predicted): {m['without_remedy']}", line="--"))
     plant = res.get("plant_dense")
     reference = []
     if plant is not None:
+        what = ("without the remedy: " if m.get("without_remedy") == "the open-loop plant" else "")
         reference = [Curve(plant["w_rad_s"], plant["gain_db"], plant["phase_deg"],
-                           f"open-loop plant {m['name'].split(' + ')[0]} ({m['input']} input, ZOH), for reference")]
+                           f"{what}open-loop plant {m['name'].split(' + ')[0]} ({m['input']} input, ZOH)"
+                           + ("" if what else ", for reference"))]
     closed = res["injection"] != "plant_input"
     marks = {} if closed else {"w_ar": res["w_ar_rad_s"], "w_r": res["w_r_rad_s"]}
     if not any(math.isfinite(v) for v in marks.values()) and m.get("w_r_rad_s"):
@@ -322,7 +350,7 @@ def write_outputs(res: dict[str, Any], out: Path, title: str = "") -> list[Path]
         wr.writerow(cols)
         for p in pts:
             wr.writerow([p[c] for c in cols])
-    doc = {k: v for k, v in res.items() if k not in ("points", "model_dense", "plant_dense")}
+    doc = {k: v for k, v in res.items() if k not in ("points", "model_dense", "plant_dense", "base_dense")}
     doc["points"] = [{**{k: p[k] for k in cols}, "quality": p["quality_db"]} for p in pts]
     (out / "bode.json").write_text(dump_json(doc))
     files += [out / "bode.csv", out / "bode.json"]
@@ -371,9 +399,19 @@ def summary_markdown(res: dict[str, Any], title: str, bag: str) -> str:
                   f"delay {m['delay_samples']} samples"
                   f"{' + ' + format(m.get('delay_s', 0.0) * 1e3, 'g') + ' ms' if m.get('delay_s') else ''}): "
                   f"max |gain error| {ge.max():.4f} dB, max |phase error| {pe.max():.3f} deg."]
+    if pts and "without_remedy_gain_db" in pts[0]:
+        g = np.array([p["gain_db"] for p in pts])
+        b = np.array([p["without_remedy_gain_db"] for p in pts])
+        i, j = int(np.argmax(b)), int(np.argmin(g - b))
+        lines += ["", f"Without the remedy ({m['without_remedy']}, predicted at the same points): highest gain "
+                  f"{b[i]:.2f} dB at {pts[i]['w_rad_s']:.4g} rad/s, where the measured loop has {g[i]:.2f} dB; "
+                  f"the remedy's largest reduction: {g[j] - b[j]:+.2f} dB at {pts[j]['w_rad_s']:.4g} rad/s "
+                  f"(measured {g[j]:.2f} dB against {b[j]:.2f} dB without it)."]
+    elif m.get("without_remedy"):
+        lines += ["", f"Without the remedy: {m['without_remedy']}, drawn in its own panel (its own dB axis)."]
     if res.get("model_note"):
         lines += ["", res["model_note"] + "."]
-    if res.get("plant_dense") is not None and not res.get("model_note"):
+    if res.get("plant_dense") is not None and not res.get("model_note") and not m.get("without_remedy"):
         lines += ["", "The open-loop plant is drawn in its own panel, on its own dB axis, for reference."]
     for key, name in (("w_ar_rad_s", "w_ar"), ("w_r_rad_s", "w_r"), ("peak_to_dip_db", "peak-to-dip")):
         if key in miss:
@@ -433,7 +471,7 @@ def run(args: Namespace) -> int:
     except OSError as err:
         raise UsageError(f"cannot write the results to {out}: {err.strerror or err}") from err
     files.append(out / "report.md")
-    summary = {k: v for k, v in res.items() if k not in ("points", "model_dense", "plant_dense")}
+    summary = {k: v for k, v in res.items() if k not in ("points", "model_dense", "plant_dense", "base_dense")}
     summary["points"] = len(res["points"])
     summary["files"] = [str(f) for f in files]
     if args.json:

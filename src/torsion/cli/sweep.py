@@ -1,0 +1,217 @@
+"""``torsion sweep RUN.yaml [RUN2.yaml ...]``: a frequency-response sweep through the nodes, from a run file.
+
+    torsion sweep runs/smc.yaml                                   # the run file's folder (out:)
+    torsion sweep runs/open_loop.yaml runs/re.yaml runs/smc.yaml --out bags --replace
+    torsion sweep --params myrig.yaml --controller notch_my.yaml --out out/my
+
+A run file (torsion.runs.spec: keys and meaning) names the plant (a parameter set in lockstep; the rig
+emulator with a parameter set and its drive pole; or the rig's serial ports), the controller (a
+shipped law config or a controller YAML such as ``torsion design``'s, as written), the sweep (the
+analyzer's parameters) and the output folder. The nodes run composed in one process (the
+``torsion_ros`` container; ``--separate``: one process per node), the recorder records the bag,
+and the run's folder gets ``bode.png``/``.svg``/``.csv``/``.json`` and ``report.md`` (recomputed
+offline from the bag, as ``torsion bode`` does: the measured loop against the predicted loop, the
+one ``torsion bode --law`` and ``torsion closed-loop`` use, and against the loop without the remedy),
+``analyzer.json`` (the online result), ``params.yaml`` (every node's section) and the nodes' logs.
+
+Several run files are independent runs: they run as parallel processes, ``--jobs`` at a time (default
+one per core), each on a ROS domain of its own, each folder as a run of its own would write it; with
+one file ``--out`` is the run's folder, with several each run goes to ``--out/<file stem>``. A folder
+that holds a run is refused (``--replace``: replaced). ROS_DOMAIN_ID: a single run honours yours;
+otherwise each run claims a free one (an flock'ed /tmp file, as the tests and benchmarks do).
+"""
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+import threading
+import time
+from argparse import Namespace
+from pathlib import Path
+from typing import Any
+
+from torsion.cli._common import Subparsers
+from torsion.errors import UsageError
+from torsion.runs.spec import RunSpec, build_run, load_run
+
+
+def add_parser(sub: Subparsers) -> None:
+    p = sub.add_parser("sweep", help="sweep a loop through the nodes from a run file: bag, Bode plot, report",
+                       description=__doc__.split("\n\n")[2])
+    p.add_argument("runs", nargs="*", metavar="RUN.yaml", help="run file(s) (torsion.runs.spec; runs/*.yaml)")
+    p.add_argument("--out", help="the run's folder (several runs: their parent folder)")
+    p.add_argument("--separate", action="store_true", help="each node its own process (default: composed)")
+    p.add_argument("--jobs", type=int, default=0, help="runs at a time (default: one per core)")
+    p.add_argument("--replace", action="store_true", help="replace a run already in an output folder")
+    p.add_argument("--quick", action="store_true", help="fewer points (points per decade x 0.3, no refinement)")
+    g = p.add_argument_group("a run without a file (the common case)")
+    g.add_argument("--params", help="plant parameter set (built-in name or YAML)")
+    g.add_argument("--controller", help="controller: a shipped law config (p, notch, smc ...) or a YAML file")
+    g.add_argument("--input", choices=("torque", "voltage", "duty"), help="plant input (default: the law's mode)")
+    g.add_argument("--period-s", type=float, default=None, help="control period, s (default 1e-3)")
+    g.add_argument("--injection", choices=("plant_input", "reference", "controller_output"),
+                   help="default: reference with a controller, plant_input without")
+    g.add_argument("--w-min-rad-s", type=float, default=None, help="band start, rad/s")
+    g.add_argument("--w-max-rad-s", type=float, default=None, help="band end, rad/s")
+    g.add_argument("--points-per-decade", type=float, default=None)
+    g.add_argument("--frequencies-rad-s", help="comma-separated frequencies, rad/s (instead of the band)")
+    g.add_argument("--amplitude", type=float, default=None, help="excitation amplitude (the injection point's unit)")
+    g.add_argument("--title", default=None, help="plot title")
+    p.set_defaults(func=run)
+
+
+def _flag_run(args: Namespace) -> dict[str, Any]:
+    plant: dict[str, Any] = {}
+    for key, val in (("params", args.params), ("input", args.input), ("period_s", args.period_s)):
+        if val is not None:
+            plant[key] = val
+    sweep: dict[str, Any] = {}
+    for key, val in (("injection", args.injection), ("w_min_rad_s", args.w_min_rad_s),
+                     ("w_max_rad_s", args.w_max_rad_s), ("points_per_decade", args.points_per_decade),
+                     ("frequencies_rad_s", args.frequencies_rad_s), ("amplitude", args.amplitude)):
+        if val is not None:
+            sweep[key] = val
+    data: dict[str, Any] = {"plant": plant, "sweep": sweep}
+    if args.controller:
+        data["controller"] = args.controller
+    if args.title is not None:
+        data["title"] = args.title
+    return data
+
+
+FLAGS = ("params", "controller", "input", "period_s", "injection", "w_min_rad_s", "w_max_rad_s",
+         "points_per_decade", "frequencies_rad_s", "amplitude", "title")
+
+
+def specs(args: Namespace) -> list[RunSpec]:
+    flags = [f"--{f.replace('_', '-')}" for f in FLAGS if getattr(args, f) is not None]
+    if args.runs and flags:
+        raise UsageError(f"give run files or {', '.join(flags)}, not both (put them in the run file)")
+    if not args.runs and not flags:
+        raise UsageError("name a run file (runs/*.yaml) or the run with --params/--controller (--help)")
+    if args.runs:
+        out = [load_run(r, quick=args.quick) for r in args.runs]
+        names = [s.name for s in out]
+        if len(set(names)) != len(names) and args.out:
+            raise UsageError(f"run files with the same name {names}: their folders under --out would clash")
+        return out
+    name = Path(args.controller).stem if args.controller else "open_loop"
+    return [build_run(_flag_run(args), src="command line", base=Path.cwd(), name=name, quick=args.quick)]
+
+
+def out_folder(spec: RunSpec, args: Namespace, several: bool) -> Path:
+    if args.out:
+        return Path(args.out) / spec.name if several else Path(args.out)
+    return spec.out
+
+
+def offline(spec: RunSpec, out: Path) -> str:
+    """bode.png/svg/csv/json and report.md from the run's bag (torsion bode's), and its summary line."""
+    from torsion.cli import bode as B
+    law = None
+    if spec.controller_file is not None:
+        law = str(out / "controller.yaml") if spec.controller_file_changed else spec.controller_file
+    res = B.analyse(str(out), model_name=spec.params, online=str(out / "analyzer.json"), law=law)
+    files = B.write_outputs(res, out, spec.title)
+    (out / "report.md").write_text(B.summary_markdown(res, spec.title, str(out)) + run_markdown(spec, out))
+    lines = [B.headline(res)] + [f"wrote {f}" for f in [*files, out / "report.md"]]
+    return "\n".join(lines)
+
+
+def run_markdown(spec: RunSpec, out: Path) -> str:
+    import json
+    info = json.loads((out / "run.json").read_text()) if (out / "run.json").is_file() else {}
+    ctl = (f"`{spec.controller_node}` from `{spec.controller_file}`" if spec.controller_node else "none (open loop)")
+    return ("\n## Run\n\n"
+            f"Run file `{spec.source}`; plant {spec.plant_kind} (`{spec.params}`, {spec.input} input, period "
+            f"{spec.period_s:g} s); controller {ctl}; nodes {info.get('how', '')}, ROS_DOMAIN_ID "
+            f"{info.get('ros_domain_id', '')}, swept in {info.get('wall_s', float('nan')):.1f} s wall. "
+            "Every node's parameters: `params.yaml`.\n")
+
+
+def run_one(spec: RunSpec, out: Path, args: Namespace, say: Any = print) -> int:
+    """One run in this process: its nodes, then the offline results."""
+    import json
+
+    from torsion.bench._proc import claim_domain, domain_lock_fd
+    from torsion.runs.execute import check_out
+    from torsion.runs.execute import run as execute
+    check_out(out, args.replace)
+    domain = claim_domain(101, 200, honour_env=True, seed=os.getpid())
+    fd = domain_lock_fd(domain)
+    how = "separate processes" if args.separate else "composed (one torsion_ros container)"
+    say(f"[sweep] === {spec.name}: {spec.title or spec.source} ({how}, ROS_DOMAIN_ID {domain}, into {out})")
+    r = execute(spec, out, separate=args.separate, env={"ROS_DOMAIN_ID": str(domain)}, say=lambda s: say("  " + s),
+                pass_fds=() if fd is None else (fd,))
+    (out / "run.json").write_text(json.dumps({"run_file": spec.source, "ros_domain_id": domain, "how": how,
+                                              "wall_s": r["wall_s"], "exit_code": r["exit_code"]}, indent=1))
+    say(f"[sweep] {spec.name}: swept in {r['wall_s']:.0f} s; recomputing offline from the bag")
+    for line in offline(spec, out).splitlines():
+        say("  " + line)
+    return 0 if r["exit_code"] == 0 else 3
+
+
+def _child(spec: RunSpec, out: Path, args: Namespace, lock: threading.Lock, codes: dict[str, int]) -> None:
+    """One run as a process of its own (``torsion sweep FILE --out DIR``) on a domain claimed for it."""
+    from torsion.bench._proc import claim_domain, domain_lock_fd
+    domain = claim_domain(101, 200, honour_env=False, seed=os.getpid() + len(codes) * 7919, set_env=False)
+    fd = domain_lock_fd(domain)
+    cmd = [sys.executable, "-c", "import sys; from torsion.cli import main; sys.exit(main())", "sweep",
+           spec.source, "--out", str(out)] + [f for f, on in (("--separate", args.separate),
+                                                               ("--replace", args.replace),
+                                                               ("--quick", args.quick)) if on]
+    p = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, bufsize=1,
+                         env={**os.environ, "ROS_DOMAIN_ID": str(domain)}, pass_fds=() if fd is None else (fd,),
+                         errors="replace")
+    assert p.stdout is not None
+    for line in p.stdout:
+        with lock:
+            print(f"[{spec.name}] {line}", end="", flush=True)
+    codes[spec.name] = p.wait()
+
+
+def run(args: Namespace) -> int:
+    runs = specs(args)
+    several = len(runs) > 1
+    outs = [out_folder(s, args, several) for s in runs]
+    jobs = args.jobs or len(os.sched_getaffinity(0))
+    if jobs < 1:
+        raise UsageError(f"--jobs must be >= 1, got {args.jobs}")
+    from torsion.runs.execute import RunError
+    t0 = time.monotonic()
+    if not several or jobs == 1:
+        failed = 0
+        for s, o in zip(runs, outs):
+            try:
+                failed |= run_one(s, o, args) != 0
+            except RunError as err:
+                if not several:
+                    raise
+                print(f"torsion sweep: error: {err}", file=sys.stderr)
+                failed = 1
+        code = 1 if failed else 0
+    else:
+        from torsion.runs.execute import check_out
+        if not args.replace:
+            for o in outs:             # refuse before anything starts
+                check_out(o, False)
+        lock = threading.Lock()
+        codes: dict[str, int] = {}
+        pending = list(zip(runs, outs))
+        threads: list[threading.Thread] = []
+        print(f"[sweep] {len(runs)} runs, {min(jobs, len(runs))} at a time, each on a ROS domain of its own")
+        while pending or threads:
+            threads = [t for t in threads if t.is_alive()]
+            while pending and len(threads) < jobs:
+                s, o = pending.pop(0)
+                t = threading.Thread(target=_child, args=(s, o, args, lock, codes))
+                t.start()
+                threads.append(t)
+            time.sleep(0.2)
+        bad = {n: c for n, c in codes.items() if c}
+        for n, c in bad.items():
+            print(f"[sweep] {n} FAILED (exit {c})", file=sys.stderr)
+        code = 1 if bad else 0
+    print(f"[sweep] done in {time.monotonic() - t0:.0f} s: " + ", ".join(str(o) for o in outs))
+    return code
