@@ -7,6 +7,11 @@ timer with the last command held, as a real drive does; after
 ``command_timeout_s`` without a valid command it holds zero (safe state).
 
     ros2 run torsion_plant plant --ros-args -p params:=lofaro2008 -p mode:=lockstep
+
+One source of State per domain: a plant that finds another State publisher in the ROS graph (another
+plant or a rig driver on its ROS_DOMAIN_ID) refuses to start, in one line, exit 2 (when built, and
+again just before its first State, once discovery has had its time). A realtime run that has missed
+more than 1 % of its periods so far says so while it runs (a warning at most every 5 s).
 """
 from __future__ import annotations
 
@@ -36,8 +41,14 @@ from torsion_ros import (
     joint_names,
     run,
     set_stamp,
+    state_source_clash,
     wait_acked,
 )
+
+#: realtime: a warning while the run goes when more than 1 % of its periods were missed, at most this often (wall s)
+MISSED_WARN_EVERY_S = 5.0
+#: wall s after it is built before a plant starts, looking for another State source on its domain
+CLASH_WAIT_S = 0.5
 
 SCHEMA = ParamSchema({
     "params": ("lofaro2008", "parameter set: built-in name or YAML file (see `torsion model --help`)"),
@@ -84,6 +95,9 @@ class PlantNode(Node):
         self.names = joint_names(model.params.m)
         self.units = model.params.units
         self.state_pub = self.create_publisher(State, STATE_TOPIC, RECORDED_QOS)
+        clash = state_source_clash(self, STATE_TOPIC)   # checked again before the start (discovery takes a while)
+        if clash:
+            raise ValueError(f"plant: {clash}")
         self.js_pub = self.create_publisher(JointState, JOINT_STATES_TOPIC, 10) if p["joint_states_every"] > 0 else None
         self.clock_pub = self.create_publisher(Clock, "/clock", CLOCK_QOS) if p["publish_clock"] else None
         # /clock and JointState are written only while someone reads them (each write sits on the
@@ -101,9 +115,14 @@ class PlantNode(Node):
         # realtime: the clock starts once `state` has its readers (a free-running plant does not wait
         # for answers, so a reader matched late would miss the run's start; a real drive's recorder
         # is started first for the same reason)
-        self.started = p["mode"] == "realtime" and p["wait_for_subscribers"] <= 0
+        self.started = False
+        # the graph is looked at for another State source until this wall time before the start: an
+        # endpoint of another process is known only once discovery has run
+        self.clash_clear_wall = time.monotonic() + CLASH_WAIT_S
         self.paused_said = False
         self.held = 0.0
+        # realtime: periods missed so far (a tick a period or more late), warned while it runs
+        self.missed, self.missed_said, self.missed_said_wall = 0, 0, 0.0
         if p["mode"] == "lockstep":
             self.create_timer(0.05, self.watch_lockstep)
         else:
@@ -204,6 +223,8 @@ class PlantNode(Node):
         if not self.started:
             if (self.state_pub.get_subscription_count() >= max(1, self.p["wait_for_subscribers"])
                     and self.count_publishers(COMMAND_TOPIC) > 0):
+                if self.refuse_if_clash():
+                    return
                 self.started = True
                 self.last_valid_wall = self.wall_start = now
                 self.look_for_readers()
@@ -224,14 +245,23 @@ class PlantNode(Node):
             return
         if not self.started:
             n = self.state_pub.get_subscription_count()
-            if n < self.p["wait_for_subscribers"]:
+            if n < self.p["wait_for_subscribers"] or self.refuse_if_clash():
                 return
             self.started = True
             self.last_valid_wall = self.wall_start = time.monotonic()
             self.look_for_readers()
             self.get_logger().info(f"realtime clock started: {n} state reader(s) matched")
-        if self.sim.k < self.tick_wall.size:
-            self.tick_wall[self.sim.k] = time.monotonic()
+        k = self.sim.k
+        if k < self.tick_wall.size:
+            now = self.tick_wall[k] = time.monotonic()
+            if k and now - self.tick_wall[k - 1] >= 1.5 * self.sim.T:
+                self.missed += int(round((now - self.tick_wall[k - 1]) / self.sim.T)) - 1
+                if self.missed > 0.01 * k and now - self.missed_said_wall >= MISSED_WARN_EVERY_S:
+                    self.get_logger().warning(
+                        f"missed {self.missed} of {k + self.missed} periods so far "
+                        f"({100.0 * self.missed / (k + self.missed):.1f} %, more than 1 %): this host does not keep "
+                        f"the {self.sim.T:g} s period (load, scheduling)")
+                    self.missed_said, self.missed_said_wall = self.missed, now
         if time.monotonic() - self.last_valid_wall > self.p["command_timeout_s"] and self.held != 0.0:
             self.get_logger().error(f"no valid command for {self.p['command_timeout_s']:g} s: holding 0 (safe state)")
             self.held = 0.0
@@ -239,6 +269,16 @@ class PlantNode(Node):
         if not self.finish_if_done():
             self.publish_state()
 
+
+    def refuse_if_clash(self) -> bool:
+        """True while the start must wait: another State publisher on the domain (another plant, a rig
+        driver: one line, exit 2), or discovery has not had CLASH_WAIT_S yet."""
+        clash = state_source_clash(self, STATE_TOPIC)
+        if clash:
+            self.get_logger().fatal(clash)
+            self.exit_code, self.done = 2, True
+            return True
+        return time.monotonic() < self.clash_clear_wall
 
     def close(self) -> None:
         """Before the node goes: let every subscriber (a recorder) acknowledge what was sent."""

@@ -13,13 +13,16 @@ position[0] is the actuator at the gearbox output:
 ``2 pi * motor_counts / (4 * motor_cpr * gear_ratio)``; position[1] the load:
 ``2 pi * load_counts / (4 * load_cpr)`` (see torsion.rig.encoder).
 All serial I/O runs in the core's own threads (torsion.rig.driver); the
-executor only gates commands and publishes diagnostics.
+executor only gates commands and publishes diagnostics. One source of State per domain: a driver
+that finds another State publisher (a plant, another driver) on its ROS_DOMAIN_ID within its first
+second refuses to start (one line, exit 2) before it opens the serial ports.
 """
 from __future__ import annotations
 
 import dataclasses
 import math
 import sys
+import time
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rclpy.node import Node
@@ -37,9 +40,13 @@ from torsion_ros import (
     ParamSchema,
     joint_names,
     run,
+    state_source_clash,
     time_msg,
     wait_acked,
 )
+
+#: wall s the driver looks for another State publisher (plant, driver) on its domain before it opens the rig
+CLASH_WAIT_S = 1.0
 
 _DOC = {
     "motor_port": "serial port of the motor-side AD4-B (path)", "load_port": "serial port of the load-side AD4-B",
@@ -75,6 +82,16 @@ class RigDriverNode(Node):
         except RigConfigError as err:
             raise ValueError(str(err)) from err
         self.state_pub = self.create_publisher(State, STATE_TOPIC, RECORDED_QOS)
+        # one source of State per domain: discovery of the others' endpoints takes a moment, so the
+        # graph is looked at for up to CLASH_WAIT_S before the serial links are opened
+        end = time.monotonic() + CLASH_WAIT_S
+        while True:
+            clash = state_source_clash(self, STATE_TOPIC)
+            if clash:
+                raise ValueError(f"rig_driver: {clash}")
+            if time.monotonic() >= end:
+                break
+            time.sleep(0.05)
         self.js_pub = self.create_publisher(JointState, JOINT_STATES_TOPIC, 10)
         self.diag_pub = self.create_publisher(DiagnosticArray, "diagnostics", 10)
         self.create_subscription(Command, COMMAND_TOPIC, self.on_command, CONTROL_QOS)
