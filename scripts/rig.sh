@@ -53,6 +53,10 @@ done
 # shellcheck disable=SC1091
 . "$ROOT/scripts/env.sh" >/dev/null
 LOG_DIR=${LOG_DIR:-$(mktemp -d /tmp/rig.XXXX)}
+# a folder that holds a run is refused: its analyzer result would be printed as this run's
+for f in analyzer_result.json bag params.yaml; do
+  [ -e "$LOG_DIR/$f" ] && { echo "rig.sh: LOG_DIR $LOG_DIR holds a run ($f): give another LOG_DIR" >&2; exit 2; }
+done
 mkdir -p "$LOG_DIR"
 LIB="$ROOT/install"
 pids=()

@@ -221,10 +221,10 @@ class PlantNode(Node):
     def watch_lockstep(self) -> None:
         now = time.monotonic()
         if not self.started:
+            if self.refuse_if_clash():    # looked at while waiting too: another source is a fault at once
+                return
             if (self.state_pub.get_subscription_count() >= max(1, self.p["wait_for_subscribers"])
                     and self.count_publishers(COMMAND_TOPIC) > 0):
-                if self.refuse_if_clash():
-                    return
                 self.started = True
                 self.last_valid_wall = self.wall_start = now
                 self.look_for_readers()
@@ -245,7 +245,7 @@ class PlantNode(Node):
             return
         if not self.started:
             n = self.state_pub.get_subscription_count()
-            if n < self.p["wait_for_subscribers"] or self.refuse_if_clash():
+            if self.refuse_if_clash() or n < self.p["wait_for_subscribers"]:
                 return
             self.started = True
             self.last_valid_wall = self.wall_start = time.monotonic()
@@ -273,6 +273,8 @@ class PlantNode(Node):
     def refuse_if_clash(self) -> bool:
         """True while the start must wait: another State publisher on the domain (another plant, a rig
         driver: one line, exit 2), or discovery has not had CLASH_WAIT_S yet."""
+        if self.done:
+            return True
         clash = state_source_clash(self, STATE_TOPIC)
         if clash:
             self.get_logger().fatal(clash)

@@ -201,7 +201,7 @@ def run(spec: RunSpec, out: Path, *, separate: bool = False, env: dict[str, str]
                  and spec.controller_node else [])
         wall = spec.max_wall_s or None
         if not separate:
-            cmd = [_executable("torsion_ros", "container"), *nodes, "--until", "analyzer", "--ros-args", *files]
+            cmd = [_executable("torsion_ros", "container"), *nodes, "--until", "any", "--ros-args", *files]
             for r in remap:
                 cmd += ["-r", r]
             main = _Part("container", cmd, logs / "container.log", env, say, pass_fds)
