@@ -340,7 +340,10 @@ def write_outputs(res: dict[str, Any], out: Path, title: str = "") -> list[Path]
             "controller_output": "loop gain at the controller output,"}[res["injection"]]
     files = save_bode(out / "bode", curves, title=title or f"{what} {res['output']}", marks=marks,
                       gain_unit=gain_unit, reference=reference,
-                      reference_title="open-loop plant, for reference (its own dB axis)" if reference else "",
+                      reference_title=("" if not reference else
+                                       "without the remedy: the open-loop plant (its own dB axis)"
+                                       if m.get("without_remedy") == "the open-loop plant"
+                                       else "open-loop plant, for reference (its own dB axis)"),
                       reference_unit=transfer_unit(res["output"], in_unit))
     cols = ["w_rad_s", "gain_db", "phase_deg", "quality_db", "coherence", "thd", "periods", "amplitude"]
     if pts and "model_gain_db" in pts[0]:
