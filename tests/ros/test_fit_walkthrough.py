@@ -1,7 +1,7 @@
 """Issue 18 item 4: the README's rig walkthrough, steps 1 and 2, end to end, as its code block says them.
 
 The commands are read from the README (the walkthrough's ``sh`` block up to its step 3), so the recipe
-lives in one place: ``scripts/rig.sh`` sweeps the emulated "unknown" rig
+lives in one place: ``torsion sweep runs/rig/{low,high}.yaml`` sweeps the emulated "unknown" rig
 (torsion_rig_driver/config/unknown_rig.yaml: not lofaro2008's mechanics, damping to ground, a 70 rad/s
 drive lag; the driver's own link latency) in two bands through the rig driver, the recorder writes the
 bags, and ``torsion fit`` identifies both bags together, each with its own sample period. The fit is
@@ -47,10 +47,10 @@ def walkthrough_steps(out_dir: str) -> str:
 
 def test_readme_rig_walkthrough_identifies_the_unknown_rig(tmp_path):
     script = walkthrough_steps(str(tmp_path))
-    assert "scripts/rig.sh" in script and "torsion fit" in script and f"--out {tmp_path}/fit" in script
+    assert "torsion sweep" in script and "torsion fit" in script and f"--out {tmp_path}/fit" in script
     t0 = time.monotonic()
     # as a user types them: a sweep that ends early (the analyzer stops at a point above the Nyquist of the
-    # period the rig achieved; rig.sh exits 3) still leaves its bag, and the fit takes what was measured
+    # period the rig achieved; torsion sweep exits 3) still leaves its bag, and the fit takes what was measured
     r = subprocess.run(["bash", "-c", ". scripts/env.sh >/dev/null\n" + script], cwd=ROOT,
                        capture_output=True, text=True, timeout=600, env={**os.environ}, start_new_session=True)
     wall_s = time.monotonic() - t0

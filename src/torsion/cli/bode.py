@@ -122,7 +122,12 @@ def _model_columns(res: dict[str, Any], bag: str, model_name: str, input: str | 
         res["model"].update(w_ar_rad_s=model.w_ar_rad_s, w_r_rad_s=model.w_r_rad_s,
                             peak_dip=model.peak_dip(output) if output == "position[0]" else None)
     closed = inj != "plant_input"
+    res["model"]["without_remedy"] = pr.without_remedy
     res["model_dense"] = _dense(resp_fn, w, pts) if (pts and resp_fn is not None) else None
+    res["base_dense"] = _dense(pr.base, w, pts) if (pts and pr.base is not None) else None
+    if pr.base is not None and pts:
+        for p, g in zip(pts, 20 * np.log10(np.abs(pr.base(w)))):
+            p["without_remedy_gain_db"] = float(g)
     res["plant_dense"] = _dense(pr.plant, w, None) if (pts and closed) else None
 
 
@@ -261,11 +266,17 @@ def write_outputs(res: dict[str, Any], out: Path, title: str = "") -> list[Path]
                             f"predicted: {m['prediction']}, {m['name']}, {m['input']} input, dt {res['dt_s']:g} s"
                             + (f", delay {m['delay_samples']} samples" if m.get("delay_samples") else "")
                             + (f" + {m['delay_s'] * 1e3:g} ms" if m.get("delay_s") else "")))
+    base = res.get("base_dense")
+    if base is not None:
+        curves.append(Curve(base["w_rad_s"], base["gain_db"], base["phase_deg"],
+                            f"without the remedy (predicted): {m['without_remedy']}", line="--"))
     plant = res.get("plant_dense")
     reference = []
     if plant is not None:
+        what = ("without the remedy: " if m.get("without_remedy") == "the open-loop plant" else "")
         reference = [Curve(plant["w_rad_s"], plant["gain_db"], plant["phase_deg"],
-                           f"open-loop plant {m['name'].split(' + ')[0]} ({m['input']} input, ZOH), for reference")]
+                           f"{what}open-loop plant {m['name'].split(' + ')[0]} ({m['input']} input, ZOH)"
+                           + ("" if what else ", for reference"))]
     closed = res["injection"] != "plant_input"
     marks = {} if closed else {"w_ar": res["w_ar_rad_s"], "w_r": res["w_r_rad_s"]}
     if not any(math.isfinite(v) for v in marks.values()) and m.get("w_r_rad_s"):
@@ -278,7 +289,10 @@ def write_outputs(res: dict[str, Any], out: Path, title: str = "") -> list[Path]
             "controller_output": "loop gain at the controller output,"}[res["injection"]]
     files = save_bode(out / "bode", curves, title=title or f"{what} {res['output']}", marks=marks,
                       gain_unit=gain_unit, reference=reference,
-                      reference_title="open-loop plant, for reference (its own dB axis)" if reference else "",
+                      reference_title=("" if not reference else
+                                       "without the remedy: the open-loop plant (its own dB axis)"
+                                       if m.get("without_remedy") == "the open-loop plant"
+                                       else "open-loop plant, for reference (its own dB axis)"),
                       reference_unit=transfer_unit(res["output"], in_unit))
     cols = ["w_rad_s", "gain_db", "phase_deg", "quality_db", "coherence", "thd", "periods", "amplitude"]
     if pts and "model_gain_db" in pts[0]:
@@ -288,7 +302,7 @@ def write_outputs(res: dict[str, Any], out: Path, title: str = "") -> list[Path]
         wr.writerow(cols)
         for p in pts:
             wr.writerow([p[c] for c in cols])
-    doc = {k: v for k, v in res.items() if k not in ("points", "model_dense", "plant_dense")}
+    doc = {k: v for k, v in res.items() if k not in ("points", "model_dense", "plant_dense", "base_dense")}
     doc["points"] = [{**{k: p[k] for k in cols}, "quality": p["quality_db"]} for p in pts]
     (out / "bode.json").write_text(dump_json(doc))
     files += [out / "bode.csv", out / "bode.json"]
@@ -337,9 +351,19 @@ def summary_markdown(res: dict[str, Any], title: str, bag: str) -> str:
                   f"delay {m['delay_samples']} samples"
                   f"{' + ' + format(m.get('delay_s', 0.0) * 1e3, 'g') + ' ms' if m.get('delay_s') else ''}): "
                   f"max |gain error| {ge.max():.4f} dB, max |phase error| {pe.max():.3f} deg."]
+    if pts and "without_remedy_gain_db" in pts[0]:
+        g = np.array([p["gain_db"] for p in pts])
+        b = np.array([p["without_remedy_gain_db"] for p in pts])
+        i, j = int(np.argmax(b)), int(np.argmin(g - b))
+        lines += ["", f"Without the remedy ({m['without_remedy']}, predicted at the same points): highest gain "
+                  f"{b[i]:.2f} dB at {pts[i]['w_rad_s']:.4g} rad/s, where the measured loop has {g[i]:.2f} dB; "
+                  f"the remedy's largest reduction: {g[j] - b[j]:+.2f} dB at {pts[j]['w_rad_s']:.4g} rad/s "
+                  f"(measured {g[j]:.2f} dB against {b[j]:.2f} dB without it)."]
+    elif m.get("without_remedy"):
+        lines += ["", f"Without the remedy: {m['without_remedy']}, drawn in its own panel (its own dB axis)."]
     if res.get("model_note"):
         lines += ["", res["model_note"] + "."]
-    if res.get("plant_dense") is not None and not res.get("model_note"):
+    if res.get("plant_dense") is not None and not res.get("model_note") and not m.get("without_remedy"):
         lines += ["", "The open-loop plant is drawn in its own panel, on its own dB axis, for reference."]
     for key, name in (("w_ar_rad_s", "w_ar"), ("w_r_rad_s", "w_r"), ("peak_to_dip_db", "peak-to-dip")):
         if key in miss:
@@ -399,7 +423,7 @@ def run(args: Namespace) -> int:
     except OSError as err:
         raise UsageError(f"cannot write the results to {out}: {err.strerror or err}") from err
     files.append(out / "report.md")
-    summary = {k: v for k, v in res.items() if k not in ("points", "model_dense", "plant_dense")}
+    summary = {k: v for k, v in res.items() if k not in ("points", "model_dense", "plant_dense", "base_dense")}
     summary["points"] = len(res["points"])
     summary["files"] = [str(f) for f in files]
     if args.json:

@@ -22,6 +22,17 @@ from torsion.fr.lockin import wrap_deg
 from torsion.model import ChainModel
 
 
+def predicted_response(loop: Any, injection: str = "reference", output: str = "position[0]") -> Any:
+    """The predicted response of a sampled closed loop (torsion.laws.closed_loop.SampledLoop) as the
+    nodes run it and the analyzer measures it: ``reference`` drives r with its exact derivatives
+    r' = j w r and r'' = -w^2 r (the analyzer's Reference carries them at every sample), ratio
+    output / r; ``controller_output``: the loop gain L. One prediction for ``torsion bode --law``,
+    ``torsion closed-loop``, ``torsion design`` and ``torsion sweep``."""
+    if injection == "controller_output":
+        return loop.loop_response
+    return lambda w: loop.response(w, output, derivatives=True)
+
+
 def model_response(model: ChainModel, w_rad_s: ArrayLike, *, output: str = "position[0]", dt_s: float | None = None,
                    delay_samples: int = 0) -> np.ndarray:
     """Complex response of input -> output at w (rad/s); ZOH-discrete when dt_s is given."""
@@ -70,6 +81,12 @@ class Prediction:
     closed_loop: bool            # the response is a predicted closed loop
     note: str | None             # why there is no prediction
     model: ChainModel
+    base: Response | None = None         # the loop without the remedy (a filter law's P/PD alone)
+    without_remedy: str | None = None    # what ``base`` is; "the open-loop plant" for other laws
+
+
+#: laws whose remedy is a filter on a P/PD loop: law -> the filter (the base loop is the P/PD alone)
+REMEDY_BASE = {"notch": "notch", "lowpass": "low-pass filter"}
 
 
 def prediction(model_name: str, *, injection: str, dt_s: float, input: str = "torque",
@@ -83,6 +100,8 @@ def prediction(model_name: str, *, injection: str, dt_s: float, input: str = "to
     params = load(model_name)
     pred: Any = None
     law_name, note = None, None
+    base: Response | None = None
+    without: str | None = None
     how: str | None = "ZOH plant"
     if law:
         from torsion.laws import LinearLaw, build_law, read_node_yaml
@@ -105,11 +124,16 @@ def prediction(model_name: str, *, injection: str, dt_s: float, input: str = "to
     resp_fn: Response | None
     if closed and pred is not None:
         from torsion.laws.closed_loop import sampled_loop
-        sl = sampled_loop(model, pred, dt_s, injection=injection)
-        if injection == "controller_output":
-            resp_fn = lambda ww: sl.loop_response(ww) * delay(ww)  # noqa: E731
-        else:
-            resp_fn = lambda ww: sl.response(ww, output, derivatives=True) * delay(ww)  # noqa: E731
+        loop_fn = predicted_response(sampled_loop(model, pred, dt_s, injection=injection), injection, output)
+        resp_fn = lambda ww: loop_fn(ww) * delay(ww)  # noqa: E731
+        if law_name in REMEDY_BASE:
+            # without the remedy: the law's base loop (P/PD with the law's own gains, no filter)
+            kp, kd = float(pred.kp), float(pred.kd)
+            base_law = build_law({"law": "p", "kp": kp, "kd": kd, "mode": input, "params": model_name})
+            bl = predicted_response(sampled_loop(model, base_law, dt_s, injection=injection), injection, output)
+            base = lambda ww: bl(ww) * delay(ww)  # noqa: E731
+            without = (f"{'PD' if kd else 'P'} alone (kp {kp:.4g}{f', kd {kd:.4g}' if kd else ''}: the {law_name} "
+                       f"law without its {REMEDY_BASE[law_name]})")
     elif not closed:
         resp_fn = plant_fn
     else:
@@ -117,8 +141,10 @@ def prediction(model_name: str, *, injection: str, dt_s: float, input: str = "to
         note = note or ("a closed-loop run without --law: no predicted closed loop to compare with; "
                         "the open-loop plant is drawn in its own panel, for reference")
     name = params.name + (f" + {law_name} law ({Path(law).name})" if law and law_name else "")
+    if closed and law_name and without is None:
+        without = "the open-loop plant"
     return Prediction(resp_fn, plant_fn, name, how if resp_fn is not None else None, input,
-                      closed and resp_fn is not None, note, model)
+                      closed and resp_fn is not None, note, model, base, without)
 
 
 def dense(resp_fn: Response, w_lo_rad_s: float, w_hi_rad_s: float, w_rad_s: ArrayLike = (),
@@ -135,4 +161,4 @@ def dense(resp_fn: Response, w_lo_rad_s: float, w_hi_rad_s: float, w_rad_s: Arra
     return {"w_rad_s": wd, "gain_db": 20 * np.log10(np.abs(mr)), "phase_deg": ph}
 
 
-__all__ = ["model_response", "compare", "model_phase_unwrapped", "Prediction", "prediction", "dense", "Response"]
+__all__ = ["predicted_response", "model_response", "compare", "model_phase_unwrapped", "Prediction", "REMEDY_BASE", "prediction", "dense", "Response"]
