@@ -12,7 +12,7 @@ import math
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, cast
 
 import control
 import numpy as np
@@ -129,7 +129,7 @@ def prediction(model_name: str, *, injection: str, dt_s: float, input: str = "to
         if law_name in REMEDY_BASE:
             # without the remedy: the law's base loop (P/PD with the law's own gains, no filter)
             kp, kd = float(pred.kp), float(pred.kd)
-            base_law = build_law({"law": "p", "kp": kp, "kd": kd, "mode": input, "params": model_name})
+            base_law = cast(LinearLaw, build_law({"law": "p", "kp": kp, "kd": kd, "mode": input, "params": model_name}))
             bl = predicted_response(sampled_loop(model, base_law, dt_s, injection=injection), injection, output)
             base = lambda ww: bl(ww) * delay(ww)  # noqa: E731
             without = (f"{'PD' if kd else 'P'} alone (kp {kp:.4g}{f', kd {kd:.4g}' if kd else ''}: the {law_name} "
@@ -161,4 +161,5 @@ def dense(resp_fn: Response, w_lo_rad_s: float, w_hi_rad_s: float, w_rad_s: Arra
     return {"w_rad_s": wd, "gain_db": 20 * np.log10(np.abs(mr)), "phase_deg": ph}
 
 
-__all__ = ["predicted_response", "model_response", "compare", "model_phase_unwrapped", "Prediction", "REMEDY_BASE", "prediction", "dense", "Response"]
+__all__ = ["predicted_response", "model_response", "compare", "model_phase_unwrapped", "Prediction", "REMEDY_BASE",
+           "prediction", "dense", "Response"]
