@@ -62,6 +62,23 @@ class Every:
         self.first_s = self.period_s if first_s is None else float(first_s)
 
 
+def _deliver(queue, cb, with_info: bool, to_cdr: bool) -> None:
+    """Hand a subscription the messages queued for it in memory (``torsion_ros.intra``), in order;
+    a raw subscription (``to_cdr``) gets each one serialized (``torsion_ros.cdr``), with the publish
+    time as its receive and source timestamps."""
+    pop = queue.popleft
+    if to_cdr:
+        from torsion_ros.cdr import serialize
+    while queue:
+        m, t = pop()
+        if to_cdr:
+            m = serialize(m)
+        if with_info:
+            cb(m, {"source_timestamp": t, "received_timestamp": t})
+        else:
+            cb(m)
+
+
 class Hot:
     """A subscription served by the hot loop with its own callback: ``callback(msg)``, or
     ``callback(msg, info)`` with ``with_info`` (info: rmw message info, e.g.
@@ -103,8 +120,10 @@ class HotLoop:
     with the pass's start time, system clock ns). Everything else of the node is the executor's.
     """
 
-    def __init__(self, executor, context, slow_period_s: float = 0.02, gc_period_s: float = 1.0) -> None:
+    def __init__(self, executor, context, slow_period_s: float = 0.02, gc_period_s: float = 1.0,
+                 intra=None) -> None:
         self.executor, self.context = executor, context
+        self.intra = intra                 # torsion_ros.intra.IntraProcess, or None: DDS only
         self.slow_period_s = float(slow_period_s)
         self.gc_period_s = float(gc_period_s)
         self.manage_gc = os.environ.get("TORSION_GC", "loop") != "auto"
@@ -119,7 +138,7 @@ class HotLoop:
 
     def _current_shape(self) -> tuple:
         return tuple((len(getattr(n, "hot_subscriptions", None) or ()), sum(1 for _ in n.subscriptions),
-                      id(getattr(n, "hot_periodic", None))) for n in self.nodes)
+                      sum(1 for _ in n.publishers), id(getattr(n, "hot_periodic", None))) for n in self.nodes)
 
     def _timer_wait_ns(self) -> int | None:
         """ns until the first of the nodes' timers is due (<= 0: due), None without timers."""
@@ -137,8 +156,15 @@ class HotLoop:
         hot = [h for n in self.nodes for h in _entries(n)]
         for h in hot:
             h.subscription.callback_group = self._group
-        subs = [(h.subscription.handle, h.subscription.msg_type, h.subscription.raw, h.callback, h.with_info)
-                for h in hot]
+        intra = self.intra
+        if intra is not None:
+            intra.register(self.nodes)
+        local = [intra.local(h.subscription) if intra is not None else None for h in hot]
+        subs = [(h.subscription.handle, h.subscription.msg_type, h.subscription.raw, h.callback, h.with_info, ls)
+                for h, ls in zip(hot, local)]
+        # in-memory deliveries to raw subscriptions (serialized here: the recorder's) come last in a pass
+        self._late = [(ls, h.callback, h.with_info) for h, ls in zip(hot, local) if ls is not None and ls.raw]
+        self._subs = subs
         periodic = [e for n in self.nodes for e in _periodic(n)]
         self._drained = [n.hot_drained for n in self.nodes if getattr(n, "hot_drained", None)]
         now = time.monotonic()
@@ -156,7 +182,20 @@ class HotLoop:
         """The run's figures: garbage collections, passes, waits, the loop thread's CPU and wall time."""
         return {"gc_collections": self.gc_runs, "gc_max_pause_ms": self.gc_max_pause_s * 1e3,
                 "gc_total_ms": self.gc_total_s * 1e3, "gc_collected": self.gc_found, "passes": self.passes,
-                "waits": self.waits, "loop_cpu_s": self.cpu_s, "loop_wall_s": self.wall_s}
+                "waits": self.waits, "loop_cpu_s": self.cpu_s, "loop_wall_s": self.wall_s,
+                **(self.intra.stats() if self.intra is not None else {})}
+
+    def _flush(self) -> None:
+        """After the stop: hand what the in-memory queues still hold to their subscriptions once (what
+        DDS histories hold at a stop is the nodes' own to take, e.g. the recorder's last messages)."""
+        if self.intra is None or not self.context.ok():
+            return
+        for _, _, raw, cb, with_info, ls in getattr(self, "_subs", ()):
+            if ls is not None and ls.queue and not raw:
+                _deliver(ls.queue, cb, with_info, False)
+        for ls, cb, with_info in getattr(self, "_late", ()):
+            if ls.queue:
+                _deliver(ls.queue, cb, with_info, True)
 
     def _collect(self) -> None:
         t = time.perf_counter()
@@ -176,6 +215,7 @@ class HotLoop:
         cpu0, wall0 = time.thread_time(), time.monotonic()
         try:
             self._spin(until)
+            self._flush()
         finally:
             self.cpu_s, self.wall_s = time.thread_time() - cpu0, time.monotonic() - wall0
             if self.manage_gc:
@@ -186,6 +226,7 @@ class HotLoop:
 
     def _spin(self, until: Callable[[], bool]) -> None:
         subs, periodic, ws = self._rebuild()
+        late = self._late
         next_gc = time.monotonic() + self.gc_period_s
         manage_gc = self.manage_gc
         slow = self.slow_period_s
@@ -202,17 +243,26 @@ class HotLoop:
                 took = False
                 drained = self._drained
                 wake_ns = time_ns() if drained else 0
-                for h, mtype, raw, cb, with_info in subs:      # 1. take what is ready
+                for h, mtype, raw, cb, with_info, ls in subs:  # 1. take what is ready
                     while True:
                         with h:
                             r = h.take_message(mtype, raw)
                         if r is None:
                             break
                         took = True
+                        if ls is not None and ls.intra and ls.dds_sample_is_local():
+                            continue                  # a local publisher's DDS copy: delivered in memory
                         if with_info:
                             cb(r[0], r[1])
                         else:
                             cb(r[0])
+                    if ls is not None and ls.queue and not raw:
+                        took = True
+                        _deliver(ls.queue, cb, with_info, False)
+                for ls, cb, with_info in late:
+                    if ls.queue:
+                        took = True
+                        _deliver(ls.queue, cb, with_info, True)
                 for f in drained:
                     f(wake_ns)
                 now = monotonic()
@@ -248,6 +298,7 @@ class HotLoop:
                     next_slow = now + slow
                     if self._current_shape() != self._shape:
                         subs, periodic, ws = self._rebuild()
+                        late = self._late
                         half_period = 0.5 * min((e.period_s for e in periodic), default=1.0)
                         took = True
                     if manage_gc and now >= next_gc:
@@ -264,7 +315,7 @@ class HotLoop:
                         return
                     continue
                 ws.clear_entities()
-                for h, _, _, _, _ in subs:
+                for h, _, _, _, _, _ in subs:
                     ws.add_subscription(h)
                 try:
                     ws.wait(wait_ns)

@@ -15,7 +15,8 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 
 #: Parameters rclpy itself handles on every node.
-BUILTIN = {"use_sim_time", "qos_overrides", "start_type_description_service"}
+BUILTIN = {"use_sim_time", "qos_overrides", "start_type_description_service",
+           "use_intra_process_comms"}   # the last: torsion_ros.intra, declared on every node by the runner
 
 _TYPE_NAMES = {bool: "a bool", int: "an integer", float: "a number", str: "a string", list: "a list"}
 

@@ -91,7 +91,8 @@ def run_nodes(factories: Sequence[Callable[[], Node]], args: list[str] | None = 
         loop = None
         try:
             if os.environ.get("TORSION_HOT_LOOP", "1") != "0":
-                loop = HotLoop(ex, nodes[0].context)
+                from torsion_ros.intra import IntraProcess
+                loop = HotLoop(ex, nodes[0].context, intra=IntraProcess())
                 for n in nodes:
                     loop.add(n)
                 loop.spin(stop)

@@ -1,0 +1,110 @@
+"""``serialize(msg)``: rclpy's ``serialize_message`` with its alignment padding zeroed.
+
+``rclpy.serialization.serialize_message`` writes CDR into a freshly allocated buffer and leaves
+the alignment padding (after a string or a sequence length, before an 8-byte value) as the
+allocator found it: the same message gives different bytes from call to call. What DDS writes
+for the same message has zeros there (the bags of a run over DDS do), so a recorder fed in
+memory (``torsion_ros.intra``) would not record what it records over DDS. ``serialize`` zeroes
+those bytes: a per-type function (generated once from the message's slot types, as
+``intra.copier``) walks the message's layout (plain CDR, little endian: each primitive aligned
+to its size, at most 8, from the end of the 4-byte encapsulation header; strings and sequences
+with a 4-byte length first) and lists the padding. A type it cannot lay out (wide strings)
+keeps rclpy's bytes as they are.
+"""
+from __future__ import annotations
+
+from collections.abc import Callable
+from typing import Any
+
+_SIZES = {"boolean": 1, "octet": 1, "char": 1, "uint8": 1, "int8": 1, "int16": 2, "uint16": 2, "int32": 4,
+          "uint32": 4, "float": 4, "int64": 8, "uint64": 8, "double": 8, "long double": 8}
+_WALKERS: dict[type, Callable[[Any, int, list], int] | None] = {}
+
+
+class _Unsupported(Exception):
+    pass
+
+
+def _align(lines: list[str], ind: str, a: int) -> None:
+    if a > 1:
+        lines += [f"{ind}r = pos % {a}", f"{ind}if r:", f"{ind}    pads.append((pos, {a} - r))",
+                  f"{ind}    pos += {a} - r"]
+
+
+def _walk_value(lines: list[str], ind: str, expr: str, t: Any, env: dict[str, Any]) -> None:
+    from rosidl_parser import definition as d
+    if isinstance(t, d.BasicType):
+        size = _SIZES[t.typename]
+        _align(lines, ind, size)
+        lines.append(f"{ind}pos += {size}")
+    elif isinstance(t, d.AbstractString) and not isinstance(t, d.AbstractWString):
+        _align(lines, ind, 4)
+        lines.append(f"{ind}pos += 4 + len({expr}.encode()) + 1")
+    elif isinstance(t, d.NamespacedType):
+        import importlib
+        cls = getattr(importlib.import_module(".".join(t.namespaces)), t.name)
+        w = walker(cls)
+        if w is None:
+            raise _Unsupported(str(t))
+        key = f"_w{len(env)}"
+        env[key] = w
+        lines.append(f"{ind}pos = {key}({expr}, pos, pads)")
+    elif isinstance(t, d.AbstractNestedType):
+        inner = t.value_type
+        if not isinstance(t, d.Array):
+            _align(lines, ind, 4)
+            lines.append(f"{ind}pos += 4")
+        if isinstance(inner, d.BasicType):
+            size = _SIZES[inner.typename]
+            lines.append(f"{ind}if len({expr}):")
+            _align(lines, ind + "    ", size)
+            lines.append(f"{ind}    pos += {size} * len({expr})")
+        else:
+            lines.append(f"{ind}for x{len(ind)} in {expr}:")
+            _walk_value(lines, ind + "    ", f"x{len(ind)}", inner, env)
+    else:
+        raise _Unsupported(str(t))
+
+
+def walker(cls: type) -> Callable[[Any, int, list], int] | None:
+    """``walk(msg, pos, pads) -> end``: appends (offset, length) of each padding gap; None when the
+    type has a field it cannot lay out."""
+    if cls in _WALKERS:
+        return _WALKERS[cls]
+    fields = list(cls.get_fields_and_field_types())   # type: ignore[attr-defined]
+    env: dict[str, Any] = {}
+    lines = ["def walk(m, pos, pads):"]
+    try:
+        if not fields:
+            lines.append("    pos += 1")              # an empty message: rosidl's one-byte placeholder
+        for name, t in zip(fields, cls.SLOT_TYPES):   # type: ignore[attr-defined]
+            _walk_value(lines, "    ", f"m._{name}", t, env)
+    except (_Unsupported, KeyError):
+        _WALKERS[cls] = None
+        return None
+    lines.append("    return pos")
+    exec("\n".join(lines), env)                        # noqa: S102 - generated from the message's own slot types
+    _WALKERS[cls] = env["walk"]
+    return env["walk"]
+
+
+def serialize(msg: Any) -> bytes:
+    """CDR bytes of ``msg`` as DDS writes them (module docstring)."""
+    from rclpy.serialization import serialize_message
+    cdr = serialize_message(msg)
+    w = walker(type(msg))
+    if w is None:
+        return cdr
+    pads: list[tuple[int, int]] = []
+    end = w(msg, 0, pads)
+    tail = len(cdr) - 4 - end              # trailing bytes after the last field (alignment of the whole)
+    if tail < 0:
+        return cdr                         # not the layout assumed: leave rclpy's bytes alone
+    if tail:
+        pads.append((end, tail))
+    if not pads:
+        return cdr
+    b = bytearray(cdr)
+    for p, n in pads:
+        b[4 + p:4 + p + n] = bytes(n)
+    return bytes(b)
