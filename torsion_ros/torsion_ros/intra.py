@@ -175,11 +175,19 @@ class IntraProcess:
 
     @staticmethod
     def enabled(node: Any) -> bool:
-        if not node.has_parameter(PARAMETER):
-            from rcl_interfaces.msg import ParameterDescriptor
-            node.declare_parameter(PARAMETER, True, ParameterDescriptor(
-                description="hand messages to subscriptions of this process in memory (read-only)", read_only=True))
-        return bool(node.get_parameter(PARAMETER).value)
+        """The node's ``use_intra_process_comms`` (default true). It is read from the node's overrides,
+        not declared: a declaration would reach the node's own set-parameters check (the controllers
+        refuse every name but theirs), and it cannot change at run time anyway.
+
+        Raises:
+            ValueError: the override is not a bool (one line, the node named).
+        """
+        ov = (getattr(node, "_parameter_overrides", None) or {}).get(PARAMETER)
+        if ov is None:
+            return True
+        if not isinstance(ov.value, bool):
+            raise ValueError(f"parameter '{PARAMETER}' of node {node.get_name()} must be a bool, got {ov.value!r}")
+        return bool(ov.value)
 
     def register(self, nodes: Iterable[Any]) -> None:
         """Register the publishers and subscriptions of ``nodes`` not registered yet, then pair them."""
@@ -226,5 +234,8 @@ class IntraProcess:
         return self.subs.get(id(sub))
 
     def stats(self) -> dict[str, int]:
-        return {"intra_messages": sum(p.n_intra for p in self.pubs.values()),
-                "dds_messages": sum(p.n_dds for p in self.pubs.values())}
+        """Messages handed over in memory, written to DDS (by the registered publishers) and of those
+        the ones on volatile keep-last topics (for a reader outside the process, or one not served in memory)."""
+        pubs = self.pubs.values()
+        return {"intra_messages": sum(p.n_intra for p in pubs), "dds_messages": sum(p.n_dds for p in pubs),
+                "dds_volatile_messages": sum(p.n_dds for p in pubs if _eligible(p.pub.qos_profile))}

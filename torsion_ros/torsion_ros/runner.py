@@ -31,6 +31,7 @@ import rclpy
 from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
 
+from torsion_ros.intra import IntraProcess
 from torsion_ros.loop import HotLoop
 from torsion_ros.stop import _STOP, install_signal_handlers, stop_requested
 
@@ -74,6 +75,8 @@ def run_nodes(factories: Sequence[Callable[[], Node]], args: list[str] | None = 
                 nodes.append(make())
             if built is not None:
                 built(nodes)
+            for n in nodes:
+                IntraProcess.enabled(n)          # a non-bool use_intra_process_comms: exit 2
         except ValueError as err:
             print(f"[FATAL] {err}", file=sys.stderr, flush=True)
             return 2
@@ -91,7 +94,6 @@ def run_nodes(factories: Sequence[Callable[[], Node]], args: list[str] | None = 
         loop = None
         try:
             if os.environ.get("TORSION_HOT_LOOP", "1") != "0":
-                from torsion_ros.intra import IntraProcess
                 loop = HotLoop(ex, nodes[0].context, intra=IntraProcess())
                 for n in nodes:
                     loop.add(n)
