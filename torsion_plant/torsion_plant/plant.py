@@ -32,6 +32,7 @@ from torsion_ros import (
     STATE_TOPIC,
     Every,
     ParamSchema,
+    TickThread,
     fill_state,
     joint_names,
     run,
@@ -54,8 +55,10 @@ SCHEMA = ParamSchema({
     "wait_for_subscribers": (1, "start once `state` has this many subscribers (matched readers), e.g. 2 for "
                                 "controller + recorder, so a recorder misses nothing: lockstep publishes State 0 "
                                 "(and waits for a command publisher too), realtime starts its clock (0: at once)"),
-    "rt_priority": (0, "realtime: SCHED_FIFO priority of the loop thread (0 = normal scheduling); when refused "
+    "rt_priority": (0, "realtime: SCHED_FIFO priority of the tick (0 = normal scheduling); when refused "
                        "the plant says so and runs at normal priority"),
+    "stats_file": ("", "realtime: write the tick figures (period jitter p50/p99/max in us, missed periods, "
+                       "scheduling) to this JSON file at the end ('' = only the log line)"),
 })
 
 
@@ -107,17 +110,27 @@ class PlantNode(Node):
         if p["mode"] == "lockstep":
             self.create_timer(0.05, self.watch_lockstep)
         else:
-            # Absolute-deadline ticks from the hot loop (TORSION_HOT_LOOP=0: a plain rclpy timer).
-            self.hot_periodic = [Every(self.sim.T, self.tick_realtime)]
-            if os.environ.get("TORSION_HOT_LOOP", "1") == "0":
-                self.create_timer(self.sim.T, self.tick_realtime)
             n = max(1, min(int(self.k_end if math.isfinite(self.k_end) else 600_000), 600_000))
             self.tick_wall = np.full(n + 1, np.nan)  # tick times for the jitter figures
-            got, how = ask_realtime(p["rt_priority"])
-            if got or p["rt_priority"] <= 0:
-                self.get_logger().info(f"scheduling: {how}")
+            # Absolute-deadline ticks in a thread of their own (torsion_ros.TickThread: SCHED_FIFO, a
+            # short GIL switch interval, collections between ticks); TORSION_TICK=loop: from the hot
+            # loop (Every); TORSION_HOT_LOOP=0: a plain rclpy timer
+            how_tick = "rclpy timer" if os.environ.get("TORSION_HOT_LOOP", "1") == "0" else \
+                os.environ.get("TORSION_TICK", "thread")
+            self.ticker = None
+            if how_tick == "rclpy timer":
+                self.create_timer(self.sim.T, self.tick_realtime)
+            elif how_tick == "loop":
+                self.hot_periodic = [Every(self.sim.T, self.tick_realtime)]
             else:
-                self.get_logger().warning(f"scheduling: {how}; the period jitter will show it")
+                self.ticker = self.hot_ticker = TickThread(self.sim.T, self.tick_realtime, priority=p["rt_priority"])
+            self.tick_settings: dict = {"tick": how_tick}
+            if self.ticker is None:
+                got, how = ask_realtime(p["rt_priority"])
+                self.scheduling = how
+                self.say_scheduling(got)
+            else:
+                self.scheduling = "(asked in the tick thread)"
         self.look_for_readers()
         self.get_logger().info(
             f"plant {model.params.name} ({self.units}), input {p['input']}, {p['mode']}, "
@@ -156,17 +169,36 @@ class PlantNode(Node):
                 f"(steps_per_s={self.sim.k / wall:.1f}); rejected {self.gate.counters.rejected}, "
                 f"saturated {self.gate.counters.saturated}, stale {self.gate.counters.stale}")
             if self.p["mode"] == "realtime":
-                per = np.diff(self.tick_wall[np.isfinite(self.tick_wall)])
-                jit = np.abs(per - self.sim.T) * 1e6
-                if jit.size:
-                    # a tick a period or more late was skipped (not bursted): count the periods lost
-                    missed = int(np.maximum(np.round(per / self.sim.T) - 1, 0).sum())
-                    self.get_logger().info(
-                        f"period jitter over {jit.size} ticks: p50_jitter_us={np.percentile(jit, 50):.1f} "
-                        f"p99_jitter_us={np.percentile(jit, 99):.1f} max_jitter_us={jit.max():.1f} "
-                        f"missed_periods={missed}")
+                self.report_ticks(wall)
             self.done = True
         return self.done
+
+    def say_scheduling(self, got: bool) -> None:
+        if got or self.p["rt_priority"] <= 0:
+            self.get_logger().info(f"scheduling: {self.scheduling}")
+        else:
+            self.get_logger().warning(f"scheduling: {self.scheduling}; the period jitter will show it")
+
+    def report_ticks(self, wall_s: float) -> None:
+        """The realtime tick figures: log line and, with ``stats_file``, JSON (the benchmarks read that)."""
+        per = np.diff(self.tick_wall[np.isfinite(self.tick_wall)])
+        jit = np.abs(per - self.sim.T) * 1e6
+        if not jit.size:
+            return
+        # a tick a period or more late was skipped (not bursted): count the periods lost
+        missed = int(np.maximum(np.round(per / self.sim.T) - 1, 0).sum())
+        figs = {"ticks": int(jit.size), "period_s": self.sim.T, "p50_jitter_us": float(np.percentile(jit, 50)),
+                "p99_jitter_us": float(np.percentile(jit, 99)), "max_jitter_us": float(jit.max()),
+                "missed_periods": missed, "achieved_steps_per_s": self.sim.k / wall_s,
+                "rt_scheduling": self.scheduling, **self.tick_settings}
+        self.get_logger().info(
+            f"period jitter over {jit.size} ticks: p50_jitter_us={figs['p50_jitter_us']:.1f} "
+            f"p99_jitter_us={figs['p99_jitter_us']:.1f} max_jitter_us={figs['max_jitter_us']:.1f} "
+            f"missed_periods={missed}")
+        if self.p["stats_file"]:
+            from torsion.jsonio import dump_json
+            with open(self.p["stats_file"], "w") as fh:
+                fh.write(dump_json(figs))
 
     # --- commands ----------------------------------------------------------
     def on_command(self, cmd: Command) -> None:
@@ -229,6 +261,10 @@ class PlantNode(Node):
             self.started = True
             self.last_valid_wall = self.wall_start = time.monotonic()
             self.look_for_readers()
+            if self.ticker is not None:
+                self.scheduling = self.ticker.scheduling
+                self.tick_settings["gil_switch_interval_s"] = self.ticker.switch_interval_s
+                self.say_scheduling(self.scheduling.startswith("SCHED_FIFO"))
             self.get_logger().info(f"realtime clock started: {n} state reader(s) matched")
         if self.sim.k < self.tick_wall.size:
             self.tick_wall[self.sim.k] = time.monotonic()

@@ -3,7 +3,8 @@
 - ``torsion_ros.qos``: topic names, QoS profiles, rosbag2 QoS -> rclpy QoS
 - ``torsion_ros.params``: ``ParamSchema`` (declared parameters, one-line errors)
 - ``torsion_ros.msgs``: message lookup, stamps, joint names, State <-> Measurement
-- ``torsion_ros.loop``: the hot loop (``HotLoop``, ``Hot``, ``Every``, ``spin_hot``)
+- ``torsion_ros.loop``: the hot loop (``HotLoop``, ``Hot``, ``Every``, ``TickThread``, ``spin_hot``)
+- ``torsion_ros.intra``: intra-process delivery (``IntraProcess``); ``torsion_ros.cdr``: ``serialize``
 - ``torsion_ros.runner``: ``run`` (the standard main), ``run_nodes``
 - ``torsion_ros.stop``: SIGINT/SIGTERM from an executable's first instant, ``stop_requested``
 
@@ -16,7 +17,7 @@ import importlib
 from typing import Any
 
 _WHERE = {
-    "Every": "loop", "Hot": "loop", "HotLoop": "loop", "spin_hot": "loop",
+    "Every": "loop", "Hot": "loop", "HotLoop": "loop", "TickThread": "loop", "spin_hot": "loop",
     "fill_state": "msgs", "finite": "msgs", "joint_names": "msgs", "measurement": "msgs", "message_class": "msgs",
     "set_stamp": "msgs", "stamp_ns": "msgs", "time_msg": "msgs",
     "ParamSchema": "params",

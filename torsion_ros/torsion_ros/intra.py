@@ -128,11 +128,15 @@ class LocalSub:
         return False
 
 
+def _nothing() -> None:
+    pass
+
+
 class LocalPub:
     """A registered publisher: the local subscriptions it hands its messages to."""
 
     __slots__ = ("pub", "topic", "type", "publish_dds", "targets", "others", "local_readers", "copy", "n_intra",
-                 "n_dds", "_count")
+                 "n_dds", "_count", "wake")
 
     def __init__(self, pub: Any, publish_dds: Callable[[Any], None]) -> None:
         self.pub, self.topic, self.type = pub, pub.topic_name, pub.msg_type
@@ -143,6 +147,7 @@ class LocalPub:
         self.copy = copier(self.type)
         self.n_intra = self.n_dds = 0
         self._count = pub.handle.get_subscription_count
+        self.wake: Callable[[], None] = _nothing       # the loop's: wakes its wait when called off its thread
 
     def publish(self, msg: Any) -> None:
         targets = self.targets
@@ -159,6 +164,7 @@ class LocalPub:
             for s in targets:
                 s.queue.append((m, t))
             self.n_intra += 1
+            self.wake()
         if self._count() > self.local_readers or self.others:
             self.publish_dds(msg)
             self.n_dds += 1
@@ -171,7 +177,18 @@ class IntraProcess:
     def __init__(self) -> None:
         self.pubs: dict[int, LocalPub] = {}
         self.subs: dict[int, LocalSub] = {}
-        self.wake: Callable[[], None] | None = None
+        self._wake: Callable[[], None] = _nothing
+
+    @property
+    def wake(self) -> Callable[[], None]:
+        return self._wake
+
+    @wake.setter
+    def wake(self, fn: Callable[[], None]) -> None:
+        """What a publish from another thread than the loop's calls (the loop's guard condition)."""
+        self._wake = fn
+        for p in self.pubs.values():
+            p.wake = fn
 
     @staticmethod
     def enabled(node: Any) -> bool:
@@ -198,6 +215,7 @@ class IntraProcess:
             for p in n.publishers:
                 if id(p) not in self.pubs and p.topic_name != "/rosout" and p.topic_name != "/parameter_events":
                     lp = LocalPub(p, p.publish)
+                    lp.wake = self._wake
                     self.pubs[id(p)] = lp
                     p.publish = lp.publish             # the node's calls now go through the manager
                     changed = True

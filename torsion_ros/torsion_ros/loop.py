@@ -79,6 +79,79 @@ def _deliver(queue, cb, with_info: bool, to_cdr: bool) -> None:
             cb(m)
 
 
+class TickThread:
+    """``fn()`` every ``period_s`` on absolute deadlines in a thread of its own, for a free-running
+    clock that must not wait behind the loop's other work (an executor turn, a recorder's batch, a
+    collection: 0.2-1 ms each on a loaded machine, measured), only behind the GIL.
+
+    A node offers one as ``hot_ticker``; the loop starts it when it starts spinning and stops it
+    at the end. The thread asks for SCHED_FIFO at ``priority`` (> 0; the loop thread itself gets
+    one less, so a tick preempts it), sleeps to each deadline (``time.sleep``: clock_nanosleep on
+    the monotonic clock), and a tick more than a period late is skipped, not bursted. While it runs
+    the interpreter's GIL switch interval is ``switch_interval_s`` (CPython's default, 5 ms, is how
+    long the loop thread may keep the GIL from a tick that is due), and the loop's garbage
+    collections run in this thread right after a tick, where the next deadline leaves room for one.
+    """
+
+    def __init__(self, period_s: float, fn: Callable[[], None], *, priority: int = 0,
+                 switch_interval_s: float = 2e-5) -> None:
+        if not period_s > 0:
+            raise ValueError(f"period must be > 0 s, got {period_s!r}")
+        self.period_s, self.fn, self.priority = float(period_s), fn, int(priority)
+        self.switch_interval_s = float(switch_interval_s)
+        self.scheduling = "normal scheduling (priority 0)"
+        self.collect: Callable[[], None] | None = None     # set by the loop: one collection, timed
+        self.gc_due = False
+        self.gc_s = 1e-3                                     # what a collection takes, s: learnt
+        self._stop = False
+        self._thread = None
+
+    def _ask_fifo(self, priority: int) -> str:
+        if priority <= 0:
+            return "normal scheduling (priority 0)"
+        try:
+            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))   # 0: the calling thread
+            return f"SCHED_FIFO priority {priority}"
+        except (OSError, AttributeError) as err:
+            return f"normal scheduling: SCHED_FIFO priority {priority} refused ({err})"
+
+    def start(self) -> None:
+        import sys
+        import threading
+        self._switch = sys.getswitchinterval()
+        sys.setswitchinterval(self.switch_interval_s)
+        if self.priority > 1:
+            self._ask_fifo(self.priority - 1)                # the loop thread: below the ticks
+        self._thread = threading.Thread(target=self._run, name="tick", daemon=True)
+        self._thread.start()
+
+    def stop(self) -> None:
+        import sys
+        self._stop = True
+        if self._thread is not None:
+            self._thread.join(5.0)
+        sys.setswitchinterval(getattr(self, "_switch", 5e-3))
+
+    def _run(self) -> None:
+        self.scheduling = self._ask_fifo(self.priority)
+        monotonic, sleep, period = time.monotonic, time.sleep, self.period_s
+        nxt = monotonic() + period
+        while not self._stop:
+            left = nxt - monotonic()
+            if left > 0:
+                sleep(left)
+            self.fn()
+            nxt += period
+            now = monotonic()
+            if nxt < now:                        # overran by more than a period: skip, do not burst
+                nxt = now + period
+            if self.gc_due and self.collect is not None and nxt - now > 2.0 * self.gc_s:
+                self.gc_due = False
+                t = monotonic()
+                self.collect()
+                self.gc_s = max(0.9 * self.gc_s, monotonic() - t)
+
+
 class Hot:
     """A subscription served by the hot loop with its own callback: ``callback(msg)``, or
     ``callback(msg, info)`` with ``with_info`` (info: rmw message info, e.g.
@@ -129,6 +202,8 @@ class HotLoop:
         self.manage_gc = os.environ.get("TORSION_GC", "loop") != "auto"
         self.nodes: list = []
         self._group = _LoopGroup()
+        self._guard = None
+        self._tickers: list[TickThread] = []
         self._shape: tuple = ()
         self.gc_runs, self.gc_max_pause_s, self.gc_total_s, self.gc_found = 0, 0.0, 0.0, 0
         self.passes, self.waits, self.cpu_s, self.wall_s = 0, 0, 0.0, 0.0
@@ -174,7 +249,17 @@ class HotLoop:
         ws = None
         if subs:
             from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
-            ws = _rclpy.WaitSet(len(subs), 0, 0, 0, 0, 0, self.context.handle)
+            ws = _rclpy.WaitSet(len(subs), 1, 0, 0, 0, 0, self.context.handle)
+            if self._guard is None:       # a publish from another thread (a TickThread) wakes the wait
+                self._guard = _rclpy.GuardCondition(self.context.handle)
+                if intra is not None:
+                    import threading
+                    me, guard = threading.get_ident(), self._guard
+
+                    def wake() -> None:
+                        if threading.get_ident() != me:
+                            guard.trigger_guard_condition()
+                    intra.wake = wake
         self._shape = self._current_shape()
         return subs, periodic, ws
 
@@ -213,10 +298,17 @@ class HotLoop:
             gc.freeze()
             gc.disable()
         cpu0, wall0 = time.thread_time(), time.monotonic()
+        tickers = [t for n in self.nodes for t in [getattr(n, "hot_ticker", None)] if t is not None]
+        for t in tickers:
+            t.collect = self._collect
+            t.start()
+        self._tickers = tickers
         try:
             self._spin(until)
             self._flush()
         finally:
+            for t in tickers:
+                t.stop()
             self.cpu_s, self.wall_s = time.thread_time() - cpu0, time.monotonic() - wall0
             if self.manage_gc:
                 self._collect()
@@ -301,7 +393,11 @@ class HotLoop:
                         late = self._late
                         half_period = 0.5 * min((e.period_s for e in periodic), default=1.0)
                         took = True
-                    if manage_gc and now >= next_gc:
+                    if manage_gc and now >= next_gc and self._tickers:
+                        for t in self._tickers:      # collected in the tick thread, between ticks
+                            t.gc_due = True
+                        next_gc = now + self.gc_period_s
+                    elif manage_gc and now >= next_gc:
                         t_turn = monotonic()
                         self._collect()
                         turn_s = max(turn_s, 2.0 * (monotonic() - t_turn))
@@ -317,6 +413,7 @@ class HotLoop:
                 ws.clear_entities()
                 for h, _, _, _, _, _ in subs:
                     ws.add_subscription(h)
+                ws.add_guard_condition(self._guard)
                 try:
                     ws.wait(wait_ns)
                 except Exception:  # noqa: BLE001 - rclpy raises RCLError once the context is shut down

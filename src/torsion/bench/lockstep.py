@@ -13,11 +13,16 @@ the law's loop period (``LOOPS``; plant + controller + a step reference), agains
 the trivial loop in the same run (``torsion bench controllers`` does every law).
 
 ``--composed``: the same nodes in one process (``torsion_ros`` container, one hot
-loop, DDS topics with Fast DDS intra-process delivery), ``--repeat`` (3) interleaved
+loop, messages handed over in memory: ``torsion_ros.intra``), ``--repeat`` (3) interleaved
 repetitions of (two processes, composed, composed with the recorder node in the
-container recording state and command); each figure is the median with its min
-and max: ``two_process_steps_per_s``, ``composed_steps_per_s``, ``composed_ratio``
-(per-repetition composed / two-process), ``composed_with_recorder_steps_per_s``,
+container recording state and command, and both of these again with
+``use_intra_process_comms:=false``: the nodes' messages through DDS, as before);
+each figure is the median with its min and max: ``two_process_steps_per_s``,
+``composed_steps_per_s``, ``composed_ratio`` (per-repetition composed / two-process),
+``intra_ratio`` and ``recorder_intra_ratio`` (per repetition, composed / the same run without
+intra-process delivery, by rate; ``*_cpu_ratio``: by loop CPU per step),
+``composed_no_intra_steps_per_s``, ``composed_with_recorder_no_intra_steps_per_s``,
+``composed_with_recorder_steps_per_s``,
 ``composed_cpu_us_per_step`` and ``composed_with_recorder_cpu_us_per_step`` (the container's
 loop-thread CPU per step: the cost on an idle core, less sensitive to load than the rates),
 ``recorded_states`` (fewest States in a recorder bag; ``recorded_contiguous``: every
@@ -26,7 +31,10 @@ bag holds sample indices 0..steps-1) against ``steps``; the container's memory
 collection; ``container_objects_growth``: tracked Python objects, the same way; the
 largest over the composed runs) and its garbage collections (``gc_max_pause_ms``).
 ``--leak-steps N`` adds one composed run of N steps with the same memory figures (a
-long run: what grows with the steps would show there). With ``--controller LAW`` it
+long run: what grows with the steps would show there). Beside the figures: ``calib_scale``
+(``torsion.bench.calib``: > 1 on a slower or loaded machine) and the 1-minute load average
+before and after (``load_start``, ``load_end``); the absolute floors are the reference
+machine's, the in-run ratios count where they disagree. With ``--controller LAW`` it
 gives the law's ``realtime_factor`` composed (steps/s x period; floor 1.0 for SMC at
 1e-4 s) and ``two_process_realtime_factor``.
 """
@@ -61,6 +69,11 @@ VARIANTS = {
 COMPOSED_FLOOR_STEPS_PER_S = 10000.0
 COMPOSED_RATIO_FLOOR = 3.0
 RECORDER_FLOOR_STEPS_PER_S = 8000.0
+#: intra-process delivery (torsion_ros.intra): composed / the same run over DDS, and the loop's CPU per
+#: step on the reference machine (calib_scale 1)
+INTRA_RATIO_FLOOR = 3.0
+RECORDER_INTRA_RATIO_FLOOR = 2.5
+CPU_US_PER_STEP_FLOOR = 27.0
 TRIVIAL_GAINS = {"kp": 1.0, "kd": 0.01}
 
 
@@ -130,8 +143,9 @@ def write_params(path: Path, sections: dict[str, dict[str, Any]]) -> Path:
 
 
 def composed_run(steps: int, *, recorder: bool = False, law: str = "", timeout: float = 600,
-                 env: dict[str, Any] | None = None) -> dict[str, Any]:
-    """One container run: [recorder] controller plant (a law: reference + its controller + plant)."""
+                 env: dict[str, Any] | None = None, intra: bool = True) -> dict[str, Any]:
+    """One container run: [recorder] controller plant (a law: reference + its controller + plant);
+    ``intra=False``: with ``use_intra_process_comms:=false`` (every message through DDS)."""
     with tempfile.TemporaryDirectory(prefix="torsion-bench-composed-") as tmp:
         bag = Path(tmp) / "bag"
         if law:
@@ -150,6 +164,8 @@ def composed_run(steps: int, *, recorder: bool = False, law: str = "", timeout: 
             nodes.insert(0, "recorder")
         files.append(str(write_params(Path(tmp) / "params.yaml", sections)))
         ros = ["--ros-args"] + [x for f in files for x in ("--params-file", f)]
+        if not intra:
+            ros += ["-p", "use_intra_process_comms:=false"]
         with Proc("torsion_ros", "container", args=[*nodes, "--stats", *ros], env=env) as c:
             code = c.wait(timeout)
             log = c.log()
@@ -179,24 +195,37 @@ def _mmm(out: dict[str, Any], key: str, values: Iterable[float]) -> float:
 
 
 def run_composed(args: argparse.Namespace, out: dict[str, Any]) -> None:
+    import os
+
+    from torsion.bench.calib import machine_scale
     steps, law = args.steps, args.controller
+    out["load_start"] = os.getloadavg()[0]
+    out["calib_scale"] = machine_scale()
     two, comp, rec, ratios, runs = [], [], [], [], []
+    plain, plain_rec = [], []
     for _ in range(max(1, args.repeat)):          # interleaved: drift of the machine's load hits all alike
         two.append(law_rate(law, steps) if law else lockstep_rate(steps))
         c = composed_run(steps, law=law)
         comp.append(c["steps_per_s"])
         ratios.append(c["steps_per_s"] / two[-1])
         runs.append(c)
+        plain.append(composed_run(steps, law=law, intra=False))
         if not law:
             r = composed_run(steps, recorder=True)
             rec.append(r)
             runs.append(r)
+            plain_rec.append(composed_run(steps, recorder=True, intra=False))
     out["repetitions"] = max(1, args.repeat)
     out["steps"] = steps
     _mmm(out, "two_process_steps_per_s", two)
     med = _mmm(out, "composed_steps_per_s", comp)
     _mmm(out, "composed_ratio", ratios)
     _mmm(out, "composed_cpu_us_per_step", [r["cpu_us_per_step"] for r in runs if "recorded_states" not in r])
+    _mmm(out, "composed_no_intra_steps_per_s", [r["steps_per_s"] for r in plain])
+    _mmm(out, "composed_no_intra_cpu_us_per_step", [r["cpu_us_per_step"] for r in plain])
+    _mmm(out, "intra_ratio", [c / p["steps_per_s"] for c, p in zip(comp, plain)])
+    _mmm(out, "intra_cpu_ratio", [p["cpu_us_per_step"] / c["cpu_us_per_step"]
+                                  for c, p in zip([r for r in runs if "recorded_states" not in r], plain)])
     if law:
         dt = LOOPS[law][0]
         out["period_s"] = dt
@@ -207,14 +236,27 @@ def run_composed(args: argparse.Namespace, out: dict[str, Any]) -> None:
     else:
         rmed = _mmm(out, "composed_with_recorder_steps_per_s", [r["steps_per_s"] for r in rec])
         _mmm(out, "composed_with_recorder_cpu_us_per_step", [r["cpu_us_per_step"] for r in rec])
-        out["recorded_states"] = min(r["recorded_states"] for r in rec)
-        out["recorded_commands"] = min(r["recorded_commands"] for r in rec)
-        out["recorded_contiguous"] = all(r["recorded_contiguous"] for r in rec)
+        _mmm(out, "composed_with_recorder_no_intra_steps_per_s", [r["steps_per_s"] for r in plain_rec])
+        _mmm(out, "composed_with_recorder_no_intra_cpu_us_per_step", [r["cpu_us_per_step"] for r in plain_rec])
+        _mmm(out, "recorder_intra_ratio", [r["steps_per_s"] / p["steps_per_s"] for r, p in zip(rec, plain_rec)])
+        _mmm(out, "recorder_intra_cpu_ratio", [p["cpu_us_per_step"] / r["cpu_us_per_step"]
+                                               for r, p in zip(rec, plain_rec)])
+        out["recorded_states"] = min(r["recorded_states"] for r in rec + plain_rec)
+        out["recorded_commands"] = min(r["recorded_commands"] for r in rec + plain_rec)
+        out["recorded_contiguous"] = all(r["recorded_contiguous"] for r in rec + plain_rec)
         out["composed_floor_steps_per_s"] = COMPOSED_FLOOR_STEPS_PER_S
         out["composed_ratio_floor"] = COMPOSED_RATIO_FLOOR
         out["recorder_floor_steps_per_s"] = RECORDER_FLOOR_STEPS_PER_S
+        out["intra_ratio_floor"] = INTRA_RATIO_FLOOR
+        out["recorder_intra_ratio_floor"] = RECORDER_INTRA_RATIO_FLOOR
+        out["cpu_us_per_step_floor"] = CPU_US_PER_STEP_FLOOR
+        out["cpu_us_per_step_floor_here"] = CPU_US_PER_STEP_FLOOR * out["calib_scale"]
+        every = out["recorded_states"] == steps and out["recorded_commands"] == steps and out["recorded_contiguous"]
         out["meets_floors"] = bool(med >= COMPOSED_FLOOR_STEPS_PER_S and out["composed_ratio"] >= COMPOSED_RATIO_FLOOR
-                                   and rmed >= RECORDER_FLOOR_STEPS_PER_S and out["recorded_states"] == steps)
+                                   and rmed >= RECORDER_FLOOR_STEPS_PER_S and every)
+        out["meets_intra_floors"] = bool(out["intra_ratio"] >= INTRA_RATIO_FLOOR
+                                         and out["recorder_intra_ratio"] >= RECORDER_INTRA_RATIO_FLOOR and every
+                                         and out["composed_cpu_us_per_step"] <= out["cpu_us_per_step_floor_here"])
     out["container_rss_growth_mib"] = max(r["rss_growth_mib"] for r in runs)
     out["container_objects_growth"] = max(r["objects_growth"] for r in runs)
     out["gc_max_pause_ms"] = max(r["gc_max_pause_ms"] for r in runs)
@@ -225,6 +267,7 @@ def run_composed(args: argparse.Namespace, out: dict[str, Any]) -> None:
                     "leak_gc_collections": r["gc_collections"], "leak_gc_max_pause_ms": r["gc_max_pause_ms"]})
         if "recorded_states" in r:
             out["leak_recorded_states"] = r["recorded_states"]
+    out["load_end"] = os.getloadavg()[0]
 
 
 def run(args: argparse.Namespace) -> dict[str, Any]:
