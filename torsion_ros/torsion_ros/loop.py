@@ -89,8 +89,11 @@ class TickThread:
     one less, so a tick preempts it), sleeps to each deadline (``time.sleep``: clock_nanosleep on
     the monotonic clock), and a tick more than a period late is skipped, not bursted. While it runs
     the interpreter's GIL switch interval is ``switch_interval_s`` (CPython's default, 5 ms, is how
-    long the loop thread may keep the GIL from a tick that is due), and the loop's garbage
-    collections run in this thread right after a tick, where the next deadline leaves room for one.
+    long the loop thread may keep the GIL from a tick that is due; a shorter one costs only while a
+    tick waits for the GIL), and the loop's garbage collections run in this thread right after a
+    tick, where the next deadline leaves room for one. Measured (composed 1 kHz plant, controller
+    and recorder, SCHED_FIFO, load 12-15 on 2 cores, 5 s each): ticks from the loop p99 808 us;
+    from this thread p99 283 us at a 500 us switch interval, 213 us at 100 us, 126 us at 20 us.
     """
 
     def __init__(self, period_s: float, fn: Callable[[], None], *, priority: int = 0,
