@@ -16,6 +16,8 @@ from __future__ import annotations
 from collections.abc import Callable
 from typing import Any
 
+from rclpy.serialization import serialize_message
+
 _SIZES = {"boolean": 1, "octet": 1, "char": 1, "uint8": 1, "int8": 1, "int16": 2, "uint16": 2, "int32": 4,
           "uint32": 4, "float": 4, "int64": 8, "uint64": 8, "double": 8, "long double": 8}
 _WALKERS: dict[type, Callable[[Any, int, list], int] | None] = {}
@@ -88,23 +90,78 @@ def walker(cls: type) -> Callable[[Any, int, list], int] | None:
     return env["walk"]
 
 
-def serialize(msg: Any) -> bytes:
-    """CDR bytes of ``msg`` as DDS writes them (module docstring)."""
-    from rclpy.serialization import serialize_message
-    cdr = serialize_message(msg)
+_KEYS: dict[type, Callable[[Any], tuple] | None] = {}
+_MASKS: dict[tuple, int | None] = {}
+
+
+def _key_parts(expr: str, t: Any, env: dict[str, Any]) -> list[str] | None:
+    """Source of what the layout of a value depends on (string and sequence lengths); None: not cached."""
+    from rosidl_parser import definition as d
+    if isinstance(t, d.BasicType):
+        return []
+    if isinstance(t, d.AbstractString) and not isinstance(t, d.AbstractWString):
+        return [f"len({expr}.encode())"]
+    if isinstance(t, d.NamespacedType):
+        import importlib
+        k = key_function(getattr(importlib.import_module(".".join(t.namespaces)), t.name))
+        if k is None:
+            return None
+        name = f"_k{len(env)}"
+        env[name] = k
+        return [f"*{name}({expr})"]
+    if isinstance(t, d.AbstractNestedType) and isinstance(t.value_type, d.BasicType):
+        return [] if isinstance(t, d.Array) else [f"len({expr})"]
+    return None
+
+
+def key_function(cls: type) -> Callable[[Any], tuple] | None:
+    """``key(msg)``: the lengths a ``cls`` message's layout depends on (equal keys: equal padding)."""
+    if cls in _KEYS:
+        return _KEYS[cls]
+    env: dict[str, Any] = {}
+    parts: list[str] = []
+    for name, t in zip(cls.get_fields_and_field_types(), cls.SLOT_TYPES):   # type: ignore[attr-defined]
+        got = _key_parts(f"m._{name}", t, env)
+        if got is None:
+            _KEYS[cls] = None
+            return None
+        parts += got
+    exec(f"def key(m):\n    return ({', '.join(parts)}{',' if parts else ''})", env)   # noqa: S102
+    _KEYS[cls] = env["key"]
+    return env["key"]
+
+
+def _mask(msg: Any, size: int) -> int | None:
+    """An integer with every bit of the CDR bytes set but the padding's (little-endian), or None."""
     w = walker(type(msg))
     if w is None:
-        return cdr
+        return None
     pads: list[tuple[int, int]] = []
     end = w(msg, 0, pads)
-    tail = len(cdr) - 4 - end              # trailing bytes after the last field (alignment of the whole)
+    tail = size - 4 - end              # trailing bytes after the last field (alignment of the whole)
     if tail < 0:
-        return cdr                         # not the layout assumed: leave rclpy's bytes alone
+        return None                    # not the layout assumed: leave rclpy's bytes alone
     if tail:
         pads.append((end, tail))
-    if not pads:
-        return cdr
-    b = bytearray(cdr)
+    keep = bytearray(b"\xff" * size)
     for p, n in pads:
-        b[4 + p:4 + p + n] = bytes(n)
-    return bytes(b)
+        keep[4 + p:4 + p + n] = bytes(n)
+    return int.from_bytes(keep, "little")
+
+
+def serialize(msg: Any) -> bytes:
+    """CDR bytes of ``msg`` as DDS writes them (module docstring): rclpy's bytes with the padding bits
+    masked off (the mask cached per type and layout: its string and sequence lengths)."""
+    cdr = serialize_message(msg)
+    cls = type(msg)
+    k = key_function(cls)
+    if k is None:
+        mask = _mask(msg, len(cdr))
+    else:
+        key = (cls, len(cdr), *k(msg))
+        mask = _MASKS.get(key, -1)
+        if mask == -1:
+            mask = _MASKS[key] = _mask(msg, len(cdr))
+    if mask is None:
+        return cdr
+    return (int.from_bytes(cdr, "little") & mask).to_bytes(len(cdr), "little")

@@ -158,8 +158,11 @@ class LocalPub:
             if type(msg) is bytes:
                 from rclpy.serialization import deserialize_message
                 m: Any = deserialize_message(msg, self.type)
-            else:
+            elif type(msg) is self.type:
                 m = self.copy(msg)
+            else:
+                self.publish_dds(msg)                   # rclpy's own TypeError for a wrong message type
+                return
             t = time.time_ns()
             for s in targets:
                 s.queue.append((m, t))
@@ -206,9 +209,12 @@ class IntraProcess:
             raise ValueError(f"parameter '{PARAMETER}' of node {node.get_name()} must be a bool, got {ov.value!r}")
         return bool(ov.value)
 
-    def register(self, nodes: Iterable[Any]) -> None:
-        """Register the publishers and subscriptions of ``nodes`` not registered yet, then pair them."""
+    def register(self, nodes: Iterable[Any]) -> list[LocalSub]:
+        """Register the publishers and subscriptions of ``nodes`` not registered yet, then pair them.
+        Returns the subscriptions registered now: what their DDS history holds predates this (no local
+        publisher handed it over in memory), so the loop takes it as it is before serving them."""
         changed = False
+        new: list[LocalSub] = []
         for n in nodes:
             if not self.enabled(n):
                 continue
@@ -221,10 +227,12 @@ class IntraProcess:
                     changed = True
             for s in n.subscriptions:
                 if id(s) not in self.subs:
-                    self.subs[id(s)] = LocalSub(s)
+                    self.subs[id(s)] = ls = LocalSub(s)
+                    new.append(ls)
                     changed = True
         if changed:
             self._pair()
+        return new
 
     def _pair(self) -> None:
         subs_by_topic: dict[str, list[LocalSub]] = {}

@@ -79,6 +79,11 @@ def _deliver(queue, cb, with_info: bool, to_cdr: bool) -> None:
             cb(m)
 
 
+def _take(h, mtype, raw: bool):
+    with h:
+        return h.take_message(mtype, raw)
+
+
 class TickThread:
     """``fn()`` every ``period_s`` on absolute deadlines in a thread of its own, for a free-running
     clock that must not wait behind the loop's other work (an executor turn, a recorder's batch, a
@@ -235,11 +240,17 @@ class HotLoop:
         for h in hot:
             h.subscription.callback_group = self._group
         intra = self.intra
-        if intra is not None:
-            intra.register(self.nodes)
+        fresh = intra.register(self.nodes) if intra is not None else []
         local = [intra.local(h.subscription) if intra is not None else None for h in hot]
         subs = [(h.subscription.handle, h.subscription.msg_type, h.subscription.raw, h.callback, h.with_info, ls)
                 for h, ls in zip(hot, local)]
+        for h, mtype, raw, cb, with_info, ls in subs:   # a new subscription: what DDS brought it so far is its own
+            if ls is not None and any(ls is f for f in fresh) and self.context.ok():
+                while (r := _take(h, mtype, raw)) is not None:
+                    if with_info:
+                        cb(r[0], r[1])
+                    else:
+                        cb(r[0])
         # in-memory deliveries to raw subscriptions (serialized here: the recorder's) come last in a pass
         self._late = [(ls, h.callback, h.with_info) for h, ls in zip(hot, local) if ls is not None and ls.raw]
         self._subs = subs
