@@ -127,3 +127,4 @@ def test_a_message_handed_over_is_a_copy_the_publisher_cannot_change():
     msg.velocity = [1.0, 1.0]
     assert handed.header.stamp.sec == 7 and handed.sample_index == 41 and list(handed.position) == [0.1, 0.2]
     assert serialize_message(handed) == before
+

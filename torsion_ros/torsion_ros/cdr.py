@@ -2,14 +2,20 @@
 
 ``rclpy.serialization.serialize_message`` writes CDR into a freshly allocated buffer and leaves
 the alignment padding (after a string or a sequence length, before an 8-byte value) as the
-allocator found it: the same message gives different bytes from call to call. What DDS writes
-for the same message has zeros there (the bags of a run over DDS do), so a recorder fed in
-memory (``torsion_ros.intra``) would not record what it records over DDS. ``serialize`` zeroes
+allocator found it: the same message gives different bytes from call to call (in a composed
+lockstep run 930 of 5,000 States and 4,579 of 5,000 Commands differed from the bag recorded over
+DDS, only there). DDS writes the padding as its reused payload buffer holds it: zeros while a
+topic's messages keep their layout (every bag of a run over DDS here), the old bytes after a
+change of layout. So a recorder fed in memory (``torsion_ros.intra``) would not record what it
+records over DDS. ``serialize`` zeroes
 those bytes: a per-type function (generated once from the message's slot types, as
 ``intra.copier``) walks the message's layout (plain CDR, little endian: each primitive aligned
 to its size, at most 8, from the end of the 4-byte encapsulation header; strings and sequences
 with a 4-byte length first) and lists the padding. A type it cannot lay out (wide strings)
-keeps rclpy's bytes as they are.
+keeps rclpy's bytes as they are. One difference remains: for an empty sequence of 8-byte
+numbers rclpy aligns for the elements it does not write (4 bytes more than DDS writes when the
+length ends off 8-byte alignment); both read back as the same message (the bench's States always
+carry their m positions, velocities and accelerations).
 """
 from __future__ import annotations
 

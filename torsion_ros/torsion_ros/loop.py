@@ -5,9 +5,11 @@ wake-up on its own bookkeeping than DDS spends on the transfer. The hot loop ser
 nodes' subscriptions itself, from one rclpy wait set:
 
 1. take what is ready, without blocking, from every subscription (each drained until
-   empty), calling its callback directly: in one process a callback's publication is
-   already in the reader's history (intra-process delivery), so the next node's message
-   is taken in the same pass, without a wait; then tell the nodes that asked
+   empty), calling its callback directly, then what the process's own publishers handed it
+   in memory (``torsion_ros.intra``: a publication of a callback is in the next reader's
+   queue at once, so the next node's message is taken in the same pass, without a wait;
+   raw subscriptions, the recorder's, get theirs serialized after the pass's other
+   callbacks); then tell the nodes that asked
    (``hot_drained(wake_ns)``: every subscription that had data at ``wake_ns``, the
    system-clock time the pass began, has been drained since; the recorder writes in
    log-time order by it);
