@@ -12,10 +12,13 @@ emulator does, and says when it cannot have it). The figures are the plant's own
 ``--repeat`` (3) interleaved repetitions with the two-process run; the jitter keys
 are then the composed run's medians (with ``_min``/``_max``), the two-process ones
 ``two_process_*``, and ``with_recorder_*`` the composed run with the recorder in the
-container (state and command). ``--outside`` adds, to the composed run with the recorder,
-a recorder in another process (a reader outside the container, over DDS):
+container (state and command). ``--outside`` adds a run of the composed run with the recorder
+plus a recorder in another process (a reader outside the container, over DDS):
 ``outside_states`` / ``outside_received_fraction`` (of the States the container's own
-recorder got; ``outside_contiguous``: its sample indices without a gap). ``--hog``: one
+recorder got; ``outside_contiguous``: its sample indices without a gap) and that run's
+jitter (``outside_p99_jitter_us``, ...: the plant's and the controller's DDS writes for the
+outside reader are on the ticks' path; measured at load 12-17: max 133 ms, 809 missed
+periods in 10 s, against 9.7 ms and 35 in 6 s without it). ``--hog``: one
 CPU-bound process pinned to the CPU the container is not on (2+ CPUs) for the composed
 runs (``hog_cpu``). Floors (2-core machine): composed with the recorder p99 <= 100 us idle,
 <= 150 us with the hog, no missed period (over 60 s: ``--seconds 60``). Beside the
@@ -158,14 +161,16 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
         cpus = sorted(os.sched_getaffinity(0))
         hog_cpu = cpus[-1] if args.hog and len(cpus) > 1 else None
         box_cpu = cpus[0] if hog_cpu is not None else None
-        two, comp, rec = [], [], []
+        two, comp, rec, outs = [], [], [], []
         for _ in range(max(1, args.repeat)):
             two.append(measure(args.seconds, args.rate_hz, rt_priority=args.rt_priority))
             hog = _Hog(hog_cpu) if hog_cpu is not None else None
             try:
                 comp.append(measure_composed(args.seconds, args.rate_hz, args.rt_priority, cpu=box_cpu))
-                rec.append(measure_composed(args.seconds, args.rate_hz, args.rt_priority, recorder=True,
-                                            outside=args.outside, cpu=box_cpu))
+                rec.append(measure_composed(args.seconds, args.rate_hz, args.rt_priority, recorder=True, cpu=box_cpu))
+                if args.outside:
+                    outs.append(measure_composed(args.seconds, args.rate_hz, args.rt_priority, recorder=True,
+                                                 outside=True, cpu=box_cpu))
             finally:
                 if hog is not None:
                     hog.stop()
@@ -179,9 +184,11 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
         out["with_recorder_states"] = min(r["recorded_states"] for r in rec)
         out["with_recorder_contiguous"] = all(r["recorded_contiguous"] for r in rec)
         if args.outside:
-            out["outside_states"] = min(r["outside_states"] for r in rec)
-            out["outside_received_fraction"] = min(r["outside_received_fraction"] for r in rec)
-            out["outside_contiguous"] = all(r["outside_contiguous"] for r in rec)
+            out["outside_states"] = min(r["outside_states"] for r in outs)
+            out["outside_received_fraction"] = min(r["outside_received_fraction"] for r in outs)
+            out["outside_contiguous"] = all(r["outside_contiguous"] for r in outs)
+            for k in KEYS:
+                out[f"outside_{k}"] = median_min_max([r[k] for r in outs])[0]
         floor = P99_HOG_FLOOR_US if hog_cpu is not None else P99_FLOOR_US
         out["p99_floor_us"] = floor
         out["meets_floor"] = bool(out["with_recorder_p99_jitter_us"] <= floor
