@@ -112,11 +112,12 @@ class PlantNode(Node):
         else:
             n = max(1, min(int(self.k_end if math.isfinite(self.k_end) else 600_000), 600_000))
             self.tick_wall = np.full(n + 1, np.nan)  # tick times for the jitter figures
-            # Absolute-deadline ticks in a thread of their own (torsion_ros.TickThread: SCHED_FIFO, a
-            # short GIL switch interval, collections between ticks); TORSION_TICK=loop: from the hot
-            # loop (Every); TORSION_HOT_LOOP=0: a plain rclpy timer
+            # With rt_priority: absolute-deadline ticks in a thread of their own (torsion_ros.TickThread:
+            # SCHED_FIFO above the loop thread, a short GIL switch interval, collections between ticks);
+            # without (normal scheduling: a thread would only compete with the loop thread for a core)
+            # from the hot loop (Every); TORSION_TICK=thread|loop chooses; TORSION_HOT_LOOP=0: an rclpy timer
             how_tick = "rclpy timer" if os.environ.get("TORSION_HOT_LOOP", "1") == "0" else \
-                os.environ.get("TORSION_TICK", "thread")
+                os.environ.get("TORSION_TICK", "thread" if p["rt_priority"] > 0 else "loop")
             self.ticker = None
             if how_tick == "rclpy timer":
                 self.create_timer(self.sim.T, self.tick_realtime)
