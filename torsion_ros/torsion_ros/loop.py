@@ -5,9 +5,11 @@ wake-up on its own bookkeeping than DDS spends on the transfer. The hot loop ser
 nodes' subscriptions itself, from one rclpy wait set:
 
 1. take what is ready, without blocking, from every subscription (each drained until
-   empty), calling its callback directly: in one process a callback's publication is
-   already in the reader's history (intra-process delivery), so the next node's message
-   is taken in the same pass, without a wait; then tell the nodes that asked
+   empty), calling its callback directly, then what the process's own publishers handed it
+   in memory (``torsion_ros.intra``: a publication of a callback is in the next reader's
+   queue at once, so the next node's message is taken in the same pass, without a wait;
+   raw subscriptions, the recorder's, get theirs serialized after the pass's other
+   callbacks); then tell the nodes that asked
    (``hot_drained(wake_ns)``: every subscription that had data at ``wake_ns``, the
    system-clock time the pass began, has been drained since; the recorder writes in
    log-time order by it);
@@ -62,6 +64,104 @@ class Every:
         self.first_s = self.period_s if first_s is None else float(first_s)
 
 
+def _deliver(queue, cb, with_info: bool, to_cdr: bool) -> None:
+    """Hand a subscription the messages queued for it in memory (``torsion_ros.intra``), in order;
+    a raw subscription (``to_cdr``) gets each one serialized (``torsion_ros.cdr``), with the publish
+    time as its receive and source timestamps."""
+    pop = queue.popleft
+    if to_cdr:
+        from torsion_ros.cdr import serialize
+    while queue:
+        m, t = pop()
+        if to_cdr:
+            m = serialize(m)
+        if with_info:
+            cb(m, {"source_timestamp": t, "received_timestamp": t})
+        else:
+            cb(m)
+
+
+def _take(h, mtype, raw: bool):
+    with h:
+        return h.take_message(mtype, raw)
+
+
+class TickThread:
+    """``fn()`` every ``period_s`` on absolute deadlines in a thread of its own, for a free-running
+    clock that must not wait behind the loop's other work (an executor turn, a recorder's batch, a
+    collection: 0.2-1 ms each on a loaded machine, measured), only behind the GIL.
+
+    A node offers one as ``hot_ticker``; the loop starts it when it starts spinning and stops it
+    at the end. The thread asks for SCHED_FIFO at ``priority`` (> 0; the loop thread itself gets
+    one less, so a tick preempts it), sleeps to each deadline (``time.sleep``: clock_nanosleep on
+    the monotonic clock), and a tick more than a period late is skipped, not bursted. While it runs
+    the interpreter's GIL switch interval is ``switch_interval_s`` (CPython's default, 5 ms, is how
+    long the loop thread may keep the GIL from a tick that is due; a shorter one costs only while a
+    tick waits for the GIL), and the loop's garbage collections run in this thread right after a
+    tick, where the next deadline leaves room for one. Measured (composed 1 kHz plant, controller
+    and recorder, SCHED_FIFO, load 12-15 on 2 cores, 5 s each): ticks from the loop p99 808 us;
+    from this thread p99 283 us at a 500 us switch interval, 213 us at 100 us, 126 us at 20 us.
+    """
+
+    def __init__(self, period_s: float, fn: Callable[[], None], *, priority: int = 0,
+                 switch_interval_s: float = 2e-5) -> None:
+        if not period_s > 0:
+            raise ValueError(f"period must be > 0 s, got {period_s!r}")
+        self.period_s, self.fn, self.priority = float(period_s), fn, int(priority)
+        self.switch_interval_s = float(switch_interval_s)
+        self.scheduling = "normal scheduling (priority 0)"
+        self.collect: Callable[[], None] | None = None     # set by the loop: one collection, timed
+        self.gc_due = False
+        self.gc_s = 1e-3                                     # what a collection takes, s: learnt
+        self._stop = False
+        self._thread = None
+
+    def _ask_fifo(self, priority: int) -> str:
+        if priority <= 0:
+            return "normal scheduling (priority 0)"
+        try:
+            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))   # 0: the calling thread
+            return f"SCHED_FIFO priority {priority}"
+        except (OSError, AttributeError) as err:
+            return f"normal scheduling: SCHED_FIFO priority {priority} refused ({err})"
+
+    def start(self) -> None:
+        import sys
+        import threading
+        self._switch = sys.getswitchinterval()
+        sys.setswitchinterval(self.switch_interval_s)
+        if self.priority > 1:
+            self._ask_fifo(self.priority - 1)                # the loop thread: below the ticks
+        self._thread = threading.Thread(target=self._run, name="tick", daemon=True)
+        self._thread.start()
+
+    def stop(self) -> None:
+        import sys
+        self._stop = True
+        if self._thread is not None:
+            self._thread.join(5.0)
+        sys.setswitchinterval(getattr(self, "_switch", 5e-3))
+
+    def _run(self) -> None:
+        self.scheduling = self._ask_fifo(self.priority)
+        monotonic, sleep, period = time.monotonic, time.sleep, self.period_s
+        nxt = monotonic() + period
+        while not self._stop:
+            left = nxt - monotonic()
+            if left > 0:
+                sleep(left)
+            self.fn()
+            nxt += period
+            now = monotonic()
+            if nxt < now:                        # overran by more than a period: skip, do not burst
+                nxt = now + period
+            if self.gc_due and self.collect is not None and nxt - now > 2.0 * self.gc_s:
+                self.gc_due = False
+                t = monotonic()
+                self.collect()
+                self.gc_s = max(0.9 * self.gc_s, monotonic() - t)
+
+
 class Hot:
     """A subscription served by the hot loop with its own callback: ``callback(msg)``, or
     ``callback(msg, info)`` with ``with_info`` (info: rmw message info, e.g.
@@ -103,13 +203,17 @@ class HotLoop:
     with the pass's start time, system clock ns). Everything else of the node is the executor's.
     """
 
-    def __init__(self, executor, context, slow_period_s: float = 0.02, gc_period_s: float = 1.0) -> None:
+    def __init__(self, executor, context, slow_period_s: float = 0.02, gc_period_s: float = 1.0,
+                 intra=None) -> None:
         self.executor, self.context = executor, context
+        self.intra = intra                 # torsion_ros.intra.IntraProcess, or None: DDS only
         self.slow_period_s = float(slow_period_s)
         self.gc_period_s = float(gc_period_s)
         self.manage_gc = os.environ.get("TORSION_GC", "loop") != "auto"
         self.nodes: list = []
         self._group = _LoopGroup()
+        self._guard = None
+        self._tickers: list[TickThread] = []
         self._shape: tuple = ()
         self.gc_runs, self.gc_max_pause_s, self.gc_total_s, self.gc_found = 0, 0.0, 0.0, 0
         self.passes, self.waits, self.cpu_s, self.wall_s = 0, 0, 0.0, 0.0
@@ -129,7 +233,7 @@ class HotLoop:
 
     def _current_shape(self) -> tuple:
         return tuple((len(getattr(n, "hot_subscriptions", None) or ()), sum(1 for _ in n.subscriptions),
-                      id(getattr(n, "hot_periodic", None))) for n in self.nodes)
+                      sum(1 for _ in n.publishers), id(getattr(n, "hot_periodic", None))) for n in self.nodes)
 
     def _timer_wait_ns(self) -> int | None:
         """ns until the first of the nodes' timers is due (<= 0: due), None without timers."""
@@ -147,8 +251,21 @@ class HotLoop:
         hot = [h for n in self.nodes for h in _entries(n)]
         for h in hot:
             h.subscription.callback_group = self._group
-        subs = [(h.subscription.handle, h.subscription.msg_type, h.subscription.raw, h.callback, h.with_info)
-                for h in hot]
+        intra = self.intra
+        fresh = intra.register(self.nodes) if intra is not None else []
+        local = [intra.local(h.subscription) if intra is not None else None for h in hot]
+        subs = [(h.subscription.handle, h.subscription.msg_type, h.subscription.raw, h.callback, h.with_info, ls)
+                for h, ls in zip(hot, local)]
+        for h, mtype, raw, cb, with_info, ls in subs:   # a new subscription: what DDS brought it so far is its own
+            if ls is not None and any(ls is f for f in fresh) and self.context.ok():
+                while (r := _take(h, mtype, raw)) is not None:
+                    if with_info:
+                        cb(r[0], r[1])
+                    else:
+                        cb(r[0])
+        # in-memory deliveries to raw subscriptions (serialized here: the recorder's) come last in a pass
+        self._late = [(ls, h.callback, h.with_info) for h, ls in zip(hot, local) if ls is not None and ls.raw]
+        self._subs = subs
         periodic = [e for n in self.nodes for e in _periodic(n)]
         self._drained = [n.hot_drained for n in self.nodes if getattr(n, "hot_drained", None)]
         now = time.monotonic()
@@ -158,7 +275,17 @@ class HotLoop:
         ws = None
         if subs:
             from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
-            ws = _rclpy.WaitSet(len(subs), 0, 0, 0, 0, 0, self.context.handle)
+            ws = _rclpy.WaitSet(len(subs), 1, 0, 0, 0, 0, self.context.handle)
+            if self._guard is None:       # a publish from another thread (a TickThread) wakes the wait
+                self._guard = _rclpy.GuardCondition(self.context.handle)
+                if intra is not None:
+                    import threading
+                    me, guard = threading.get_ident(), self._guard
+
+                    def wake() -> None:
+                        if threading.get_ident() != me:
+                            guard.trigger_guard_condition()
+                    intra.wake = wake
         self._shape = self._current_shape()
         return subs, periodic, ws
 
@@ -166,7 +293,20 @@ class HotLoop:
         """The run's figures: garbage collections, passes, waits, the loop thread's CPU and wall time."""
         return {"gc_collections": self.gc_runs, "gc_max_pause_ms": self.gc_max_pause_s * 1e3,
                 "gc_total_ms": self.gc_total_s * 1e3, "gc_collected": self.gc_found, "passes": self.passes,
-                "waits": self.waits, "loop_cpu_s": self.cpu_s, "loop_wall_s": self.wall_s}
+                "waits": self.waits, "loop_cpu_s": self.cpu_s, "loop_wall_s": self.wall_s,
+                **(self.intra.stats() if self.intra is not None else {})}
+
+    def _flush(self) -> None:
+        """After the stop: hand what the in-memory queues still hold to their subscriptions once (what
+        DDS histories hold at a stop is the nodes' own to take, e.g. the recorder's last messages)."""
+        if self.intra is None or not self.context.ok():
+            return
+        for _, _, raw, cb, with_info, ls in getattr(self, "_subs", ()):
+            if ls is not None and ls.queue and not raw:
+                _deliver(ls.queue, cb, with_info, False)
+        for ls, cb, with_info in getattr(self, "_late", ()):
+            if ls.queue:
+                _deliver(ls.queue, cb, with_info, True)
 
     def _collect(self) -> None:
         t = time.perf_counter()
@@ -184,9 +324,17 @@ class HotLoop:
             gc.freeze()
             gc.disable()
         cpu0, wall0 = time.thread_time(), time.monotonic()
+        tickers = [t for n in self.nodes for t in [getattr(n, "hot_ticker", None)] if t is not None]
+        for t in tickers:
+            t.collect = self._collect
+            t.start()
+        self._tickers = tickers
         try:
             self._spin(until)
+            self._flush()
         finally:
+            for t in tickers:
+                t.stop()
             self.cpu_s, self.wall_s = time.thread_time() - cpu0, time.monotonic() - wall0
             if self.manage_gc:
                 self._collect()
@@ -196,6 +344,7 @@ class HotLoop:
 
     def _spin(self, until: Callable[[], bool]) -> None:
         subs, periodic, ws = self._rebuild()
+        late = self._late
         next_gc = time.monotonic() + self.gc_period_s
         manage_gc = self.manage_gc
         slow = self.slow_period_s
@@ -212,17 +361,26 @@ class HotLoop:
                 took = False
                 drained = self._drained
                 wake_ns = time_ns() if drained else 0
-                for h, mtype, raw, cb, with_info in subs:      # 1. take what is ready
+                for h, mtype, raw, cb, with_info, ls in subs:  # 1. take what is ready
                     while True:
                         with h:
                             r = h.take_message(mtype, raw)
                         if r is None:
                             break
                         took = True
+                        if ls is not None and ls.intra and ls.dds_sample_is_local():
+                            continue                  # a local publisher's DDS copy: delivered in memory
                         if with_info:
                             cb(r[0], r[1])
                         else:
                             cb(r[0])
+                    if ls is not None and ls.queue and not raw:
+                        took = True
+                        _deliver(ls.queue, cb, with_info, False)
+                for ls, cb, with_info in late:
+                    if ls.queue:
+                        took = True
+                        _deliver(ls.queue, cb, with_info, True)
                 for f in drained:
                     f(wake_ns)
                 now = monotonic()
@@ -258,9 +416,14 @@ class HotLoop:
                     next_slow = now + slow
                     if self._current_shape() != self._shape:
                         subs, periodic, ws = self._rebuild()
+                        late = self._late
                         half_period = 0.5 * min((e.period_s for e in periodic), default=1.0)
                         took = True
-                    if manage_gc and now >= next_gc:
+                    if manage_gc and now >= next_gc and self._tickers:
+                        for t in self._tickers:      # collected in the tick thread, between ticks
+                            t.gc_due = True
+                        next_gc = now + self.gc_period_s
+                    elif manage_gc and now >= next_gc:
                         t_turn = monotonic()
                         self._collect()
                         turn_s = max(turn_s, 2.0 * (monotonic() - t_turn))
@@ -274,8 +437,9 @@ class HotLoop:
                         return
                     continue
                 ws.clear_entities()
-                for h, _, _, _, _ in subs:
+                for h, _, _, _, _, _ in subs:
                     ws.add_subscription(h)
+                ws.add_guard_condition(self._guard)
                 try:
                     ws.wait(wait_ns)
                 except Exception:  # noqa: BLE001 - rclpy raises RCLError once the context is shut down
