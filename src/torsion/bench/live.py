@@ -25,7 +25,9 @@ from __future__ import annotations
 
 import argparse
 import re
+import tempfile
 import time
+from pathlib import Path
 from typing import Any
 
 from torsion.bench._proc import Proc, median_min_max
@@ -68,6 +70,7 @@ def _one(seconds: float, rate_hz: float, rt_priority: int, live: bool) -> dict[s
     from torsion.bench._ws import FoxgloveClient
     procs: list[Proc] = []
     client = None
+    tmp = tempfile.TemporaryDirectory(prefix="torsion-bench-live-")
     try:
         if live:
             fox = Proc("torsion_control", "foxglove", params={"port": 0, "control_period_s": 1.0 / rate_hz})
@@ -77,7 +80,7 @@ def _one(seconds: float, rate_hz: float, rt_priority: int, live: bool) -> dict[s
             client.read_advertise(set(LAYOUT_TOPICS))
             client.subscribe(LAYOUT_TOPICS)
         ctl = Proc("torsion_plant", "trivial_controller", params={"kp": 1.0, "kd": 0.01})
-        params = {**_plant_params(seconds, rate_hz, rt_priority), "wait_for_subscribers": 2 if live else 1}
+        params = _plant_params(seconds, rate_hz, rt_priority, Path(tmp.name) / "ticks.json", readers=2 if live else 1)
         plant = Proc("torsion_plant", "plant", params=params)
         procs += [ctl, plant]
         _wait_in_log(plant, r"realtime clock started", 120)
@@ -117,6 +120,7 @@ def _one(seconds: float, rate_hz: float, rt_priority: int, live: bool) -> dict[s
             client.close()
         for p in reversed(procs):
             p.stop()
+        tmp.cleanup()
 
 
 def run(args: argparse.Namespace) -> dict[str, Any]:
