@@ -3,8 +3,11 @@
 # from the nominal set), each run on 100 plants drawn uniformly within +-20 % of J_L, K_c, B_c,
 # for two values of one gain: 200 members per law.
 #   torsion campaign campaigns/robustness.yaml --out out/robustness
-# Linear laws: exact sampled-loop figures (about a second a member); SMC is nonlinear and is
-# stepped-sine swept sample by sample at 1e-4 s (about 20 s a member).
+# Linear laws: exact sampled-loop figures (a P member: 0.3 s of CPU); SMC is nonlinear and is
+# stepped-sine swept sample by sample at 1e-4 s on the compiled sample loop (docs/kernel.md): 74
+# measured points, each settling up to 15 s: 3.4 s of CPU a member warm, plus a
+# one-time compile of ~3 s per machine (measured on 2 cores under load 15-20, where the wall time was
+# 25-110 s; it was 165 s of CPU interpreted).
 campaign: robustness
 seed: 2008
 params: lofaro2008

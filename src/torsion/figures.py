@@ -69,7 +69,7 @@ class SweepSettings:
 
 #: Defaults per law kind. Linear laws: the closed-form sampled simulation (torsion.fr.blocksim),
 #: so long settling costs nothing: settle_s None = 10 time constants of the loop's slowest
-#: decaying mode, then the adaptive check to 1e-5; nonlinear laws: sample by sample
+#: decaying mode, then the adaptive check to 1e-5; nonlinear laws: sample by sample on the compiled loop
 #: (torsion.fr.simulate), with the reference and its derivatives, guarded by an output limit
 #: (rad), settling to 1e-5 for at most 15 s (SMC's load mode rings with 2 J_L / B_c ~ 1.3 s).
 #: ``refine_tol``/``cluster``: the closed-loop refinement of :func:`tr_figures` (relative bracket
@@ -164,7 +164,8 @@ def swept_sweeper(params: DriveParams, law: Law, dt_s: float,
     """fn(w) -> SweepResult: the closed loop r -> th_a of ``law`` on ``params`` swept at w.
 
     Linear laws: the exact closed-form sampled simulation (torsion.fr.blocksim), injection at
-    reference.position; others: sample by sample (torsion.fr.simulate) with the reference and its
+    reference.position; others: sample by sample (torsion.fr.simulate, on the compiled sample loop of
+    torsion.kernel) with the reference and its
     derivatives."""
     s = sweep_defaults(law, settings)
     model = ChainModel(params, law.mode)
@@ -441,7 +442,7 @@ def step_figures(params: DriveParams, law: Law, dt_s: float, *, amplitude: float
     """Step-response figures (module docstring). ``rate_loop``: the loop integrates (a sampled pole
     at z = 1, e.g. RE's rate loop driven by reference.position): th_a' settles, not th_a. Linear
     laws: exact samples of the sampled loop over 12 time constants of its slowest decaying pole (at
-    most ``max_duration_s``); others: the lockstep loop sample by sample (torsion.laws.simulate)
+    most ``max_duration_s``); others: the lockstep loop sample by sample (torsion.laws.simulate, compiled)
     over ``duration_s``."""
     import control
     output = "velocity[0]" if rate_loop else "position[0]"

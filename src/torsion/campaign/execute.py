@@ -25,7 +25,7 @@ class Progress:
     """members done, failed, rate and ETA in wall seconds: a line per member, at most every
     ``every_s`` (and always the last one).
 
-    Members of different laws cost very different times (an SMC member at 1e-4 s: minutes; a P
+    Members of different laws cost very different times (an SMC member at 1e-4 s: seconds; a P
     member: a fraction of a second), so the ETA is per law: the members left of each law times
     that law's mean compute time so far, over the workers; while a law has no finished member yet
     the line says so and counts it at the mean of the others (a lower bound, marked ">=")."""

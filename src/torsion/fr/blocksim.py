@@ -122,7 +122,12 @@ def reference_loop(model, law, dt_s: float, output: str = "position[0]") -> Line
 def sweep_linear(loop: LinearLoop, plan: SweepPlan, *, output_name: str = "position[0]",
                  on_event: Callable[[str, Any], None] | None = None) -> SweepResult:
     """The plan's stepped-sine sweep of a linear loop (see the module docstring); ``on_event(kind, event)``
-    gets the machine's events as they come."""
+    gets the machine's events as they come. The settled tests run compiled (torsion.kernel) unless
+    compilation is off."""
+    from torsion.kernel.jit import enabled
+    if enabled():
+        from torsion.kernel import compiled_loop
+        compiled_loop()
     sweep = SweepMachine(plan, output_name=output_name, seekable=True)
     point = None
     while (b := sweep.want()) is not None:

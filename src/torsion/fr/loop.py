@@ -32,6 +32,13 @@ if TYPE_CHECKING:
     from torsion.laws.base import LawLTI
 
 
+def weak_command(kp: float, kd: float, r: float, position_rad: float, velocity_rad_s: float) -> float:
+    """u = r - kp th_a - kd th_a': the loop's one formula (:meth:`StabilizingLoop.command` and the
+    compiled sample loop, torsion.kernel)."""
+    u: float = r - kp * position_rad - kd * velocity_rad_s
+    return u
+
+
 @dataclasses.dataclass(frozen=True)
 class StabilizingLoop:
     """u = r - kp * position - kd * velocity (command units per rad, per rad/s)."""
@@ -47,7 +54,7 @@ class StabilizingLoop:
                 object.__setattr__(self, name, f)
 
     def command(self, r: float, position_rad: float, velocity_rad_s: float) -> float:
-        return r - self.kp * position_rad - self.kd * velocity_rad_s
+        return weak_command(self.kp, self.kd, r, position_rad, velocity_rad_s)
 
     def lti(self, dt_s: float) -> LawLTI:
         """The loop without its excitation, c = -kp th_a - kd th_a', as a static linear law (a
@@ -76,4 +83,4 @@ def gains_for(params: DriveParams, w_rad_s: float, zeta: float = 1.0, input: str
     return StabilizingLoop(kp=kp, kd=kd)
 
 
-__all__ = ["StabilizingLoop", "gains_for"]
+__all__ = ["StabilizingLoop", "gains_for", "weak_command"]

@@ -40,17 +40,28 @@ class Recording:
     w_rad_s: np.ndarray
 
 
+#: samples of one call of the compiled loop at most (bounds its record arrays: 5 x 8 bytes each)
+STRETCH = 1 << 18
+
+
 def simulate_sweep(model: ChainModel, plan: SweepPlan, *, output: str = "position[0]",
                    loop: StabilizingLoop | None = None, controller: Any = None,
                    record: bool = False, max_samples: int = 50_000_000,
-                   on_event: Callable[[str, Any], None] | None = None) -> tuple[SweepResult, Recording | None]:
+                   on_event: Callable[[str, Any], None] | None = None,
+                   compiled: bool = True) -> tuple[SweepResult, Recording | None]:
     """Sweep ``model`` with ``plan``; returns the result (and the raw signals). ``on_event(kind, event)``
-    gets the machine's events as they come (progress, point, done).
+    gets the machine's events as they come (progress, point, done; within a point's run of samples
+    on the compiled loop, heartbeats come between runs).
 
     plant_input: u = loop.command(r, th_a, th_a') (loop None = plain open loop), or with a
     controller u = controller.step(meas, Reference(), dt) + r.
     reference: u = controller.step(meas, Reference(r, r', r''), dt); ratio y/r.
     controller_output: c = controller.step(meas, Reference(), dt), u = c + r; ratio -c/u (loop gain).
+
+    The weak loop and a core law (one with ``kernel(dt)``) run on the compiled sample loop
+    (:mod:`torsion.kernel`), a run of samples per call; any other callable, or ``compiled=False``,
+    sample by sample here (the same functions in the interpreter: the reference the kernel is
+    tested against).
     """
     dt = plan.dt_s
     iy = model.output_index(output)
@@ -70,6 +81,14 @@ def simulate_sweep(model: ChainModel, plan: SweepPlan, *, output: str = "positio
     sim = PlantSim(model, dt)
     rec: dict[str, list] = {n: [] for n in ("k", "excitation", "command", "output", "point_index", "measuring",
                                             "w_rad_s")} if record else {}
+    klaw = None
+    if compiled and controller is not None:
+        from torsion.kernel import kernel_law
+        klaw = kernel_law(controller, dt)
+    if compiled and (controller is None or klaw is not None) and plan.timebase == "samples":
+        _sweep_compiled(sim, sweep, inj, iy, klaw, lp, rec if record else None, max_samples, on_event)
+        out = Recording(**{n: np.concatenate(v) if v else np.zeros(0) for n, v in rec.items()}) if record else None
+        return sweep.result, out
     k = 0
     while not sweep.finished and k < max_samples:
         meas = sim.measurement()
@@ -108,4 +127,67 @@ def simulate_sweep(model: ChainModel, plan: SweepPlan, *, output: str = "positio
     return sweep.result, out
 
 
-__all__ = ["simulate_sweep", "Recording"]
+def _sweep_compiled(sim: PlantSim, sweep: SweepMachine, inj: Any, iy: int, klaw: Any, lp: StabilizingLoop,
+                    rec: dict[str, list] | None, max_samples: int,
+                    on_event: Callable[[str, Any], None] | None) -> None:
+    """:func:`simulate_sweep`'s loop on the compiled sample loop: per call, the samples of the current
+    point up to its next decision (SweepMachine.run_length); a sample that trips a guard is fed one
+    by one, so the machine words the abort as it does sample by sample."""
+    from torsion.kernel import compiled_loop, loop_arrays
+    kind = 0 if klaw is None else klaw.kind
+    a = loop_arrays(sim, (lp.kp, lp.kd) if klaw is None else klaw, kind, inj.code, iy)
+    plan = sweep.plan
+    a["fp"][4:8] = plan.output_limit, plan.command_limit, plan.divergence_growth, plan.settle_tol
+    K = compiled_loop()
+    k = 0
+    while not sweep.finished and k < max_samples:
+        sweep.excitation(k)
+        if sweep.finished:
+            break
+        p, win = sweep.current, sweep._win
+        n = min(sweep.run_length(k), max_samples - k, STRETCH)
+        ip = a["ip"]
+        ip[9] = win.period
+        ip[10:14] = win.search_state()
+        searching = bool(ip[13])
+        a["fp"][1:3] = p.amplitude, p.w_rad_s
+        div = sweep.divergence_state()
+        buf = np.empty((5, n))
+        done = K.sweep_stretch(a["A"], a["B"], a["C"], a["D"], a["z"], a["held"], ip, a["fp"], a["par"],
+                               a["state"], a["diag"], a["pick"], a["rows"], div, win._su, win._sy, win._test,
+                               k - sweep._k_start, n, buf)
+        meas_flag, idx, w = sweep.measuring, p.index, p.w_rad_s
+        if done:
+            sweep.feed_run(k, buf[1, :done], buf[2, :done], div, (int(ip[11]), int(ip[13])) if searching else None)
+        if done < n and not (searching and not ip[13]):   # the sample that trips a guard, fed one by one
+            kk = k + done
+            if done:
+                sweep.excitation(kk)
+            r, uin, yout, u, _ = buf[:, done]
+            sweep.feed(kk, float(uin), float(yout), command=float(u))
+            K.step_plant(a["z"], a["A"], a["B"], a["ip"], a["held"], 0.0 if sweep.aborted else float(u),
+                              np.zeros(a["z"].size))
+            if sweep.aborted:
+                buf[3, done] = 0.0
+            done += 1
+        if rec is not None:
+            rec["k"].append(np.arange(k, k + done))
+            rec["excitation"].append(buf[0, :done])
+            rec["command"].append(buf[3, :done])
+            rec["output"].append(buf[4, :done])
+            rec["point_index"].append(np.full(done, idx))
+            rec["measuring"].append(np.full(done, meas_flag))
+            rec["w_rad_s"].append(np.full(done, w))
+        k += done
+        if on_event is not None and sweep.events:
+            for ev in sweep.pop_events():
+                on_event(*ev)
+    sim.load_kernel_state(a["z"], float(a["held"][0]), k)
+    if not sweep.finished:
+        sweep.abort(f"sample budget {max_samples} exhausted", k)
+    if on_event is not None:
+        for ev in sweep.pop_events():
+            on_event(*ev)
+
+
+__all__ = ["simulate_sweep", "Recording", "STRETCH"]

@@ -244,6 +244,44 @@ class SweepMachine:
         if est is not None:
             self._close(est)
 
+    # --- by runs of samples (the compiled sample loop, torsion.kernel) ---------------------
+    def run_length(self, k: int) -> int:
+        """After ``excitation(k)``: how many samples from k on (k included) the current point takes
+        with no decision of the machine in between (0 when finished); a sample loop may produce them
+        at once and give them to :meth:`feed_run`."""
+        win = self._win
+        if self.finished or win is None or not isinstance(win, SampleWindow) or self._next_k != k + 1:
+            return 0
+        return win.run_length(k - self._k_start)
+
+    def divergence_state(self) -> np.ndarray:
+        return self._win.divergence_state()
+
+    def feed_run(self, k: int, input_values: np.ndarray, output_values: np.ndarray,
+                 divergence: np.ndarray, search: tuple[int, int] | None = None) -> None:
+        """Samples k .. k + n - 1 (within :meth:`run_length` of k, ``excitation(k)`` given), fed as
+        ``feed`` would one by one: their excitation was the point's A sin(w j dt), and none tripped
+        a guard (the sample loop checks them as thresholds and stops before one that does; that
+        sample goes through ``excitation`` and ``feed``). ``divergence``: the window's divergence
+        guard state after them, ``search`` the settled test's (extra periods, still searching) when
+        the loop ran it (:meth:`torsion.fr.windows.SampleWindow.add_run`)."""
+        n = len(input_values)
+        if n == 0:
+            return
+        win = self._win
+        j_last = k + n - 1 - self._k_start
+        if win is None or self._next_k != k + 1 or n > win.run_length(k - self._k_start):
+            raise SweepStateError(f"feed_run({k}, {n} samples) does not follow excitation({k}) within its run")
+        if n > 1:
+            self._next_k = k + n
+            self.value, self.rate, self.accel = win.excite(j_last), win.rate, win.accel
+        self._fed_k = k + n - 1
+        est = win.add_run(k - self._k_start, np.asarray(input_values, float), np.asarray(output_values, float),
+                          divergence, search)
+        if est is not None:
+            self._close(est)
+        self.heartbeat(k + n - 1)
+
     # --- by blocks --------------------------------------------------------------------
     def want(self) -> Block | None:
         """The samples needed next (seekable sweeps), None when the sweep is finished."""

@@ -18,8 +18,8 @@ samples holding exactly P periods and estimates them with
 excitation period's output peak (about the point's first output) with the
 first period's. Adaptive settling (``plan.settle_tol`` > 0, settling of at
 least two periods): at the end of the planned settling the response of the
-last two periods is compared (:func:`settled_change`, the period fits of
-:func:`torsion.fr.lockin.period_fits`); while it changes by more than
+last two periods is compared (:func:`settled_change`: per period, offset + cos + sin fitted by
+least squares at a subset of its samples, :func:`ring_change`); while it changes by more than
 ``settle_tol`` settling goes on one period at a time, up to ``max_settle_s``
 (:func:`settle_search`).
 
@@ -54,11 +54,13 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import sys
 from collections.abc import Generator
+from typing import Any
 
 import numpy as np
 
-from torsion.fr.lockin import PointEstimate, estimate_point, estimate_point_t, period_fits
+from torsion.fr.lockin import PointEstimate, estimate_point, estimate_point_t
 from torsion.fr.plan import PointSpec, SweepPlan
 
 
@@ -74,16 +76,73 @@ def test_offsets(period: int) -> np.ndarray:
     return np.concatenate([first, period + first])
 
 
+def ring_change(u: np.ndarray, y: np.ndarray, base: int, size: int, off: np.ndarray, w_rad_s: float,
+                dt_s: float) -> float:
+    """The settled test, the one function the sweep machine runs it with (in the interpreter, or
+    compiled in torsion.kernel's sample loop): relative change |G1 - G0| / |G1| of G = Y/U between
+    two consecutive periods (inf when it cannot be told), from u and y at the offsets ``off``
+    (:func:`test_offsets`: the first period's, then the second's), the sample at offset o being
+    u[(base + o) % size] (size 0: u[p] for the p-th offset).
+
+    Per period, x ~ c + a cos(w dt o) + b sin(w dt o) is fitted by least squares (exact for an
+    offset plus a sinusoid on any subset of a period's samples) through its 3 x 3 normal
+    equations, solved by Cramer's rule (over a whole period the columns are nearly orthogonal, the
+    system well conditioned); X = a - j b. A period with too few distinct phases cannot tell: inf."""
+    wdt = w_rad_s * dt_s
+    half = len(off) // 2
+    n = float(half)
+    g = np.zeros(4)
+    for i in range(2):
+        sc = ss = scc = sss = scs = 0.0
+        su = suc = sus = sy = syc = sys_ = 0.0
+        for p in range(i * half, (i + 1) * half):
+            ph = wdt * off[p]
+            c, s = math.cos(ph), math.sin(ph)
+            k = (base + off[p]) % size if size > 0 else p
+            vu, vy = u[k], y[k]
+            sc += c
+            ss += s
+            scc += c * c
+            sss += s * s
+            scs += c * s
+            su += vu
+            suc += vu * c
+            sus += vu * s
+            sy += vy
+            syc += vy * c
+            sys_ += vy * s
+        det = n * (scc * sss - scs * scs) - sc * (sc * sss - scs * ss) + ss * (sc * scs - scc * ss)
+        if not abs(det) > 1e-12 * n * n * n:
+            return math.inf
+        # a, b of each signal (Cramer's rule: the sums replace the second and third columns)
+        ua = (n * (suc * sss - scs * sus) - su * (sc * sss - scs * ss) + ss * (sc * sus - suc * ss)) / det
+        ub = (n * (scc * sus - suc * scs) - sc * (sc * sus - suc * ss) + su * (sc * scs - scc * ss)) / det
+        ya = (n * (syc * sss - scs * sys_) - sy * (sc * sss - scs * ss) + ss * (sc * sys_ - syc * ss)) / det
+        yb = (n * (scc * sys_ - syc * scs) - sc * (sc * sys_ - syc * ss) + sy * (sc * scs - scc * ss)) / det
+        ur, ui, yr, yi = ua, -ub, ya, -yb
+        den = ur * ur + ui * ui
+        if not den > 0:
+            return math.inf
+        g[2 * i] = (yr * ur + yi * ui) / den
+        g[2 * i + 1] = (yi * ur - yr * ui) / den
+    mag1 = math.sqrt(g[2] * g[2] + g[3] * g[3])
+    if not mag1 > 0:
+        return math.inf
+    d = math.sqrt((g[2] - g[0]) ** 2 + (g[3] - g[1]) ** 2) / mag1
+    return d if math.isfinite(d) else math.inf
+
+
+def _ring_change() -> Any:
+    """:func:`ring_change` compiled when the compiled sample loop is already loaded in this process
+    (a simulation), else in the interpreter (a node); the same numbers either way."""
+    k = sys.modules.get("torsion.kernel.loop")
+    return ring_change if k is None else k.ring_change
+
+
 def settled_change(u: np.ndarray, y: np.ndarray, w_rad_s: float, dt_s: float, period: int) -> float:
-    """Relative change |G1 - G0| / |G1| of the response G = Y/U between two consecutive periods (inf
-    when it cannot be told), from u and y at :func:`test_offsets` (``period``) of them."""
-    off = test_offsets(period)
-    ph = w_rad_s * dt_s * off
-    half = off.size // 2
-    segs = (slice(0, half), slice(half, off.size))
-    U, Y = period_fits(u, ph, segs), period_fits(y, ph, segs)
-    g = [Y[i] / U[i] if U[i] != 0 else complex("nan") for i in range(2)]
-    return abs(g[1] - g[0]) / abs(g[1]) if abs(g[1]) > 0 else math.inf
+    """:func:`ring_change` of u and y given at the :func:`test_offsets` (``period``) of two periods."""
+    return float(_ring_change()(np.ascontiguousarray(u, float), np.ascontiguousarray(y, float), 0, 0,
+                                test_offsets(period), float(w_rad_s), float(dt_s)))
 
 
 def settle_search(n_max: int, n_lin: int | None = None) -> Generator[int, bool, int]:
@@ -138,10 +197,12 @@ class SampleWindow:
         self._y0 = 0.0
         self._period_peak, self._first_peak = 0.0, None
         self._search: Generator[int, bool, int] | None = None
+        self._n, self._n_max = 0, 0
         self._test = test_offsets(self.period)
         two = 2 * self.period
         if plan.settle_tol > 0 and spec.settle_samples >= two:
             n_max = max_extra_periods(spec.settle_samples, self.period, spec.dt_s, plan.max_settle_s)
+            self._n_max = n_max
             n_lin = min(n_max, max(16, 500_000 // two)) if seekable else None
             self._search = settle_search(n_max, n_lin)
             self._n = next(self._search)
@@ -181,9 +242,8 @@ class SampleWindow:
                 self._su[j % size] = u
                 self._sy[j % size] = y
                 if j == self.settle - 1:
-                    order = (j + 1 - size + self._test) % size
-                    self._tested(settled_change(self._su[order], self._sy[order], self.spec.w_rad_s,
-                                                self.spec.dt_s, self.period))
+                    self._tested(_ring_change()(self._su, self._sy, j + 1 - size, size, self._test,
+                                                self.spec.w_rad_s, self.spec.dt_s))
             return None
         i = j - self.settle
         self._u[i] = u
@@ -197,6 +257,62 @@ class SampleWindow:
 
     def finish(self) -> PointEstimate:
         raise RuntimeError("a SampleWindow completes in add()")
+
+    # --- runs of samples (the compiled sample loop, torsion.kernel) ----------------------
+    def run_length(self, j: int) -> int:
+        """Samples from j on (j's excitation given) that need no decision of the machine in between:
+        to the end of the measurement window, or while settling to the end of settling: the
+        planned one, or with the settled test running the longest it may become (the sample loop
+        runs the test itself and stops where it decides)."""
+        if j >= self.settle:
+            return self.settle + self.spec.measure_samples - j
+        if self._search is not None and self._su.size:
+            return self.settle0 + self._n_max * self.period - j
+        return self.settle - j
+
+    def search_state(self) -> tuple[int, int, int, int]:
+        """(end of settling now, extra periods n, the most extra periods, 1 while the sequential
+        settled test runs) for the sample loop."""
+        searching = self._search is not None and self._su.size > 0
+        return self.settle, self._n if searching else 0, self._n_max, int(searching)
+
+    def divergence_state(self) -> np.ndarray:
+        """[y0, this period's peak, the first period's peak (NaN: none yet)] of the divergence guard."""
+        return np.array([self._y0, self._period_peak, math.nan if self._first_peak is None else self._first_peak])
+
+    def add_run(self, j0: int, u: np.ndarray, y: np.ndarray, divergence: np.ndarray,
+                search: tuple[int, int] | None = None) -> PointEstimate | None:
+        """:meth:`add` for samples j0 .. j0 + n - 1 (within :meth:`run_length` of j0) that tripped no
+        guard, as the sample loop left the window's state after them: the divergence guard's
+        (``divergence``), the settling rings (its own arrays, written in place) and, while the
+        settled test ran, ``search`` = (extra periods n, still searching 0/1)."""
+        n = u.size
+        self._y0, self._period_peak = float(divergence[0]), float(divergence[1])
+        self._first_peak = None if math.isnan(divergence[2]) else float(divergence[2])
+        if j0 < self.settle:
+            if search is not None and self._search is not None:
+                extra, still = search
+                if still:                       # the coroutine where the loop left it: n tests failed
+                    if extra != self._n:
+                        g = settle_search(self._n_max)
+                        next(g)
+                        for _ in range(extra):
+                            g.send(False)
+                        self._search, self._n = g, extra
+                        self.settle = self.settle0 + extra * self.period
+                else:
+                    self._search.close()
+                    self._n, self._search = extra, None
+                    self.settle = self.settle0 + extra * self.period
+                    if self.settle != self.spec.settle_samples:
+                        self.spec = dataclasses.replace(self.spec, settle_samples=self.settle)
+            return None
+        i0 = j0 - self.settle
+        self._u[i0:i0 + n] = u
+        self._y[i0:i0 + n] = y
+        if i0 + n == self.spec.measure_samples:
+            return self._estimate(self._u, self._y)
+        return None
 
     # --- blocks ---------------------------------------------------------------------
     def want(self) -> tuple[int, int, np.ndarray]:

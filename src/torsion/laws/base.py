@@ -18,6 +18,7 @@ from __future__ import annotations
 import dataclasses
 import math
 from collections.abc import Sequence
+from typing import Any
 
 import numpy as np
 
@@ -143,11 +144,69 @@ def series(first: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray],
     return LawLTI(a, b @ g, c, d @ g, names, dt_s)
 
 
+def pack_lti(sys: LawLTI) -> np.ndarray:
+    """The parameter array of :func:`lti_update`: A, B (row-major), C, D of a single-output law."""
+    return np.concatenate([sys.A.ravel(), sys.B.ravel(), sys.C[0].ravel(), sys.D[0].ravel()]).astype(float)
+
+
+def lti_update(x: np.ndarray, par: Any, v: Any) -> float:
+    """One sample of a linear law, the one formula every linear law runs (the class below per
+    message, the compiled sample loop :mod:`torsion.kernel` per stretch):
+
+        u = C x + D v,   x <- A x + B v     (x untouched and NaN returned when u is not finite)
+
+    ``x``: the law's state buffer, 2 n floats (the state, then scratch for the update); ``par``:
+    :func:`pack_lti` of its LTI at the period; ``v``: its inputs (``needs`` order)."""
+    n = len(x) // 2
+    nv = len(v)
+    ob = n * n
+    oc = ob + n * nv
+    od = oc + n
+    cx = 0.0
+    for j in range(n):
+        cx += par[oc + j] * x[j]
+    dv = 0.0
+    for j in range(nv):
+        dv += par[od + j] * v[j]
+    u = cx + dv
+    if not math.isfinite(u):
+        return math.nan
+    for i in range(n):
+        ax = 0.0
+        for j in range(n):
+            ax += par[i * n + j] * x[j]
+        bv = 0.0
+        for j in range(nv):
+            bv += par[ob + i * nv + j] * v[j]
+        x[n + i] = ax + bv
+    for i in range(n):
+        x[i] = x[n + i]
+    return u
+
+
+@dataclasses.dataclass
+class KernelLaw:
+    """A law as the compiled sample loop runs it: ``kind`` (:data:`KIND_LTI`, :data:`KIND_SMC`), its
+    parameter array, its live state and diagnostics arrays (shared with the law object: a run
+    continues from, and leaves, the state the law has), and the signals it reads (``needs``)."""
+
+    kind: int
+    par: np.ndarray
+    state: np.ndarray
+    diag: np.ndarray
+    needs: tuple[str, ...]
+
+
+KIND_LTI, KIND_SMC = 1, 2
+
+
 class LinearLaw(Law):
-    """A law that is a discrete LTI system at each period; ``lti(dt_s)`` is cached per dt."""
+    """A law that is a discrete LTI system at each period; ``lti(dt_s)`` is cached per dt and
+    stepped by :func:`lti_update`."""
 
     def __init__(self) -> None:
         self._cache: dict[float, LawLTI] = {}
+        self._packed: dict[float, tuple[np.ndarray, list[float], int]] = {}
         self._x: np.ndarray | None = None
 
     def lti(self, dt_s: float) -> LawLTI:
@@ -166,11 +225,26 @@ class LinearLaw(Law):
     def reset(self) -> None:
         self._x = None
 
+    def _parameters(self, dt_s: float) -> tuple[np.ndarray, list[float], int]:
+        """(the packed LTI at dt_s, the same as a list of floats for the interpreter, n states)."""
+        got = self._packed.get(dt_s)
+        if got is None:
+            sys = self.lti(dt_s)
+            par = pack_lti(sys)
+            got = self._packed[dt_s] = (par, par.tolist(), sys.n_states)
+        return got
+
+    def _state(self, n: int) -> np.ndarray:
+        if self._x is None or self._x.shape[0] != 2 * n:
+            self._x = np.zeros(2 * n)
+        return self._x
+
     def _step(self, v: np.ndarray, dt_s: float) -> float:
-        sys = self._cache.get(dt_s) or self.lti(dt_s)
-        x = np.zeros(sys.n_states) if self._x is None or self._x.shape[0] != sys.n_states else self._x
-        u = float((sys.C @ x + sys.D @ v)[0])
-        if not math.isfinite(u):
-            return math.nan
-        self._x = sys.A @ x + sys.B @ v
-        return u
+        _, par, n = self._packed.get(dt_s) or self._parameters(dt_s)
+        return lti_update(self._state(n), par, v.tolist())
+
+    def kernel(self, dt_s: float) -> KernelLaw:
+        """The law at dt_s for the compiled sample loop (its state array is the law's own)."""
+        dt = check_dt(dt_s)
+        par, _, n = self._parameters(dt)
+        return KernelLaw(KIND_LTI, par, self._state(n), np.zeros(1), self.needs)

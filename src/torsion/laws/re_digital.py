@@ -257,6 +257,7 @@ class REDigitalLaw(LinearLaw):
         if want != self.estimating:
             self.estimating = want
             self._cache.clear()
+            self._packed.clear()
             self._set_needs()
             self.reset()
 
@@ -344,8 +345,9 @@ class REDigitalLaw(LinearLaw):
         if self._x is None or not math.isfinite(u_applied):
             return
         du = float(u_applied) - self._u_last
-        if du and self._applied_col.shape[0] == self._x.shape[0]:
-            self._x = self._x + self._applied_col * du
+        n = self._applied_col.shape[0]
+        if du and 2 * n == self._x.shape[0]:      # the state, then lti_update's scratch
+            self._x[:n] += self._applied_col * du
             self._u_last = float(u_applied)
 
 

@@ -47,11 +47,12 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from typing import Any
 
 import numpy as np
 
 from torsion.errors import LawError
-from torsion.laws.base import Law, LawLTI, LinearLaw, check_dt, check_gain, check_mode, static_lti
+from torsion.laws.base import KIND_SMC, KernelLaw, Law, LawLTI, LinearLaw, check_dt, check_gain, check_mode, static_lti
 
 
 @dataclasses.dataclass(frozen=True)
@@ -68,6 +69,30 @@ def _radius(g: float, rho: float, L: float) -> float:
     A = np.array([[1 - rho * 0.5 * g * L / den, 1 - rho * 0.5 * (L + g) / den],
                   [-rho * g * L / den, 1 - rho * (L + g) / den]])
     return float(max(abs(np.linalg.eigvals(A))))
+
+
+def smc_update(par: Any, v: Any, diag: np.ndarray) -> float:
+    """One sample of the sampled SMC (the module docstring), the one formula the class below runs per
+    message and the compiled sample loop (:mod:`torsion.kernel`) per stretch.
+
+    ``par`` = :meth:`SMCLaw.parameters` (j_hat, beta, eta, R_ave, R_x, phi, lambda_d, the
+    prediction 1 + lambda_d dt / 2, the reach fraction g, dt); ``v`` = (x_d, x_d', x_d'', th_a,
+    th_a'); writes s, phi_eff, u_hat, Q and the error r - th_a into ``diag``; returns the torque."""
+    j_hat, beta, eta, r_ave, r_x, phi = par[0], par[1], par[2], par[3], par[4], par[5]
+    lambda_d, predict, reach, dt = par[6], par[7], par[8], par[9]
+    xd, vd, ad, th, om = v[0], v[1], v[2], v[3], v[4]
+    e, ev = th - xd, om - vd
+    s = ev + lambda_d * e
+    f_hat = -r_ave * om
+    F = r_x * abs(om)
+    u_hat = j_hat * (ad - f_hat - lambda_d * ev)
+    Q = j_hat * beta * (eta + F) + (beta - 1.0) * abs(u_hat)
+    phi_eff = max(phi, dt * Q / j_hat / reach)
+    sat = max(-1.0, min(1.0, s / phi_eff))
+    ff = j_hat * (ad - f_hat)
+    u: float = ff + ((u_hat - ff) - Q * sat) / predict
+    diag[0], diag[1], diag[2], diag[3], diag[4] = s, phi_eff, u_hat, Q, -e
+    return u
 
 
 class SMCLaw(Law):
@@ -91,10 +116,20 @@ class SMCLaw(Law):
         r_min, r_max = self.damping / self.j_max, self.damping / self.j_min
         self.r_ave, self.r_x = 0.5 * (r_max + r_min), abs(r_max - r_min)
         self._cache: dict[float, SampledSMC] = {}
+        self._par: dict[float, list[float]] = {}
         self.reset()
 
+    #: what :attr:`diag` holds, in order
+    DIAGNOSTICS = ("s", "phi_eff", "u_hat", "Q", "error_rad")
+
     def reset(self) -> None:
-        self.diagnostics = {"s": 0.0, "phi_eff": self.phi, "u_hat": 0.0, "Q": 0.0, "error_rad": 0.0}
+        self.diag = np.array([0.0, self.phi, 0.0, 0.0, 0.0])
+
+    @property
+    def diagnostics(self) -> dict[str, float]:
+        """The last sample's s, phi_eff, u_hat, Q and error (rad) by name (a view of :attr:`diag`,
+        which :func:`smc_update` writes each sample)."""
+        return dict(zip(self.DIAGNOSTICS, self.diag.tolist()))
 
     def sampled(self, dt_s: float) -> SampledSMC:
         dt = check_dt(dt_s)
@@ -113,21 +148,21 @@ class SMCLaw(Law):
             got = self._cache[dt] = SampledSMC(dt, L / dt, 1.0 + L / 2.0, best[1], best[0])
         return got
 
+    def parameters(self, dt_s: float) -> list[float]:
+        """The parameter list of :func:`smc_update` at dt_s."""
+        got = self._par.get(dt_s)
+        if got is None:
+            sd = self.sampled(dt_s)
+            got = self._par[dt_s] = [self.j_hat, self.beta, self.eta, self.r_ave, self.r_x, self.phi, sd.lambda_d,
+                                     sd.predict, sd.reach_fraction, float(dt_s)]
+        return got
+
     def _step(self, v: np.ndarray, dt_s: float) -> float:
-        xd, vd, ad, th, om = (float(x) for x in v)
-        sd = self.sampled(dt_s)
-        e, ev = th - xd, om - vd
-        s = ev + sd.lambda_d * e
-        f_hat = -self.r_ave * om
-        F = self.r_x * abs(om)
-        u_hat = self.j_hat * (ad - f_hat - sd.lambda_d * ev)
-        Q = self.j_hat * self.beta * (self.eta + F) + (self.beta - 1.0) * abs(u_hat)
-        phi_eff = max(self.phi, dt_s * Q / self.j_hat / sd.reach_fraction)
-        sat = max(-1.0, min(1.0, s / phi_eff))
-        ff = self.j_hat * (ad - f_hat)
-        u = ff + ((u_hat - ff) - Q * sat) / sd.predict
-        self.diagnostics = {"s": s, "phi_eff": phi_eff, "u_hat": u_hat, "Q": Q, "error_rad": -e}
-        return u
+        return smc_update(self._par.get(dt_s) or self.parameters(dt_s), v.tolist(), self.diag)
+
+    def kernel(self, dt_s: float) -> KernelLaw:
+        """The law at dt_s for the compiled sample loop (no state; its diagnostics array is the law's)."""
+        return KernelLaw(KIND_SMC, np.array(self.parameters(check_dt(dt_s))), np.zeros(0), self.diag, self.needs)
 
     def linearized(self) -> SMCSmallSignal:
         """The law inside its boundary layer, as the signals go to zero (see the module docstring)."""

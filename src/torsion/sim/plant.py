@@ -70,6 +70,7 @@ class PlantSim:
         mot = model.params.motor
         self._volts_per_unit = (math.nan if model.input == "torque"
                                 else (mot.supply_voltage if model.input == "duty" else 1.0))
+        self._lists: tuple[list, list, list, list] | None = None
 
     @property
     def t_s(self) -> float:
@@ -92,33 +93,25 @@ class PlantSim:
         self.advance(1)
 
     def advance(self, n: int) -> None:
-        """n steps with the held input (see the module docstring)."""
-        if self._delayed is not None:
-            self._advance_delayed(n)
-            return
-        Ad, Bd, x, u = self.d.Ad, self.d.Bd, self.x, self.u
-        if self.enabled:
-            for _ in range(n):
-                x = Ad @ x + Bd * u
-        else:
-            e = self._electrical
-            for _ in range(n):
-                x = Ad @ x
-                x[e:] = 0.0
-        self.x = x
+        """n steps with the held input (see the module docstring): :func:`zoh_step` n times."""
+        if self._lists is None:
+            self._lists = self._as_lists()
+        A, B = self._lists[0], self._lists[1]
+        z = self.x.tolist() + self._past.tolist()
+        scratch = [0.0] * len(z)
+        u = self.u if self.enabled else 0.0
+        nx = self.model.n_states
+        for _ in range(n):
+            zoh_step(z, A, B, u, self._electrical, nx, self.enabled, scratch)
+        self.x, self._past = np.array(z[:nx]), np.array(z[nx:])
         self.k += n
 
-    def _advance_delayed(self, n: int) -> None:
-        s, nx = self._delayed, self.model.n_states
-        z = np.concatenate([self.x, self._past])
-        u = self.u if self.enabled else 0.0
-        for _ in range(n):
-            z = s.A @ z + s.B * u
-            if not self.enabled:           # open bridge: nothing queued reaches the plant
-                z[self._electrical:nx] = 0.0
-                z[nx:] = 0.0
-        self.x, self._past = z[:nx], z[nx:]
-        self.k += n
+    def _as_lists(self) -> tuple[list, list, list, list]:
+        """A, B (of the delayed form with an input delay), C, D as Python floats: the interpreter
+        runs :func:`zoh_step` and :func:`plant_outputs` on these, the compiled loop on the arrays
+        of :meth:`kernel_arrays`, the same numbers."""
+        a = self.kernel_arrays()
+        return a["A"].tolist(), a["B"].tolist(), a["C"].tolist(), a["D"].tolist()
 
     @property
     def acting(self) -> float:
@@ -137,6 +130,28 @@ class PlantSim:
             out.append(sub.x)
         return np.array(out)
 
+    def kernel_arrays(self) -> dict:
+        """What the compiled sample loop steps (:func:`zoh_step`, :func:`plant_outputs`): this
+        plant's matrices and its state z = [x, queued commands] (a copy: :meth:`load_kernel_state`
+        puts a run's end state back)."""
+        s = self._delayed
+        A, B = (self.d.Ad, self.d.Bd) if s is None else (s.A, s.B)
+        return {"A": np.ascontiguousarray(np.ravel(A), float), "B": np.ascontiguousarray(np.ravel(B), float),
+                "C": np.ascontiguousarray(np.ravel(self.model.C[:, :self.model.n_states]), float),
+                "D": np.ascontiguousarray(self.model.D[:, 0], float),
+                "z": np.concatenate([self.x, self._past]).astype(float), "nx": self.model.n_states,
+                "e0": self._electrical, "enabled": self.enabled, "delayed": s is not None,
+                "volts_per_unit": self._volts_per_unit, "has_current": self.model.has_current, "m": self.m,
+                "u": self.u}
+
+    def load_kernel_state(self, z: np.ndarray, u: float, steps: int) -> None:
+        """The state a compiled run ended in (z = [x, queued commands]), the input held last, and
+        the samples it advanced."""
+        nx = self.model.n_states
+        self.x, self._past = np.array(z[:nx]), np.array(z[nx:])
+        self.u = float(u)
+        self.k += int(steps)
+
     def reset(self) -> None:
         self.x = np.zeros(self.model.n_states)
         self.u, self.k = 0.0, 0
@@ -144,8 +159,14 @@ class PlantSim:
 
     # --- what it measures ------------------------------------------------------
     def outputs(self) -> np.ndarray:
-        """y_k = C x_k + D u (accelerations and torque with the input held over the last step)."""
-        return self.model.C @ self.x + self.model.D[:, 0] * self.acting
+        """y_k = C x_k + D u (accelerations and torque with the input held over the last step):
+        :func:`plant_outputs`."""
+        if self._lists is None:
+            self._lists = self._as_lists()
+        C, D = self._lists[2], self._lists[3]
+        y = [0.0] * len(D)
+        plant_outputs(self.x.tolist(), C, D, self.acting, self.model.n_states, range(len(D)), y)
+        return np.array(y)
 
     def measurement(self) -> Measurement:
         """The plant's signals at sample k (see the module docstring)."""
@@ -162,6 +183,41 @@ class PlantSim:
                 "torque": float(y[3 * m + 1])}
 
 
+# --- the same stepper in the compiled sample loop (torsion.kernel) ------------------------------
+def zoh_step(z: np.ndarray, A: np.ndarray, B: np.ndarray, u: float, e0: int, nx: int, enabled: bool,
+             scratch: np.ndarray) -> None:
+    """One step of the plant, the one ZOH update: z <- A z + B u on PlantSim's matrices (A flat, row-major)
+    (:meth:`PlantSim.kernel_arrays`; z = [x, queued commands] with an input delay); disabled (u is
+    then 0), the electrical states z[e0:nx] and the queued commands z[nx:] are held at zero (open
+    bridge: nothing queued reaches the plant). :meth:`PlantSim.advance`
+    runs it on Python floats per step, the compiled sample loop on float arrays (the same arithmetic
+    in the same order, so the same numbers)."""
+    nz = len(z)
+    for i in range(nz):
+        acc = 0.0
+        for j in range(nz):
+            acc += A[i * nz + j] * z[j]
+        scratch[i] = acc + B[i] * u
+    for i in range(nz):
+        z[i] = scratch[i]
+    if not enabled:
+        for i in range(e0, nz):
+            z[i] = 0.0
+
+
+def plant_outputs(z: np.ndarray, C: np.ndarray, D: np.ndarray, acting: float, nx: int, rows: np.ndarray,
+                  y: np.ndarray) -> None:
+    """The plant's outputs y[i] = C[i] x + D[i] u_acting for the rows i listed (x = z[:nx]; C flat,
+    row-major, outputs x nx): :meth:`PlantSim.outputs` (every row) and the compiled sample loop
+    (the rows its law and sweep read)."""
+    for r in range(len(rows)):
+        i = rows[r]
+        acc = 0.0
+        for j in range(nx):
+            acc += C[i * nx + j] * z[j]
+        y[i] = acc + D[i] * acting
+
+
 def signal_getter(name: str):
     """``f(measurement) -> float`` for a model output name (position[i], velocity[i], acceleration[i],
     current, torque): the sweep's measured output."""
@@ -174,4 +230,4 @@ def signal_getter(name: str):
     return lambda meas: float(getattr(meas, base)[i])
 
 
-__all__ = ["PlantSim", "signal_getter"]
+__all__ = ["PlantSim", "signal_getter", "zoh_step", "plant_outputs"]

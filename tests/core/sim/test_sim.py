@@ -94,6 +94,13 @@ def test_measurement_is_c_x_plus_d_u_with_the_held_input():
     assert m.acceleration[0] == pytest.approx(tq.split(tq.outputs())["acceleration"][0], rel=0, abs=0)
 
 
+def sum_in_order(row, x):
+    acc = 0.0
+    for a, b in zip(row.tolist(), x.tolist()):
+        acc += a * b
+    return acc
+
+
 def test_disabled_plant_has_an_open_bridge_and_coasts():
     """Disabled: no input reaches the chain and the motor current is held at zero; the mechanics
     coast from where they are (the rig emulator's drive while not enabled)."""
@@ -106,7 +113,9 @@ def test_disabled_plant_has_an_open_bridge_and_coasts():
     sim.hold(1.0, enabled=False)
     assert sim.u == 0.0 and not sim.enabled
     sim.advance(1)
-    want = model.discretize(1e-4).Ad @ x0
+    Ad = model.discretize(1e-4).Ad
+    # Ad x0 summed in index order (the plant's ZOH step, torsion.sim.plant.zoh_step), bit for bit
+    want = np.array([sum_in_order(Ad[i], x0) for i in range(x0.size)])
     want[2 * p.m:] = 0.0
     assert_allclose(sim.x, want, rtol=0, atol=0)
     assert sim.measurement().current == 0.0 and sim.k == 201
