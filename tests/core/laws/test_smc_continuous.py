@@ -87,3 +87,80 @@ def test_refuses_what_it_cannot_solve():
     p = params_mod.load("lofaro2008")
     with pytest.raises(LawError, match="torque"):
         ContinuousSMC(ChainModel(p, "voltage"), SMCLaw(0.0023, 0.0056), 1e-4)
+
+
+# --- the compiled solution against the interpreted one it replaced (tests/core/laws/_smc_continuous_reference.py)
+def _table4_point(ratio):
+    """(model, law, the row's w_ar and w_r of the model) for a Table 4 row."""
+    model, law = _setup(ratio)
+    return model, law, model.w_ar_rad_s, model.w_r_rad_s
+
+
+@pytest.mark.parametrize("ratio", [2, 1.435, 0.5])
+def test_compiled_samples_and_switch_times_equal_the_interpreted_solution(ratio):
+    """From rest at TR (w_ar, where the switches are frequent), 0.3 s: th_a and the torque at every
+    sample within 1e-9 of their largest value, the same switches at the same times to 1e-12 s
+    relative, the same time sliding."""
+    import _smc_continuous_reference as ref
+    model, law, war, _ = _table4_point(ratio)
+    n, a = 3000, 0.01
+    new, old = ContinuousSMC(model, law, 1e-4, 4, record_switches=10_000), ref.ContinuousSMC(model, law, 1e-4, 4)
+    new.start_point(war, a)
+    old.start_point(war, a)
+    y, u = new.block(n)
+    y0, u0 = old.block(n)
+    t, t0 = new.switch_times_s, np.array(old.switch_log)
+    print(f"ratio {ratio}: {new.events} switches; max |dy| {np.max(np.abs(y - y0)):.3g} rad, |du| "
+          f"{np.max(np.abs(u - u0)):.3g}, switch times {np.max(np.abs(t - t0) / t0):.3g} relative")
+    assert new.events == old.events > 20
+    assert np.max(np.abs(y - y0)) <= 1e-9 * np.max(np.abs(y0))
+    assert np.max(np.abs(u - u0)) <= 1e-9 * np.max(np.abs(u0))
+    assert np.max(np.abs(t - t0) / t0) <= 1e-12
+    assert new.slide_time_s == pytest.approx(old.slide_time_s, rel=1e-9, abs=1e-15)
+    assert new.time_s == pytest.approx(old.time_s, rel=1e-12)
+
+
+@pytest.mark.parametrize("ratio", [2, 1.435, 0.5])
+def test_compiled_sweep_equals_the_interpreted_sweep(ratio):
+    """A short sweep of each Table 4 row (asymptote, band, w_ar, w_r; adaptive settling, short
+    windows so the interpreted reference stays fast): the compiled solution fed in blocks gives each
+    point's response to 1e-9 relative, after the same settling."""
+    import _smc_continuous_reference as ref
+    model, law, war, wr = _table4_point(ratio)
+    plan = SweepPlan(dt_s=1e-4, frequencies_rad_s=(0.1 * war, 0.5 * war, war, wr), amplitude=0.01,
+                     injection="reference", refine=False, settle_periods=2.0, settle_s=0.02, measure_periods=3,
+                     max_settle_s=0.3, settle_tol=1e-5, output_limit=100.0)
+    res, sim = sweep_continuous(model, law, plan, substeps=4)
+    res0, sim0 = ref.sweep_reference(model, law, plan, substeps=4)
+    assert res.status == res0.status == "complete"
+    g, g0 = (np.array([p.estimate.response for p in r.points]) for r in (res, res0))
+    print(f"ratio {ratio}: {sim.events} switches, settling {[p.spec.settle_samples for p in res.points]}; "
+          f"max |G - G_ref| / |G_ref| {np.max(np.abs(g - g0) / np.abs(g0)):.3g}")
+    assert [p.spec.settle_samples for p in res.points] == [p.spec.settle_samples for p in res0.points]
+    assert np.max(np.abs(g - g0) / np.abs(g0)) <= 1e-9
+    assert sim.events == sim0.events
+    assert sim.time_s == pytest.approx(sim0.time_s, rel=1e-12)
+
+
+def test_uncompiled_run_is_the_compiled_one():
+    """TORSION_NUMBA=0 runs the same functions as plain Python: the same samples (to rounding)."""
+    import subprocess
+    import sys
+    code = ("import numpy as np, sys; from torsion import params as P; from torsion.model import ChainModel; "
+            "from torsion.laws.smc import SMCLaw; from torsion.laws.smc_continuous import ContinuousSMC; "
+            "p = P.load('lofaro2008-jl0.0033'); "
+            "s = ContinuousSMC(ChainModel(p, 'torque'), SMCLaw(p.inertias[0], sum(p.inertias), 0.3, 30000.0), "
+            "1e-4, 4); s.start_point(129.0, 0.01); y, u = s.block(400); "
+            "np.save(sys.argv[1], np.concatenate([y, u, [s.events]]))")
+    import os
+    import tempfile
+    with tempfile.TemporaryDirectory() as d:
+        got = []
+        for flag in ("0", "1"):
+            f = os.path.join(d, f"n{flag}.npy")
+            subprocess.run([sys.executable, "-c", code, f], check=True, timeout=600,
+                           env={**os.environ, "TORSION_NUMBA": flag})
+            got.append(np.load(f))
+    plain, compiled = got
+    assert plain[-1] == compiled[-1] >= 3
+    assert np.max(np.abs(plain - compiled)) <= 1e-12 * np.max(np.abs(compiled))
