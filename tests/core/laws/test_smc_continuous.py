@@ -1,5 +1,7 @@
 """Eq. 56 as written (sign()), in continuous time: the event-located exact solution is the limit
-of the literal law simulated with ever smaller steps, and halving its event grid moves nothing."""
+of the literal law simulated with ever smaller steps, and halving its event grid moves nothing; the
+compiled solution is the interpreted one it replaced (_smc_continuous_reference), sample by sample,
+switch by switch and swept."""
 import math
 
 import numpy as np
