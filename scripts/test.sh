@@ -35,6 +35,7 @@ if [ $lint = 1 ]; then
   fi
 fi
 [ $long = 1 ] || args=(-m "not long" "${args[@]}")
+[ $long = 0 ] || export TORSION_FUZZ="${TORSION_FUZZ:-long}"  # the fuzz tests: random seeds, 50x the examples
 set +e
 python -m pytest "${args[@]}"
 rc=$?

@@ -33,7 +33,10 @@ def number(value: Any, name: str, *, kind: str = "parameter", error: type[Except
         except ValueError:
             raise error(f"{what} must be a number, got {value!r}") from None
     elif isinstance(value, numbers.Real) and not isinstance(value, bool):
-        v = float(value)
+        try:
+            v = float(value)
+        except OverflowError:  # an int beyond the float range (YAML reads 1000...0 as an int)
+            raise error(f"{what} must be finite, got an integer beyond the float range (1.8e308)") from None
     else:
         raise error(f"{what} must be a number, got {value!r}")
     if math.isnan(v) or (math.isinf(v) and not allow_inf):

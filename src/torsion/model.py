@@ -108,6 +108,10 @@ class ChainModel:
                 A[ii, vd] = 1.0 / mot.inductance
                 A[vd, vd] = -pole
                 B[vd, 0] = gain * pole
+        if not (np.isfinite(A).all() and np.isfinite(B).all()):
+            raise ModelError(f"parameter set {params.name!r}: the state matrix overflows (an inertia or inductance "
+                             f"too small for its stiffness, damping or gains: inertias {list(params.inertias)}"
+                             + ("" if mot is None else f", inductance {mot.inductance!r}") + ")")
         # Outputs: positions, velocities, accelerations, current, torque.
         Cy = np.zeros((3 * m + 2, n))
         Dy = np.zeros((3 * m + 2, 1))

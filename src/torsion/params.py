@@ -99,7 +99,7 @@ class DriveParams:
 
 
 def _check_keys(mapping: Mapping[str, Any], allowed: set[str], where: str) -> None:
-    unknown = sorted(set(mapping) - allowed)
+    unknown = sorted((k for k in mapping if k not in allowed), key=repr)  # keys may be any YAML scalar
     if unknown:
         raise ParameterError(f"unknown parameter key(s) {unknown} in {where}; allowed: {sorted(allowed)}")
 
@@ -113,7 +113,7 @@ def from_mapping(data: Mapping[str, Any], *, name: str = "custom") -> DriveParam
         if key not in data:
             raise ParameterError(f"missing parameter key '{key}'")
     units = data["units"]
-    if units not in UNIT_SYSTEMS:
+    if not isinstance(units, str) or units not in UNIT_SYSTEMS:
         raise ParameterError(f"parameter 'units' must be one of {sorted(UNIT_SYSTEMS)}, got {units!r}")
     inertias = data["inertias"]
     if not isinstance(inertias, (list, tuple)) or len(inertias) < 2:
@@ -198,7 +198,9 @@ def load(spec: str | Path) -> DriveParams:
         raise ParameterError(f"no parameter set named {text_name!r} and no such file; "
                              f"built-in: {', '.join(builtin_names())}")
     try:
-        data = yaml.safe_load(path.read_text())
-    except yaml.YAMLError as err:
-        raise ParameterError(f"{path}: not valid YAML: {err}") from err
+        data = yaml.safe_load(path.read_bytes().decode("utf-8"))
+    except UnicodeDecodeError as err:
+        raise ParameterError(f"{path}: not a UTF-8 text file ({err.reason} at byte {err.start})") from None
+    except (yaml.YAMLError, ValueError, RecursionError) as err:  # ValueError: e.g. a date 2001-02-30
+        raise ParameterError(f"{path}: not valid YAML: {' '.join(str(err).split())}") from None
     return from_mapping(data, name=path.stem)

@@ -31,7 +31,34 @@ from rosbags.typesys.store import Typestore
 from . import metadata as md
 from .errors import BagError, BagFormatError, BagTruncatedError
 from .msgdefs import typestore_from_schemas
-from .repair import MAGIC
+from .repair import FOOTER_LEN, MAGIC, summary_crc_problem
+
+
+def _check_mcap(path: Path) -> None:
+    """Magic at both ends, and the summary CRC its footer names."""
+    try:
+        size = path.stat().st_size
+        with open(path, "rb") as fh:
+            head = fh.read(8)
+            fh.seek(max(0, size - 8))
+            tail = fh.read(8)
+            if head != MAGIC:
+                raise BagFormatError(f"{path} is not an MCAP file (no MCAP magic at its start)")
+            if size < 16 + FOOTER_LEN or tail != MAGIC:
+                raise BagTruncatedError(f"{path} is truncated: it ends without the MCAP footer ({size} bytes), "
+                                        f"e.g. its recorder was killed; run 'torsion bag repair {path}'")
+            fh.seek(size - 8 - FOOTER_LEN + 9)
+            summary_start = int.from_bytes(fh.read(8), "little")
+            fh.seek(summary_start if 8 <= summary_start < size else size - 8 - FOOTER_LEN)
+            crc_problem = summary_crc_problem(fh.read(), size)
+    except OSError as err:
+        raise BagFormatError(f"cannot read {path}: {err.strerror}") from err
+    if crc_problem:
+        raise BagFormatError(f"{path} is corrupt: {crc_problem}; run 'torsion bag repair {path}'")
+
+
+def _one_line(err: BaseException) -> str:
+    return " ".join(f"{type(err).__name__}: {err}".split())
 
 
 class BagMessage:
@@ -63,22 +90,6 @@ class BagMessage:
                 f"publish_time_ns={self.publish_time_ns}, {len(self.cdr)} bytes)")
 
 
-def _check_mcap(path: Path) -> None:
-    try:
-        size = path.stat().st_size
-        with open(path, "rb") as fh:
-            head = fh.read(8)
-            fh.seek(max(0, size - 8))
-            tail = fh.read(8)
-    except OSError as err:
-        raise BagFormatError(f"cannot read {path}: {err.strerror}") from err
-    if head != MAGIC:
-        raise BagFormatError(f"{path} is not an MCAP file (no MCAP magic at its start)")
-    if size < 16 or tail != MAGIC:
-        raise BagTruncatedError(f"{path} is truncated: it ends without the MCAP footer ({size} bytes), "
-                                f"e.g. its recorder was killed; run 'torsion bag repair {path}'")
-
-
 class Bag:
     """An opened bag: its files, its metadata.yaml (for folders) and a typestore of its schemas."""
 
@@ -103,13 +114,16 @@ class Bag:
                 try:
                     summary = SeekingReader(fh).get_summary()
                 except Exception as err:  # noqa: BLE001 - any failure here means a broken footer/summary
-                    raise BagTruncatedError(f"{f}: the MCAP summary cannot be read ({err}); "
+                    raise BagTruncatedError(f"{f}: the MCAP summary cannot be read ({_one_line(err)}); "
                                             f"run 'torsion bag repair'") from err
             if summary is None:
                 raise BagTruncatedError(f"{f} has no MCAP summary; run 'torsion bag repair'")
             self._summaries.append(summary)
-            for s in summary.schemas.values():
-                schemas.setdefault(s.name, (s.name, s.encoding, s.data.decode()))
+            try:
+                for s in summary.schemas.values():
+                    schemas.setdefault(s.name, (s.name, s.encoding, s.data.decode()))
+            except UnicodeDecodeError as err:
+                raise BagFormatError(f"{f}: a schema is not UTF-8 text ({_one_line(err)})") from err
         self.typestore = typestore_from_schemas(schemas.values())
 
     def topics(self) -> dict[str, dict[str, Any]]:
@@ -149,9 +163,17 @@ class Bag:
         store = self.typestore
         for f in self.files:
             with open(f, "rb") as fh:
-                reader = SeekingReader(fh)
-                for schema, channel, msg in reader.iter_messages(topics=topics, starting_at=start_ns,
-                                                                 ending_before=end_ns, log_time_order=True):
+                reader = SeekingReader(fh, validate_crcs=True)  # a flipped bit must not pass as data
+                it = reader.iter_messages(topics=topics, starting_at=start_ns, ending_before=end_ns,
+                                          log_time_order=True)
+                while True:
+                    try:
+                        schema, channel, msg = next(it)
+                    except StopIteration:
+                        break
+                    except Exception as err:  # noqa: BLE001 - a chunk that does not decode or check
+                        raise BagFormatError(f"{f}: a chunk is corrupt ({_one_line(err)}); 'torsion bag repair "
+                                             f"{f}' keeps the chunks before it") from err
                     yield BagMessage(channel.topic, schema.name if schema else "", msg.log_time,
                                      msg.publish_time, msg.data, store)
 

@@ -43,6 +43,28 @@ from . import metadata as md
 from .errors import BagFormatError, BagMetadataError
 
 MAGIC = b"\x89MCAP0\r\n"
+#: opcode, length, summary_start, summary_offset_start, summary_crc; then the closing magic
+FOOTER_LEN = 1 + 8 + 8 + 8 + 4
+
+
+def summary_crc_problem(tail: bytes, file_size: int) -> str:
+    """Why the summary CRC of a closed file does not match ('' when it does or the file has none).
+
+    ``tail``: the file's last bytes, from at least its footer's ``summary_start`` to the end.
+    """
+    if len(tail) < FOOTER_LEN + 8:
+        return "no footer"
+    footer = tail[-8 - FOOTER_LEN:-8]
+    summary_start = int.from_bytes(footer[9:17], "little")
+    crc = int.from_bytes(footer[25:29], "little")
+    if crc == 0 or summary_start == 0:
+        return ""
+    begin = len(tail) - (file_size - summary_start)
+    if not 0 <= begin <= len(tail) - 8 - FOOTER_LEN:
+        return f"its footer points the summary at byte {summary_start}, outside the file"
+    if zlib.crc32(tail[begin:-8 - 4]) != crc:
+        return "its summary does not match the summary CRC (corrupt bytes after the data)"
+    return ""
 
 
 @dataclass
@@ -145,9 +167,11 @@ def scan(path: str | os.PathLike[str], limit: int | None = None) -> ScanResult:
         try:
             if opcode == Opcode.FOOTER:
                 Footer.read(stream)
-                res.complete = data[end:end + 8] == MAGIC and in_summary
+                res.complete = data[end:end + 8] == MAGIC and in_summary and end + 8 == len(data)
                 if not res.complete:
                     res.problem = "footer without DataEnd or closing magic"
+                elif crc_problem := summary_crc_problem(data, len(data)):
+                    res.complete, res.problem = False, crc_problem  # good_end is the DataEnd: rebuild the summary
                 break
             if in_summary:
                 pos = end
@@ -406,4 +430,5 @@ def repair(bag: str | os.PathLike[str]) -> dict[str, Any]:
     return report
 
 
-__all__ = ["ScanResult", "scan", "repair_file", "repair", "bag_info_from_scans", "RESERVE_NAME"]
+__all__ = ["ScanResult", "scan", "summary_crc_problem", "FOOTER_LEN", "repair_file", "repair", "bag_info_from_scans",
+           "RESERVE_NAME"]
