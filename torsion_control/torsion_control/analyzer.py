@@ -33,11 +33,17 @@ controller_output) or a zero reference, and the final result says which point an
 with the controller's reason (a faulted law commands 0: the loop under test is gone). Exits when
 done (after ``linger_s``), so scripts can chain.
 
+``result_file``: rewritten after every measured point with status ``running`` and the points so far
+(written to a temporary file beside it, then renamed over it: a reader never sees half a file), so a
+killed or interrupted sweep loses at most the point in progress; stopped by SIGINT/SIGTERM before the
+end, status ``interrupted``; at the end the final result (``complete`` or ``aborted``).
+
     ros2 run torsion_control analyzer --ros-args --params-file share/torsion_control/config/analyzer.yaml
 """
 from __future__ import annotations
 
 import math
+import os
 import time
 from typing import Any
 
@@ -109,7 +115,8 @@ SCHEMA = ParamSchema({
     "loop_zeta": (1.0, "plant_input: weak PD loop damping ratio"),
     "loop_kp": (0.0, "plant_input: weak loop position gain, command units per rad (when loop_w_rad_s = 0)"),
     "loop_kd": (0.0, "plant_input: weak loop velocity gain, command units per rad/s (when loop_w_rad_s = 0)"),
-    "result_file": ("", "also write the final result as JSON here ('' = no)"),
+    "result_file": ("", "also write the result as JSON here ('' = no): after every point (status running; "
+                        "atomically replaced) and at the end"),
     "wait_subscribers": (0, "before starting, wait (up to 20 s) until excitation, and command or reference when "
                             "this node publishes them, have this many subscribers (1 = a recorder is listening)"),
     "start_delay_s": (0.0, "hold the answer to the first State this long (wall s) and until `state` has "
@@ -326,6 +333,7 @@ class Analyzer(Node):
             coherence=e.coherence, thd=e.thd, input_signal=self.sweep.input_name, output_signal=self.sweep.output_name))
         self.get_logger().info(f"point {sp.index}: w = {sp.w_rad_s:.5g} rad/s gain = {e.gain_db:.3f} dB "
                                f"phase = {pt.phase_deg:.2f} deg quality = {e.quality_db:.1f} dB coherence = {e.coherence:.5f}")
+        self.write_result(self.partial_result("running"))
 
     def on_done(self, res) -> None:
         a = res.arrays()
@@ -339,14 +347,36 @@ class Analyzer(Node):
         log(f"sweep {res.status}{': ' + res.reason if res.reason else ''}; {len(res.points)} points, "
             f"{extrema_text(res, self.p['refine'], a)}, {res.elapsed_s:.2f} s simulated in "
             f"{time.monotonic() - self.wall0:.1f} s wall")
-        if self.p["result_file"]:
-            with open(self.p["result_file"], "w") as fh:
-                fh.write(dump_json({**res.as_dict(), "injection": self.inj.name, "output": self.p["output"],
-                                    "wall_s": time.monotonic() - self.wall0,
-                                    "sweep_wall_s": time.monotonic() - self.sweep_wall0}))
+        self.write_result(res.as_dict())
         if res.status != "complete":
             self.exit_code = 3
         self.finished_wall = time.monotonic()
+
+    def write_result(self, result: dict[str, Any]) -> None:
+        """``result_file`` replaced atomically (temporary file in the same folder, fsync, rename)."""
+        path = self.p["result_file"]
+        if not path:
+            return
+        text = dump_json({**result, "injection": self.inj.name, "output": self.p["output"],
+                          "wall_s": time.monotonic() - self.wall0,
+                          "sweep_wall_s": time.monotonic() - self.sweep_wall0})
+        tmp = f"{path}.tmp{os.getpid()}"
+        try:
+            with open(tmp, "w") as fh:
+                fh.write(text)
+                fh.flush()
+                os.fsync(fh.fileno())
+            os.replace(tmp, path)
+        except OSError as err:
+            self.get_logger().error(f"cannot write result_file {path}: {err.strerror or err}")
+
+    def partial_result(self, status: str, reason: str = "") -> dict[str, Any]:
+        """The points measured so far, as the final result's keys (extrema not located: nan)."""
+        pts = sorted(getattr(self.sweep, "results", []), key=lambda r: r.w_rad_s)
+        return {"status": status, "reason": reason, "failed_point_index": -1, "w_r_rad_s": math.nan,
+                "w_ar_rad_s": math.nan, "peak_db": math.nan, "dip_db": math.nan, "peak_to_dip_db": math.nan,
+                "elapsed_s": self.sweep.elapsed_s() if hasattr(self.sweep, "elapsed_s") else math.nan,
+                "points": [r.as_dict() for r in pts]}
 
     def ready_to_start(self) -> bool:
         p = self.p
@@ -379,7 +409,10 @@ class Analyzer(Node):
 
     def close(self) -> None:
         """Before the node goes: a recorder that lags gets the tail of the sweep (excitation, command,
-        reference: what this writer still holds dies with the process)."""
+        reference: what this writer still holds dies with the process). A sweep stopped before its end
+        leaves its points so far in ``result_file`` as ``interrupted``."""
+        if self.finished_wall is None and self.seen_state:
+            self.write_result(self.partial_result("interrupted", "stopped before the sweep's end"))
         late = wait_acked((self.exc_pub, self.cmd_pub, self.ref_pub, self.point_pub, self.result_pub), 5.0)
         if late:
             self.get_logger().warning(f"not acknowledged by every subscriber within 5 s: {late}")
