@@ -1,0 +1,30 @@
+"""The torsion_ros container, plus one line of process figures every ``TORSION_SOAK_EVERY_S`` (60) s.
+
+For ``torsion bench soak``: the same container (``container --help``), with a daemon thread that
+prints ``soak_container period=P rss_mib=X objects=N`` (the process's resident memory and the
+objects the garbage collector tracks, ``len(gc.get_objects())``, counted without a collection: the
+hot loop manages collections itself).
+"""
+from __future__ import annotations
+
+import gc
+import os
+import threading
+import time
+
+
+def _figures(every_s: float) -> None:
+    from torsion_ros.container import _rss_mib
+    t0, period = time.monotonic(), 0
+    while True:
+        period += 1
+        time.sleep(max(0.0, t0 + period * every_s - time.monotonic()))
+        print(f"soak_container period={period} rss_mib={_rss_mib():.2f} objects={len(gc.get_objects())}",
+              flush=True)
+
+
+def main(args=None) -> int:
+    from torsion_ros.container import main as container_main
+    every_s = float(os.environ.get("TORSION_SOAK_EVERY_S", "60"))
+    threading.Thread(target=_figures, args=(every_s,), daemon=True, name="soak-figures").start()
+    return container_main(args)
