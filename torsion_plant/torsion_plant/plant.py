@@ -194,6 +194,11 @@ class PlantNode(Node):
         if not self.finish_if_done():
             self.publish_state()
 
+    def on_fatal(self, err: Exception) -> None:
+        """An escaped exception (this node's or another's in the same process): hold zero (the safe state)."""
+        self.held = 0.0
+        self.done = True
+
     # --- timers ------------------------------------------------------------
     def look_for_readers(self) -> None:
         self.clock_read = self.clock_pub is not None and self.clock_pub.get_subscription_count() > 0

@@ -34,6 +34,12 @@ class TrivialController(Node):
         c.value = -self.p["kp"] * s.position[0] - self.p["kd"] * s.velocity[0] + self.p["offset"]
         self.pub.publish(c)
 
+    def on_fatal(self, err: Exception) -> None:
+        """An escaped exception: zero command for the last sample (the safe state)."""
+        if self.context.ok():
+            self.cmd.value = 0.0
+            self.pub.publish(self.cmd)
+
 
 def main(args=None) -> int:
     return run(TrivialController, args)

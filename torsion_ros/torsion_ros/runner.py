@@ -4,8 +4,11 @@ init -> build -> one hot loop -> clean shutdown, with exit codes a script can re
 
 - 0: done (a node set ``done``), or stopped by SIGINT/SIGTERM: a clean stop is quiet;
 - 2: a node's constructor raised ``ValueError`` (a bad parameter): one ``[FATAL]`` line;
-- 1: an exception escaped a callback: traceback, ``[FATAL] node: reason``, the node's
-  ``on_fatal(err)`` (command zero, disable the drive) is called;
+- 1: an exception escaped a callback: its traceback once, then ``[FATAL] <node>: <ExceptionClass> in a
+  callback: <message>; stopping <the other nodes> (exit 1)`` naming the node whose code raised (the
+  innermost frame of the traceback that is one of the nodes' methods); every node's
+  ``on_fatal(err)`` (command zero, disable the drive, the plant holds zero) is called, then every node
+  is closed as on a clean stop (a recorder closes its bag: readable without repair);
 - a node's ``exit_code`` otherwise (e.g. the analyzer's 3 for an aborted sweep).
 
 Signals: rclpy's own SIGINT/SIGTERM handler shuts the context down from another thread,
@@ -103,8 +106,12 @@ def run_nodes(factories: Sequence[Callable[[], Node]], args: list[str] | None = 
         except Exception as err:  # a node never dies silently: say why, go safe, exit non-zero
             import traceback
             traceback.print_exc()
-            who = ", ".join(n.get_name() for n in nodes)
-            print(f"[FATAL] {who}: {type(err).__name__}: {err}", file=sys.stderr, flush=True)
+            culprit = _culprit(err, nodes)
+            others = [n.get_name() for n in nodes if n is not culprit]
+            who = culprit.get_name() if culprit is not None else ", ".join(others)
+            print(f"[FATAL] {who}: {type(err).__name__} in a callback: {err}"
+                  + (f"; stopping {', '.join(others)}" if culprit is not None and others else "")
+                  + f" (exit {EXIT_CALLBACK_RAISED})", file=sys.stderr, flush=True)
             for n in nodes:
                 safe = getattr(n, "on_fatal", None)
                 if safe is not None:
@@ -112,7 +119,7 @@ def run_nodes(factories: Sequence[Callable[[], Node]], args: list[str] | None = 
                         safe(err)
                     except Exception as err2:  # noqa: BLE001 - going safe must not hide the fault
                         print(f"[FATAL] {n.get_name()}: on_fatal: {err2}", file=sys.stderr, flush=True)
-            return 1
+            return EXIT_CALLBACK_RAISED
         if finished is not None:
             finished(nodes, loop.stats() if loop is not None else {})
         codes = [int(getattr(n, "exit_code", 0) or 0) for n in nodes]
@@ -121,6 +128,22 @@ def run_nodes(factories: Sequence[Callable[[], Node]], args: list[str] | None = 
         _close(nodes)
         rclpy.try_shutdown()
     return code
+
+
+#: exit status when an exception escaped a node's callback (the [FATAL] line names the node and the exception)
+EXIT_CALLBACK_RAISED = 1
+
+
+def _culprit(err: BaseException, nodes) -> Node | None:
+    """The node whose code raised: the innermost traceback frame whose ``self`` (or a closure's) is one of them."""
+    found = None
+    tb = err.__traceback__
+    while tb is not None:
+        me = tb.tb_frame.f_locals.get("self")
+        if any(me is n for n in nodes):
+            found = me
+        tb = tb.tb_next
+    return found
 
 
 def _close(nodes) -> None:
