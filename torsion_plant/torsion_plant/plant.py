@@ -38,6 +38,7 @@ from torsion_ros import (
     set_stamp,
     wait_acked,
 )
+from torsion_ros.foreign import Tally
 
 SCHEMA = ParamSchema({
     "params": ("lofaro2008", "parameter set: built-in name or YAML file (see `torsion model --help`)"),
@@ -57,6 +58,14 @@ SCHEMA = ParamSchema({
     "rt_priority": (0, "realtime: SCHED_FIFO priority of the loop thread (0 = normal scheduling); when refused "
                        "the plant says so and runs at normal priority"),
 })
+
+
+def _kind(reason: str) -> str:
+    """The gate's reason, by kind (what a Tally counts)."""
+    for k in ("stale", "future", "mode", "non-finite", "saturated"):
+        if k in reason.split(" (")[0]:
+            return k
+    return "refused"
 
 
 def ask_realtime(priority: int) -> tuple[bool, str]:
@@ -79,6 +88,7 @@ class PlantNode(Node):
         model = ChainModel(params_mod.load(p["params"]), p["input"])
         self.sim = PlantSim(model, p["control_period_s"], p["integration_step_s"] or None)
         self.gate = CommandGate(p["input"], p["command_limit"])
+        self.refused = Tally(self, COMMAND_TOPIC)
         self.p, self.done, self.exit_code = p, False, 0
         self.k_end = math.inf if p["duration_s"] <= 0 else int(round(p["duration_s"] / self.sim.T))
         self.names = joint_names(model.params.m)
@@ -174,11 +184,8 @@ class PlantNode(Node):
         if lock and not self.started:
             return
         v = self.gate.check(cmd.mode, cmd.value, cmd.state_index, self.sim.k if lock else None)
-        if v.reason and (not v.accepted or self.gate.counters.saturated < 10 or self.gate.counters.saturated % 1000 == 0):
-            if v.accepted:
-                self.get_logger().warning(v.reason)
-            else:
-                self.get_logger().error(v.reason)
+        if v.reason:    # counted; said once per kind with who publishes, then summarised (torsion_ros.foreign)
+            self.refused.note(_kind(v.reason), v.reason, level="warning" if v.accepted else "error")
         if not lock:
             if v.advance:
                 self.held = v.value
