@@ -22,11 +22,11 @@ TOPICS = ",".join(f"{t}:torsion_msgs/msg/{m}" for t, m in (("state", "State"), (
 W = [20.0, 30.0, 45.0, 70.0, 100.0, 150.0, 220.0, 330.0, 500.0, 700.0, 1000.0]
 
 
-def _container(spawn, tmp: Path):
+def _container(spawn, tmp: Path, freqs: list[float] = W, linger_s: float = 0.2):
     sec = {"recorder": {"bag": str(tmp / "bag"), "topics": TOPICS, "chunk_interval_s": 0.2},
            "analyzer": {"injection": "plant_input", "input": "torque", "control_period_s": 1e-3,
-                        "frequencies_rad_s": ",".join(repr(w) for w in W), "amplitude": 0.05, "settle_s": 0.3,
-                        "refine": False, "loop_w_rad_s": 20.0, "result_file": str(tmp / "analyzer.json"),
+                        "frequencies_rad_s": ",".join(repr(w) for w in freqs), "amplitude": 0.05,
+                        "settle_s": 0.3, "refine": False, "linger_s": linger_s, "loop_w_rad_s": 20.0, "result_file": str(tmp / "analyzer.json"),
                         "wait_subscribers": 1, "start_delay_s": 0.2},
            "plant": {"params": "lofaro2008", "mode": "lockstep", "control_period_s": 1e-3,
                      "wait_for_subscribers": 2, "joint_states_every": 0}}
@@ -87,3 +87,18 @@ def test_a_stop_mid_sweep_exits_0_with_the_bag_closed_and_the_points_kept(spawn,
     assert info(tmp_path / "bag")["message_count"] > 0          # closed: reads without repair
     res = _bode(tmp_path / "bag", tmp_path / "analyzer.json", tmp_path)
     assert res["online_comparison"]["points_compared"] >= len(pts)
+
+
+def test_a_stop_after_the_sweep_while_the_run_shuts_down_exits_0_and_keeps_the_result(spawn, tmp_path):
+    """SIGTERM once the sweep is complete, while the container lingers and closes its nodes."""
+    c = _container(spawn, tmp_path, W[:2], linger_s=5.0)
+    assert wait_for(lambda: _points(tmp_path)[0] == "complete" or c.poll() is not None, 240, interval=0.05), \
+        spawn.log(c)
+    os.killpg(c.pid, signal.SIGTERM)
+    assert c.wait(60) == 0, spawn.log(c)[-3000:]
+    log = spawn.log(c)
+    assert "Traceback" not in log and "[FATAL]" not in log, log[-3000:]
+    status, pts = _points(tmp_path)
+    assert status == "complete" and len(pts) == 2                 # not overwritten as interrupted
+    from torsion.bag import info
+    assert info(tmp_path / "bag")["message_count"] > 0
