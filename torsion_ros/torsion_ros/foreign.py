@@ -38,10 +38,17 @@ class Tally:
         self._since: dict[str, int] = {}
         self._last_s = 0.0
 
+    # one call site per severity: rclpy refuses a call site whose severity changes between calls
+    def _error(self, msg: str) -> None:
+        self.node.get_logger().error(msg)
+
+    def _warning(self, msg: str) -> None:
+        self.node.get_logger().warning(msg)
+
     def note(self, kind: str, text: str, *, level: str = "error") -> None:
         n = self.counts.get(kind, 0) + 1
         self.counts[kind] = n
-        log = getattr(self.node.get_logger(), level)
+        log = self._error if level == "error" else self._warning
         if n == 1:
             log(f"{text}; publishers of {self.topic}: {publishers_text(self.node, self.topic)} "
                 f"(further '{kind}' messages are counted, summarised every {self.every_s:g} s)")
