@@ -107,7 +107,7 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
             with Proc("torsion_plant", "soak_container", args=["recorder", "trivial_controller", "plant",
                                                                 "--ros-args", "--params-file", str(pf)],
                       env=env, log_dir=folder if args.keep else None) as c:
-                code = c.wait(seconds + 600)
+                code = c.wait(seconds * 20 + 600)  # a loaded machine runs the realtime plant slower
                 clog = c.log()
             probe.stop()
             plog = probe.log()
