@@ -45,6 +45,7 @@ from torsion_ros import (
     state_source_clash,
     wait_acked,
 )
+from torsion_ros.foreign import Tally
 from torsion_ros.params import ParamError, explain
 
 
@@ -91,6 +92,14 @@ SCHEMA = ParamSchema({
 }, check=check)
 
 
+def _kind(reason: str) -> str:
+    """The gate's reason, by kind (what a Tally counts)."""
+    for k in ("stale", "future", "mode", "non-finite", "saturated"):
+        if k in reason.split(" (")[0]:
+            return k
+    return "refused"
+
+
 def ask_realtime(priority: int) -> tuple[bool, str]:
     """SCHED_FIFO for the calling thread (the one hot loop of the process), as the rig emulator does."""
     if priority <= 0:
@@ -112,6 +121,7 @@ class PlantNode(Node):
             self.gate = CommandGate(p["input"], p["command_limit"])
         except ValueError as err:
             raise ValueError(explain(self, err, SCHEMA.entries)) from err
+        self.refused = Tally(self, COMMAND_TOPIC)
         self.p, self.done, self.exit_code = p, False, 0
         self.k_end = self.end_sample()
         self.names = joint_names(model.params.m)
@@ -262,11 +272,8 @@ class PlantNode(Node):
         if lock and not self.started:
             return
         v = self.gate.check(cmd.mode, cmd.value, cmd.state_index, self.sim.k if lock else None)
-        if v.reason and (not v.accepted or self.gate.counters.saturated < 10 or self.gate.counters.saturated % 1000 == 0):
-            if v.accepted:
-                self.get_logger().warning(v.reason)
-            else:
-                self.get_logger().error(v.reason)
+        if v.reason:    # counted; said once per kind with who publishes, then summarised (torsion_ros.foreign)
+            self.refused.note(_kind(v.reason), v.reason, level="warning" if v.accepted else "error")
         if not lock:
             if v.advance:
                 self.held = v.value
@@ -281,6 +288,11 @@ class PlantNode(Node):
         self.sim.step(v.value)
         if not self.finish_if_done():
             self.publish_state()
+
+    def on_fatal(self, err: Exception) -> None:
+        """An escaped exception (this node's or another's in the same process): hold zero (the safe state)."""
+        self.held = 0.0
+        self.done = True
 
     # --- timers ------------------------------------------------------------
     def look_for_readers(self) -> None:

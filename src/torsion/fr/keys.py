@@ -42,7 +42,8 @@ ANALYZER_KEYS: dict[str, tuple[Any, str]] = {
     "loop_zeta": (1.0, "plant_input: weak PD loop damping ratio"),
     "loop_kp": (0.0, "plant_input: weak loop position gain, command units per rad (when loop_w_rad_s = 0)"),
     "loop_kd": (0.0, "plant_input: weak loop velocity gain, command units per rad/s (when loop_w_rad_s = 0)"),
-    "result_file": ("", "also write the final result as JSON here ('' = no)"),
+    "result_file": ("", "also write the result as JSON here ('' = no): after every point (status running; "
+                        "atomically replaced) and at the end"),
     "wait_subscribers": (0, "before starting, wait (up to 20 s) until excitation, and command or reference when "
                             "this node publishes them, have this many subscribers (1 = a recorder is listening)"),
     "start_delay_s": (0.0, "hold the answer to the first State this long (wall s) and until `state` has "
