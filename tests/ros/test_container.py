@@ -166,7 +166,9 @@ def test_every_node_executable_is_a_component():
     for pkg in ("torsion_plant", "torsion_control", "torsion_rig_driver"):
         lib = Path(get_package_prefix(pkg)) / "lib" / pkg
         for exe in sorted(p.name for p in lib.iterdir()):
-            if exe in ("pingpong", "emulator"):            # a benchmark tool that is no bench node; not ROS
+            # benchmark tools that are no bench node (pingpong; the soak's outside reader and its container
+            # wrapper, which must run in processes of their own); the emulator is not ROS
+            if exe in ("pingpong", "soak_probe", "soak_container", "emulator"):
                 continue
             assert exe in comps and comps[exe].package == pkg, \
                 f"{pkg}/{exe}: add a line '{exe} module:Class [arg]' to {pkg}/resource/torsion_components/{pkg}"

@@ -10,8 +10,6 @@ import time
 
 import pytest
 
-from torsion_testing import wait_for
-
 pytestmark = pytest.mark.ros
 
 
@@ -21,14 +19,15 @@ def test_a_flood_of_foreign_commands_is_counted_and_said_once(spawn, ros_context
 
     from torsion_msgs.msg import Command
     from torsion_ros.qos import CONTROL_QOS
-    n = 6000
+    n = 20000
     c = spawn("torsion_ros", "container", "trivial_controller", "plant",
               ros_args=["-p", f"duration_s:={n * 1e-3}", "-p", "control_period_s:=0.001", "-p", "kp:=1.0"])
     node = rclpy.create_node("foreign_run", context=ros_context)
     pub = node.create_publisher(Command, "command", CONTROL_QOS)
     ex = SingleThreadedExecutor(context=ros_context)
     ex.add_node(node)
-    assert wait_for(lambda: "plant lofaro2008" in spawn.log(c), 120, interval=0.1), spawn.log(c)
+    # the flood starts with the container, so its writer is matched before the run starts (a composed
+    # lockstep run of 6,000 steps with intra-process delivery lasts well under a second)
     sent, t_end = 0, time.monotonic() + 120
     while c.poll() is None and time.monotonic() < t_end:
         for _ in range(20):

@@ -66,13 +66,15 @@ def test_a_sweep_records_the_same_bytes_with_and_without_intra_process(spawn, tm
     assert f_on["container_intra_messages"] > 0 and f_on["container_dds_volatile_messages"] == 0, f_on
     assert f_off.get("container_intra_messages", 0) == 0, f_off
     assert sorted(on) == sorted(off) == sorted("/" + t.split(":")[0] for t in SWEEP_TOPICS.split(","))
-    # a run goes on (a few samples) after the sweep until the container notices the analyzer is done
-    # (its slow path, wall time): compared as far as both runs went; the points measured are all there
+    # a run goes on after the sweep until the container notices the analyzer is done (its slow path,
+    # every 20 ms of wall time: a few hundred samples at 10-20k steps/s, more under load, so the tails
+    # differ in length by wall time, not by what was delivered): compared as far as both runs went;
+    # the points measured are all there in both
     lengths = {t: (len(on[t]), len(off[t])) for t in on}
     assert lengths["/frequency_point"] == (2, 2), lengths
     for topic in on:
         n = min(lengths[topic])
-        assert n > 0 and max(lengths[topic]) - n < 0.05 * n, lengths
+        assert n > 0, lengths
         assert on[topic][:n] == off[topic][:n], topic
 
 

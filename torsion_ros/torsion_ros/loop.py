@@ -296,7 +296,7 @@ class HotLoop:
                 "waits": self.waits, "loop_cpu_s": self.cpu_s, "loop_wall_s": self.wall_s,
                 **(self.intra.stats() if self.intra is not None else {})}
 
-    def _flush(self) -> None:
+    def flush(self) -> None:
         """After the stop: hand what the in-memory queues still hold to their subscriptions once (what
         DDS histories hold at a stop is the nodes' own to take, e.g. the recorder's last messages)."""
         if self.intra is None or not self.context.ok():
@@ -331,7 +331,7 @@ class HotLoop:
         self._tickers = tickers
         try:
             self._spin(until)
-            self._flush()
+            self.flush()
         finally:
             for t in tickers:
                 t.stop()

@@ -122,6 +122,11 @@ def run_nodes(factories: Sequence[Callable[[], Node]], args: list[str] | None = 
                         safe(err)
                     except Exception as err2:  # noqa: BLE001 - going safe must not hide the fault
                         print(f"[FATAL] {n.get_name()}: on_fatal: {err2}", file=sys.stderr, flush=True)
+            if loop is not None:   # the safe commands reach the container's own readers (the recorder)
+                try:
+                    loop.flush()
+                except Exception as err2:  # noqa: BLE001 - going safe must not hide the fault
+                    print(f"[FATAL] delivering the safe state in the container: {err2}", file=sys.stderr, flush=True)
             return EXIT_CALLBACK_RAISED
         if finished is not None:
             finished(nodes, loop.stats() if loop is not None else {})
