@@ -17,17 +17,20 @@ def test_a_flood_of_foreign_commands_is_counted_and_said_once(spawn, ros_context
     import rclpy
     from rclpy.executors import SingleThreadedExecutor
 
-    from torsion_msgs.msg import Command
+    from torsion_msgs.msg import Command, State
     from torsion_ros.qos import CONTROL_QOS
     n = 20000
-    c = spawn("torsion_ros", "container", "trivial_controller", "plant",
-              ros_args=["-p", f"duration_s:={n * 1e-3}", "-p", "control_period_s:=0.001", "-p", "kp:=1.0"])
+    # the foreign run also reads State, and the plant waits for 2 State readers (its controller and
+    # this one): it starts once this participant is discovered, so the foreign writer is matched
+    # before the run ends (a composed lockstep run with intra-process delivery is over in a second)
     node = rclpy.create_node("foreign_run", context=ros_context)
     pub = node.create_publisher(Command, "command", CONTROL_QOS)
+    node.create_subscription(State, "state", lambda _m: None, CONTROL_QOS)
     ex = SingleThreadedExecutor(context=ros_context)
     ex.add_node(node)
-    # the flood starts with the container, so its writer is matched before the run starts (a composed
-    # lockstep run of 6,000 steps with intra-process delivery lasts well under a second)
+    c = spawn("torsion_ros", "container", "trivial_controller", "plant",
+              ros_args=["-p", f"duration_s:={n * 1e-3}", "-p", "control_period_s:=0.001", "-p", "kp:=1.0",
+                        "-p", "wait_for_subscribers:=2"])
     sent, t_end = 0, time.monotonic() + 120
     while c.poll() is None and time.monotonic() < t_end:
         for _ in range(20):

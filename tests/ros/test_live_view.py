@@ -42,19 +42,24 @@ def sweep(tmp_path_factory):
     spawn = Spawner(tmp)
     client = None
     try:
-        fox = spawn("torsion_control", "foxglove", ros_args=_ros(port=0, control_period_s=0.001))
+        # the live view also serves /excitation here, so the analyzer can wait for its readers
+        # (wait_subscribers: its excitation and command writers matched before it answers State 0):
+        # what the view gets does not then depend on how fast DDS discovery is on a loaded machine
+        from torsion_control.foxglove import TOPICS
+        fox = spawn("torsion_control", "foxglove", ros_args=_ros(
+            port=0, control_period_s=0.001, topics=TOPICS + ",excitation:torsion_msgs/msg/Excitation"))
         assert wait_for(lambda: _port(spawn.log(fox)) or fox.poll() is not None, 60), spawn.log(fox)
         port = _port(spawn.log(fox))
         assert port, spawn.log(fox)
         client = FoxgloveClient(port)
-        topics = ["/state", "/command", "/frequency_point", "/sweep_progress", "/bode", "/clock"]
+        topics = ["/state", "/command", "/frequency_point", "/sweep_progress", "/bode", "/clock", "/excitation"]
         client.read_advertise(set(topics))
         client.subscribe(topics)
         res_file = tmp / "analyzer.json"
         an = spawn("torsion_control", "analyzer", ros_args=_ros(
             injection="plant_input", input="torque", control_period_s=0.001, loop_w_rad_s=20.0,
             frequencies_rad_s="60.0,150.0,400.0", amplitude=0.05, settle_s=0.4, refine="false",
-            result_file=str(res_file)))
+            result_file=str(res_file), wait_subscribers=1))
         plant = spawn("torsion_plant", "plant", ros_args=_ros(params="lofaro2008", input="torque",
                                                               control_period_s=0.001, joint_states_every=0,
                                                               wait_for_subscribers=2))
@@ -99,7 +104,9 @@ def test_state_over_websocket_is_every_sample_of_the_sweep(sweep):
     # matched the live view's reader (the plant waits for its State readers, not the command's)
     cmds = [ts.deserialize_cdr(p, "torsion_msgs/msg/Command") for _, p in c.messages["/command"]]
     ci = np.unique([m.state_index for m in cmds])
-    assert ci.size > 0.9 * k.size and np.array_equal(ci, np.arange(ci[0], ci[-1] + 1)), ci[:5]
+    # (how many the analyzer sent before its writer matched is DDS discovery's, load-dependent: 78-437
+    # here); from then on every one, to the end of the run
+    assert ci.size >= 1000 and ci[-1] >= k[-1] - 1 and np.array_equal(ci, np.arange(ci[0], ci[-1] + 1)), ci[:5]
 
 
 def test_frequency_points_over_websocket_equal_the_analyzers_result(sweep):
