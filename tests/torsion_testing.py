@@ -58,3 +58,19 @@ def wait_for(pred, timeout: float, interval: float = 0.01, spin=None):
         if spin is None:
             time.sleep(interval)
     return pred()
+
+
+def params_file(path: Path, sections: dict) -> Path:
+    """A ROS 2 params file keyed by node name (``node: {ros__parameters: {...}}``) at ``path``."""
+    import yaml
+    path.write_text(yaml.safe_dump({k: {"ros__parameters": v} for k, v in sections.items()}))
+    return path
+
+
+def cdr_by_topic(bag: Path) -> dict[str, list[bytes]]:
+    """A bag's serialized messages, topic -> CDR bytes in log-time order."""
+    from torsion.bag import read_messages
+    out: dict[str, list[bytes]] = {}
+    for m in read_messages(bag):
+        out.setdefault(m.topic, []).append(bytes(m.cdr))
+    return out

@@ -6,26 +6,12 @@ from __future__ import annotations
 from pathlib import Path
 
 import pytest
-import yaml
 
-from torsion_testing import wait_for
+from torsion_testing import cdr_by_topic, params_file, wait_for
 
 pytestmark = pytest.mark.ros
 
 TOPICS = "state:torsion_msgs/msg/State,command:torsion_msgs/msg/Command"
-
-
-def _params(path: Path, sections: dict) -> Path:
-    path.write_text(yaml.safe_dump({k: {"ros__parameters": v} for k, v in sections.items()}))
-    return path
-
-
-def _by_topic(bag: Path) -> dict[str, list[bytes]]:
-    from torsion.bag import read_messages
-    out: dict[str, list[bytes]] = {}
-    for m in read_messages(bag):
-        out.setdefault(m.topic, []).append(bytes(m.cdr))
-    return out
 
 
 def test_recorder_in_the_container_is_lossless_and_records_what_two_processes_record(spawn, tmp_path):
@@ -43,14 +29,14 @@ def test_recorder_in_the_container_is_lossless_and_records_what_two_processes_re
     spawn.stop(c2)
     assert spawn.stop(rec2) == 0, spawn.log(rec2)
     # composed: the same nodes, one process, one params file keyed by node name
-    pf = _params(tmp_path / "run.yaml", {"plant": plant, "trivial_controller": ctl,
+    pf = params_file(tmp_path / "run.yaml", {"plant": plant, "trivial_controller": ctl,
                                          "recorder": {"bag": str(tmp_path / "one"), "topics": TOPICS}})
     c = spawn("torsion_ros", "container", "recorder", "trivial_controller", "plant", "--stats",
               ros_args=["--params-file", str(pf)])
     assert c.wait(300) == 0, spawn.log(c)
     log = spawn.log(c)
     assert "Traceback" not in log and "[ERROR]" not in log, log
-    one, two = _by_topic(tmp_path / "one"), _by_topic(tmp_path / "two")
+    one, two = cdr_by_topic(tmp_path / "one"), cdr_by_topic(tmp_path / "two")
     assert sorted(one) == sorted(two) == ["/command", "/state"]
     from torsion.bag import field_arrays
     k = field_arrays(tmp_path / "one", "/state", ["sample_index"])["sample_index"]
@@ -76,7 +62,7 @@ def test_a_long_composed_run_does_not_leak(spawn, tmp_path):
     import re
 
     def run(n: int) -> dict[str, float]:
-        pf = _params(tmp_path / f"run{n}.yaml", {
+        pf = params_file(tmp_path / f"run{n}.yaml", {
             "plant": {"duration_s": n * 1e-3, "control_period_s": 1e-3, "wait_for_subscribers": 2},
             "trivial_controller": {"kp": 1.0, "kd": 0.01},
             "recorder": {"bag": str(tmp_path / f"bag{n}"), "topics": TOPICS}})
@@ -107,7 +93,7 @@ def test_each_node_keeps_name_section_remaps_and_topics(spawn, ros_context, tmp_
 
     from torsion_msgs.msg import State
     from torsion_ros import CONTROL_QOS
-    pf = _params(tmp_path / "run.yaml", {
+    pf = params_file(tmp_path / "run.yaml", {
         "/**": {"control_period_s": 0.002, "use_sim_time": False},   # plant knows it, the controller does not
         "plant": {"duration_s": 0.0, "joint_states_every": 0},
         "trivial_controller": {"kp": 2.0, "offset": 0.5}})
@@ -149,7 +135,7 @@ def test_each_node_keeps_name_section_remaps_and_topics(spawn, ros_context, tmp_
     ({"trivial_controller": {"control_period_s": 0.001}}, "trivial_controller"),  # known to another node only
 ])
 def test_strict_parameters_per_node(spawn, tmp_path, sections, who):
-    pf = _params(tmp_path / "bad.yaml", sections)
+    pf = params_file(tmp_path / "bad.yaml", sections)
     c = spawn("torsion_ros", "container", "trivial_controller", "plant", ros_args=["--params-file", str(pf)])
     assert c.wait(60) == 2, spawn.log(c)
     fatal = [ln for ln in spawn.log(c).splitlines() if "[FATAL]" in ln]
@@ -194,7 +180,7 @@ def test_a_ros2_component_container_lists_loads_and_unloads(spawn, ros_context, 
     from composition_interfaces.srv import ListNodes, LoadNode, UnloadNode
     from torsion_msgs.msg import Command
     from torsion_ros import CONTROL_QOS
-    pf = _params(tmp_path / "run.yaml", {"plant": {"mode": "realtime", "wait_for_subscribers": 0,
+    pf = params_file(tmp_path / "run.yaml", {"plant": {"mode": "realtime", "wait_for_subscribers": 0,
                                                    "command_timeout_s": 60.0}})
     c = spawn("torsion_ros", "container", "trivial_controller", "plant", ros_args=["--params-file", str(pf)])
     node = rclpy.create_node("probe", context=ros_context)

@@ -3,12 +3,9 @@ memory is what DDS would have carried, byte for byte; readers outside the proces
 message over DDS; the copies handed over are the publisher's message as it was when published."""
 from __future__ import annotations
 
-from pathlib import Path
-
 import pytest
-import yaml
 
-from torsion_testing import wait_for
+from torsion_testing import cdr_by_topic, params_file, wait_for
 
 pytestmark = pytest.mark.ros
 
@@ -17,19 +14,6 @@ SWEEP_TOPICS = ("state:torsion_msgs/msg/State,command:torsion_msgs/msg/Command,"
                 "reference:torsion_msgs/msg/Reference,excitation:torsion_msgs/msg/Excitation,"
                 "controller_status:torsion_msgs/msg/ControllerStatus,"
                 "frequency_point:torsion_msgs/msg/FrequencyPoint")
-
-
-def _params(path: Path, sections: dict) -> Path:
-    path.write_text(yaml.safe_dump({k: {"ros__parameters": v} for k, v in sections.items()}))
-    return path
-
-
-def _by_topic(bag: Path) -> dict[str, list[bytes]]:
-    from torsion.bag import read_messages
-    out: dict[str, list[bytes]] = {}
-    for m in read_messages(bag):
-        out.setdefault(m.topic, []).append(bytes(m.cdr))
-    return out
 
 
 def _figures(log: str) -> dict[str, float]:
@@ -44,7 +28,7 @@ def test_a_sweep_records_the_same_bytes_with_and_without_intra_process(spawn, tm
     DDS (no reader outside the process), without it none in memory."""
     def sweep(intra: bool) -> tuple[dict[str, list[bytes]], dict[str, float]]:
         bag = tmp_path / f"bag_{intra}"
-        pf = _params(tmp_path / f"run_{intra}.yaml", {
+        pf = params_file(tmp_path / f"run_{intra}.yaml", {
             "recorder": {"bag": str(bag), "topics": SWEEP_TOPICS},
             "analyzer": {"injection": "reference", "input": "torque", "control_period_s": 0.001,
                          "frequencies_rad_s": "20.0,60.0", "amplitude": 0.01, "settle_s": 0.2, "refine": False,
@@ -59,7 +43,7 @@ def test_a_sweep_records_the_same_bytes_with_and_without_intra_process(spawn, tm
         assert c.wait(300) == 0, spawn.log(c)[-3000:]
         log = spawn.log(c)
         assert "Traceback" not in log and "[ERROR]" not in log, log[-3000:]
-        return _by_topic(bag), _figures(log)
+        return cdr_by_topic(bag), _figures(log)
 
     (on, f_on), (off, f_off) = sweep(True), sweep(False)
     # (latched topics, transient local: the status, progress and result, keep going through DDS)
@@ -94,7 +78,7 @@ def test_a_reader_in_another_process_gets_every_message(spawn, ros_context, tmp_
                              QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=n, reliability=ReliabilityPolicy.RELIABLE))
     ex = SingleThreadedExecutor(context=ros_context)
     ex.add_node(node)
-    pf = _params(tmp_path / "run.yaml", {
+    pf = params_file(tmp_path / "run.yaml", {
         "plant": {"duration_s": n * 1e-3, "control_period_s": 1e-3, "wait_for_subscribers": 2, "joint_states_every": 0},
         "trivial_controller": {"kp": 1.0, "kd": 0.01}})
     c = spawn("torsion_ros", "container", "trivial_controller", "plant", "--stats", ros_args=["--params-file", str(pf)])
