@@ -45,10 +45,8 @@ def test_recorder_in_the_container_is_lossless_and_records_what_two_processes_re
     for topic in one:                                       # same messages, same order per topic
         assert len(one[topic]) == len(two[topic]), topic
         assert one[topic] == two[topic], topic
-    # the run's memory after a full collection: no growth beyond allocator noise over 3000 steps
-    import re
-    figs = dict(re.findall(r"(container_\w+)=([-0-9.]+)", log))
-    assert int(figs["container_objects_end"]) - int(figs["container_objects_start"]) < 2000, figs
+    # memory: test_a_long_composed_run_does_not_leak (the growth of a long run less a short one's;
+    # the start-to-end count of one run is rclpy/DDS/MCAP warm-up, 1,100-2,200 objects by load)
 
 
 def test_a_long_composed_run_does_not_leak(spawn, tmp_path):

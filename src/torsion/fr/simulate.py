@@ -155,7 +155,7 @@ def _sweep_compiled(sim: PlantSim, sweep: SweepMachine, inj: Any, iy: int, klaw:
         buf = np.empty((5, n))
         done = K.sweep_stretch(a["A"], a["B"], a["C"], a["D"], a["z"], a["held"], ip, a["fp"], a["par"],
                                a["state"], a["diag"], a["pick"], a["rows"], div, win._su, win._sy, win._test,
-                               k - sweep._k_start, n, buf)
+                               k - sweep._k_start, n, buf, a["work"])
         meas_flag, idx, w = sweep.measuring, p.index, p.w_rad_s
         if done:
             sweep.feed_run(k, buf[1, :done], buf[2, :done], div, (int(ip[11]), int(ip[13])) if searching else None)

@@ -52,9 +52,11 @@ def loop_arrays(sim: Any, law: Any, kind: int, injection_code: int = 0, output_i
     ip = np.array([a["nx"], a["e0"], int(a["enabled"]), int(a["delayed"]), int(a["has_current"]), a["m"], kind,
                    injection_code, output_index, 1, 0, 0, 0, 0], np.int64)
     fp = np.array([a["volts_per_unit"], 0.0, 0.0, sim.T, 0.0, 0.0, 0.0, 0.0])
+    # the loop's signal vector, plant outputs, law inputs and ZOH scratch (held here: the loop borrows them)
+    work = (np.zeros(ny + 4), np.zeros(ny), np.zeros(len(pick)), np.zeros(a["z"].size))
     return {"A": a["A"], "B": a["B"], "C": a["C"], "D": a["D"], "z": a["z"], "held": np.array([float(a["u"])]),
             "ip": ip, "fp": fp, "par": np.ascontiguousarray(par, float), "state": state, "diag": diag, "pick": pick,
-            "rows": rows}
+            "rows": rows, "work": work}
 
 
 def kernel_law(controller: Any, dt_s: float) -> Any:

@@ -81,4 +81,48 @@ def compiled(fn: F, *, inline: bool = False) -> F:
     return out
 
 
-__all__ = ["compiled", "enabled", "cache_dir", "source_hash", "SOURCES"]
+_borrow: Any = None
+
+
+def borrowed() -> Callable[[Any], Any]:
+    """``borrow(a)``: a view of the C-contiguous array ``a`` that carries no reference count (numba
+    ``carray`` over its data pointer), for a compiled loop to rebind its array arguments to before
+    the loop; the identity with compilation off.
+
+    Why: numba increments and decrements an array's reference count (an atomic add, ~10 ns) at
+    every use by an inlined per-sample function, and its pruning pass does not remove them across
+    the branches of a sample loop (numba issue #2350). Profiled (``perf``) on the SMC sweep point
+    of ``torsion bench kernel``, 78 % of the loop's time was ``NRT_incref``/``NRT_decref``:
+    285 ns/sample, 92 ns with borrowed views, the same numbers bit for bit. A view does not keep
+    its array alive: borrow only arrays the caller holds for the whole call (the loop's
+    arguments)."""
+    global _borrow
+    if not enabled():
+        return lambda a: a
+    if _borrow is None:
+        numba = _configure()
+        from numba.core import types
+        from numba.core.errors import TypingError
+        from numba.extending import intrinsic
+
+        pointer: Any = types.CPointer
+
+        @intrinsic
+        def _data(typingctx: Any, arr: Any) -> Any:
+            if not isinstance(arr, types.Array) or arr.layout != "C":
+                raise TypingError(f"borrow: a C-contiguous array, got {arr}")
+
+            def codegen(context: Any, builder: Any, signature: Any, args: Any) -> Any:
+                return context.make_array(signature.args[0])(context, builder, value=args[0]).data
+            return pointer(arr.dtype)(arr), codegen
+
+        data: Any = _data
+
+        def borrow(a: Any) -> Any:
+            return numba.carray(data(a), a.shape)
+        _borrow = numba.njit(nogil=True, inline="always")(borrow)   # inlined: its callers are cached
+    out: Callable[[Any], Any] = _borrow
+    return out
+
+
+__all__ = ["compiled", "borrowed", "enabled", "cache_dir", "source_hash", "SOURCES"]

@@ -26,7 +26,7 @@ import numpy as np
 
 from torsion.fr.loop import weak_command
 from torsion.fr.windows import ring_change as _ring_change_py
-from torsion.kernel.jit import compiled
+from torsion.kernel.jit import borrowed, compiled
 from torsion.laws.base import lti_update
 from torsion.laws.smc import smc_update
 from torsion.sim.plant import plant_outputs, zoh_step
@@ -44,6 +44,7 @@ _zoh = compiled(zoh_step, inline=True)
 _outputs = compiled(plant_outputs, inline=True)
 _weak = compiled(weak_command, inline=True)
 ring_change = compiled(_ring_change_py)
+_b = borrowed()
 
 
 def _measure(z: np.ndarray, C: np.ndarray, D: np.ndarray, ip: np.ndarray, fp: np.ndarray, held: np.ndarray,
@@ -91,7 +92,7 @@ _step_plant_c = compiled(_step_plant, inline=True)
 def _sweep_stretch(A: np.ndarray, B: np.ndarray, C: np.ndarray, D: np.ndarray, z: np.ndarray, held: np.ndarray,
                    ip: np.ndarray, fp: np.ndarray, par: np.ndarray, state: np.ndarray, diag: np.ndarray,
                    pick: np.ndarray, rows: np.ndarray, div: np.ndarray, su: np.ndarray, sy: np.ndarray,
-                   off: np.ndarray, j0: int, n: int, rec: np.ndarray) -> int:
+                   off: np.ndarray, j0: int, n: int, rec: np.ndarray, work: tuple[np.ndarray, ...]) -> int:
     """Samples j0 .. j0 + n - 1 of a point (module docstring). ``div`` = [y0, period peak, first
     period's peak (NaN: none yet)] of the divergence guard, updated; ``rec`` (5 x n) gets per sample
     the excitation, the pair's input and output, the command and the plant output.
@@ -103,12 +104,16 @@ def _sweep_stretch(A: np.ndarray, B: np.ndarray, C: np.ndarray, D: np.ndarray, z
     after that sample; else settling goes on one period ("settle", "extra_periods" updated).
 
     Returns the samples done: n, the samples up to the end of a settling search, or the index of
-    the first sample that trips a guard (recorded, the plant not stepped)."""
+    the first sample that trips a guard (recorded, the plant not stepped).
+
+    ``work``: the loop's own signal vectors (:func:`torsion.kernel.loop_arrays`). Every array is
+    rebound to a borrowed view first (:func:`torsion.kernel.jit.borrowed`: no reference counting
+    per sample)."""
+    A, B, C, D, z, held, ip, fp = _b(A), _b(B), _b(C), _b(D), _b(z), _b(held), _b(ip), _b(fp)
+    par, state, diag, pick, rows, div = _b(par), _b(state), _b(diag), _b(pick), _b(rows), _b(div)
+    su, sy, off, rec = _b(su), _b(sy), _b(off), _b(rec)
+    sig, y, v, scratch = _b(work[0]), _b(work[1]), _b(work[2]), _b(work[3])
     ny = len(D)
-    sig = np.zeros(ny + 4)
-    y = np.zeros(ny)
-    v = np.zeros(len(pick))
-    scratch = np.zeros(len(z))
     kind, inj, iy, period, m = ip[6], ip[7], ip[8], ip[9], ip[5]
     amp, w, dt, out_lim, cmd_lim, growth, tol = fp[1], fp[2], fp[3], fp[4], fp[5], fp[6], fp[7]
     size = len(su)
@@ -178,15 +183,15 @@ def _sweep_stretch(A: np.ndarray, B: np.ndarray, C: np.ndarray, D: np.ndarray, z
 def _series(A: np.ndarray, B: np.ndarray, C: np.ndarray, D: np.ndarray, z: np.ndarray, held: np.ndarray,
             ip: np.ndarray, fp: np.ndarray, par: np.ndarray, state: np.ndarray, diag: np.ndarray,
             pick: np.ndarray, rows: np.ndarray, ref: np.ndarray, pos: np.ndarray, vel: np.ndarray,
-            cmd: np.ndarray) -> int:
+            cmd: np.ndarray, work: tuple[np.ndarray, ...]) -> int:
     """The lockstep loop over ref's rows (position, velocity, acceleration): the positions and
     velocities measured and the command of each sample; returns the samples done (the last one
-    the first non-finite command, if any)."""
+    the first non-finite command, if any). ``work`` and the borrowed views: :func:`_sweep_stretch`."""
+    A, B, C, D, z, held, ip, fp = _b(A), _b(B), _b(C), _b(D), _b(z), _b(held), _b(ip), _b(fp)
+    par, state, diag, pick, rows = _b(par), _b(state), _b(diag), _b(pick), _b(rows)
+    ref, pos, vel, cmd = _b(ref), _b(pos), _b(vel), _b(cmd)
+    sig, y, v, scratch = _b(work[0]), _b(work[1]), _b(work[2]), _b(work[3])
     ny = len(D)
-    sig = np.zeros(ny + 4)
-    y = np.zeros(ny)
-    v = np.zeros(len(pick))
-    scratch = np.zeros(len(z))
     kind, m = ip[6], ip[5]
     for k in range(ref.shape[0]):
         _measure_c(z, C, D, ip, fp, held, rows, sig, y)

@@ -39,7 +39,7 @@ def simulate(model: ChainModel, law: Law, dt_s: float, steps: int,
         a = loop_arrays(sim, klaw, klaw.kind)
         n = compiled_loop().series(a["A"], a["B"], a["C"], a["D"], a["z"], a["held"], a["ip"], a["fp"], a["par"],
                                    a["state"], a["diag"], a["pick"], a["rows"], ref, out["position"], out["velocity"],
-                                   out["command"])
+                                   out["command"], a["work"])
         sim.load_kernel_state(a["z"], float(a["held"][0]), n)
         return out if n == steps else {kk: v[:n] for kk, v in out.items()}
     for k in range(steps):
