@@ -16,13 +16,13 @@ from __future__ import annotations
 import dataclasses
 import functools
 import math
+from typing import TYPE_CHECKING
 
-import control
 import numpy as np
-import scipy.linalg
-import scipy.optimize
 from numpy.typing import ArrayLike
 
+if TYPE_CHECKING:
+    import control  # imported where used: python-control's import is ~2 s of CPU, the nodes' start-up
 from torsion.errors import ModelError
 from torsion.params import DriveParams
 
@@ -153,6 +153,7 @@ class ChainModel:
 
     def ss(self, output: str | int | None = None) -> control.StateSpace:
         """Continuous state space; all outputs, or the one named."""
+        import control
         if output is None:
             return control.ss(self.A, self.B, self.C, self.D)
         i = self.output_index(output)
@@ -165,6 +166,7 @@ class ChainModel:
         largest term are rounding noise (e.g. of the double integrator) and are
         set to exactly zero.
         """
+        import control
         i = self.output_index(output)
         num, den = _ss2tf(self.A, self.B[:, 0], self.C[i], float(self.D[i, 0]))
         return control.tf(num, den)
@@ -183,6 +185,7 @@ class ChainModel:
     @functools.lru_cache(maxsize=32)  # noqa: B019 - models are few and long-lived; the cache is the point
     def discretize(self, dt_s: float) -> Discrete:
         """Exact ZOH discretization at period dt_s (matrix exponential)."""
+        import scipy.linalg
         if not (dt_s > 0 and np.isfinite(dt_s)):
             raise ModelError(f"dt_s must be > 0 and finite, got {dt_s!r}")
         n = self.n_states
@@ -270,6 +273,7 @@ class ChainModel:
 
     def peak_dip(self, output: str | int = 0) -> dict[str, float]:
         """Actuator-response peak near w_r and dip near w_ar (local extrema, dB)."""
+        import scipy.optimize
         wr, war = self.w_r_rad_s, self.w_ar_rad_s
         def g(w: float) -> float:
             return float(self.gain_db(w, output)[0])

@@ -18,7 +18,6 @@ import math
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
-import scipy.signal
 
 from torsion.fr.errors import EstimateError, PlanError
 
@@ -74,6 +73,7 @@ def multisine(dt_s: float, period_samples: int, w_min_rad_s: float, w_max_rad_s:
 
 def h1_estimate(u: np.ndarray, y: np.ndarray, ms: Multisine) -> dict[str, np.ndarray]:
     """H1 and coherence at the excited bins from whole-period segments of u and y."""
+    import scipy.signal
     u, y = np.asarray(u, float), np.asarray(y, float)
     N = ms.period_samples
     if u.shape != y.shape or u.size < 2 * N or u.size % N:

@@ -12,12 +12,13 @@ import math
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, cast
+from typing import TYPE_CHECKING, Any, cast
 
-import control
 import numpy as np
 from numpy.typing import ArrayLike
 
+if TYPE_CHECKING:
+    pass  # imported where used: python-control's import is ~2 s of CPU, the nodes' start-up
 from torsion.fr.lockin import wrap_deg
 from torsion.model import ChainModel
 
@@ -36,6 +37,7 @@ def predicted_response(loop: Any, injection: str = "reference", output: str = "p
 def model_response(model: ChainModel, w_rad_s: ArrayLike, *, output: str = "position[0]", dt_s: float | None = None,
                    delay_samples: int = 0) -> np.ndarray:
     """Complex response of input -> output at w (rad/s); ZOH-discrete when dt_s is given."""
+    import control
     w = np.atleast_1d(np.asarray(w_rad_s, float))
     sys = model.ss(output)
     if dt_s is None:

@@ -6,7 +6,6 @@ from __future__ import annotations
 import math
 
 import numpy as np
-import scipy.signal
 
 from torsion.errors import LawError
 
@@ -35,6 +34,7 @@ def notch(w0_rad_s: float, width: float, depth: float, dt_s: float) -> Filter:
     the centre is exact at any period; the band edges are those of the
     continuous prototype while w0 dt is small and narrow towards Nyquist.
     """
+    import scipy.signal
     _check_below_nyquist(w0_rad_s, dt_s, "notch frequency")
     if not (0 < width < 1):
         raise LawError(f"notch width must be in (0, 1) (pole damping ratio), got {width!r}")
@@ -55,6 +55,7 @@ def butterworth_lowpass(wc_rad_s: float, order: int, dt_s: float) -> Filter:
     as the polynomial's roots, which cluster at z = 1 when wc dt is small (at wc dt = 1.2e-3 the
     4th-order filter's computed poles moved by ~10 rad/s and a stable loop read as unstable).
     """
+    import scipy.signal
     _check_below_nyquist(wc_rad_s, dt_s, "low-pass corner")
     if int(order) != order or order < 1:
         raise LawError(f"low-pass order must be a positive integer, got {order!r}")

@@ -29,11 +29,13 @@ from __future__ import annotations
 import dataclasses
 import math
 from collections.abc import Callable
+from typing import TYPE_CHECKING
 
-import control
 import numpy as np
 from numpy.typing import ArrayLike
 
+if TYPE_CHECKING:
+    import control  # imported where used: python-control's import is ~2 s of CPU, the nodes' start-up
 from torsion.errors import LawError
 from torsion.laws.base import LinearLaw
 from torsion.model import ChainModel
@@ -192,6 +194,7 @@ def sampled_loop(model: ChainModel, law: LinearLaw, dt_s: float,
     """The lockstep closed loop of ``model`` and ``law`` at period dt_s, excited at ``injection``.
     The plant is ``model.sampled(dt_s)``: the exact ZOH, and the parameter set's input delay
     (``delay_s``) with the delayed commands as states (without a delay, x alone)."""
+    import control
     inj = injection_point(injection)
     d = model.sampled(dt_s)
     k = law.lti(dt_s)

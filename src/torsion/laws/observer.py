@@ -26,10 +26,12 @@ from __future__ import annotations
 import dataclasses
 import math
 from collections.abc import Sequence
+from typing import TYPE_CHECKING
 
-import control
 import numpy as np
 
+if TYPE_CHECKING:
+    pass  # imported where used: python-control's import is ~2 s of CPU, the nodes' start-up
 from torsion.errors import LawError
 from torsion.model import ChainModel
 
@@ -63,6 +65,7 @@ def kalman_estimator(model: ChainModel, dt_s: float, *, measured: Sequence[int] 
                      resolution_rad: Sequence[float] = (2.27e-4, 6.28e-4), input_noise: float = 0.01,
                      torque_noise: float = 0.01) -> CurrentEstimator:
     """Stationary Kalman current estimator for ``model`` at period dt_s (python-control ``dlqe``)."""
+    import control
     if len(resolution_rad) != len(measured):
         raise LawError(f"observer: {len(measured)} encoders but {len(resolution_rad)} resolutions")
     for name, v in (("input_noise", input_noise), ("torque_noise", torque_noise)):

@@ -47,12 +47,13 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from typing import Any, cast
+from typing import TYPE_CHECKING, Any, cast
 
-import control
 import numpy as np
 from numpy.typing import ArrayLike
 
+if TYPE_CHECKING:
+    pass  # imported where used: python-control's import is ~2 s of CPU, the nodes' start-up
 from torsion import params as params_mod
 from torsion.errors import LawError
 from torsion.laws.base import LawLTI, LinearLaw, check_dt, check_gain, check_mode
@@ -164,6 +165,7 @@ def design(params: DriveParams, dt_s: float, *, input: str = "voltage", velocity
     set's ``delay_s`` (the command acting that long after its sample) is designed for.
     ``min_damping`` > 0 raises the damping ratio of the matched poles to at least that (a robust
     variant for slow, jittery loops; 0 = the continuous RE's own poles)."""
+    import control
     dt = check_dt(dt_s)
     if params.motor is None:
         raise LawError("digital RE needs a parameter set with motor electrics ('motor' key)")

@@ -39,7 +39,6 @@ import math
 from typing import NamedTuple
 
 import numpy as np
-import scipy.linalg
 
 from torsion.errors import LawError
 from torsion.kernel.jit import compiled
@@ -116,6 +115,7 @@ def _functionals(model: ChainModel, L: SMCLaw, w: float, a: float) -> dict[str, 
 
 def tables(model: ChainModel, L: SMCLaw, w: float, a: float, dt: float, substeps: int) -> Tables:
     """Every mode's matrices at the sweep point (w, a) (expm and its powers, in Python)."""
+    import scipy.linalg
     f = _functionals(model, L, w, a)
     nz = model.n_states + 3
     h = dt / substeps
