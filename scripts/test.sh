@@ -4,6 +4,8 @@
 #   ./scripts/test.sh --long     also the long runs (marked `long`)
 #   ./scripts/test.sh -k smc     extra arguments go to pytest
 #   ./scripts/test.sh --no-lint  skip ruff + mypy (quick local runs; the default and CI run them)
+#   ./scripts/test.sh --serial   one pytest process (default: TORSION_TEST_WORKERS=3 workers, pytest-xdist;
+#                                every worker claims a ROS_DOMAIN_ID of its own, tests/conftest.py)
 # Before pytest: ruff (lint + import order, ruff.toml) over the repository and mypy (strict,
 # mypy.ini) on the core; a lint or type error fails the run.
 set -euo pipefail
@@ -15,10 +17,12 @@ cd "$ROOT"
 args=()
 long=0
 lint=1
+workers="${TORSION_TEST_WORKERS:-3}"
 for a in "$@"; do
   case "$a" in
     --long) long=1 ;;
     --no-lint) lint=0 ;;
+    --serial) workers=0 ;;
     *) args+=("$a") ;;
   esac
 done
@@ -35,6 +39,8 @@ if [ $lint = 1 ]; then
   fi
 fi
 [ $long = 1 ] || args=(-m "not long" "${args[@]}")
+# workers: most of a ROS test is one core's work in its node processes; 3 workers keep both cores busy
+[ "$workers" = 0 ] || args=(-n "$workers" --dist worksteal "${args[@]}")
 [ $long = 0 ] || export TORSION_FUZZ="${TORSION_FUZZ:-long}"  # the fuzz tests: random seeds, 50x the examples
 set +e
 python -m pytest "${args[@]}"

@@ -3,7 +3,6 @@ without a log folder) logs to a temp file that is gone once the process is stopp
 readable from the Proc; with a log folder the log is kept there."""
 from __future__ import annotations
 
-import glob
 import time
 
 import pytest
@@ -15,14 +14,13 @@ pytestmark = pytest.mark.ros
 
 
 def test_a_benchmark_node_leaves_no_tmp_log(tmp_path):
-    before = set(glob.glob("/tmp/torsion-plant-*.log"))
     p = Proc("torsion_plant", "plant")
     assert p.log_path.exists() and str(p.log_path).startswith("/tmp/torsion-plant-")
     assert wait_for(lambda: "plant lofaro2008" in p.log(), 60.0), p.log()
     p.stop()
     assert not p.log_path.exists(), p.log_path
     assert "plant lofaro2008" in p.log()
-    assert set(glob.glob("/tmp/torsion-plant-*.log")) - before == set()
+    # (no glob of /tmp here: other pytest workers' benchmark nodes log there while this runs)
     # kept with the run when the benchmark is given a log folder
     with Proc("torsion_plant", "plant", log_dir=tmp_path) as q:
         t0 = time.monotonic()
