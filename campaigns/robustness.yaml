@@ -3,11 +3,12 @@
 # from the nominal set), each run on 100 plants drawn uniformly within +-20 % of J_L, K_c, B_c,
 # for two values of one gain: 200 members per law.
 #   torsion campaign campaigns/robustness.yaml --out out/robustness
-# Linear laws: exact sampled-loop figures (a P member: 0.3 s of CPU); SMC is nonlinear and is
+# Linear laws: exact sampled-loop figures (a P member: ~0.12 s); SMC is nonlinear and is
 # stepped-sine swept sample by sample at 1e-4 s on the compiled sample loop (docs/kernel.md): 74
-# measured points, each settling up to 15 s: 3.4 s of CPU a member warm, plus a
-# one-time compile of ~3 s per machine (measured on 2 cores under load 15-20, where the wall time was
-# 25-110 s; it was 165 s of CPU interpreted).
+# measured points, each settling up to 15 s: ~1 s a member (median 0.99 s, at most 2.1 s), plus
+# a one-time compile of ~4 s per machine (cached on disk). The whole campaign, 1,200 members on
+# 2 local workers: 165 s (2 min 51 s wall with start-up), measured on an idle 2-core machine
+# (load 0.4-2); interpreted, one SMC member took 165 s of CPU.
 campaign: robustness
 seed: 2008
 params: lofaro2008

@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # README command 2: set the workspace up (idempotent) and run the test suite.
-#   ./scripts/test.sh            default suite (well under 15 min on 2 cores)
+#   ./scripts/test.sh            default suite (6.5 min on 2 cores after set-up, README "Tests")
 #   ./scripts/test.sh --long     also the long runs (marked `long`)
 #   ./scripts/test.sh -k smc     extra arguments go to pytest
 #   ./scripts/test.sh --no-lint  skip ruff + mypy (quick local runs; the default and CI run them)
@@ -38,15 +38,29 @@ if [ $lint = 1 ]; then
     exit 1
   fi
 fi
-[ $long = 1 ] || args=(-m "not long" "${args[@]}")
-# workers: most of a ROS test is one core's work in its node processes; 3 workers keep both cores busy
-[ "$workers" = 0 ] || args=(-n "$workers" --dist worksteal "${args[@]}")
 [ $long = 0 ] || export TORSION_FUZZ="${TORSION_FUZZ:-long}"  # the fuzz tests: random seeds, 50x the examples
+if [ $long = 1 ]; then sel=""; else sel="not long"; fi
+both() { if [ -n "$1" ]; then echo "($1) and ($2)"; else echo "$2"; fi; }
 set +e
-python -m pytest "${args[@]}"
-rc=$?
+if [ "$workers" = 0 ]; then
+  python -m pytest ${sel:+-m "$sel"} "${args[@]}"
+  rc=$?
+  ran=$([ $rc = 5 ] && echo 0 || echo 1)
+else
+  # workers: most of a ROS test is one core's work in its node processes, so 3 workers keep both
+  # cores busy; the tests marked `serial` (they time a real link against the wall clock) run
+  # afterwards, alone on the machine
+  python -m pytest -n "$workers" --dist worksteal -m "$(both "$sel" "not serial")" "${args[@]}"
+  rc=$?
+  python -m pytest -m "$(both "$sel" "serial")" "${args[@]}"
+  rc2=$?
+  ran=$([ $rc = 5 ] && [ $rc2 = 5 ] && echo 0 || echo 1)
+  [ $rc = 5 ] && rc=0
+  [ $rc2 = 5 ] && rc2=0
+  [ $rc != 0 ] || rc=$rc2
+fi
 set -e
-if [ $rc = 5 ]; then
+if [ "$ran" = 0 ]; then
   echo "scripts/test.sh: pytest collected no tests: that is a failure" >&2
   exit 1
 fi

@@ -20,7 +20,7 @@ import time
 
 import pytest
 
-pytestmark = [pytest.mark.ros, pytest.mark.long]
+pytestmark = [pytest.mark.ros, pytest.mark.long, pytest.mark.serial]
 
 from torsion.cli import main  # noqa: E402
 from torsion.model import ChainModel  # noqa: E402

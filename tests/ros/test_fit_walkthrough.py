@@ -25,7 +25,7 @@ import time
 
 import pytest
 
-pytestmark = [pytest.mark.ros, pytest.mark.long, pytest.mark.timeout(900)]
+pytestmark = [pytest.mark.ros, pytest.mark.long, pytest.mark.serial, pytest.mark.timeout(900)]
 
 from torsion.model import ChainModel  # noqa: E402
 from torsion.params import load  # noqa: E402

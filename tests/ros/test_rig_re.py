@@ -31,7 +31,7 @@ import time
 import numpy as np
 import pytest
 
-pytestmark = [pytest.mark.ros, pytest.mark.long]   # timing-sensitive: needs a quiet machine (see the docstring)
+pytestmark = [pytest.mark.ros, pytest.mark.long, pytest.mark.serial]   # timing-sensitive: needs a quiet machine (see the docstring)
 
 from test_rig_sweep import command_latency_s  # noqa: E402
 

@@ -14,7 +14,7 @@ import time
 import numpy as np
 import pytest
 
-pytestmark = pytest.mark.ros
+pytestmark = [pytest.mark.ros, pytest.mark.serial]   # a real serial link timed against the wall clock
 
 from test_rig_e2e import simulate_position  # noqa: E402  (the same reference simulation)
 
