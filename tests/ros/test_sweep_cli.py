@@ -122,6 +122,25 @@ def test_a_second_plant_on_a_domain_refuses_to_start(spawn):
     assert first.poll() is None, spawn.log(first)
 
 
+def test_a_rig_driver_on_a_domain_with_a_plant_refuses_before_opening_its_ports(spawn, tmp_path):
+    """Issue 18 item 6, the rig side: a driver started on a domain where a plant already publishes
+    State refuses in one line (exit 2) naming that plant, and the plant runs on. Its ports do not
+    exist here: it refuses before it opens them when discovery shows the plant within its first
+    second, and otherwise stops within its first 10 s (both were seen: discovery of the plant's
+    publisher took over a second in 3 of 5 runs), never running on beside the plant."""
+    first = spawn("torsion_plant", "plant", ros_args=["-p", "mode:=realtime", "-p", "wait_for_subscribers:=0",
+                                                      "-p", "duration_s:=60.0", "-p", "joint_states_every:=0"])
+    assert wait_for(lambda: "realtime clock started" in spawn.log(first), 60, interval=0.2), spawn.log(first)
+    ports = {k: str(tmp_path / f"no-{k}") for k in ("motor_port", "load_port", "drive_port")}
+    driver = spawn("torsion_rig_driver", "driver", ros_args=[x for k, v in ports.items() for x in ("-p", f"{k}:={v}")])
+    assert driver.wait(60) == 2, spawn.log(driver)
+    log = spawn.log(driver)
+    fatal = [ln for ln in log.splitlines() if "FATAL" in ln]
+    assert len(fatal) == 1 and "another node already publishes /state" in fatal[0] and "/plant" in fatal[0], log
+    assert "Traceback" not in log, log
+    assert first.poll() is None, spawn.log(first)
+
+
 def test_a_realtime_plant_that_misses_periods_says_so_while_it_runs(spawn):
     """Issue 18: a realtime run with 5,239 missed periods of 7,999 said so only in an INFO line at the
     end. At 20 kHz this host misses most periods: a warning comes while the run goes, before its end."""

@@ -15,14 +15,15 @@ position[0] is the actuator at the gearbox output:
 All serial I/O runs in the core's own threads (torsion.rig.driver); the
 executor only gates commands and publishes diagnostics. One source of State per domain: a driver
 that finds another State publisher (a plant, another driver) on its ROS_DOMAIN_ID within its first
-second refuses to start (one line, exit 2) before it opens the serial ports.
+second refuses to start (one line, exit 2) before it opens the serial ports; one that discovery
+shows only later (Fast DDS can take a few seconds) within its first 10 s of running stops it
+the same way, the drive left safe (disabled, zero duty).
 """
 from __future__ import annotations
 
 import dataclasses
 import math
 import sys
-import time
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rclpy.node import Node
@@ -37,12 +38,13 @@ from torsion_ros import (
     JOINT_STATES_TOPIC,
     RECORDED_QOS,
     STATE_TOPIC,
+    ClashWatch,
     ParamSchema,
     joint_names,
     run,
-    state_source_clash,
     time_msg,
     wait_acked,
+    wait_state_source_clash,
 )
 from torsion_ros.params import explain
 
@@ -76,6 +78,7 @@ SCHEMA = ParamSchema({
 class RigDriverNode(Node):
     def __init__(self, **node_kw) -> None:
         super().__init__("rig_driver", **node_kw)
+        self.done, self.exit_code = False, 0
         p = SCHEMA.declare(self)
         cfg = DriverConfig(**{f.name: type(f.default)(p[f.name]) for f in dataclasses.fields(DriverConfig)})
         try:
@@ -85,14 +88,12 @@ class RigDriverNode(Node):
         self.state_pub = self.create_publisher(State, STATE_TOPIC, RECORDED_QOS)
         # one source of State per domain: discovery of the others' endpoints takes a moment, so the
         # graph is looked at for up to CLASH_WAIT_S before the serial links are opened
-        end = time.monotonic() + CLASH_WAIT_S
-        while True:
-            clash = state_source_clash(self, STATE_TOPIC)
-            if clash:
-                raise ValueError(f"rig_driver: {clash}")
-            if time.monotonic() >= end:
-                break
-            time.sleep(0.05)
+        clash = wait_state_source_clash(self, STATE_TOPIC, CLASH_WAIT_S)
+        if clash:
+            raise ValueError(f"rig_driver: {clash}")
+        # one seen only after the start (discovery slower than CLASH_WAIT_S) stops the driver: close()
+        # leaves the drive safe (disabled, zero duty)
+        self.clash_watch = ClashWatch(self, STATE_TOPIC, self.on_clash)
         self.js_pub = self.create_publisher(JointState, JOINT_STATES_TOPIC, 10)
         self.diag_pub = self.create_publisher(DiagnosticArray, "diagnostics", 10)
         self.create_subscription(Command, COMMAND_TOPIC, self.on_command, CONTROL_QOS)
@@ -127,6 +128,11 @@ class RigDriverNode(Node):
                         effort=[nan, nan])
         js.header.stamp = stamp
         self.js_pub.publish(js)
+
+    def on_clash(self, clash: str) -> None:
+        if not self.done:
+            self.get_logger().fatal(f"rig_driver: {clash}")
+            self.exit_code, self.done = 2, True
 
     def on_event(self, level: str, text: str) -> None:  # from driver threads
         log = self.get_logger()  # one call site per severity (rclpy refuses to mix them)

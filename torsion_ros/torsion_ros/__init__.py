@@ -7,7 +7,7 @@
 - ``torsion_ros.intra``: intra-process delivery (``IntraProcess``); ``torsion_ros.cdr``: ``serialize``
 - ``torsion_ros.runner``: ``run`` (the standard main), ``run_nodes``
 - ``torsion_ros.stop``: SIGINT/SIGTERM from an executable's first instant, ``stop_requested``
-- ``torsion_ros.graph``: ``state_source_clash`` (another plant or driver on the domain)
+- ``torsion_ros.graph``: ``state_source_clash``, ``wait_state_source_clash``, ``ClashWatch`` (another plant or driver on the domain, before and after the start)
 
 The names below are loaded when first used (``from torsion_ros import CONTROL_QOS`` imports
 ``torsion_ros.qos``), so ``torsion_ros.stop`` can be imported before rclpy, numpy and the core.
@@ -23,6 +23,8 @@ _WHERE = {
     "set_stamp": "msgs", "stamp_ns": "msgs", "time_msg": "msgs",
     "ParamSchema": "params",
     "state_source_clash": "graph",
+    "wait_state_source_clash": "graph",
+    "ClashWatch": "graph",
     "CLOCK_QOS": "qos", "COMMAND_TOPIC": "qos", "CONTROL_QOS": "qos", "JOINT_STATES_TOPIC": "qos",
     "LATCHED_QOS": "qos", "RECORDED_QOS": "qos", "REFERENCE_TOPIC": "qos", "STATE_TOPIC": "qos", "rclpy_qos": "qos",
     "wait_acked": "qos",
