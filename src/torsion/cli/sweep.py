@@ -112,7 +112,10 @@ def offline(spec: RunSpec, out: Path) -> str:
     law = None
     if spec.controller_file is not None:
         law = str(out / "controller.yaml") if spec.controller_file_changed else spec.controller_file
-    res = B.analyse(str(out), model_name=spec.params, online=str(out / "analyzer.json"), law=law)
+    from torsion.runs.execute import EMULATED_PARAMS
+    emulated = out / EMULATED_PARAMS        # the emulator's set with the run file's drive pole
+    model = str(emulated) if spec.plant_kind == "emulator" and emulated.is_file() else spec.params
+    res = B.analyse(str(out), model_name=model, online=str(out / "analyzer.json"), law=law)
     files = B.write_outputs(res, out, spec.title)
     (out / "report.md").write_text(B.summary_markdown(res, spec.title, str(out)) + run_markdown(spec, out))
     lines = [B.headline(res)] + [f"wrote {f}" for f in [*files, out / "report.md"]]

@@ -143,14 +143,32 @@ def _wait_for(cond: Callable[[], bool], timeout: float, part: _Part | None = Non
     return cond()
 
 
+EMULATED_PARAMS = "emulated_params.yaml"
+
+
+def emulated_params(spec: RunSpec, logs: Path) -> str:
+    """The parameter set the emulator runs: the run's, or with the run file's drive pole written to
+    ``logs/emulated_params.yaml`` (moved into the run's folder at its end: the set the measured loop
+    is compared with; the comparison read the named set without the pole before)."""
+    if spec.drive_pole_rad_s is None:
+        return str(spec.params)
+    import dataclasses
+
+    from torsion import params as params_mod
+    p = params_mod.load(str(spec.params))
+    if p.motor is not None:
+        p = p.with_motor(dataclasses.replace(p.motor, drive_pole_rad_s=spec.drive_pole_rad_s or None))
+    f = logs / EMULATED_PARAMS
+    f.write_text(yaml.safe_dump(params_mod.to_mapping(p), sort_keys=False))
+    return str(f)
+
+
 def _emulator(spec: RunSpec, logs: Path, env: dict[str, str]) -> tuple[_Part, tuple[str, str, str]]:
     import json
     ports_json = logs / "ports.json"
     cmd = [_executable("torsion_rig_driver", "emulator"), "--dir", str(logs / "ports"), "--ports-json",
-           str(ports_json), "--trace", str(logs / "drive_trace.jsonl"), "--params", str(spec.params),
+           str(ports_json), "--trace", str(logs / "drive_trace.jsonl"), "--params", emulated_params(spec, logs),
            "--encoder-baud", str(spec.encoder_baud), "--drive-baud", str(spec.drive_baud)]
-    if spec.drive_pole_rad_s is not None:
-        cmd += ["--drive-pole-rad-s", repr(spec.drive_pole_rad_s)]
     emu = _Part("emulator", cmd, logs / "emulator.log", env, None)
     if not _wait_for(ports_json.is_file, 30.0, emu):
         emu.stop()

@@ -21,7 +21,8 @@ One YAML file names the plant, the controller, the sweep and the output folder::
       amplitude: 0.01
 
 ``plant.kind`` ``emulator``: the rig emulator on pseudo-terminals with ``params`` (and
-``drive_pole_rad_s``: its drive lag, default the set's) behind the rig driver; ``rig``: the
+``drive_pole_rad_s``: its drive lag, default the set's; the set as emulated is then the run's
+``emulated_params.yaml``, which the measured loop is compared with) behind the rig driver; ``rig``: the
 physical rig's serial ``ports: [motor, load, drive]`` behind the rig driver (``params``, if given,
 is the model the result is compared with). Both take ``period_s`` (the driver's minimum cycle),
 ``encoder_baud``, ``drive_baud`` and ``driver: {...}`` (rig driver parameters); their sweeps run

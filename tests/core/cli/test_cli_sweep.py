@@ -139,3 +139,21 @@ def test_flags_and_files_do_not_mix(tmp_path, capsys):
     assert main(["sweep", str(RUNS / "smc.yaml"), "--params", "lofaro2008"]) == 2
     assert "not both" in capsys.readouterr().err
     assert main(["sweep"]) == 2
+
+
+def test_the_emulator_runs_the_set_with_the_run_files_drive_pole(tmp_path):
+    """plant.drive_pole_rad_s of an emulator run: the emulator gets one parameter set with it,
+    written beside the run (emulated_params.yaml), the set the sweep is compared with (it was
+    compared with the named set, without the pole); without it the named set runs as it is."""
+    from torsion import params
+    from torsion.runs.execute import EMULATED_PARAMS, emulated_params
+    plant = {"kind": "emulator", "params": "lofaro2008", "period_s": 0.007}
+    sweep = {"w_max_rad_s": 100.0}
+    spec = load_run(write(tmp_path, {"plant": {**plant, "drive_pole_rad_s": 55.0}, "sweep": sweep}))
+    f = Path(emulated_params(spec, tmp_path))
+    assert f == tmp_path / EMULATED_PARAMS
+    p, ref = params.load(f), params.load("lofaro2008")
+    assert p.motor.drive_pole_rad_s == 55.0 and ref.motor.drive_pole_rad_s != 55.0
+    assert (p.inertias, p.stiffness, p.damping, p.delay_s) == (ref.inertias, ref.stiffness, ref.damping, ref.delay_s)
+    plain = load_run(write(tmp_path, {"plant": plant, "sweep": sweep}))
+    assert emulated_params(plain, tmp_path / "x") == "lofaro2008"
