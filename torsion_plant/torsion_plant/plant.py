@@ -92,14 +92,6 @@ SCHEMA = ParamSchema({
 }, check=check)
 
 
-def _kind(reason: str) -> str:
-    """The gate's reason, by kind (what a Tally counts)."""
-    for k in ("stale", "future", "mode", "non-finite", "saturated"):
-        if k in reason.split(" (")[0]:
-            return k
-    return "refused"
-
-
 def ask_realtime(priority: int) -> tuple[bool, str]:
     """SCHED_FIFO for the calling thread (the one hot loop of the process), as the rig emulator does."""
     if priority <= 0:
@@ -273,7 +265,7 @@ class PlantNode(Node):
             return
         v = self.gate.check(cmd.mode, cmd.value, cmd.state_index, self.sim.k if lock else None)
         if v.reason:    # counted; said once per kind with who publishes, then summarised (torsion_ros.foreign)
-            self.refused.note(_kind(v.reason), v.reason, level="warning" if v.accepted else "error")
+            self.refused.note(v.kind, v.reason, level="warning" if v.accepted else "error")
         if not lock:
             if v.advance:
                 self.held = v.value

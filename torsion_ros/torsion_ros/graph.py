@@ -17,9 +17,8 @@ from collections.abc import Callable
 from rclpy.node import Node
 
 
-def state_source_clash(node: Node, topic: str, own: int = 1) -> str | None:
-    """None, or why ``node`` (which has ``own`` publishers of ``topic``) must not start: the
-    other publishers of ``topic`` in the graph, by node name."""
+def _clash(node: Node, topic: str, own: int = 1) -> tuple[str, bool] | None:
+    """None, or (the sentence, whether discovery has named every other publisher's node)."""
     name = node.resolve_topic_name(topic)
     infos = node.get_publishers_info_by_topic(name)
     if len(infos) <= own:
@@ -31,15 +30,46 @@ def state_source_clash(node: Node, topic: str, own: int = 1) -> str | None:
         seen[full] = seen.get(full, 0) + 1
     mine = f"{me[1].rstrip('/')}/{me[0]}"
     seen[mine] = seen.get(mine, 0) - own
-    who = ", ".join((n if UNKNOWN not in n else "a node discovery has not named yet") + (f" (x{c})" if c > 1 else "")
-                    for n, c in seen.items() if c > 0)
+    others = [n for n, c in seen.items() if c > 0]
+    who = ", ".join((n if UNKNOWN not in n else "a node discovery has not named yet") +
+                    (f" (x{seen[n]})" if seen[n] > 1 else "") for n in others)
     domain = os.environ.get("ROS_DOMAIN_ID", "0")
     return (f"another node already publishes {name} on ROS_DOMAIN_ID {domain} ({who}): a second plant or rig "
             f"driver would answer that run's nodes with its own samples; refusing to start (give this run a "
-            f"ROS_DOMAIN_ID of its own)")
+            f"ROS_DOMAIN_ID of its own)", not any(UNKNOWN in n for n in others))
+
+
+def state_source_clash(node: Node, topic: str, own: int = 1) -> str | None:
+    """None, or why ``node`` (which has ``own`` publishers of ``topic``) must not start: the
+    other publishers of ``topic`` in the graph, by node name."""
+    c = _clash(node, topic, own)
+    return None if c is None else c[0]
 
 
 UNKNOWN = "_NODE_NAME_UNKNOWN_"
+
+
+class _Look:
+    """Looks at the graph one time after another: the clash sentence once it names the other node
+    (or ``name_wait_s`` after the clash was first seen), else None; ``pending``: a clash seen whose
+    node is not named yet."""
+
+    def __init__(self, node: Node, topic: str, name_wait_s: float) -> None:
+        self.node, self.topic, self.name_wait_s = node, topic, name_wait_s
+        self.first: float | None = None
+        self.pending = False
+
+    def __call__(self) -> str | None:
+        c = _clash(self.node, self.topic)
+        self.pending = False
+        if c is None:
+            return None
+        now = time.monotonic()
+        self.first = now if self.first is None else self.first
+        if c[1] or now - self.first >= self.name_wait_s:
+            return c[0]
+        self.pending = True
+        return None
 
 
 def wait_state_source_clash(node: Node, topic: str, wait_s: float, name_wait_s: float = 2.0) -> str | None:
@@ -47,15 +77,12 @@ def wait_state_source_clash(node: Node, topic: str, wait_s: float, name_wait_s: 
     else the clash sentence, as soon as it names the other node (at the latest ``name_wait_s``
     after the clash was first seen)."""
     end = time.monotonic() + wait_s
-    first: float | None = None
+    look = _Look(node, topic, name_wait_s)
     while True:
-        clash = state_source_clash(node, topic)
-        now = time.monotonic()
+        clash = look()
         if clash:
-            first = now if first is None else first
-            if "not named yet" not in clash or now - first >= name_wait_s:
-                return clash
-        elif now >= end:
+            return clash
+        if not look.pending and time.monotonic() >= end:
             return None
         time.sleep(0.05)
 
@@ -68,20 +95,16 @@ class ClashWatch:
 
     def __init__(self, node: Node, topic: str, on_clash: Callable[[str], None], watch_s: float = 10.0,
                  every_s: float = 0.25, name_wait_s: float = 2.0) -> None:
-        self.node, self.topic, self.on_clash, self.name_wait_s = node, topic, on_clash, name_wait_s
+        self.on_clash, self.look = on_clash, _Look(node, topic, name_wait_s)
         self.until = time.monotonic() + watch_s
-        self.first: float | None = None
-        self.timer = node.create_timer(every_s, self.look)
+        self.timer = node.create_timer(every_s, self.step)
 
-    def look(self) -> None:
-        now = time.monotonic()
-        clash = state_source_clash(self.node, self.topic)
+    def step(self) -> None:
+        clash = self.look()
         if clash:
-            self.first = now if self.first is None else self.first
-            if "not named yet" not in clash or now - self.first >= self.name_wait_s:
-                self.timer.cancel()
-                self.on_clash(clash)
-        elif now > self.until:
+            self.timer.cancel()
+            self.on_clash(clash)
+        elif not self.look.pending and time.monotonic() > self.until:
             self.timer.cancel()
 
 

@@ -31,6 +31,7 @@ class Verdict:
     value: float          # what to apply (0.0 when rejected: the safe state)
     reason: str = ""      # empty when applied unchanged
     advance: bool = True  # whether this command answers the pending sample
+    kind: str = ""        # why, as a word: stale, future, mode, non-finite, saturated ("" when applied unchanged)
 
 
 class CommandGate:
@@ -53,22 +54,24 @@ class CommandGate:
             if state_index < pending_index:
                 c.stale += 1
                 return Verdict(False, 0.0, f"stale command for sample {state_index} (plant is at {pending_index})",
-                               advance=False)
+                               advance=False, kind="stale")
             c.rejected += 1
             return Verdict(False, 0.0, f"command for future sample {state_index} (plant is at {pending_index})",
-                           advance=False)
+                           advance=False, kind="future")
         if mode != self.mode:
             c.rejected += 1
             return Verdict(False, 0.0, f"command mode {mode} but the plant input is {self.input} (mode {self.mode})",
-                           advance=False)
+                           advance=False, kind="mode")
         if not math.isfinite(value):
             c.rejected += 1
             return Verdict(False, 0.0,
-                           f"non-finite command {value!r} for sample {state_index}: applying 0 (safe state)")
+                           f"non-finite command {value!r} for sample {state_index}: applying 0 (safe state)",
+                           kind="non-finite")
         if self.limit > 0 and abs(value) > self.limit:
             c.saturated += 1
             v = math.copysign(self.limit, value)
-            return Verdict(True, v, f"command {value:.6g} saturated to {v:.6g} {UNIT_OF_INPUT[self.input]}")
+            return Verdict(True, v, f"command {value:.6g} saturated to {v:.6g} {UNIT_OF_INPUT[self.input]}",
+                           kind="saturated")
         return Verdict(True, float(value))
 
 

@@ -13,9 +13,10 @@ from torsion.sim import CommandGate, PlantSim
 
 def test_gate_accepts_applies_and_counts():
     g = CommandGate("torque", limit=0.5)
-    assert g.check(0, 0.25, 3, 3).value == 0.25
+    assert g.check(0, 0.25, 3, 3).value == 0.25 and g.check(0, 0.25, 3, 3).kind == ""
     v = g.check(0, 2.0, 3, 3)
     assert v.accepted and v.value == 0.5 and "saturated" in v.reason and g.counters.saturated == 1
+    assert v.kind == "saturated"
     v = g.check(0, -2.0, 3, 3)
     assert v.value == -0.5 and g.counters.saturated == 2
 
@@ -24,18 +25,18 @@ def test_gate_accepts_applies_and_counts():
 def test_gate_non_finite_is_rejected_and_zero_applied(value):
     g = CommandGate("torque")
     v = g.check(0, value, 7, 7)
-    assert not v.accepted and v.value == 0.0 and v.advance and "non-finite" in v.reason
+    assert not v.accepted and v.value == 0.0 and v.advance and "non-finite" in v.reason and v.kind == "non-finite"
     assert g.counters.rejected == 1
 
 
 def test_gate_wrong_index_and_mode():
     g = CommandGate("voltage")
     v = g.check(1, 1.0, 9, 7)
-    assert not v.advance and "future sample 9" in v.reason and g.counters.rejected == 1
+    assert not v.advance and "future sample 9" in v.reason and g.counters.rejected == 1 and v.kind == "future"
     v = g.check(1, 1.0, 5, 7)
-    assert not v.advance and "stale" in v.reason and g.counters.stale == 1
+    assert not v.advance and "stale" in v.reason and g.counters.stale == 1 and v.kind == "stale"
     v = g.check(0, 1.0, 7, 7)
-    assert not v.advance and "plant input is voltage" in v.reason and g.counters.rejected == 2
+    assert not v.advance and "plant input is voltage" in v.reason and g.counters.rejected == 2 and v.kind == "mode"
 
 
 def test_gate_duty_is_limited_to_one():
