@@ -42,6 +42,7 @@ from torsion.params import DriveParams
 if TYPE_CHECKING:
     from torsion.fr import SweepPlan, SweepResult
     from torsion.laws.base import Law, LinearLaw
+    from torsion.laws.closed_loop import SampledLoop
 
 #: a closed-loop response: w (rad/s) -> complex
 Response = Callable[..., Any]
@@ -389,6 +390,25 @@ def exact_tr_figures(response: Response, war: float, wr: float, points: int = 20
     return out
 
 
+def bandwidth_rad_s(loop: SampledLoop, points: int = 400) -> float:
+    """The closed loop's -3 dB bandwidth r -> th_a, rad/s: the lowest frequency where its gain falls
+    below its DC gain over sqrt 2 (on a log grid from w_ar/1000 up to Nyquist, interpolated in log
+    w); inf when it never does, 0 when the loop has no DC gain."""
+    dc = complex(loop.C_pos0 @ np.linalg.solve(np.eye(loop.A.shape[0]) - loop.A, loop.B[:, 0]))
+    if abs(dc) == 0.0:
+        return 0.0
+    w = np.geomspace(1e-3 * loop.model.w_ar_rad_s, 0.999 * math.pi / loop.dt_s, points)
+    q = 20 * np.log10(np.maximum(np.abs(loop.response(w)), 1e-300) / abs(dc)) + 10 * math.log10(2.0)
+    below = np.flatnonzero(q < 0)
+    if below.size == 0:
+        return math.inf
+    i = int(below[0])
+    if i == 0:
+        return float(w[0])
+    f = q[i - 1] / (q[i - 1] - q[i])
+    return float(10 ** (math.log10(w[i - 1]) + f * (math.log10(w[i]) - math.log10(w[i - 1]))))
+
+
 def stability_figures(params: DriveParams, law: LinearLaw, dt_s: float) -> dict[str, Any]:
     """Poles and margins of the sampled loop of a linear law (torsion.laws.closed_loop)."""
     from torsion.laws.closed_loop import sampled_loop
@@ -400,10 +420,15 @@ def stability_figures(params: DriveParams, law: LinearLaw, dt_s: float) -> dict[
 
 def _step_linear(params: DriveParams, law: LinearLaw, dt_s: float, amplitude: float, output: str,
                  max_duration_s: float, head: int = 20000) -> dict[str, np.ndarray]:
+    from torsion.laws.closed_loop import sampled_loop
+    return step_samples(sampled_loop(ChainModel(params, law.mode), law, dt_s), amplitude, output, max_duration_s, head)
+
+
+def step_samples(loop: SampledLoop, amplitude: float, output: str, max_duration_s: float,
+                 head: int = 20000) -> dict[str, np.ndarray]:
     """Exact samples of the sampled loop's step response: every sample for the first ``head``,
     then every s-th (x_{k+s} = A^s x_k + sum_{i<s} A^i B r, one augmented matrix power)."""
-    from torsion.laws.closed_loop import sampled_loop
-    loop = sampled_loop(ChainModel(params, law.mode), law, dt_s)
+    dt_s = loop.dt_s
     cy = loop.output_row(output)[0]            # the loop's own rows (the plant's delayed commands included)
     cu, du = loop.command_row
     A, b = loop.A, loop.B[:, 0] * amplitude

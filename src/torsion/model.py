@@ -182,7 +182,7 @@ class ChainModel:
             out[k] = self.C[i] @ x + self.D[i, 0]
         return out
 
-    @functools.lru_cache(maxsize=32)  # noqa: B019 - models are few and long-lived; the cache is the point
+    @functools.lru_cache(maxsize=512)  # noqa: B019 - models are few and long-lived; the cache is the point
     def discretize(self, dt_s: float) -> Discrete:
         """Exact ZOH discretization at period dt_s (matrix exponential)."""
         import scipy.linalg
@@ -199,7 +199,7 @@ class ChainModel:
         """Pure input delay of the parameter set, s (0: none)."""
         return float(self.params.delay_s)
 
-    @functools.lru_cache(maxsize=32)  # noqa: B019 - models are few and long-lived; the cache is the point
+    @functools.lru_cache(maxsize=512)  # noqa: B019 - shared by every model: a tuning's few hundred plants fit
     def sampled(self, dt_s: float) -> Sampled:
         """The plant as a sampled loop drives it: the command u[k] answering sample k is held
         over [t_k + tau, t_{k+1} + tau), tau = ``delay_s`` = d dt + f (0 <= f < dt). Over one

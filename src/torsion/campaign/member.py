@@ -13,7 +13,6 @@ fails is a row with ``stable`` false (or null when unknown) and its ``reason``:
 """
 from __future__ import annotations
 
-import copy
 import dataclasses
 import math
 import os
@@ -23,7 +22,7 @@ from typing import TYPE_CHECKING, Any
 
 from torsion import params as params_mod
 from torsion.campaign.columns import FIGURES
-from torsion.campaign.spec import FigureSettings, set_path
+from torsion.campaign.spec import FigureSettings, plant_params
 
 if TYPE_CHECKING:
     from torsion.params import DriveParams
@@ -50,10 +49,7 @@ def command_unit(law_mode: str, units: str) -> str:
 
 
 def plant_of(m: Member) -> params_mod.DriveParams:
-    mapping = copy.deepcopy(m.nominal)
-    for path, v in m.plant.items():
-        set_path(mapping, path, v)
-    return params_mod.from_mapping(mapping, name=f"member{m.index}")
+    return plant_params(m.nominal, m.plant, f"member{m.index}")
 
 
 def _clean(v: Any) -> Any:

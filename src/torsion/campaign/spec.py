@@ -23,6 +23,18 @@
     sweep: {amplitude: 0.01, settle_s: 0.2, measure_periods: 2}   # swept members: torsion.figures.SweepSettings
     maps: {x: "inertias[1]", y: "couplers[0].stiffness", metric: tr_mag_change_db}
 
+Plants from an identification (``fit`` instead of, or beside, ``parameters``)::
+
+    fit: {result: out/fit/fit.json, confidence: 0.95}   # a torsion fit result (relative to the spec)
+    seed: 1
+    samples: 100
+
+draws the fit's free parameters jointly from the normal distribution of its values and covariance
+(fit.json ``params``, ``free``, ``covariance``), keeping the draws inside the ``confidence``
+ellipsoid (Mahalanobis distance below the chi-squared quantile) and physical (> 0; dampings >= 0).
+``params`` then defaults to the ``fit.yaml`` beside fit.json (the fitted set, the nominal plant the
+laws are designed on); ``parameters`` may vary other paths as well.
+
 Units: a distribution's numbers are in its ``unit``: the nominal set's unit for that quantity (or
 the other system's: oz-in and SI both accepted and converted), or ``%`` of the nominal value.
 Members: for each law, for each gain combination, for each plant (the grid's combinations times
@@ -57,14 +69,16 @@ class SpecError(TorsionError, ValueError):
     """A campaign spec is wrong; the message names the key."""
 
 
-_TOP = {"campaign", "seed", "params", "samples", "parameters", "laws", "figures", "sweep", "maps", "description"}
+_TOP = {"campaign", "seed", "params", "samples", "parameters", "fit", "laws", "figures", "sweep", "maps", "description"}
+_FIT_KEYS = {"result", "confidence"}
 _DIST_KEYS = {"uniform": {"low", "high"}, "normal": {"mean", "std"}, "grid": {"values"}}
 _LAW_KEYS = {"law", "name", "dt_s", "gains"}
 _FIG_KEYS = {"method", "open_loop", "points", "step"}
 _STEP_KEYS = {"amplitude_rad", "duration_s", "max_duration_s"}
 _MAP_KEYS = {"x", "y", "metric"}
 METHODS = ("auto", "analytic", "swept")
-_PATH = re.compile(r"^(inertias|damping)\[(\d+)\]$|^couplers\[(\d+)\]\.(stiffness|damping)$|^motor\.(\w+)$")
+_PATH = re.compile(r"^(inertias|damping)\[(\d+)\]$|^couplers\[(\d+)\]\.(stiffness|damping)$|^motor\.(\w+)$"
+                   r"|^(delay_s|torque_lag_rad_s)$")
 
 #: quantity of each parameter path -> unit per unit system (SI, oz-in); the oz-in numbers are
 #: torque-based, so every oz-in quantity converts to SI by the same OZ_IN_TO_N_M factor.
@@ -73,6 +87,7 @@ _UNITS = {
     "damping": ("N m s/rad", "oz-in-s/rad"), "torque_constant": ("N m/A", "oz-in/A"),
     "resistance": ("ohm", "ohm"), "inductance": ("H", "H"), "back_emf": ("V s/rad", "V s/rad"),
     "supply_voltage": ("V", "V"), "drive_pole_rad_s": ("rad/s", "rad/s"),
+    "delay_s": ("s", "s"), "torque_lag_rad_s": ("rad/s", "rad/s"),
 }
 
 
@@ -85,6 +100,8 @@ def quantity(path: str) -> str:
         return "inertia" if m.group(1) == "inertias" else "damping"
     if m.group(4):
         return m.group(4)
+    if m.group(6):
+        return m.group(6)
     field = m.group(5)
     if field not in _UNITS:
         raise SpecError(f"parameters: unknown motor field in {path!r}; motor fields: "
@@ -102,6 +119,8 @@ def get_path(mapping: Mapping[str, Any], path: str) -> Any:
             return mapping[m.group(1)][int(m.group(2))]
         if m.group(4):
             return mapping["couplers"][int(m.group(3))][m.group(4)]
+        if m.group(6):
+            return mapping.get(q, 0.0 if q == "delay_s" else None)
         return (mapping.get("motor") or {}).get(q)
     except (IndexError, KeyError):
         return None
@@ -114,6 +133,8 @@ def set_path(mapping: dict[str, Any], path: str, value: float) -> None:
         mapping[m.group(1)][int(m.group(2))] = value
     elif m.group(4):
         mapping["couplers"][int(m.group(3))][m.group(4)] = value
+    elif m.group(6):
+        mapping[m.group(6)] = value
     else:
         if mapping.get("motor") is None:
             raise SpecError(f"parameters: {path!r}: the nominal set has no motor")
@@ -140,6 +161,62 @@ class Distribution:
         a, b = self.numbers
         raw = rng.uniform(a, b, n) if self.kind == "uniform" else rng.normal(a, b, n)
         return self.to_base(raw)
+
+
+@dataclasses.dataclass(frozen=True)
+class FitDraws:
+    """Plants drawn jointly from a ``torsion fit`` result (module docstring: ``fit``)."""
+
+    source: str                              # the fit.json, as given
+    paths: tuple[str, ...]                   # its free parameters
+    mean: tuple[float, ...]                  # their fitted values (the fit's units)
+    cov: tuple[tuple[float, ...], ...]       # their covariance
+    confidence: float                        # draws kept inside this ellipsoid
+
+    def draw(self, seed: int, n: int) -> np.ndarray:
+        """(n, len(paths)) draws; the stream depends only on the seed and the paths."""
+        import scipy.stats
+        mean, cov = np.array(self.mean), np.array(self.cov)
+        rng = np.random.default_rng([seed, zlib.crc32(("fit:" + ",".join(self.paths)).encode())])
+        limit = float(scipy.stats.chi2.ppf(self.confidence, len(self.paths)))
+        icov = np.linalg.pinv(cov)
+        floor = np.array([0.0 if quantity(p) == "damping" or p == "delay_s" else np.finfo(float).tiny
+                          for p in self.paths])
+        out: list[np.ndarray] = []
+        for _ in range(1000):
+            x = rng.multivariate_normal(mean, cov, size=max(n, 64), method="eigh")
+            d = x - mean
+            keep = (np.einsum("ij,jk,ik->i", d, icov, d) <= limit) & np.all(x >= floor, axis=1)
+            out.extend(x[keep])
+            if len(out) >= n:
+                return np.array(out[:n])
+        raise SpecError(f"fit: {self.source}: fewer than {n} physical draws within the {self.confidence:g} "
+                        f"ellipsoid in 1000 batches (the covariance reaches zero or below)")
+
+
+def load_fit(ref: str, confidence: float, where: str = "fit") -> tuple[dict[str, Any], FitDraws]:
+    """(the fitted parameter mapping, its draws) of a torsion fit result ``fit.json``."""
+    try:
+        doc = json.loads(Path(ref).read_text())
+    except (OSError, ValueError) as err:
+        raise SpecError(f"{where}.result: cannot read the torsion fit result {ref}: "
+                        f"{getattr(err, 'strerror', None) or err}") from None
+    if not isinstance(doc, Mapping) or not all(k in doc for k in ("params", "free", "covariance")):
+        raise SpecError(f"{where}.result: {ref} is not a torsion fit result with a covariance "
+                        f"(fit.json with params, free, covariance: rerun torsion fit)")
+    if doc["covariance"] is None:
+        raise SpecError(f"{where}.result: {ref} has no covariance (the fit did not converge to one)")
+    if not 0.0 < confidence < 1.0:
+        raise SpecError(f"{where}.confidence: must be in (0, 1), got {confidence!r}")
+    mapping = dict(doc["params"])
+    paths = tuple(str(p) for p in doc["free"])
+    for p in paths:
+        quantity(p)
+    mean = tuple(float(get_path(mapping, p) or 0.0) for p in paths)
+    cov = tuple(tuple(float(v) for v in row) for row in doc["covariance"])
+    if len(cov) != len(paths) or any(len(r) != len(paths) for r in cov):
+        raise SpecError(f"{where}.result: {ref}: covariance is not {len(paths)} x {len(paths)} (free: {list(paths)})")
+    return mapping, FitDraws(ref, paths, mean, cov, float(confidence))
 
 
 @dataclasses.dataclass(frozen=True)
@@ -177,16 +254,18 @@ class Spec:
     figures: FigureSettings
     maps: dict[str, str]
     text: str                          # the spec's YAML text, as read
+    fit: FitDraws | None = None        # plants drawn from a torsion fit result
 
     @property
     def varied(self) -> tuple[str, ...]:
-        return tuple(d.path for d in self.distributions)
+        return tuple(d.path for d in self.distributions) + (self.fit.paths if self.fit else ())
 
     def digest(self) -> str:
         """A hash of what the members depend on (the parsed spec, not its formatting)."""
         doc = {"params": params_mod.to_mapping(self.nominal), "seed": self.seed, "samples": self.samples,
                "distributions": [dataclasses.asdict(d) for d in self.distributions],
-               "laws": [dataclasses.asdict(le) for le in self.laws], "figures": dataclasses.asdict(self.figures)}
+               "laws": [dataclasses.asdict(le) for le in self.laws], "figures": dataclasses.asdict(self.figures),
+               **({"fit": dataclasses.asdict(self.fit)} if self.fit else {})}
         return hashlib.sha256(json.dumps(doc, sort_keys=True, default=str).encode()).hexdigest()[:16]
 
     def plants(self) -> list[dict[str, float]]:
@@ -194,13 +273,30 @@ class Spec:
         grid = [d for d in self.distributions if d.kind == "grid"]
         sampled = [d for d in self.distributions if d.kind != "grid"]
         draws = {d.path: d.draw(self.seed or 0, self.samples) for d in sampled}
+        if self.fit:
+            joint = self.fit.draw(self.seed or 0, self.samples)
+            draws.update({p: joint[:, j] for j, p in enumerate(self.fit.paths)})
         out = []
         for combo in itertools.product(*(list(d.to_base(d.numbers)) for d in grid)):
-            for s in range(self.samples if sampled else 1):
+            for s in range(self.samples if draws else 1):
                 plant = {d.path: float(v) for d, v in zip(grid, combo)}
                 plant.update({p: float(v[s]) for p, v in draws.items()})
-                out.append({d.path: plant[d.path] for d in self.distributions})
+                out.append({p: plant[p] for p in self.varied})
         return out
+
+    def drive_params(self) -> list[params_mod.DriveParams]:
+        """Every plant of :meth:`plants` as a parameter set (the nominal set with the values put in)."""
+        nominal = params_mod.to_mapping(self.nominal)
+        return [plant_params(nominal, v, f"{self.name}-plant{i}") for i, v in enumerate(self.plants())]
+
+
+def plant_params(nominal: Mapping[str, Any], values: Mapping[str, float], name: str) -> params_mod.DriveParams:
+    """The parameter set ``nominal`` (params.to_mapping) with the values at their paths."""
+    import copy
+    mapping = copy.deepcopy(dict(nominal))
+    for path, v in values.items():
+        set_path(mapping, path, v)
+    return params_mod.from_mapping(mapping, name=name)
 
 
 @overload
@@ -304,6 +400,17 @@ def loads(text: str, base_dir: Path = Path(".")) -> Spec:
     except yaml.YAMLError as err:
         raise SpecError(f"not valid YAML: {' '.join(str(err).split())}") from None
     doc = _keys(doc, _TOP, "the spec")
+    fit_doc = _keys(doc["fit"], _FIT_KEYS, "fit") if doc.get("fit") is not None else None
+    fit_ref = ""
+    if fit_doc is not None:
+        if "result" not in fit_doc:
+            raise SpecError("fit.result: missing (a torsion fit result, fit.json)")
+        fit_ref = str(base_dir / str(fit_doc["result"]))
+        if "params" not in doc:
+            beside = Path(fit_ref).parent / "fit.yaml"
+            if not beside.is_file():
+                raise SpecError(f"params: missing, and there is no fit.yaml beside {fit_ref} to design on")
+            doc = {**doc, "params": str(beside)}
     for k in ("params", "laws"):
         if k not in doc:
             raise SpecError(f"{k}: missing")
@@ -319,18 +426,27 @@ def loads(text: str, base_dir: Path = Path(".")) -> Spec:
         raise SpecError(f"params: the TR figures are defined for two inertias; {nominal.name!r} has {nominal.m}")
     dists = tuple(_distribution(str(p), d, nominal) for p, d in (_keys(doc.get("parameters") or {}, set(
         map(str, (doc.get("parameters") or {}).keys())), "parameters")).items())
-    sampled = any(d.kind != "grid" for d in dists)
+    fit = None
+    if fit_doc is not None:
+        mapping, fit = load_fit(fit_ref, _number(fit_doc.get("confidence", 0.95), "fit.confidence"))
+        if mapping.get("units") != nominal.units:
+            raise SpecError(f"fit.result: {fit_ref} is in {mapping.get('units')!r} units, the nominal set "
+                            f"{nominal.name!r} in {nominal.units!r}")
+        both = sorted(set(fit.paths) & {d.path for d in dists})
+        if both:
+            raise SpecError(f"parameters.{both[0]}: also drawn from the fit ({fit_ref}); vary it in one place")
+    sampled = any(d.kind != "grid" for d in dists) or fit is not None
     seed = doc.get("seed")
     if seed is not None:
         seed = _number(seed, "seed", integer=True)
         if seed < 0:
             raise SpecError(f"seed: must be >= 0, got {seed!r}")
     elif sampled:
-        raise SpecError("seed: missing; a campaign with uniform or normal parameters needs a seed "
+        raise SpecError("seed: missing; a campaign with uniform, normal or fit-drawn parameters needs a seed "
                         "(so that it is reproducible member for member)")
     samples = _number(doc.get("samples", 1), "samples", positive=True, integer=True)
     if doc.get("samples") is not None and not sampled:
-        raise SpecError("samples: given, but no parameter is sampled (uniform or normal)")
+        raise SpecError("samples: given, but no parameter is sampled (uniform, normal or fit)")
     laws_doc = doc["laws"]
     if not isinstance(laws_doc, list) or not laws_doc:
         raise SpecError("laws: must be a non-empty list")
@@ -364,13 +480,15 @@ def loads(text: str, base_dir: Path = Path(".")) -> Spec:
                                 "use auto or swept")
     maps = dict(_keys(doc.get("maps") or {}, _MAP_KEYS, "maps"))
     for k in ("x", "y"):
-        if k in maps and maps[k] not in [d.path for d in dists]:
-            raise SpecError(f"maps.{k}: {maps[k]!r} is not a varied parameter; varied: {[d.path for d in dists]}")
+        varied = [d.path for d in dists] + list(fit.paths if fit else ())
+        if k in maps and maps[k] not in varied:
+            raise SpecError(f"maps.{k}: {maps[k]!r} is not a varied parameter; varied: {varied}")
     if "metric" in maps:
         from torsion.campaign.columns import FIGURES
         if maps["metric"] not in FIGURES:
             raise SpecError(f"maps.metric: unknown figure {maps['metric']!r}; figures: {sorted(FIGURES)}")
-    return Spec(str(doc.get("campaign") or "campaign"), ref, nominal, seed, int(samples), dists, laws, fig, maps, text)
+    return Spec(str(doc.get("campaign") or "campaign"), ref, nominal, seed, int(samples), dists, laws, fig, maps, text,
+                fit)
 
 
 def load(path: str | Path) -> Spec:

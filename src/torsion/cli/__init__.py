@@ -26,6 +26,7 @@ COMMANDS = {
     "live": "live",
     "fit": "fit",
     "campaign": "campaign",
+    "tune": "tune",
 }
 
 

@@ -155,10 +155,8 @@ def design_notch_file(params_spec: str, out: str, *, mode: str = "torque", dt_s:
     config ``out`` and return its predicted sampled closed loop (``torsion closed-loop``'s figures)."""
     from pathlib import Path
 
-    import yaml
-
     from torsion.cli.closed_loop import analyse
-    from torsion.laws.config import NODE_KEYS
+    from torsion.laws.config import write_controller_file
     from torsion.laws.notch import design_notch
     from torsion.model import ChainModel
     p = params_mod.load(params_spec)
@@ -169,14 +167,10 @@ def design_notch_file(params_spec: str, out: str, *, mode: str = "torque", dt_s:
     law = design_notch(mdl, dt_s, crossover_rad_s=wc, phase_margin_deg=phase_margin_deg, w0_rad_s=w0_rad_s or None,
                        width=width, depth=depth, velocity=pd)
     spec = str(Path(params_spec).resolve()) if Path(params_spec).is_file() else params_spec
-    keys = {k: v for k, (v, _) in NODE_KEYS.items()}
-    keys.update(law="notch", params=spec, kp=law.kp, kd=law.kd, notch_w_rad_s=law.w0_rad_s, notch_width=width,
-                notch_depth=depth, mode=mode, command_limit=float(command_limit), period_s=float(dt_s))
-    path = Path(out)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    # the notch controller's own section: a params file (a run file's controller, a container's
-    # --params-file) then reaches that node only, not the plant (whose 'mode' is lockstep | realtime)
-    path.write_text(yaml.safe_dump({"notch_controller": {"ros__parameters": keys}}, sort_keys=False))
+    path = write_controller_file(out, {
+        "law": "notch", "params": spec, "kp": law.kp, "kd": law.kd, "notch_w_rad_s": law.w0_rad_s,
+        "notch_width": width, "notch_depth": depth, "mode": mode, "command_limit": float(command_limit),
+        "period_s": float(dt_s)})
     res = analyse(str(path), None, dt_s)
     if res["stability"] != "stable":
         path.unlink()

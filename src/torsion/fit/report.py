@@ -3,6 +3,9 @@
 fit.json keys:
   params                 the fitted parameter set, as the parameter YAML (units as the data's)
   std                    standard errors, the same shape (null: held fixed)
+  covariance             the free parameters' covariance (rows and columns in the order of ``free``,
+                         physical units): what ``torsion campaign``'s ``fit:`` and ``torsion tune --fit``
+                         draw plants from
   drive_pole_rad_s       fitted drive lag p of p/(s + p), rad/s (voltage/duty: motor.drive_pole_rad_s; torque input:
                          torque_lag_rad_s, the current loop's bandwidth; null: not fitted)
   delay_s                fitted input delay, s (null: not fitted)
@@ -54,6 +57,7 @@ def summary(res: FitResult) -> dict[str, Any]:
                     for g, (src, dt) in enumerate(zip(d.group_source, d.group_dt_s))],
         "left_out": [dict(x) for x in d.left_out], "not_separated": [dict(x) for x in res.not_separated],
         "free": list(res.free), "fixed": {k: v for k, v in res.values.items() if k not in res.free},
+        "covariance": None if res.cov is None else [[float(v) for v in row] for row in res.cov],
         "initial": {k: res.initial[k] for k in res.free},
         "modal_frequencies_rad_s": [float(x) for x in modal[1:]], "antiresonances_rad_s": [float(x) for x in ar],
         "poorly_determined": list(res.poorly_determined), "nfev": res.nfev, "message": res.message,

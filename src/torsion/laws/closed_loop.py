@@ -51,11 +51,19 @@ class SampledLoop:
     A: np.ndarray
     B: np.ndarray
     C_pos0: np.ndarray
-    L: control.StateSpace            # loop gain broken at the plant input
+    L_abc: tuple[np.ndarray, np.ndarray, np.ndarray]   # loop gain broken at the plant input: (A, b, c)
     injection: Injection             # where r enters
     controller_row: tuple[np.ndarray, float]   # c = row . [x; xc] + d r
     command_row: tuple[np.ndarray, float]      # u = row . [x; xc] + d r
     B_derivatives: np.ndarray | None = None    # reference injection: the input columns of r' and r''
+
+    @property
+    def L(self) -> control.StateSpace:
+        """The loop gain broken at the plant input, as a python-control system (built when asked:
+        its import and construction are most of a loop's cost, and the figures need neither)."""
+        import control
+        a, b, c = self.L_abc
+        return control.ss(a, b[:, None], c[None, :], np.zeros((1, 1)), self.dt_s)
 
     def output_row(self, output: str = "position[0]") -> tuple[np.ndarray, float]:
         """y = row . [x; xc] (+ 0 r) for a plant output without feedthrough."""
@@ -105,7 +113,13 @@ class SampledLoop:
 
     def loop_response(self, w_rad_s: ArrayLike) -> np.ndarray:
         """L(exp(j w dt)) of the loop broken at the plant input (negative-feedback convention)."""
-        return _evaluate(self.L.A, self.L.B[:, 0], self.L.C[0], w_rad_s, self.dt_s)
+        a, b, c = self.L_abc
+        return _evaluate(a, b, c, w_rad_s, self.dt_s)
+
+    def loop_at_nyquist(self) -> complex:
+        """L(z = -1), solved exactly (real for a real loop)."""
+        a, b, c = self.L_abc
+        return complex(c @ np.linalg.solve(-np.eye(a.shape[0]) - a, b))
 
     def crossovers(self, w_min_rad_s: float = 0.1, points: int = 20000) -> dict[str, list[tuple[float, float]]]:
         """Where L crosses |L| = 1 and arg L = -180 deg (mod 360), from w_min to the Nyquist frequency.
@@ -116,25 +130,8 @@ class SampledLoop:
             gain:  [(w_rad_s, phase_margin_deg), ...]   180 + arg L wrapped to (-180, 180]
             phase: [(w_rad_s, gain_margin_db), ...]     -20 log10 |L| (negative where |L| > 1)
         """
-        w = np.geomspace(w_min_rad_s, 0.999 * math.pi / self.dt_s, points)
-        Lw = self.loop_response(w)
-        lm = np.log10(np.maximum(np.abs(Lw), 1e-300))
-        ph = np.degrees(np.unwrap(np.angle(Lw)))
-        gain, phase = [], []
-        for i in np.flatnonzero(np.sign(lm[:-1]) != np.sign(lm[1:])):
-            f = lm[i] / (lm[i] - lm[i + 1])
-            pm = (ph[i] + f * (ph[i + 1] - ph[i]) + 180.0) % 360.0
-            gain.append((float(w[i] + f * (w[i + 1] - w[i])), float(pm - 360.0 if pm > 180.0 else pm)))
-        q = (ph + 180.0) / 360.0
-        for i in np.flatnonzero(np.floor(q[:-1]) != np.floor(q[1:])):
-            k = max(np.floor(q[i]), np.floor(q[i + 1]))
-            f = (k - q[i]) / (q[i + 1] - q[i])
-            phase.append((float(w[i] + f * (w[i + 1] - w[i])), float(-20.0 * (lm[i] + f * (lm[i + 1] - lm[i])))))
-        w_nyq = math.pi / self.dt_s
-        L_nyq = complex(self.L.C[0] @ np.linalg.solve(-np.eye(self.L.A.shape[0]) - self.L.A, self.L.B[:, 0]))
-        if L_nyq.real < 0 and abs(L_nyq.imag) <= 1e-9 * abs(L_nyq):
-            phase.append((w_nyq, float(-20.0 * math.log10(abs(L_nyq)))))
-        return {"gain": gain, "phase": phase}
+        w = margin_grid(self.dt_s, w_min_rad_s, points)
+        return crossings(w, self.loop_response(w), self.dt_s, self.loop_at_nyquist())
 
     def margins(self, w_min_rad_s: float = 0.1, points: int = 20000) -> dict[str, float]:
         """Classical margins of L from :meth:`crossovers`.
@@ -144,17 +141,47 @@ class SampledLoop:
         positive -20 log10 |L| over the phase crossovers (the gain increase that destabilizes);
         inf when there is none. The frequencies are nan where the margin is inf.
         """
-        c = self.crossovers(w_min_rad_s, points)
-        out = {"gain_margin_db": math.inf, "gain_margin_w_rad_s": math.nan,
-               "phase_margin_deg": math.inf, "phase_margin_w_rad_s": math.nan}
-        if c["gain"]:
-            w, pm = min(c["gain"], key=lambda t: abs(t[1]))
-            out["phase_margin_deg"], out["phase_margin_w_rad_s"] = pm, w
-        pos = [t for t in c["phase"] if t[1] > 0]
-        if pos:
-            w, gm = min(pos, key=lambda t: t[1])
-            out["gain_margin_db"], out["gain_margin_w_rad_s"] = gm, w
-        return out
+        return margins_of(self.crossovers(w_min_rad_s, points))
+
+
+def margin_grid(dt_s: float, w_min_rad_s: float = 0.1, points: int = 20000) -> np.ndarray:
+    """The log grid the margins are read on: w_min .. 0.999 pi/dt, rad/s."""
+    return np.geomspace(w_min_rad_s, 0.999 * math.pi / dt_s, points)
+
+
+def crossings(w: np.ndarray, Lw: np.ndarray, dt_s: float, L_nyq: complex) -> dict[str, list[tuple[float, float]]]:
+    """:meth:`SampledLoop.crossovers` of a loop response ``Lw`` on the grid ``w`` (rad/s) with
+    L(-1) = ``L_nyq``: the gain crossings (w, phase margin deg) and the phase crossings (w, gain
+    margin dB), refined linearly between grid points."""
+    lm = np.log10(np.maximum(np.abs(Lw), 1e-300))
+    ph = np.degrees(np.unwrap(np.angle(Lw)))
+    gain, phase = [], []
+    for i in np.flatnonzero(np.sign(lm[:-1]) != np.sign(lm[1:])):
+        f = lm[i] / (lm[i] - lm[i + 1])
+        pm = (ph[i] + f * (ph[i + 1] - ph[i]) + 180.0) % 360.0
+        gain.append((float(w[i] + f * (w[i + 1] - w[i])), float(pm - 360.0 if pm > 180.0 else pm)))
+    q = (ph + 180.0) / 360.0
+    for i in np.flatnonzero(np.floor(q[:-1]) != np.floor(q[1:])):
+        k = max(np.floor(q[i]), np.floor(q[i + 1]))
+        f = (k - q[i]) / (q[i + 1] - q[i])
+        phase.append((float(w[i] + f * (w[i + 1] - w[i])), float(-20.0 * (lm[i] + f * (lm[i + 1] - lm[i])))))
+    if L_nyq.real < 0 and abs(L_nyq.imag) <= 1e-9 * abs(L_nyq):
+        phase.append((math.pi / dt_s, float(-20.0 * math.log10(abs(L_nyq)))))
+    return {"gain": gain, "phase": phase}
+
+
+def margins_of(c: dict[str, list[tuple[float, float]]]) -> dict[str, float]:
+    """The classical margins of :meth:`SampledLoop.margins` from :func:`crossings`."""
+    out = {"gain_margin_db": math.inf, "gain_margin_w_rad_s": math.nan,
+           "phase_margin_deg": math.inf, "phase_margin_w_rad_s": math.nan}
+    if c["gain"]:
+        w, pm = min(c["gain"], key=lambda t: abs(t[1]))
+        out["phase_margin_deg"], out["phase_margin_w_rad_s"] = pm, w
+    pos = [t for t in c["phase"] if t[1] > 0]
+    if pos:
+        w, gm = min(pos, key=lambda t: t[1])
+        out["gain_margin_db"], out["gain_margin_w_rad_s"] = gm, w
+    return out
 
 
 def _evaluate(A: np.ndarray, b: np.ndarray, c: np.ndarray, w_rad_s: ArrayLike, dt_s: float,
@@ -194,7 +221,6 @@ def sampled_loop(model: ChainModel, law: LinearLaw, dt_s: float,
     """The lockstep closed loop of ``model`` and ``law`` at period dt_s, excited at ``injection``.
     The plant is ``model.sampled(dt_s)``: the exact ZOH, and the parameter set's input delay
     (``delay_s``) with the delayed commands as states (without a delay, x alone)."""
-    import control
     inj = injection_point(injection)
     d = model.sampled(dt_s)
     k = law.lti(dt_s)
@@ -212,7 +238,6 @@ def sampled_loop(model: ChainModel, law: LinearLaw, dt_s: float,
     AL[n:, n:] = k.A
     BL = np.concatenate([Bd, np.zeros((nc, 1))])
     CL = -np.concatenate([k.D @ Ey, k.C], axis=1)
-    L = control.ss(AL, BL, CL, np.zeros((1, 1)), dt_s)
     c_row = np.concatenate([k.D @ Ey, k.C], axis=1)[0]
     B_der = None
     if inj.drives_reference:
@@ -226,7 +251,7 @@ def sampled_loop(model: ChainModel, law: LinearLaw, dt_s: float,
         c_d = 0.0
         u_row = (c_row, 1.0)
     c0 = np.concatenate([d.C[model.output_index("position[0]")], np.zeros(nc)])
-    return SampledLoop(model, law, float(dt_s), A, B, c0, L, inj, (c_row, c_d), u_row, B_der)
+    return SampledLoop(model, law, float(dt_s), A, B, c0, (AL, BL[:, 0], CL[0]), inj, (c_row, c_d), u_row, B_der)
 
 
 def continuous_loop_matrix(model: ChainModel, law: LinearLaw) -> tuple[np.ndarray, np.ndarray]:

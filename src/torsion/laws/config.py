@@ -140,6 +140,20 @@ def read_node_yaml(path: str | Path) -> dict[str, Any]:
     raise LawError(f"{path}: no '<node>: ros__parameters:' section and no top-level 'law' key")
 
 
+def write_controller_file(path: str | Path, config: Mapping[str, Any], head: str = "") -> Path:
+    """Write a controller config as its node's section (``<law>_controller: ros__parameters:``, every
+    NODE_KEYS default filled in), so that a run file's controller or a node's --params-file passes
+    it to that node only (not to the plant, whose ``mode`` is lockstep | realtime); ``head``:
+    comment lines put first. The file ``torsion design`` and ``torsion tune`` write."""
+    keys = {k: v for k, (v, _) in NODE_KEYS.items()}
+    keys.update(config)
+    node = "p_controller" if keys["law"] == "p" else f"{keys['law']}_controller"
+    out = Path(path)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    out.write_text(head + yaml.safe_dump({node: {"ros__parameters": keys}}, sort_keys=False))
+    return out
+
+
 # --- the laws ------------------------------------------------------------------------------------------
 def _notch(c: dict[str, Any], p: DriveParams) -> Law:
     w0 = c["notch_w_rad_s"] or ChainModel(p).w_r_rad_s

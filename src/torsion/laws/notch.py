@@ -87,11 +87,18 @@ def design_notch(model: ChainModel, dt_s: float, *, crossover_rad_s: float, phas
         raise LawError(f"P + notch has {phase_margin_deg:g} deg of phase margin nowhere below "
                        f"{crossover_rad_s:g} rad/s "
                        f"(a torque-driven plant is a double integrator): add velocity feedback (PD)")
-    a, b = loop_parts(crossover_rad_s)
+    kp, kd = pd_gains(*loop_parts(crossover_rad_s), phase_margin_deg, crossover_rad_s)
+    return NotchLaw(kp=float(kp), w0_rad_s=w0, width=width, depth=depth, mode=model.input, kd=float(kd),
+                    period_s=dt_s)
+
+
+def pd_gains(a: complex, b: complex, phase_margin_deg: float, crossover_rad_s: float) -> tuple[float, float]:
+    """The PD gains that put kp a + kd b at exp(j (-180 + PM) deg): the loop L = kp a + kd b (a, b:
+    the loop's responses through the position and the velocity at the crossover) crossing 0 dB
+    there with the phase margin asked. Raises LawError when that needs kp <= 0 or kd < 0."""
     t = np.exp(1j * np.radians(-180.0 + phase_margin_deg))
     kp, kd = np.linalg.solve(np.array([[a.real, b.real], [a.imag, b.imag]]), np.array([t.real, t.imag]))
     if kp <= 0 or kd < 0:
         raise LawError(f"no PD gains give {phase_margin_deg:g} deg of phase margin at {crossover_rad_s:g} rad/s "
                        f"(kp {kp:.3g}, kd {kd:.3g}): choose another crossover")
-    return NotchLaw(kp=float(kp), w0_rad_s=w0, width=width, depth=depth, mode=model.input, kd=float(kd),
-                    period_s=dt_s)
+    return float(kp), float(kd)

@@ -6,7 +6,12 @@ u is a torque or a voltage (``mode``). kd = 0 is plain P. Static, so exact at an
 """
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 from torsion.laws.base import LawLTI, LinearLaw, check_gain, check_mode, static_lti
+
+if TYPE_CHECKING:
+    from torsion.model import ChainModel
 
 
 class PLaw(LinearLaw):
@@ -25,3 +30,16 @@ class PLaw(LinearLaw):
         if self.kd:
             g.update({"reference.velocity": self.kd, "velocity[0]": -self.kd})
         return static_lti(g, dt_s)
+
+
+def design_pd(model: ChainModel, dt_s: float, *, crossover_rad_s: float, phase_margin_deg: float = 45.0) -> PLaw:
+    """PD for a plant model (``model.input`` is the command): the loop L = kp P_th + kd P_w broken
+    at the plant input (the sampled responses of th_a and th_a' with the ZOH and the set's delay)
+    crosses 0 dB at ``crossover_rad_s`` with the phase margin asked: the rule of
+    :func:`torsion.laws.notch.design_notch` without the notch."""
+    from torsion.laws.notch import pd_gains
+    plant = model.sampled(dt_s)
+    a = complex(plant.response([crossover_rad_s], model.output_index("position[0]"))[0])
+    b = complex(plant.response([crossover_rad_s], model.output_index("velocity[0]"))[0])
+    kp, kd = pd_gains(a, b, phase_margin_deg, crossover_rad_s)
+    return PLaw(kp, kd, model.input)
