@@ -46,6 +46,16 @@ class Spawner:
             self.stop(p, timeout=5)
 
 
+def rig_walkthrough_lines() -> list[str]:
+    """The lines of the README's rig walkthrough ``sh`` block: the tests run it as a user types it."""
+    import re
+    text = (ROOT / "README.md").read_text()
+    sec = text[text.index("## Rig walkthrough"):]
+    block = re.search(r"```sh\n(.*?)```", sec, re.S)
+    assert block, "the README's rig walkthrough has no sh block"
+    return block.group(1).split("\n")
+
+
 def wait_for(pred, timeout: float, interval: float = 0.01, spin=None):
     """Poll pred() (spinning ``spin()`` between polls) until true or timeout."""
     end = time.monotonic() + timeout

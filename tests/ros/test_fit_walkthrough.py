@@ -19,7 +19,6 @@ from __future__ import annotations
 import json
 import math
 import os
-import re
 import subprocess
 import time
 
@@ -29,18 +28,14 @@ pytestmark = [pytest.mark.ros, pytest.mark.long, pytest.mark.serial, pytest.mark
 
 from torsion.model import ChainModel  # noqa: E402
 from torsion.params import load  # noqa: E402
-from torsion_testing import ROOT  # noqa: E402
+from torsion_testing import ROOT, rig_walkthrough_lines  # noqa: E402
 
 TRUTH = "torsion_rig_driver/config/unknown_rig.yaml"
 
 
 def walkthrough_steps(out_dir: str) -> str:
     """The README's rig walkthrough block, steps 1 (sweep) and 2 (identify), its out/rig folder moved."""
-    text = (ROOT / "README.md").read_text()
-    sec = text[text.index("## Rig walkthrough"):]
-    block = re.search(r"```sh\n(.*?)```", sec, re.S)
-    assert block, "the README's rig walkthrough has no sh block"
-    lines = block.group(1).split("\n")
+    lines = rig_walkthrough_lines()
     stop = next(i for i, ln in enumerate(lines) if ln.startswith("# 3."))
     return "\n".join(lines[:stop]).replace("out/rig", out_dir)
 

@@ -10,8 +10,9 @@ gradients: the worst case of a max-minus-min figure is not smooth), its constrai
 own feasibility rules, started from the starting design. The figures are the campaign's
 (:mod:`torsion.tune.loops`). The worst case is taken over an active subset of the plants, which
 grows: each round's result is checked on every plant, and the plants where it is worst or breaks
-a constraint join the subset for the next round, until the result holds on all of them (an outer
-loop of scenarios around scipy's optimizer, not an optimizer of its own).
+a constraint join the subset for the next round (started from the last result, with half the
+generations), until the result holds on all of them (an outer loop of scenarios around scipy's
+optimizer, not an optimizer of its own).
 """
 from __future__ import annotations
 
@@ -126,7 +127,8 @@ def tune(space: Space, loops: LoopSet, req: Requirements, start: dict[str, Any],
         cache.clear()
         res = scipy.optimize.differential_evolution(
             objective, scipy.optimize.Bounds(*np.array(space.bounds).T), constraints=con, x0=x_best, seed=seed + r,
-            maxiter=maxiter, popsize=popsize, polish=False, tol=1e-3, init="latinhypercube")
+            maxiter=maxiter if r == 1 else max(3, maxiter // 2), popsize=popsize, polish=False, tol=1e-3,
+            init="latinhypercube")
         x_best = np.asarray(res.x, float)
         figs_all = loops.figures(law_of(space, x_best), command=command)
         sl = req.slacks(figs_all)
