@@ -51,7 +51,7 @@ def add_parser(sub: Subparsers) -> None:
                         "plant; 0 = none)")
     p.add_argument("--command-limit", type=float, default=None,
                    help="|command| of a reference step, command unit (default: 1 for duty, else none)")
-    p.add_argument("--tradeoff", default="20,45", help="other required phase margins to tune for, deg "
+    p.add_argument("--tradeoff", default="45,60,70", help="other required phase margins to tune for, deg "
                    "(comma-separated; 'none')")
     p.add_argument("--maxiter", type=int, default=20, help="differential evolution generations per round (default 20)")
     p.add_argument("--out", required=True, help="folder to write (torsion.tune.report)")
