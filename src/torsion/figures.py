@@ -424,6 +424,15 @@ def _step_linear(params: DriveParams, law: LinearLaw, dt_s: float, amplitude: fl
     return step_samples(sampled_loop(ChainModel(params, law.mode), law, dt_s), amplitude, output, max_duration_s, head)
 
 
+def step_count(loop: SampledLoop, max_duration_s: float) -> int:
+    """Samples of :func:`step_samples`' response: 12 time constants of the loop's slowest decaying pole
+    (the rate loop's integrator aside), at most ``max_duration_s``."""
+    s = loop.poles_s.real
+    decay = -s[s < -1e-9]
+    T = max_duration_s if decay.size == 0 else min(max_duration_s, 12.0 / float(decay.min()))
+    return max(2, int(math.ceil(T / loop.dt_s)))
+
+
 def step_samples(loop: SampledLoop, amplitude: float, output: str, max_duration_s: float,
                  head: int = 20000) -> dict[str, np.ndarray]:
     """Exact samples of the sampled loop's step response: every sample for the first ``head``,
@@ -433,11 +442,7 @@ def step_samples(loop: SampledLoop, amplitude: float, output: str, max_duration_
     cu, du = loop.command_row
     A, b = loop.A, loop.B[:, 0] * amplitude
     ns = A.shape[0]
-    # duration: 12 time constants of the slowest decaying pole (the rate loop's integrator aside)
-    s = loop.poles_s.real
-    decay = -s[s < -1e-9]
-    T = max_duration_s if decay.size == 0 else min(max_duration_s, 12.0 / float(decay.min()))
-    N = max(2, int(math.ceil(T / dt_s)))
+    N = step_count(loop, max_duration_s)
     k1 = min(N, head)
     X = np.empty((k1, ns))
     x = np.zeros(ns)

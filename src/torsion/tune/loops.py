@@ -22,7 +22,7 @@ import numpy as np
 
 from torsion import figures as F
 from torsion.laws.base import LawLTI, LinearLaw
-from torsion.laws.closed_loop import _measurement_rows, crossings, margin_grid, margins_of, sampled_loop
+from torsion.laws.closed_loop import SampledLoop, _measurement_rows, crossings, margin_grid, margins_of, sampled_loop
 from torsion.model import ChainModel
 from torsion.params import DriveParams
 
@@ -54,6 +54,27 @@ def _law_response(k: LawLTI, z: np.ndarray) -> np.ndarray:
     x = np.linalg.solve(z[:, None, None] * np.eye(n) - k.A, np.broadcast_to(k.B.astype(complex), (z.size, *k.B.shape)))
     out: np.ndarray = np.einsum("j,kji->ki", k.C[0], x) + d
     return out
+
+
+def step_command_peak(loop: SampledLoop, amplitude: float, max_duration_s: float, head: int = 20000) -> float:
+    """max |command| of :func:`torsion.figures.step_samples` (the same samples) from the loop's modes:
+    x_k = V diag((1 - lam^k) / (1 - lam)) V^-1 b, so u_k = d a + sum_i g_i (1 - lam_i^k) / (1 - lam_i)
+    for all k at once (a stable loop: no lam = 1). A loop whose modes are ill-conditioned (cond V >
+    1e8, a defective A) is stepped sample by sample instead."""
+    lam, V = np.linalg.eig(loop.A)
+    cu, du = loop.command_row
+    if np.linalg.cond(V) > 1e8 or np.any(np.abs(1.0 - lam) < 1e-12):
+        s = F.step_samples(loop, amplitude, "position[0]", max_duration_s, head)
+        return float(np.max(np.abs(s["u"])))
+    n = F.step_count(loop, max_duration_s)
+    k1 = min(n, head)
+    kk = np.arange(k1, dtype=float)
+    if n > k1:
+        stride = int(math.ceil((n - k1) / head))
+        kk = np.concatenate([kk, k1 + stride * np.arange((n - k1) // stride + 1, dtype=float)])
+    g = (cu @ V) * np.linalg.solve(V, loop.B[:, 0] * amplitude) / (1.0 - lam)
+    u = du * amplitude + ((1.0 - np.power(lam.astype(complex)[None, :], kk[:, None])) @ g).real
+    return float(np.max(np.abs(u)))
 
 
 class PlantLoops:
@@ -127,8 +148,7 @@ class LoopSet:
             tr = F.tr_figures(loop.response, pl.open_loop, self.points)
             u = math.nan
             if command:
-                s = F.step_samples(loop, self.step_amplitude_rad, "position[0]", self.step_max_duration_s)
-                u = float(np.max(np.abs(s["u"])))
+                u = step_command_peak(loop, self.step_amplitude_rad, self.step_max_duration_s)
             out.append(Figures(r, m["gain_margin_db"], m["phase_margin_deg"], tr["tr_mag_change_db"],
                                tr["tr_phase_change_deg"], u, F.bandwidth_rad_s(loop)))
         return out

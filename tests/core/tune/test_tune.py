@@ -56,6 +56,22 @@ def test_loop_set_figures_are_the_campaigns():
         assert g.max_abs_command == pytest.approx(step["max_abs_command"], abs=1e-12)
 
 
+def test_step_command_from_the_modes_is_the_stepped_ones_on_a_rig_with_a_delay():
+    """The duty-driven unknown rig with a drive pole and a 1.3-period delay (delayed commands as
+    states: poles at z = 0): the step's largest command from the loop's modes equals step_samples'
+    to 1e-12 duty, for a notch and a PD."""
+    from torsion.tune.loops import step_command_peak
+    m = params_mod.to_mapping(params_mod.load(str(ROOT / "torsion_rig_driver" / "config" / "unknown_rig.yaml")))
+    p = params_mod.from_mapping({**m, "delay_s": 0.009}, name="rig-delay")
+    mdl = ChainModel(p, "duty")
+    for cfg in (starting_design("notch", p, "lofaro2008", mode="duty", dt_s=0.007),
+                starting_design("pd", p, "lofaro2008", mode="duty", dt_s=0.007)):
+        loop = sampled_loop(mdl, build_law(cfg), 0.007)
+        assert loop.stable
+        want = float(np.max(np.abs(F.step_samples(loop, 0.1, "position[0]", 30.0)["u"])))
+        assert step_command_peak(loop, 0.1, 30.0) == pytest.approx(want, abs=1e-12)
+
+
 def test_bandwidth_of_a_rigid_pd_loop_is_the_second_order_formula():
     """A stiff coupler (TR at ~30 krad/s) leaves a rigid inertia J_t: with PD at 1e-5 s the loop
     r -> th_a is kp / (J_t s^2 + kd s + kp) (the reference's rate not fed), whose -3 dB bandwidth is
