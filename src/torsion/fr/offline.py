@@ -21,11 +21,18 @@ recording is still estimated (the count is reported in the point).
 A chirp survey (Excitation header.frame_id "excitation=chirp ...", which names the
 chirp) is recomputed by :func:`recompute_chirp`: the same H1 over its measured
 sweeps, one point per DFT bin, on the same injection pair.
+
+``signals`` (stepped sine): further recorded signals, sample index -> value (e.g. the command and the
+State's velocity of a closed-loop sweep with reference injection), each estimated by the same
+estimator against the same response input over the same window: a point's ``signals[name]`` is
+``{"response", "coherence"}`` of that signal over the input (closed-loop identification,
+:mod:`torsion.fit.closed_loop`, takes y/r and u/r from one window).
 """
 from __future__ import annotations
 
 import math
 import os
+from collections.abc import Mapping, Sequence
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
@@ -56,14 +63,19 @@ def state_field(output: str) -> str:
 
 
 def recompute(excitation: dict[str, np.ndarray], command: dict[str, np.ndarray], state: dict[str, np.ndarray],
-              *, output: str = "position[0]", min_prominence_db: float = 3.0) -> dict[str, Any]:
-    """Points (sorted by w) and located extrema from raw per-sample arrays."""
+              *, output: str = "position[0]", min_prominence_db: float = 3.0,
+              signals: Mapping[str, Mapping[int, float]] | None = None) -> dict[str, Any]:
+    """Points (sorted by w) and located extrema from raw per-sample arrays (``signals``: see the module
+    docstring)."""
+    signals = signals or {}
     ek = np.asarray(excitation["sample_index"], np.int64)
     if ek.size == 0:
         raise EstimateError("no excitation samples recorded")
     inj = BY_CODE.get(int(np.asarray(excitation["injection"])[0]), PLANT_INPUT)
     frames = excitation.get("header.frame_id")
     if frames is not None and len(frames) and str(np.asarray(frames)[0]).startswith(CHIRP_MARK):
+        if signals:
+            raise EstimateError("chirp run: further signals are recomputed for stepped sines only")
         return recompute_chirp(excitation, command, state, output=output, injection=inj.name)
     sk = np.asarray(state["sample_index"], np.int64)
     yv = np.asarray(state[state_field(output)], float)
@@ -88,6 +100,7 @@ def recompute(excitation: dict[str, np.ndarray], command: dict[str, np.ndarray],
     amp = np.asarray(excitation["amplitude"], float)
     points: list[dict[str, Any]] = []
     skipped: list[dict[str, Any]] = []
+    pt: dict[str, Any]
     for p in np.unique(pidx[meas]):
         sel = np.flatnonzero(meas & (pidx == p))
         ks = ek[sel]
@@ -95,9 +108,10 @@ def recompute(excitation: dict[str, np.ndarray], command: dict[str, np.ndarray],
         sel, ks = sel[order], ks[order]
         w = float(w_all[sel[0]])
         gaps = int(np.sum(np.diff(ks) - 1)) if ks.size > 1 else 0
-        missing = [int(k) for k in ks if k not in y_of or (inj.uses_command and k not in cmd_of)]
+        missing = [int(k) for k in ks if k not in y_of or (inj.uses_command and k not in cmd_of)
+                   or any(k not in x for x in signals.values())]
         if stamps:
-            pt = _stamp_point(int(p), w, ks, sel, missing, y_of, cmd_of, val, amp, t_exc, inj)
+            pt = _stamp_point(int(p), w, ks, sel, missing, y_of, cmd_of, val, amp, t_exc, inj, signals)
             (points if "gain_db" in pt else skipped).append(pt)
             continue
         if gaps or missing:
@@ -117,9 +131,13 @@ def recompute(excitation: dict[str, np.ndarray], command: dict[str, np.ndarray],
             raise EstimateError(f"point {int(p)}: window of {ks.size} samples holds {periods_f:.6f} periods, "
                                 f"not a whole number")
         est = estimate_point(u, y, w, dt, periods)
-        points.append({"point_index": int(p), "w_rad_s": w, "gain_db": est.gain_db, "phase_deg": est.phase_deg,
-                       "amplitude": float(amp[sel[0]]), "periods": periods, "quality_db": est.quality_db,
-                       "coherence": est.coherence, "thd": est.thd, "response": est.response})
+        pt = {"point_index": int(p), "w_rad_s": w, "gain_db": est.gain_db, "phase_deg": est.phase_deg,
+              "amplitude": float(amp[sel[0]]), "periods": periods, "quality_db": est.quality_db,
+              "coherence": est.coherence, "thd": est.thd, "response": est.response}
+        if signals:
+            pt["signals"] = {name: _against(estimate_point(u, _column(x, ks), w, dt, periods))
+                             for name, x in signals.items()}
+        points.append(pt)
     points.sort(key=lambda d: d["w_rad_s"])
     ph = unwrap_deg(np.array([d["phase_deg"] for d in points]))
     for d, v in zip(points, ph):
@@ -140,7 +158,7 @@ def recompute(excitation: dict[str, np.ndarray], command: dict[str, np.ndarray],
 
 def _stamp_point(p: int, w: float, ks: np.ndarray, sel: np.ndarray, missing: list[int], y_of: dict[int, float],
                  cmd_of: dict[int, float], val: Any, amp: np.ndarray, t_exc: np.ndarray,
-                 inj: Injection) -> dict[str, Any]:
+                 inj: Injection, signals: Mapping[str, Mapping[int, float]]) -> dict[str, Any]:
     """One stamp-timebase point from the samples present in the recording (see the module docstring)."""
     if len(missing) > MAX_MISSING_FRACTION * ks.size:
         return {"point_index": p, "w_rad_s": w, "samples_without_state_or_command": len(missing),
@@ -152,11 +170,24 @@ def _stamp_point(p: int, w: float, ks: np.ndarray, sel: np.ndarray, missing: lis
     dt_med = float(np.median(np.diff(t))) if t.size > 1 else math.nan
     periods = max(1, int(round((t[-1] - t[0] + dt_med) * w / (2 * math.pi))))
     est = estimate_point_t(t, u, y, w, periods)
-    return {"point_index": p, "w_rad_s": w, "gain_db": est.gain_db, "phase_deg": est.phase_deg,
-            "amplitude": float(amp[sel[0]]), "periods": periods, "quality_db": est.quality_db,
-            "coherence": est.coherence, "thd": est.thd, "response": est.response,
-            "dt_median_s": est.dt_median_s, "dt_max_s": est.dt_max_s,
-            "samples_missing_from_recording": len(missing)}
+    pt: dict[str, Any] = {"point_index": p, "w_rad_s": w, "gain_db": est.gain_db, "phase_deg": est.phase_deg,
+          "amplitude": float(amp[sel[0]]), "periods": periods, "quality_db": est.quality_db,
+          "coherence": est.coherence, "thd": est.thd, "response": est.response,
+          "dt_median_s": est.dt_median_s, "dt_max_s": est.dt_max_s,
+          "samples_missing_from_recording": len(missing)}
+    if signals:
+        pt["signals"] = {name: _against(estimate_point_t(t, u, _column(x, ks), w, periods))
+                         for name, x in signals.items()}
+    return pt
+
+
+def _column(x: Mapping[int, float], ks: np.ndarray) -> np.ndarray:
+    return np.array([x[int(k)] for k in ks], float)
+
+
+def _against(est: Any) -> dict[str, Any]:
+    """A further signal's estimate against the response input (see the module docstring)."""
+    return {"response": complex(est.response), "coherence": float(est.coherence)}
 
 
 def recompute_chirp(excitation: dict[str, np.ndarray], command: dict[str, np.ndarray], state: dict[str, np.ndarray],
@@ -205,9 +236,11 @@ def recompute_chirp(excitation: dict[str, np.ndarray], command: dict[str, np.nda
 _Signals = dict[str, np.ndarray]  # field name -> column, as torsion.bag.field_arrays gives
 
 
-def read_bag_signals(bag: str | os.PathLike[str], *, output: str = "position[0]",
-                     prefix: str = "") -> tuple[_Signals, _Signals, _Signals]:
-    """Excitation, Command and State arrays of a bag (topics ``excitation``, ``command``, ``state``)."""
+def read_bag_signals(bag: str | os.PathLike[str], *, output: str = "position[0]", prefix: str = "",
+                     state_fields: Sequence[str] = (), command: bool = False) -> tuple[_Signals, _Signals, _Signals]:
+    """Excitation, Command and State arrays of a bag (topics ``excitation``, ``command``, ``state``);
+    ``state_fields``: further State fields to read (e.g. ``velocity[0]``); ``command``: read the
+    Command topic whatever the injection (a reference injection's response does not need it)."""
     from torsion.bag import Bag, field_arrays
     b = Bag(bag)
     topics = b.topics()
@@ -219,10 +252,11 @@ def read_bag_signals(bag: str | os.PathLike[str], *, output: str = "position[0]"
         raise EstimateError(f"bag {bag} has no {name!r} topic; it has {sorted(topics)}")
     exc = field_arrays(b, find("excitation"), ["sample_index", "injection", "point_index", "w_rad_s", "amplitude",
                                                "value", "measuring", "header.stamp", "header.frame_id"])
-    st = field_arrays(b, find("state"), ["sample_index", "dt_s", state_field(output), "header.stamp"])
+    fields = ["sample_index", "dt_s", state_field(output), "header.stamp"]
+    st = field_arrays(b, find("state"), fields + [f for f in map(state_field, state_fields) if f not in fields])
     inj = BY_CODE.get(int(exc["injection"][0]), PLANT_INPUT) if exc["injection"].size else PLANT_INPUT
     cmd = {}
-    if inj.uses_command:
+    if inj.uses_command or command:
         cmd = field_arrays(b, find("command"), ["state_index", "value"])
     return exc, cmd, st
 
@@ -234,11 +268,12 @@ def recompute_bag(bag: str | os.PathLike[str], *, output: str = "position[0]", p
 
 
 def write_recording_bag(rec: Recording, path: str | os.PathLike[str], *, dt_s: float, injection: str = "plant_input",
-                        units: str = "oz-in", m: int = 2, frame_id: str = "") -> None:
+                        units: str = "oz-in", m: int = 2, frame_id: str = "", mode: int = 0) -> None:
     """Write a simulated sweep's raw signals (:class:`torsion.fr.simulate.Recording`)
     as a bag with the analyzer's and the plant's topics (excitation, command,
     state), serialized with the torsion_msgs definitions; no ROS needed.
-    Only position[0] of the State is filled (the recorded output)."""
+    Only position[0] of the State is filled (the recorded output); ``mode``: the Commands' mode
+    (torsion_msgs/Command: 0 torque, 1 voltage, 2 duty)."""
     from torsion.bag import BagWriter, MessageTypes
     mt = MessageTypes()
     store = mt.typestore
@@ -265,7 +300,7 @@ def write_recording_bag(rec: Recording, path: str | os.PathLike[str], *, dt_s: f
                                         w_rad_s=float(rec.w_rad_s[i]) if math.isfinite(rec.w_rad_s[i]) else 0.0,
                                         amplitude=0.0, value=float(rec.excitation[i]),
                                         measuring=bool(rec.measuring[i]))
-            cm = T[names["Command"]](header=hdr, state_index=k, mode=0, value=float(rec.command[i]))
+            cm = T[names["Command"]](header=hdr, state_index=k, mode=mode, value=float(rec.command[i]))
             bag.write("state", t_ns, store.serialize_cdr(st, names["State"]))
             bag.write("excitation", t_ns, store.serialize_cdr(ex, names["Excitation"]))
             bag.write("command", t_ns, store.serialize_cdr(cm, names["Command"]))
