@@ -21,6 +21,11 @@ held at --motor SET's values (or --fix motor.KEY=VALUE); --free one of
 motor.resistance, motor.inductance, motor.back_emf (duty: motor.supply_voltage)
 to fit it as well. An unidentifiable combination is refused, naming it.
 
+A bag of a closed-loop sweep (the analyzer at the controller's reference) is identified with the
+controller in place: the plant is (Y/R) / (U/R), output and command each against the injected r,
+and the command is checked against the known controller (--controller FILE, else the bag's run
+recipe); a command that does not match it is refused (torsion.fit.closed_loop).
+
 Writes into --out (default: next to SOURCE, folder ``fit``): ``fit.yaml``
 (a parameter file for ``torsion model``, the plant node and the emulator),
 ``fit.json``, ``fit.png``, ``report.md``. JSON keys: see torsion.fit.report.
@@ -57,6 +62,9 @@ def add_parser(sub: Subparsers) -> None:
                         "tau), repeatable")
     p.add_argument("--free", action="append", default=[], metavar="NAME",
                    help="also fit this motor parameter (e.g. motor.back_emf), repeatable")
+    p.add_argument("--controller", metavar="FILE", help="closed-loop sweep (reference injection): the controller "
+                   "that ran, a controller YAML (<law>_controller: ros__parameters, e.g. the run folder's "
+                   "controller.yaml or torsion design's) or a shipped config name; default: the bag's run recipe")
     p.add_argument("--units", choices=("SI", "oz-in"), help="unit system of the data when SOURCE does not say")
     p.add_argument("--out", help="output folder (default: SOURCE's folder / fit)")
     p.add_argument("--json", action="store_true", help="print fit.json")
@@ -84,7 +92,7 @@ def prepare(args: Namespace) -> tuple[FrequencyData, Space, str, dict[str, Any]]
     from torsion.fit.data import merge
     from torsion.fit.space import MOTOR_KEYS
     m = parse_structure(args.structure)
-    data = merge([load(s) for s in args.source])
+    data = merge([load(s, controller=args.controller) for s in args.source])
     inp = args.input or data.input or "torque"
     if args.input and data.input and args.input != data.input:
         raise FitError(f"--input {args.input} but {data.source} was swept with {data.input} input")
@@ -122,6 +130,15 @@ def run(args: Namespace) -> int:
     for x in data.left_out:
         print(f"torsion fit: warning: {x['source']}: point at {x['w_rad_s']:.4g} rad/s left out: {x['reason']}",
               file=sys.stderr)
+    if args.controller and not data.closed_loop:
+        print(f"torsion fit: warning: --controller {args.controller} is not used: no source is a closed-loop sweep",
+              file=sys.stderr)
+    for cl in data.closed_loop:
+        c = cl["check"]
+        print(f"torsion fit: {cl['source']}: closed loop (reference injection), plant = (Y/R) / (U/R); the command "
+              f"against the {cl['controller']['law']} law from {cl['controller']['from']}: largest mismatch "
+              f"{c['max_gain_db']:+.3f} dB, {c['max_phase_deg']:+.2f} deg over {c['points']} points (tolerance "
+              f"{c['tolerance_db']:g} dB / {c['tolerance_deg']:g} deg)", file=sys.stderr)
     res = fit(data, space, units=units, fixed=fixed, free_extra=tuple(args.free))
     src = Path(args.source[0])
     out = Path(args.out) if args.out else (src if src.is_dir() else src.parent) / "fit"

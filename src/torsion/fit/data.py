@@ -10,7 +10,8 @@
                                      (absent: the continuous model is fitted, and the report says so)
     input                            torque | voltage | duty (absent: --input, default torque)
     output                           swept output (absent: position[0])
-    injection                        must be plant_input when present (a closed loop is not the plant)
+    injection                        must be plant_input when present (a bode.json of a closed loop holds y/r only;
+                                     a closed-loop sweep's bag is fitted: torsion.fit.closed_loop)
     units                            SI | oz-in (absent: --units, or the motor set's)
 
 Each point's weight is 1/sigma with the relative uncertainty of its estimate
@@ -33,6 +34,10 @@ Points left out, each listed in ``left_out`` with its reason (the CLI prints the
 - at or above its source's Nyquist frequency pi/dt_s (a sampled response there is aliased);
 - below the coherence floor COHERENCE_FLOOR (a point whose periods disagree that much is not a
   steady-state response of a linear plant: a host stall, a drive fault, a transient).
+
+A bag of a closed-loop sweep with reference injection gives the plant as (Y/R) / (U/R), with the
+known controller checked against the recorded command (:mod:`torsion.fit.closed_loop`); its points
+are weighted and left out as these, with the coherence of the ratio.
 
 Several sources (e.g. a low band and a high band, each swept at the period the rig achieved in
 that run) keep their own sample period: ``group`` gives each point's source, ``group_dt_s`` the
@@ -75,6 +80,7 @@ class FrequencyData:
     group_dt_s: tuple[float | None, ...] = ()       # each source's sample period, s
     group_source: tuple[str, ...] = ()
     left_out: tuple[dict[str, Any], ...] = ()       # points left out: source, w_rad_s, reason
+    closed_loop: tuple[dict[str, Any], ...] = ()    # closed-loop sources: torsion.fit.closed_loop.summary
 
     def __post_init__(self) -> None:
         if self.group.size != self.w_rad_s.size:           # one source
@@ -151,11 +157,12 @@ def _num(v: Any) -> float:
         return math.nan
 
 
-def load(source: str | Path) -> FrequencyData:
-    """A bag folder / .mcap (recomputed from its raw signals) or a bode.json."""
+def load(source: str | Path, *, controller: str | None = None) -> FrequencyData:
+    """A bag folder / .mcap (recomputed from its raw signals) or a bode.json; ``controller``: the
+    controller YAML of a closed-loop sweep (else the bag's run recipe's, see torsion.fit.closed_loop)."""
     path = Path(source)
     if path.is_dir() or path.suffix == ".mcap":
-        return _from_bag(path)
+        return _from_bag(path, controller)
     if not path.is_file():
         raise FitError(f"{source}: no such bag folder or bode.json")
     try:
@@ -197,7 +204,8 @@ def merge(parts: list[FrequencyData]) -> FrequencyData:
                          pick("input"), first.output, pick("units"), " + ".join(d.source for d in parts),
                          sum(d.dropped for d in parts), group=group[order], group_dt_s=tuple(dts),
                          group_source=tuple(x for d in parts for x in d.group_source),
-                         left_out=tuple(sorted((x for d in parts for x in d.left_out), key=lambda x: x["w_rad_s"])))
+                         left_out=tuple(sorted((x for d in parts for x in d.left_out), key=lambda x: x["w_rad_s"])),
+                         closed_loop=tuple(x for d in parts for x in d.closed_loop))
 
 
 def from_json(doc: Any, *, source: str = "bode.json") -> FrequencyData:
@@ -213,7 +221,7 @@ def from_json(doc: Any, *, source: str = "bode.json") -> FrequencyData:
     inj = doc.get("injection")
     if inj not in (None, "plant_input"):
         raise FitError(f"{source}: injection is {inj!r}: a fit needs the plant's own response (injection plant_input), "
-                       f"not a closed loop")
+                       f"not a closed loop (a closed-loop sweep's bag holds y, u and r: fit the bag)")
     qual = [pt.get("quality", pt.get("quality_db")) for pt in pts]
     dt = doc.get("dt_s")
     return from_points([pt["w_rad_s"] for pt in pts], [pt["gain_db"] for pt in pts], [pt["phase_deg"] for pt in pts],
@@ -223,30 +231,70 @@ def from_json(doc: Any, *, source: str = "bode.json") -> FrequencyData:
                        output=doc.get("output") or "position[0]", units=doc.get("units"), source=source)
 
 
-def _from_bag(path: Path) -> FrequencyData:
+def _from_bag(path: Path, controller: str | None = None) -> FrequencyData:
+    """A sweep's bag recomputed from its raw signals: an open-loop sweep (plant_input) gives the plant's
+    response; a closed-loop sweep with reference injection gives it through
+    :mod:`torsion.fit.closed_loop` (y and u each against r, the known controller checked)."""
     from torsion.bag import Bag
+    from torsion.fit import closed_loop as cl
     from torsion.fr.errors import EstimateError
-    from torsion.fr.offline import recompute_bag
-    try:
-        res = recompute_bag(path)
-    except EstimateError as err:
-        raise FitError(f"{path}: {err}") from None
-    if res["injection"] != "plant_input":
-        raise FitError(f"{path}: the sweep injects at {res['injection']}: a fit needs the plant's own response "
-                       f"(injection plant_input), not a closed loop")
+    from torsion.fr.offline import read_bag_signals, recompute, state_field
+    from torsion.sim.injection import BY_CODE, PLANT_INPUT
     bag = Bag(path)
     topics = {t.lstrip("/"): t for t in bag.topics()}
 
-    def first(topic: str) -> Any:     # the first message only: units and mode do not change within a run
+    def first(topic: str) -> Any:     # the first message only: units, mode, injection do not change within a run
         return next(iter(bag.messages(topics[topic])), None) if topic in topics else None
-    st, cm = first("state"), first("command")
+    ex, st, cm = first("excitation"), first("state"), first("command")
+    inj = BY_CODE.get(int(ex.message.injection), PLANT_INPUT) if ex is not None else PLANT_INPUT
+    if inj.loop_gain:
+        raise FitError(f"{path}: the sweep injects at {inj.name} (the loop gain): a fit needs the plant's own "
+                       f"response (plant_input), or a closed loop swept at its reference")
+    ctl = cl.load_controller(str(path), bag.metadata, controller) if inj.drives_reference else None
+    if ctl is not None and cm is None:
+        raise FitError(f"{path}: a closed-loop sweep without the Command topic: the plant is y/r over u/r, and u "
+                       f"was not recorded")
+    try:
+        exc, cmd, sts = read_bag_signals(path, state_fields=ctl.measured_inputs if ctl else (), command=ctl is not None)
+        signals: dict[str, dict[int, float]] = {}
+        if ctl is not None:
+            signals[cl.COMMAND] = dict(zip(np.asarray(cmd["state_index"], np.int64).tolist(),
+                                           np.asarray(cmd["value"], float).tolist()))
+            ks = np.asarray(sts["sample_index"], np.int64).tolist()
+            for name in ctl.measured_inputs:
+                signals[name] = dict(zip(ks, np.asarray(sts[state_field(name)], float).tolist()))
+        res = recompute(exc, cmd, sts, signals=signals)
+    except EstimateError as err:
+        raise FitError(f"{path}: {err}") from None
     units = str(st.message.units) if st is not None and st.message.units else None
     mode = _INPUT_OF_MODE.get(int(cm.message.mode)) if cm is not None else None
     pts = res["points"]
-    return from_points([p["w_rad_s"] for p in pts], [p["gain_db"] for p in pts], [p["phase_deg"] for p in pts],
-                       coherence=[p.get("coherence") for p in pts], quality_db=[p.get("quality_db") for p in pts],
-                       periods=[p.get("periods") for p in pts], dt_s=res["dt_s"], input=mode, output=res["output"],
+    if ctl is None:
+        return from_points([p["w_rad_s"] for p in pts], [p["gain_db"] for p in pts], [p["phase_deg"] for p in pts],
+                           coherence=[p.get("coherence") for p in pts], quality_db=[p.get("quality_db") for p in pts],
+                           periods=[p.get("periods") for p in pts], dt_s=res["dt_s"], input=mode,
+                           output=res["output"], units=units or None, source=str(path))
+    if mode is not None and ctl.law.mode != mode:
+        raise FitError(f"{path}: the controller from {ctl.origin} commands {ctl.law.mode}, the bag's commands are "
+                       f"{mode}: it is not the controller that ran")
+    cp = cl.plant_points(pts, ctl.measured_inputs)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        gain_db, phase_deg = 20 * np.log10(np.abs(cp["plant"])), np.degrees(np.angle(cp["plant"]))
+    data = from_points(cp["w_rad_s"], gain_db, phase_deg, coherence=cp["coherence"],
+                       periods=cp["periods"], dt_s=res["dt_s"], input=mode, output=res["output"],
                        units=units or None, source=str(path))
+    used = (cp["w_rad_s"] < math.pi / res["dt_s"]) & ~(cp["coherence"] < COHERENCE_FLOOR) & np.isfinite(gain_db)
+    check = cl.check_controller(ctl.law, cp["w_rad_s"], res["dt_s"], cp["u_r"],
+                                {n: cp[n] for n in ctl.measured_inputs}, used)
+    info = cl.summary(ctl, cp, check, str(path))
+    if not check.passed:
+        c = info["check"]
+        raise FitError(f"{path}: the command does not match the controller from {ctl.origin} (law {ctl.law.name}): "
+                       f"{c['max_gain_db']:+.2f} dB at {c['max_gain_w_rad_s']:.4g} rad/s, {c['max_phase_deg']:+.1f} "
+                       f"deg at {c['max_phase_w_rad_s']:.4g} rad/s (tolerance {cl.CHECK_TOLERANCE_DB:g} dB / "
+                       f"{cl.CHECK_TOLERANCE_DEG:g} deg): it is not the controller that ran; pass the one that did "
+                       f"with --controller FILE")
+    return dataclasses.replace(data, closed_loop=(info,))
 
 
 __all__ = ["FrequencyData", "from_points", "from_json", "load", "merge", "SIGMA_FLOOR", "COHERENCE_FLOOR"]

@@ -14,6 +14,10 @@ fit.json keys:
   left_out               points not fitted: source, w_rad_s, reason (at/above Nyquist, below the coherence floor)
   not_separated          parameter combinations the data do not separate (from the covariance): parameters,
                          rel_std (the combination's relative standard error), max_correlation
+  closed_loop            null (open-loop sources), or per closed-loop source (torsion.fit.closed_loop): source,
+                         injection, estimator, controller (law, from, mode, parameters), check (max_gain_db,
+                         max_phase_deg and their w_rad_s, tolerance_db, tolerance_deg, points, passed), points
+                         (w_rad_s, coherence_y, coherence_u, command_mismatch_db, command_mismatch_deg, fitted)
   also: structure, input, units, dt_s (the sources' point-weighted mean), source, points, dropped_points
         (non-finite), free, fixed, initial, modal_frequencies_rad_s, antiresonances_rad_s,
         poorly_determined, nfev, message
@@ -57,6 +61,7 @@ def summary(res: FitResult) -> dict[str, Any]:
         "initial": {k: res.initial[k] for k in res.free},
         "modal_frequencies_rad_s": [float(x) for x in modal[1:]], "antiresonances_rad_s": [float(x) for x in ar],
         "poorly_determined": list(res.poorly_determined), "nfev": res.nfev, "message": res.message,
+        "closed_loop": [dict(x) for x in d.closed_loop] or None,
     }
 
 
@@ -191,6 +196,15 @@ def markdown(res: FitResult, files: list[Path]) -> str:
                   + f" trade off against each other (their combination is known to {100 * ns['rel_std']:.2g} % only;"
                   f" correlation up to {ns['max_correlation']:.3f}). Hold one with `--fix NAME=VALUE` or measure"
                   " where they differ."]
+    for cl in res.data.closed_loop:
+        c = cl["check"]
+        lines += ["", f"**Closed loop** ({Path(cl['source']).name}): swept at the controller's reference; the plant is "
+                  f"(Y/R) / (U/R), output and command each against the injected r (coherence of the ratio: "
+                  f"(1 - c)/c = (1 - c_y)/c_y + (1 - c_u)/c_u). The command against the known controller "
+                  f"(law `{cl['controller']['law']}`, {cl['controller']['mode']}, from {cl['controller']['from']}): "
+                  f"largest mismatch {c['max_gain_db']:+.3f} dB (at {c['max_gain_w_rad_s']:.4g} rad/s), "
+                  f"{c['max_phase_deg']:+.2f} deg (at {c['max_phase_w_rad_s']:.4g} rad/s) over {c['points']} fitted "
+                  f"points; tolerance {c['tolerance_db']:g} dB / {c['tolerance_deg']:g} deg."]
     if res.data.left_out:
         lines += ["", f"Left out ({len(res.data.left_out)} points):", ""]
         lines += [f"- {x['w_rad_s']:.4g} rad/s ({Path(x['source']).name}): {x['reason']}" for x in res.data.left_out]
