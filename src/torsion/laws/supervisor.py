@@ -21,6 +21,11 @@ from torsion.laws.config import build_law
 
 DISABLED, RUNNING, FAULT = 0, 1, 2     # torsion_msgs/ControllerStatus.STATE_*
 STATE_NAMES = {DISABLED: "disabled", RUNNING: "running", FAULT: "fault"}
+#: reference_lockstep: references held by sample index (the newest this many), so State k is answered
+#: with Reference k even when later ones came first (a host stall: the analyzer answered States k and
+#: k+1 before the controller took State k; holding only the newest answered k with r[k+1], and on the
+#: emulated rig 30-60 samples of a 5500-sample sweep were answered with r 1-5 samples ahead)
+REFERENCES_HELD = 64
 
 
 @dataclasses.dataclass(frozen=True)
@@ -50,6 +55,7 @@ class Supervisor:
         self.reason = ""
         self.ref = Reference()
         self.ref_index = -1
+        self._refs: dict[int, Reference] = {}      # reference_lockstep: by sample index (REFERENCES_HELD)
         self.pending: tuple[Any, ...] | None = None
         self.steps = self.saturated = 0
         self.last_command = 0.0
@@ -77,8 +83,14 @@ class Supervisor:
 
     def on_reference(self, sample_index: int, position: float, velocity: float, acceleration: float) -> Decision | None:
         """Store the reference; returns the decision for a state that was waiting for it."""
-        self.ref = Reference(float(position), float(velocity), float(acceleration))
-        self.ref_index = max(self.ref_index, int(sample_index))
+        ref = Reference(float(position), float(velocity), float(acceleration))
+        k = int(sample_index)
+        if k >= self.ref_index:
+            self.ref, self.ref_index = ref, k
+        if self.reference_lockstep:
+            self._refs[k] = ref
+            while len(self._refs) > REFERENCES_HELD:
+                del self._refs[next(iter(self._refs))]
         if self.pending is not None and self.ref_index >= self.pending[0]:
             args, self.pending = self.pending, None
             return self._decide(*args)
@@ -125,7 +137,8 @@ class Supervisor:
         if self.state != RUNNING:
             return self._out(k, 0.0, False, False)
         position = meas.position
-        ref = self.ref
+        # lockstep: this sample's own reference when held (else the newest, as without lockstep)
+        ref = self._refs.get(k, self.ref) if self.reference_lockstep else self.ref
         if not (math.isfinite(ref.position) and math.isfinite(ref.velocity) and math.isfinite(ref.acceleration)):
             bad_ref = [n for n in ("position", "velocity", "acceleration") if not math.isfinite(getattr(ref, n))]
             return self._out(k, 0.0, False, self._fault(f"non-finite reference {bad_ref} at sample {k}"), True)

@@ -66,6 +66,16 @@ def test_reference_lockstep_holds_the_state():
     assert _state(s, 2).value == 0.0               # held reference index 5 >= 2: answered at once
 
 
+def test_reference_lockstep_answers_each_state_with_its_own_reference():
+    """A stall: References k..k+3 arrive before State k is taken; each State gets its own, not the newest."""
+    s = _sup(reference_lockstep=True)
+    for k in range(4):
+        s.on_reference(k, 0.1 * (k + 1), 0.0, 0.0)
+    assert [_state(s, k).value for k in range(4)] == pytest.approx([0.2, 0.4, 0.6, 0.8])
+    assert _state(s, 4) is None                    # still waits for Reference 4
+    assert s.on_reference(4, 1.0, 0.0, 0.0).value == pytest.approx(2.0)
+
+
 def test_bad_limits_rejected():
     with pytest.raises(TorsionError, match="command_limit"):
         _sup(command_limit=-1.0)
