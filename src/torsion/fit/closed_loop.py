@@ -19,7 +19,9 @@ open-loop path has them); the ratio's relative variance is the sum of the two,
     (1 - c) / c = (1 - c_y) / c_y + (1 - c_u) / c_u
 
 and this c (<= min(c_y, c_u)) is the point's coherence: its weight and the floor
-(:data:`torsion.fit.data.COHERENCE_FLOOR`) are the open-loop path's.
+(:data:`torsion.fit.data.COHERENCE_FLOOR`) are the open-loop path's. Where a coherence is not defined
+(the stamp estimator needs 4 samples a period in each segment: on the rig at 7.5 ms, above ~210 rad/s)
+the point is weighted by the qualities instead, their relative variances 10^(-q/10) summed the same way.
 
 **The known controller.** The law that ran (its parameters from ``--controller FILE`` or from the
 bag's run recipe, metadata.yaml ``custom_data`` ``torsion.recipe``) is built with
@@ -107,9 +109,13 @@ def controller_config(source: str, metadata: Mapping[str, Any] | None, given: st
                 raise FitError(f"--controller {given}: neither a file nor a shipped controller config")
             path = shipped
         try:
-            return read_node_yaml(path), f"--controller {given}"
+            config = read_node_yaml(path)
         except TorsionError as err:
             raise FitError(f"--controller {given}: {err}") from None
+        par = config.get("params")
+        if isinstance(par, str) and not Path(par).is_absolute() and (path.parent / par).is_file():
+            config["params"] = str((path.parent / par).resolve())   # as torsion sweep reads a run's controller
+        return config, f"--controller {given}"
     doc = recipe(metadata)
     if doc is None:
         raise FitError(f"{source}: a closed-loop sweep (reference injection) and the bag records no controller: "
@@ -172,6 +178,13 @@ def predicted_command(law: Any, w_rad_s: np.ndarray, dt_s: float,
     return total
 
 
+def combined_quality_db(q_y: np.ndarray, q_u: np.ndarray) -> np.ndarray:
+    """The ratio's quality from its two (relative variances 10^(-q/10) summed), dB."""
+    qy, qu = (np.clip(np.asarray(q, float), -300, 300) for q in (q_y, q_u))
+    out: np.ndarray = -10 * np.log10(10 ** (-qy / 10) + 10 ** (-qu / 10))
+    return out
+
+
 def combined_coherence(c_y: np.ndarray, c_u: np.ndarray) -> np.ndarray:
     """The ratio's coherence from its two (see the module docstring); NaN where either is."""
     cy, cu = (np.clip(np.asarray(c, float), 1e-12, 1.0) for c in (c_y, c_u))
@@ -225,6 +238,9 @@ def plant_points(points: Sequence[Mapping[str, Any]], measured_inputs: Sequence[
         plant = y_r / u_r
     out = {"w_rad_s": w, "y_r": y_r, "u_r": u_r, "plant": plant, "coherence_y": c_y, "coherence_u": c_u,
            "coherence": combined_coherence(c_y, c_u),
+           "quality_db": combined_quality_db(np.array([_num(p.get("quality_db")) for p in points], float),
+                                             np.array([_num(p["signals"][COMMAND].get("quality_db"))
+                                                       for p in points], float)),
            "periods": np.array([_num(p.get("periods")) for p in points], float)}
     for name in measured_inputs:
         out[name] = np.array([p["signals"][name]["response"] for p in points], complex)
@@ -254,4 +270,4 @@ def summary(ctl: Controller, pts: Mapping[str, np.ndarray], check: Check, source
 
 __all__ = ["CHECK_TOLERANCE_DB", "CHECK_TOLERANCE_DEG", "RECIPE_KEY", "COMMAND", "Controller", "Check", "recipe",
            "controller_config", "load_controller", "input_responses", "reference_ratio", "predicted_command",
-           "combined_coherence", "check_controller", "plant_points", "summary"]
+           "combined_coherence", "combined_quality_db", "check_controller", "plant_points", "summary"]

@@ -280,7 +280,7 @@ def _from_bag(path: Path, controller: str | None = None) -> FrequencyData:
     cp = cl.plant_points(pts, ctl.measured_inputs)
     with np.errstate(divide="ignore", invalid="ignore"):
         gain_db, phase_deg = 20 * np.log10(np.abs(cp["plant"])), np.degrees(np.angle(cp["plant"]))
-    data = from_points(cp["w_rad_s"], gain_db, phase_deg, coherence=cp["coherence"],
+    data = from_points(cp["w_rad_s"], gain_db, phase_deg, coherence=cp["coherence"], quality_db=cp["quality_db"],
                        periods=cp["periods"], dt_s=res["dt_s"], input=mode, output=res["output"],
                        units=units or None, source=str(path))
     used = (cp["w_rad_s"] < math.pi / res["dt_s"]) & ~(cp["coherence"] < COHERENCE_FLOOR) & np.isfinite(gain_db)

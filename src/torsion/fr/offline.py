@@ -25,7 +25,7 @@ sweeps, one point per DFT bin, on the same injection pair.
 ``signals`` (stepped sine): further recorded signals, sample index -> value (e.g. the command and the
 State's velocity of a closed-loop sweep with reference injection), each estimated by the same
 estimator against the same response input over the same window: a point's ``signals[name]`` is
-``{"response", "coherence"}`` of that signal over the input (closed-loop identification,
+``{"response", "coherence", "quality_db"}`` of that signal over the input (closed-loop identification,
 :mod:`torsion.fit.closed_loop`, takes y/r and u/r from one window).
 """
 from __future__ import annotations
@@ -187,7 +187,7 @@ def _column(x: Mapping[int, float], ks: np.ndarray) -> np.ndarray:
 
 def _against(est: Any) -> dict[str, Any]:
     """A further signal's estimate against the response input (see the module docstring)."""
-    return {"response": complex(est.response), "coherence": float(est.coherence)}
+    return {"response": complex(est.response), "coherence": float(est.coherence), "quality_db": float(est.quality_db)}
 
 
 def recompute_chirp(excitation: dict[str, np.ndarray], command: dict[str, np.ndarray], state: dict[str, np.ndarray],
