@@ -13,6 +13,8 @@ plant:
   kind: emulator
   params: ../../torsion_rig_driver/config/unknown_rig.yaml
   period_s: 0.007                 # the driver's minimum cycle (the thesis' 142 Hz)
+  encoder_baud: 38400             # raised (the AD4-B takes it; power-up 9600): the host's serial time per cycle
+  drive_baud: 115200              # shrinks, and with it the sample-time scatter (p90 7.7 ms against 9.3 ms at 9600/38400)
   driver: {command_timeout_s: 1.0}
 controller:
   config: p_unknown_rig.yaml      # (relative to this file)

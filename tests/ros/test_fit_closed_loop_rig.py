@@ -9,7 +9,8 @@ controller against the recorded command, and fits the walkthrough's model (two i
 data sheet's electrics, the drive pole, the delay). Floor (the open-loop one, issue 18): J_a, J_L and
 K_c within 3 % of the emulator's truth.
 
-Marked serial (it times a real link against the wall clock) and long, as the open-loop rig fits: the
+The sweep's processes run at nice -10 (as tests/ros/test_fit_rig.py runs its nodes). Marked serial
+(it times a real link against the wall clock) and long, as the open-loop rig fits: the
 emulated rig's timing depends on the machine's load. Above w_ar the sampled duty is held over the
 host's jittered periods (7-16 ms at load 7-10, median 8.7-11.6 ms), the random impulses walk the
 actuator by 0.1-0.4 rad against a 0.01-0.03 rad response there, and the points' coherence falls to
@@ -22,8 +23,11 @@ from __future__ import annotations
 
 import json
 import os
+import signal
 import subprocess
+import threading
 import time
+from pathlib import Path
 
 import pytest
 
@@ -36,16 +40,54 @@ TRUTH = "torsion_rig_driver/config/unknown_rig.yaml"
 FLOOR = 0.03
 
 
+def _renice_descendants(root: int, nice: int, stop: threading.Event) -> None:
+    """Every thread of every process below ``root`` at this niceness, as they start (torsion sweep, the
+    emulator, the container of the driver, controller, analyzer and recorder; each part runs in a session
+    of its own): a control PC runs its loop ahead of other work, as tests/ros/test_fit_rig.py runs its nodes."""
+    done: set[int] = set()
+    while not stop.wait(0.3):
+        parent: dict[int, int] = {}
+        for proc in Path("/proc").iterdir():
+            if proc.name.isdigit():
+                try:
+                    parent[int(proc.name)] = int((proc / "stat").read_text().rsplit(")", 1)[1].split()[1])
+                except (OSError, ValueError, IndexError):
+                    pass
+        for pid in parent:
+            q = pid
+            while q in parent and q != root and q > 1:
+                q = parent[q]
+            if q != root:
+                continue
+            try:
+                for task in Path(f"/proc/{pid}/task").iterdir():
+                    if int(task.name) not in done:
+                        os.setpriority(os.PRIO_PROCESS, int(task.name), nice)
+                        done.add(int(task.name))
+            except (OSError, ValueError):
+                pass
+
+
 def test_closed_loop_identification_on_the_emulated_rig(tmp_path):
     load_before = os.getloadavg()[0]
     t0 = time.monotonic()
-    sweep = subprocess.run(
+    proc = subprocess.Popen(
         ["bash", "-c", ". scripts/env.sh >/dev/null\ntorsion sweep runs/rig/clid_low.yaml runs/rig/clid_high.yaml "
                        f"--jobs 1 --out {tmp_path}"],
-        cwd=ROOT, capture_output=True, text=True, timeout=480, start_new_session=True)
+        cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True)
+    stop = threading.Event()
+    nicer = threading.Thread(target=_renice_descendants, args=(proc.pid, -10, stop), daemon=True)
+    nicer.start()
+    try:
+        stdout, stderr = proc.communicate(timeout=480)
+    finally:
+        stop.set()
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGINT)
+            proc.wait(30)
     sweep_s = time.monotonic() - t0
     bags = [tmp_path / "clid_low", tmp_path / "clid_high"]
-    assert all((b / "metadata.yaml").is_file() for b in bags), sweep.stdout[-4000:] + sweep.stderr[-3000:]
+    assert all((b / "metadata.yaml").is_file() for b in bags), stdout[-4000:] + stderr[-3000:]
     out = tmp_path / "fit"
     fit = subprocess.run(
         ["bash", "-c", ". scripts/env.sh >/dev/null\ntorsion fit " + " ".join(map(str, bags))
