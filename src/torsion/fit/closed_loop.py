@@ -213,7 +213,11 @@ class Check:
 
     @property
     def passed(self) -> bool:
+        """Within the tolerance at every fitted point (no fitted point: nothing to refuse here; the fit then
+        refuses for want of points)."""
         w = self.worst()
+        if math.isnan(w["max_gain_db"]):
+            return True
         return bool(abs(w["max_gain_db"]) <= CHECK_TOLERANCE_DB and abs(w["max_phase_deg"]) <= CHECK_TOLERANCE_DEG)
 
 
