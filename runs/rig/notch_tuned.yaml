@@ -1,6 +1,6 @@
 # The rig walkthrough, step 4 for the tuned design: the PD + notch that torsion tune chose for the
 # worst case over plants drawn from the fit's covariance
-# (torsion tune notch --fit out/rig/fit/fit.json --samples 50 --mode duty --dt-s 0.007 --out out/rig/tune),
+# (torsion tune notch --fit out/rig/fit/fit.json --samples 30 --mode duty --dt-s 0.007 --tradeoff none --out out/rig/tune),
 # swept at its reference on the emulated rig and compared with its prediction on the fitted plant
 # (torsion bode out/rig/cl_tuned --model out/rig/fit/fit.yaml --law out/rig/tune/notch_tuned.yaml).
 # The amplitude is 10x the P + notch run's: above its bandwidth the tuned loop's th_a is ~30 dB down,

@@ -390,23 +390,27 @@ def exact_tr_figures(response: Response, war: float, wr: float, points: int = 20
     return out
 
 
-def bandwidth_rad_s(loop: SampledLoop, points: int = 400) -> float:
+def bandwidth_rad_s(loop: SampledLoop, points: int = 100) -> float:
     """The closed loop's -3 dB bandwidth r -> th_a, rad/s: the lowest frequency where its gain falls
-    below its DC gain over sqrt 2 (on a log grid from w_ar/1000 up to Nyquist, interpolated in log
-    w); inf when it never does, 0 when the loop has no DC gain."""
+    below its DC gain over sqrt 2 (bracketed on a log grid of ``points`` from w_ar/1000 up to Nyquist,
+    then solved by scipy's brentq to 1e-9 relative); inf when it never does, 0 when the loop has no
+    DC gain."""
+    import scipy.optimize
     dc = complex(loop.C_pos0 @ np.linalg.solve(np.eye(loop.A.shape[0]) - loop.A, loop.B[:, 0]))
     if abs(dc) == 0.0:
         return 0.0
+
+    def q(w: np.ndarray) -> np.ndarray:
+        out: np.ndarray = 20 * np.log10(np.maximum(np.abs(loop.response(w)), 1e-300) / abs(dc)) + 10 * math.log10(2)
+        return out
     w = np.geomspace(1e-3 * loop.model.w_ar_rad_s, 0.999 * math.pi / loop.dt_s, points)
-    q = 20 * np.log10(np.maximum(np.abs(loop.response(w)), 1e-300) / abs(dc)) + 10 * math.log10(2.0)
-    below = np.flatnonzero(q < 0)
+    below = np.flatnonzero(q(w) < 0)
     if below.size == 0:
         return math.inf
     i = int(below[0])
     if i == 0:
         return float(w[0])
-    f = q[i - 1] / (q[i - 1] - q[i])
-    return float(10 ** (math.log10(w[i - 1]) + f * (math.log10(w[i]) - math.log10(w[i - 1]))))
+    return float(scipy.optimize.brentq(lambda x: float(q(np.array([x]))[0]), w[i - 1], w[i], rtol=1e-9))
 
 
 def stability_figures(params: DriveParams, law: LinearLaw, dt_s: float) -> dict[str, Any]:

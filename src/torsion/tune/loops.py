@@ -45,14 +45,21 @@ class Figures:
 
 
 def _law_response(k: LawLTI, z: np.ndarray) -> np.ndarray:
-    """K(z) of every input of the law: (len(z), inputs) complex."""
+    """K(z) of every input of the law: (len(z), inputs) complex, from its modes (the law's A is a
+    small filter: C V diag(1 / (z - lam)) V^-1 B + D, no solve per frequency), or solved when its
+    modes are ill-conditioned."""
     d = k.D[0].astype(complex)
     if not k.n_states:
         out0: np.ndarray = np.broadcast_to(d, (z.size, d.size)).copy()
         return out0
+    lam, V = np.linalg.eig(k.A)
+    if np.linalg.cond(V) < 1e8:
+        left, right = k.C[0] @ V, np.linalg.solve(V, k.B.astype(complex))
+        out: np.ndarray = (left / (z[:, None] - lam[None, :])) @ right + d
+        return out
     n = k.n_states
     x = np.linalg.solve(z[:, None, None] * np.eye(n) - k.A, np.broadcast_to(k.B.astype(complex), (z.size, *k.B.shape)))
-    out: np.ndarray = np.einsum("j,kji->ki", k.C[0], x) + d
+    out = np.einsum("j,kji->ki", k.C[0], x) + d
     return out
 
 
