@@ -20,7 +20,7 @@ from __future__ import annotations
 
 import os
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from importlib.metadata import version as _pkg_version
 from pathlib import Path
 from typing import cast
@@ -72,6 +72,8 @@ class StorageOptions:
     compression: str
     max_file_size: int
     max_file_duration_ns: int
+    #: MCAP metadata records (name -> string map) written at the start of every file
+    metadata: dict[str, dict[str, str]] = field(default_factory=dict)
 
 
 class _McapFile:
@@ -85,6 +87,8 @@ class _McapFile:
                                  compression=CompressionType.ZSTD if opts.compression == "zstd"
                                  else CompressionType.NONE)
         self.writer.start(profile="ros2", library=LIBRARY)
+        for name, data in opts.metadata.items():   # first: a killed writer's file still has them
+            self.writer.add_metadata(name, data)
         self.info = md.FileInfo(path.name)
         self.counts: dict[int, int] = {}
         self.chunk_started = time.monotonic()

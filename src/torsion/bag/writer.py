@@ -38,7 +38,9 @@ Options: ``chunk_size`` (bytes of uncompressed messages per MCAP chunk),
 ``chunk_interval_s`` (a chunk is closed at least this often, so a killed
 writer loses at most that much), ``compression`` ('' or 'zstd': zstd chunks),
 ``max_file_size`` (bytes) and ``max_file_duration_s`` (split into
-``<name>_1.mcap``, ...; 0 = never), ``custom_data`` (metadata.yaml's map), ``reserve_bytes`` (a file
+``<name>_1.mcap``, ...; 0 = never), ``custom_data`` (metadata.yaml's map), ``mcap_metadata`` (MCAP
+metadata records, name -> string map, written at the start of every ``.mcap`` file, so a killed
+writer's files keep them), ``reserve_bytes`` (a file
 ``.reserve`` of this size is held in the bag folder while writing and deleted
 on a full disk, so that the summary and metadata.yaml still fit; deleted on
 close too, and by ``torsion bag repair`` when a killed writer left it),
@@ -99,6 +101,7 @@ class BagWriter:
                  chunk_interval_s: float = 1.0, compression: str = "",
                  max_file_size: int = 0, max_file_duration_s: float = 0.0,
                  custom_data: dict[str, str] | None = None,
+                 mcap_metadata: dict[str, dict[str, str]] | None = None,
                  types: MessageTypes | None = None, reserve_bytes: int = 64 * 1024,
                  order_window_s: float = 0.0) -> None:
         if compression not in ("", "zstd"):
@@ -110,7 +113,11 @@ class BagWriter:
         if not order_window_s >= 0:
             raise BagError(f"order_window_s ({order_window_s}) must be >= 0")
         self._opts = StorageOptions(int(chunk_size), float(chunk_interval_s), compression, int(max_file_size),
-                                    int(max_file_duration_s * 1e9))
+                                    int(max_file_duration_s * 1e9),
+                                    {str(k): {str(a): str(b) for a, b in v.items()} for k, v in
+                                     (mcap_metadata or {}).items()})
+        if "rosbag2" in self._opts.metadata:
+            raise BagError("mcap_metadata: 'rosbag2' is the writer's own record (rosbag2's metadata)")
         try:
             self._rb = _Rosbag2Writer(self.path, version=md.VERSION, storage_plugin=StoragePlugin.MCAP)
         except WriterError as err:
