@@ -51,9 +51,11 @@ from rclpy.node import Node
 from std_msgs.msg import Header
 
 from torsion import params as params_mod
-from torsion.fr import INJECTIONS, StabilizingLoop, SweepMachine, gains_for, plan_from_mapping
+from torsion.fr import INJECTIONS, StabilizingLoop, SweepMachine, gains_for
 from torsion.fr.chirp import ChirpMachine, ChirpPlan
 from torsion.fr.keys import ANALYZER_KEYS
+from torsion.fr.plan import PLAN_KEYS
+from torsion.fr.plan import stepped_plan as core_stepped_plan
 from torsion.jsonio import dump_json
 from torsion.sim import CONTROLLER_OUTPUT, PLANT_INPUT, REFERENCE, signal_getter
 from torsion_msgs.msg import (
@@ -87,28 +89,10 @@ MODES = {"torque": Command.MODE_TORQUE, "voltage": Command.MODE_VOLTAGE, "duty":
 ENTRIES = ANALYZER_KEYS   # one schema (torsion.fr.keys): torsion sweep checks run files against it
 
 
-def _pairs(text: str) -> tuple:
-    try:
-        return tuple(tuple(float(v) for v in item.split(":")) for item in text.split(",") if item.strip())
-    except ValueError as err:
-        raise ParamError("amplitude_schedule", f"must be w_rad_s:amplitude pairs, got {text!r} ({err})") from err
-
-
-#: plan fields a stepped sweep takes from its parameters
-PLAN_KEYS = ("w_min_rad_s", "w_max_rad_s", "points_per_decade", "amplitude", "settle_periods", "settle_s", "settle_tol",
-             "max_settle_s", "measure_periods", "refine", "refine_tol", "output_limit", "command_limit",
-             "divergence_growth", "output_target", "injection", "timebase", "dt_factor")
-
-
 def stepped_plan(p: dict):
-    """The stepped sweep's plan from the node's parameters (PlanError names a bad field)."""
-    try:
-        freqs = tuple(float(w) for w in p["frequencies_rad_s"].split(",") if w.strip())
-    except ValueError as err:
-        raise ParamError("frequencies_rad_s", f"must be comma-separated numbers, got {p['frequencies_rad_s']!r}") from err
-    return plan_from_mapping({k: p[k] for k in PLAN_KEYS}, dt_s=p["control_period_s"],
-                             amplitude_schedule=_pairs(p["amplitude_schedule"]), frequencies_rad_s=freqs,
-                             amplitude_max=p["amplitude_max"] or math.inf)
+    """The stepped sweep's plan from the node's parameters (torsion.fr.plan.stepped_plan; ParamError names a
+    bad field)."""
+    return core_stepped_plan(p, error=ParamError)
 
 
 def check(p: dict) -> None:

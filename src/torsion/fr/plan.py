@@ -15,6 +15,7 @@ from __future__ import annotations
 import dataclasses
 import math
 import warnings
+from collections.abc import Callable, Mapping
 from typing import Any, cast
 
 import numpy as np
@@ -271,10 +272,39 @@ def plan_from_mapping(data: dict[str, Any], **overrides: Any) -> SweepPlan:
     return SweepPlan(**merged)
 
 
+#: the analyzer parameters (torsion.fr.keys.ANALYZER_KEYS) a stepped sweep's plan takes as they are
+PLAN_KEYS = ("w_min_rad_s", "w_max_rad_s", "points_per_decade", "amplitude", "settle_periods", "settle_s", "settle_tol",
+             "max_settle_s", "measure_periods", "refine", "refine_tol", "output_limit", "command_limit",
+             "divergence_growth", "output_target", "injection", "timebase", "dt_factor")
+
+
+def _plan_error(key: str, text: str) -> Exception:
+    return PlanError(f"{key} {text}")
+
+
+def stepped_plan(p: Mapping[str, Any], error: Callable[[str, str], Exception] = _plan_error) -> SweepPlan:
+    """The stepped sweep's plan from the analyzer's parameters (every ANALYZER_KEYS key), as the analyzer
+    node builds it; ``error(key, text)`` makes the error for a malformed ``frequencies_rad_s`` or
+    ``amplitude_schedule`` (a bad plan field: PlanError naming it)."""
+    try:
+        freqs = tuple(float(w) for w in str(p["frequencies_rad_s"]).split(",") if w.strip())
+    except ValueError as err:
+        raise error("frequencies_rad_s", f"must be comma-separated numbers, got {p['frequencies_rad_s']!r}") from err
+    try:
+        pairs = tuple(tuple(float(v) for v in item.split(":")) for item in str(p["amplitude_schedule"]).split(",")
+                      if item.strip())
+    except ValueError as err:
+        raise error("amplitude_schedule", f"must be w_rad_s:amplitude pairs, got {p['amplitude_schedule']!r} "
+                    f"({err})") from err
+    return plan_from_mapping({k: p[k] for k in PLAN_KEYS}, dt_s=p["control_period_s"], amplitude_schedule=pairs,
+                             frequencies_rad_s=freqs, amplitude_max=p["amplitude_max"] or math.inf)
+
+
 def log_grid(w_min_rad_s: float, w_max_rad_s: float, points_per_decade: float) -> np.ndarray:
     """Log-spaced grid from w_min to w_max (both included), rad/s."""
     n = max(2, int(round(math.log10(w_max_rad_s / w_min_rad_s) * points_per_decade)) + 1)
     return np.logspace(math.log10(w_min_rad_s), math.log10(w_max_rad_s), n)
 
 
-__all__ = ["INJECTIONS", "TIMEBASES", "PointSpec", "SweepPlan", "plan_from_mapping", "log_grid"]
+__all__ = ["INJECTIONS", "PLAN_KEYS", "TIMEBASES", "PointSpec", "SweepPlan", "plan_from_mapping", "log_grid",
+           "stepped_plan"]
