@@ -2,7 +2,9 @@
 
     ros2 run torsion_control recorder --ros-args -p bag:=bags/run1 -p topics:=state,command
 
-``topics`` empty records every topic it discovers, also ones that appear
+``recipe_file`` (a JSON file, torsion.runs.recipe) is stored in the bag's metadata.yaml custom_data
+``torsion.recipe`` and as an MCAP metadata record of that name; an unreadable or malformed one is a
+one-line refusal at start. ``topics`` empty records every topic it discovers, also ones that appear
 later (discovery every ``discovery_period_s``). Messages are taken raw (no
 deserialization) by the hot loop (torsion_ros.loop: every subscription drained
 at each pass), with their receive time (log time) and source timestamp (publish
@@ -19,6 +21,7 @@ import time
 from rclpy.node import Node
 
 from torsion.bag import BagError, BagWriteError, Recorder
+from torsion.runs import recipe
 from torsion_ros import Every, Hot, ParamSchema, message_class, rclpy_qos, run
 from torsion_ros.params import explain, origin_of
 
@@ -35,6 +38,9 @@ SCHEMA = ParamSchema({
     "max_file_size": (0, "split into a new .mcap beyond this many bytes (0 = never)"),
     "max_file_duration_s": (0.0, "split into a new .mcap after this much log time, s (0 = never)"),
     "stats_period_s": (0.0, "log counts every this many s (0 = only at exit)"),
+    "recipe_file": ("", "the run's recipe, a JSON file (torsion.runs.recipe; torsion sweep writes it), stored in the "
+                        "bag: metadata.yaml custom_data 'torsion.recipe' and an MCAP metadata record of that name; "
+                        "'' = none"),
     "niceness": (0, "scheduling niceness of all the recorder's threads, DDS ones included (< 0 needs "
                     "CAP_SYS_NICE): a starved reader loses what keep-last writers no longer hold"),
 })
@@ -52,11 +58,19 @@ class RecorderNode(Node):
         super().__init__("recorder", automatically_declare_parameters_from_overrides=False, **node_kw)
         p = SCHEMA.declare(self)
         path = p["bag"] or time.strftime("bags/run_%Y%m%dT%H%M%SZ", time.gmtime())
+        stored: dict = {}
+        if p["recipe_file"]:
+            try:
+                text = recipe.read_file(p["recipe_file"])
+            except recipe.RecipeError as err:
+                raise ValueError(f"parameter 'recipe_file'{origin_of(self, 'recipe_file')}: {err}") from err
+            stored = {"custom_data": {recipe.RECIPE_KEY: text},
+                      "mcap_metadata": {recipe.RECIPE_KEY: {recipe.MCAP_FIELD: text}}}
         try:
             self.rec = Recorder(path, [t.strip() for t in p["topics"].split(",")], exclude=p["exclude"],
                                 depth=p["depth"], chunk_size=p["chunk_size"], chunk_interval_s=p["chunk_interval_s"],
                                 compression=p["compression"], max_file_size=p["max_file_size"],
-                                max_file_duration_s=p["max_file_duration_s"])
+                                max_file_duration_s=p["max_file_duration_s"], **stored)
         except BagError as err:
             raise ValueError(explain(self, err, SCHEMA.entries)) from err
         except LookupError as err:
@@ -74,7 +88,8 @@ class RecorderNode(Node):
             self.hot_periodic.append(Every(p["stats_period_s"], self.log_stats))
         self.stats_t0, self.stats_n0 = time.monotonic(), 0
         self.released_wall, self.release_period_s = time.monotonic(), 0.01
-        self.get_logger().info(f"recording {p['topics'] or 'all topics'} into {path}")
+        self.get_logger().info(f"recording {p['topics'] or 'all topics'} into {path}"
+                               + (f" (recipe {p['recipe_file']})" if p["recipe_file"] else ""))
         self.discover(typed_only=True)   # now: a node built after this one finds them subscribed
 
     def discover(self, typed_only: bool = False) -> None:

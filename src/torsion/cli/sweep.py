@@ -3,6 +3,7 @@
     torsion sweep runs/smc.yaml                                   # the run file's folder (out:)
     torsion sweep runs/open_loop.yaml runs/re.yaml runs/smc.yaml --out bags --replace
     torsion sweep --params myrig.yaml --controller notch_my.yaml --out out/my
+    torsion sweep --replay out/my --out out/my-again            # the run a bag recorded, again
 
 A run file (torsion.runs.spec: keys and meaning) names the plant (a parameter set in lockstep; the rig
 emulator with a parameter set and its drive pole; or the rig's serial ports), the controller (a
@@ -19,10 +20,19 @@ one per core), each on a ROS domain of its own, each folder as a run of its own 
 one file ``--out`` is the run's folder, with several each run goes to ``--out/<file stem>``. A folder
 that holds a run is refused (``--replace``: replaced). ROS_DOMAIN_ID: a single run honours yours;
 otherwise each run claims a free one (an flock'ed /tmp file, as the tests and benchmarks do).
+
+``--replay BAG``: the run a bag recorded (its recipe, torsion.runs.recipe: every file inlined), again:
+the recipe's run file and its parameter set(s) and controller YAML are written out and run as a run
+file is, into ``--out`` (default ``BAG-replay``), which also gets them in ``replay/``. A lockstep run
+measures what the original measured, point for point. An emulator run replays on a new emulator;
+a rig run only on the ports given with ``--ports MOTOR,LOAD,DRIVE`` (the recorded ones are another
+bench's, and a rig moves). A bag without a recipe, or with one of another recipe_version, is refused.
 """
 from __future__ import annotations
 
+import dataclasses
 import os
+import shutil
 import subprocess
 import sys
 import threading
@@ -45,6 +55,9 @@ def add_parser(sub: Subparsers) -> None:
     p.add_argument("--jobs", type=int, default=0, help="runs at a time (default: one per core)")
     p.add_argument("--replace", action="store_true", help="replace a run already in an output folder")
     p.add_argument("--quick", action="store_true", help="fewer points (points per decade x 0.3, no refinement)")
+    p.add_argument("--replay", metavar="BAG",
+                   help="run again the run BAG recorded (from its recipe alone); --out default BAG-replay")
+    p.add_argument("--ports", metavar="MOTOR,LOAD,DRIVE", help="--replay of a rig run: this bench's serial ports")
     g = p.add_argument_group("a run without a file (the common case)")
     g.add_argument("--params", help="plant parameter set (built-in name or YAML)")
     g.add_argument("--controller", help="controller: a shipped law config (p, notch, smc ...) or a YAML file")
@@ -86,6 +99,13 @@ FLAGS = ("params", "controller", "input", "period_s", "injection", "w_min_rad_s"
 
 def specs(args: Namespace) -> list[RunSpec]:
     flags = [f"--{f.replace('_', '-')}" for f in FLAGS if getattr(args, f) is not None]
+    if args.ports is not None and args.replay is None:
+        raise UsageError("--ports is for --replay of a rig run (a run file names its ports)")
+    if args.replay is not None:
+        if args.runs or flags or args.quick:
+            extra = [*args.runs, *flags, *(["--quick"] if args.quick else [])]
+            raise UsageError(f"--replay runs what the bag ran: not with {', '.join(extra)}")
+        return [replay_spec(args)]
     if args.runs and flags:
         raise UsageError(f"give run files or {', '.join(flags)}, not both (put them in the run file)")
     if not args.runs and not flags:
@@ -100,7 +120,59 @@ def specs(args: Namespace) -> list[RunSpec]:
     return [build_run(_flag_run(args), src="command line", base=Path.cwd(), name=name, quick=args.quick)]
 
 
+def replay_folder(args: Namespace) -> Path:
+    """Where a replay's run goes: --out, else the bag's folder + '-replay'."""
+    return Path(args.out) if args.out else Path(str(Path(args.replay)).rstrip("/") + "-replay")
+
+
+def replay_spec(args: Namespace) -> RunSpec:
+    """The run the bag ``args.replay`` recorded, rebuilt from its recipe alone: the recipe's run file
+    and files written to a staging folder beside the run's (into its ``replay/`` once it has run),
+    then read as any run file is (torsion.runs.spec.load_run)."""
+    from torsion.runs import recipe as R
+    from torsion.runs.execute import check_out
+    rec = R.require_recipe(args.replay)
+    ports = None
+    if args.ports is not None:
+        items = [x.strip() for x in args.ports.split(",")]
+        if len(items) != 3 or not all(items):
+            raise UsageError(f"--ports must be MOTOR,LOAD,DRIVE (three serial ports), got {args.ports!r}")
+        ports = (items[0], items[1], items[2])
+    out = replay_folder(args)
+    check_out(out, args.replace)           # refused before anything is written
+    stage = _replay_stage(out)
+    if stage.exists():
+        shutil.rmtree(stage)
+    name = str(rec.get("name") or "run")
+    try:
+        spec = load_run(R.replay_files(rec, stage, ports=ports, where=f"bag {args.replay}", name=name))
+    except BaseException:
+        shutil.rmtree(stage, ignore_errors=True)
+        raise
+    return spec
+
+
+def _replay_stage(out: Path) -> Path:
+    return out.resolve().parent / f".{out.name}.replay-{os.getpid()}"
+
+
+REPLAY_DIR = "replay"
+
+
+def _replay_moved(spec: RunSpec, out: Path) -> RunSpec:
+    """A replay that has run: its files from the staging folder into ``out/replay/``, the spec naming them there."""
+    stage, dest = _replay_stage(out), out / REPLAY_DIR
+    shutil.move(str(stage), dest)
+
+    def moved(p: str | None) -> str | None:
+        return None if p is None else str(dest / Path(p).relative_to(stage)) if Path(p).is_relative_to(stage) else p
+    return dataclasses.replace(spec, source=str(moved(spec.source)), params=moved(spec.params),
+                               controller_file=moved(spec.controller_file))
+
+
 def out_folder(spec: RunSpec, args: Namespace, several: bool) -> Path:
+    if getattr(args, "replay", None):
+        return replay_folder(args)
     if args.out:
         return Path(args.out) / spec.name if several else Path(args.out)
     return spec.out
@@ -130,7 +202,9 @@ def run_markdown(spec: RunSpec, out: Path) -> str:
             f"Run file `{spec.source}`; plant {spec.plant_kind} (`{spec.params}`, {spec.input} input, period "
             f"{spec.period_s:g} s); controller {ctl}; nodes {info.get('how', '')}, ROS_DOMAIN_ID "
             f"{info.get('ros_domain_id', '')}, swept in {info.get('wall_s', float('nan')):.1f} s wall. "
-            "Every node's parameters: `params.yaml`.\n")
+            "Every node's parameters: `params.yaml`; the run's recipe (in the bag too): `recipe.json`."
+            + (f" A replay of the bag `{info['replay_of']}` (its recipe's files: `{REPLAY_DIR}/`)."
+               if info.get("replay_of") else "") + "\n")
 
 
 def run_one(spec: RunSpec, out: Path, args: Namespace, say: Any = print) -> int:
@@ -145,10 +219,20 @@ def run_one(spec: RunSpec, out: Path, args: Namespace, say: Any = print) -> int:
     fd = domain_lock_fd(domain)
     how = "separate processes" if args.separate else "composed (one torsion_ros container)"
     say(f"[sweep] === {spec.name}: {spec.title or spec.source} ({how}, ROS_DOMAIN_ID {domain}, into {out})")
-    r = execute(spec, out, separate=args.separate, env={"ROS_DOMAIN_ID": str(domain)}, say=lambda s: say("  " + s),
-                pass_fds=() if fd is None else (fd,))
+    try:
+        r = execute(spec, out, separate=args.separate, env={"ROS_DOMAIN_ID": str(domain)},
+                    say=lambda s: say("  " + s), pass_fds=() if fd is None else (fd,))
+    except BaseException:
+        if getattr(args, "replay", None):
+            shutil.rmtree(_replay_stage(out), ignore_errors=True)   # the bag still holds the recipe
+        raise
+    replay = getattr(args, "replay", None)
+    if replay:
+        spec = _replay_moved(spec, out)
     (out / "run.json").write_text(json.dumps({"run_file": spec.source, "ros_domain_id": domain, "how": how,
-                                              "wall_s": r["wall_s"], "exit_code": r["exit_code"]}, indent=1))
+                                              "wall_s": r["wall_s"], "exit_code": r["exit_code"],
+                                              **({"replay_of": str(Path(replay).resolve())} if replay else {})},
+                                             indent=1))
     say(f"[sweep] {spec.name}: swept in {r['wall_s']:.0f} s; recomputing offline from the bag")
     for line in offline(spec, out).splitlines():
         say("  " + line)

@@ -7,8 +7,9 @@ nothing (the recorder, the analyzer once the recorder listens, the controller, t
 are up; the rig: the driver first). The emulator (plant kind ``emulator``) is a process of its own
 on pseudo-terminals. The run's folder gets the bag (``metadata.yaml`` + ``<name>_0.mcap``), the
 analyzer's ``analyzer.json``, ``params.yaml`` (every node's section), the controller's
-``controller.yaml`` and the logs; until the run has succeeded they are kept in a staging folder
-beside it, so a failed run leaves the folder as it was.
+``controller.yaml``, the run's recipe ``recipe.json`` (torsion.runs.recipe: what the recorder stores
+in the bag, so that ``torsion sweep --replay BAG`` runs it again) and the logs; until the run has
+succeeded they are kept in a staging folder beside it, so a failed run leaves the folder as it was.
 """
 from __future__ import annotations
 
@@ -25,6 +26,7 @@ from typing import IO, Any
 import yaml
 
 from torsion.errors import TorsionError
+from torsion.runs import recipe
 from torsion.runs.spec import RunSpec
 
 #: topics every run records
@@ -209,6 +211,9 @@ def run(spec: RunSpec, out: Path, *, separate: bool = False, env: dict[str, str]
             sec["rig_driver"] = {"motor_port": ports[0], "load_port": ports[1], "drive_port": ports[2],
                                  "encoder_baud": spec.encoder_baud, "drive_baud": spec.drive_baud,
                                  "period_s": spec.period_s, **spec.driver}
+        sec["recorder"]["recipe_file"] = str(recipe.write(recipe.build(
+            spec, sec, emulated=str(logs / EMULATED_PARAMS) if (logs / EMULATED_PARAMS).is_file() else None),
+            logs / recipe.RECIPE_FILE))       # the run, in its bag: torsion sweep --replay BAG runs it again
         if spec.controller_node is not None:
             (logs / "controller.yaml").write_text(yaml.safe_dump(
                 {spec.controller_node: {"ros__parameters": sec[spec.controller_node]}}, sort_keys=False))
