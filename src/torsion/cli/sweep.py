@@ -145,7 +145,7 @@ def replay_spec(args: Namespace) -> RunSpec:
         shutil.rmtree(stage)
     name = str(rec.get("name") or "run")
     try:
-        spec = load_run(R.replay_files(rec, stage, ports=ports, where=f"bag {args.replay}", name=name))
+        spec = load_run(R.replay_files(rec, stage, ports=ports, where=f"bag {args.replay}"), name=name)
     except BaseException:
         shutil.rmtree(stage, ignore_errors=True)
         raise

@@ -211,9 +211,10 @@ def run(spec: RunSpec, out: Path, *, separate: bool = False, env: dict[str, str]
             sec["rig_driver"] = {"motor_port": ports[0], "load_port": ports[1], "drive_port": ports[2],
                                  "encoder_baud": spec.encoder_baud, "drive_baud": spec.drive_baud,
                                  "period_s": spec.period_s, **spec.driver}
-        sec["recorder"]["recipe_file"] = str(recipe.write(recipe.build(
-            spec, sec, emulated=str(logs / EMULATED_PARAMS) if (logs / EMULATED_PARAMS).is_file() else None),
-            logs / recipe.RECIPE_FILE))       # the run, in its bag: torsion sweep --replay BAG runs it again
+        # the run, in its bag (torsion sweep --replay BAG runs it again); its nodes' sections as params.yaml has them
+        sec["recorder"]["recipe_file"] = str(logs / recipe.RECIPE_FILE)
+        recipe.write(recipe.build(spec, sec, emulated=str(logs / EMULATED_PARAMS) if (logs / EMULATED_PARAMS).is_file()
+                                  else None), logs / recipe.RECIPE_FILE)
         if spec.controller_node is not None:
             (logs / "controller.yaml").write_text(yaml.safe_dump(
                 {spec.controller_node: {"ros__parameters": sec[spec.controller_node]}}, sort_keys=False))

@@ -12,12 +12,14 @@ The JSON (``recipe_version`` 1; docs/bag-format.md)::
     recipe_version   1
     torsion          {"version": package version, "git_commit": hex or "unknown", "git_dirty": bool or null}
     name, source     the run's name and its run file ("command line" for the --params/--controller form)
-    run              the run file as resolved: title, out, max_wall_s, plant, controller, sweep as
+    controller_file  the controller YAML's file name (a replay writes the controller under it) or null
+    run              the run file as resolved: title, max_wall_s, plant, controller, sweep as
                      checked (torsion.runs.spec), every file inlined as its content: plant.params the
                      parameter set's mapping (torsion.params.to_mapping), controller.config the
                      controller's parameters (its file's with `set` applied; a parameter set the
                      controller names under `params` inlined as its mapping), sweep with --quick and
-                     tr_points already applied (frequencies_rad_s)
+                     tr_points already applied (frequencies_rad_s); no ``out`` (a replay goes where
+                     --out says; the recorded folder is in nodes.recorder.bag)
     params           the plant's parameter set as run (to_mapping form): the sim plant's, the emulator's
                      as emulated (with the run's drive pole), the rig's model if the run names one; or null
     emulated_params  the emulator's set as emulated (emulated_params.yaml) or null
@@ -123,7 +125,7 @@ def resolved_run(spec: Any) -> dict[str, Any]:
     sweep = dict(spec.sweep)
     if isinstance(sweep.get("params"), str):          # the analyzer's own set (its weak loop's gains)
         sweep["params"] = _set_mapping(sweep["params"])
-    run: dict[str, Any] = {"title": spec.title, "out": str(spec.out), "max_wall_s": spec.max_wall_s, "plant": plant,
+    run: dict[str, Any] = {"title": spec.title, "max_wall_s": spec.max_wall_s, "plant": plant,
                            "sweep": sweep}
     if spec.controller_node is not None:
         ctl = dict(spec.controller)
@@ -151,9 +153,11 @@ def build(spec: Any, nodes: Mapping[str, Mapping[str, Any]], *, emulated: str | 
         plan = plan_of(sweep)
     except (PlanError, ValueError, KeyError) as err:   # the analyzer refuses it in its own words
         plan = {"error": str(err)}
+    ctl_file = None if spec.controller_file is None else Path(spec.controller_file).name
     return {"recipe_version": RECIPE_VERSION, "torsion": project_version(), "name": spec.name, "source": spec.source,
-            "run": resolved_run(spec), "params": params, "emulated_params": emu, "controller": ctl, "sweep": sweep,
-            "plan": plan, "nodes": {n: {"ros__parameters": dict(p)} for n, p in nodes.items()}}
+            "run": resolved_run(spec), "controller_file": ctl_file, "params": params, "emulated_params": emu,
+            "controller": ctl, "sweep": sweep, "plan": plan,
+            "nodes": {n: {"ros__parameters": dict(p)} for n, p in nodes.items()}}
 
 
 def dumps(recipe: Mapping[str, Any]) -> str:
@@ -257,10 +261,10 @@ def _file_name(mapping: Mapping[str, Any], fallback: str) -> str:
 
 
 def replay_files(recipe: Mapping[str, Any], folder: Path, *, ports: tuple[str, str, str] | None = None,
-                 where: str = "recipe", name: str = "run") -> Path:
-    """Write the recipe's run into ``folder`` (created) as files: the run file ``<name>.yaml`` naming
-    the inlined parameter set(s) (``<set name>.yaml``) and ``controller.yaml`` beside it; returns the
-    run file (its stem is the run's name, as a run file's is). A rig run needs ``ports``
+                 where: str = "recipe") -> Path:
+    """Write the recipe's run into ``folder`` (created) as files: the run file ``run.yaml`` naming the
+    inlined parameter set(s) (``<set name>.yaml``) and the controller YAML (under its file's name)
+    beside it; returns the run file (the run's name is the recipe's ``name``). A rig run needs ``ports``
     (this machine's serial ports; the recorded ones are another bench's), an emulator or sim run
     takes none."""
     run = recipe.get("run")
@@ -277,8 +281,11 @@ def replay_files(recipe: Mapping[str, Any], folder: Path, *, ports: tuple[str, s
     if ports is not None:
         plant["ports"] = list(ports)
     folder.mkdir(parents=True, exist_ok=True)
-    run_file = _file_name({"name": name}, "run")
-    taken = {run_file, "controller.yaml"}
+    run_file = "run.yaml"
+    ctl_file = _file_name({"name": Path(str(recipe.get("controller_file") or "controller.yaml")).stem}, "controller")
+    if ctl_file == run_file:
+        ctl_file = "controller.yaml"
+    taken = {run_file, ctl_file}
     for body in (plant, run.get("sweep") or {}):       # the plant's set; the analyzer's, if the sweep named one
         if isinstance(body.get("params"), Mapping):
             body["params"] = _write_set(folder, body["params"], "plant", taken)
@@ -288,8 +295,8 @@ def replay_files(recipe: Mapping[str, Any], folder: Path, *, ports: tuple[str, s
         if isinstance(cfg.get("params"), Mapping):
             cfg["params"] = _write_set(folder, cfg["params"], "controller_params", taken)
         node = f"{cfg.get('law', 'law')}_controller"
-        (folder / "controller.yaml").write_text(_yaml({node: {"ros__parameters": cfg}}))
-        run["controller"] = {"config": "controller.yaml"}
+        (folder / ctl_file).write_text(_yaml({node: {"ros__parameters": cfg}}))
+        run["controller"] = {"config": ctl_file}
     out = folder / run_file
     out.write_text(_yaml(run))
     return out

@@ -267,8 +267,8 @@ def tr_grid(params: str, sweep: Mapping[str, Any], factors: list[float]) -> str:
     return ",".join(f"{w:.6g}" for w in sorted(set(np.round(np.concatenate([grid, tr]), 6))))
 
 
-def load_run(path: str | Path, *, quick: bool = False) -> RunSpec:
-    """A run file, checked (see the module docstring)."""
+def load_run(path: str | Path, *, quick: bool = False, name: str | None = None) -> RunSpec:
+    """A run file, checked (see the module docstring); the run's name is the file's stem unless ``name``."""
     src = str(path)
     try:
         data = yaml.safe_load(Path(path).read_text())
@@ -278,7 +278,8 @@ def load_run(path: str | Path, *, quick: bool = False) -> RunSpec:
         raise RunFileError(f"{src}: not YAML: {str(err).splitlines()[0]}") from None
     if not isinstance(data, Mapping):
         raise RunFileError(f"{src}: a run file is a mapping (title, out, plant, controller, sweep)")
-    return build_run(dict(data), src=src, base=Path(path).resolve().parent, name=Path(path).stem, quick=quick)
+    return build_run(dict(data), src=src, base=Path(path).resolve().parent, name=name or Path(path).stem,
+                     quick=quick)
 
 
 def build_run(data: dict[str, Any], *, src: str, base: Path | None, name: str, quick: bool = False) -> RunSpec:

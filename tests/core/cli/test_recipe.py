@@ -89,10 +89,10 @@ def test_the_rebuilt_run_gives_the_nodes_what_the_original_gave(tmp_path):
     run_file = _run_file(tmp_path)
     rec, sec = _recipe_of(run_file, tmp_path)
     stage = tmp_path / "stage"
-    f = R.replay_files(json.loads(R.dumps(rec)), stage, name=rec["name"])
-    assert f == stage / "mine.yaml"
+    f = R.replay_files(json.loads(R.dumps(rec)), stage)
+    assert f == stage / "run.yaml" and (stage / "notch.yaml").is_file() and rec["controller_file"] == "notch.yaml"
     (run_file.parent / "myrig.yaml").unlink()                       # the original's files are gone
-    spec = load_run(f)
+    spec = load_run(f, name=rec["name"])
     assert spec.name == "mine" and spec.params == str(stage / "myrig.yaml")
     _, again = sections(spec, tmp_path / "bag", tmp_path / "logs", separate=False)
     paths = {"params"}
@@ -140,8 +140,8 @@ def test_a_rig_run_replays_only_on_ports_given(tmp_path):
     _, sec = sections(spec, tmp_path / "bag", tmp_path / "logs", separate=False)
     rec = R.build(spec, sec)
     with pytest.raises(R.RecipeError, match="replays only on ports given: --ports"):
-        R.replay_files(rec, tmp_path / "a", name="rig")
-    again = load_run(R.replay_files(rec, tmp_path / "b", ports=("/dev/a", "/dev/b", "/dev/c"), name="rig"))
+        R.replay_files(rec, tmp_path / "a")
+    again = load_run(R.replay_files(rec, tmp_path / "b", ports=("/dev/a", "/dev/b", "/dev/c")))
     assert again.ports == ("/dev/a", "/dev/b", "/dev/c") and again.sweep == spec.sweep
 
 
