@@ -34,10 +34,11 @@ def _rel(a: float, b: float) -> float:
 
 
 def test_a_lockstep_sweep_replayed_from_its_bag_measures_what_the_original_measured(tmp_path):
-    """The shipped notch controller on lofaro2008 in lockstep at three frequencies (under and around
-    w_ar / w_r), then --replay of its bag into another folder, the original's run folder holding only
-    the bag (the files it was run from are not needed): the replay's bode.json points (frequency, gain,
-    phase, and the prediction it is compared with) equal the original's within 1e-12 relative."""
+    """The shipped notch controller on lofaro2008 in lockstep at three frequencies (below, between and
+    above w_ar / w_r), then --replay of its bag, copied alone into a folder of its own (nothing else of
+    the run is read), into another folder: every figure of the replay's bode.json points (frequency,
+    gain, phase, quality, the prediction and the errors against it) equals the original's within 1e-12
+    relative (measured: identical), and the replay's bag holds the same run in its recipe."""
     orig, again = tmp_path / "orig", tmp_path / "again"
     t0 = time.monotonic()
     r = torsion("sweep", "--params", "lofaro2008", "--controller", "notch", "--frequencies-rad-s", "40,150,300",
