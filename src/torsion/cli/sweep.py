@@ -132,6 +132,7 @@ def replay_spec(args: Namespace) -> RunSpec:
     from torsion.runs import recipe as R
     from torsion.runs.execute import check_out
     rec = R.require_recipe(args.replay)
+    args.separate = args.separate or bool(rec.get("separate"))   # the nodes as the original ran them
     ports = None
     if args.ports is not None:
         items = [x.strip() for x in args.ports.split(",")]

@@ -213,8 +213,9 @@ def run(spec: RunSpec, out: Path, *, separate: bool = False, env: dict[str, str]
                                  "period_s": spec.period_s, **spec.driver}
         # the run, in its bag (torsion sweep --replay BAG runs it again); its nodes' sections as params.yaml has them
         sec["recorder"]["recipe_file"] = str(logs / recipe.RECIPE_FILE)
-        recipe.write(recipe.build(spec, sec, emulated=str(logs / EMULATED_PARAMS) if (logs / EMULATED_PARAMS).is_file()
-                                  else None), logs / recipe.RECIPE_FILE)
+        emulated = logs / EMULATED_PARAMS
+        recipe.write(recipe.build(spec, sec, emulated=str(emulated) if emulated.is_file() else None,
+                                  separate=separate), logs / recipe.RECIPE_FILE)
         if spec.controller_node is not None:
             (logs / "controller.yaml").write_text(yaml.safe_dump(
                 {spec.controller_node: {"ros__parameters": sec[spec.controller_node]}}, sort_keys=False))

@@ -30,6 +30,9 @@ The JSON (``recipe_version`` 1; docs/bag-format.md)::
                      amplitude, settle_samples, measure_samples, periods}], "dt_s", "duration_s", "refine"};
                      {"excitation": "chirp"} for a chirp survey (its parameters are in sweep)
     nodes            params.yaml as run: {node: {"ros__parameters": {...}}} (paths are this machine's)
+    separate         the nodes ran a process each (torsion sweep --separate; a replay runs them so too)
+    driver_config    emulator and rig runs: the rig driver's shipped parameters (driver.yaml) the run's
+                     rig_driver section went over, for the record (a replay runs its torsion's); else null
 
 Units are the run's: rad/s, s, the injection point's unit for amplitudes.
 """
@@ -135,9 +138,11 @@ def resolved_run(spec: Any) -> dict[str, Any]:
     return run
 
 
-def build(spec: Any, nodes: Mapping[str, Mapping[str, Any]], *, emulated: str | None = None) -> dict[str, Any]:
+def build(spec: Any, nodes: Mapping[str, Mapping[str, Any]], *, emulated: str | None = None,
+          separate: bool = False) -> dict[str, Any]:
     """The recipe of ``spec`` run with ``nodes`` (node -> its ros__parameters, params.yaml's sections);
-    ``emulated``: the emulator's parameter set as emulated (a file), if the run has one."""
+    ``emulated``: the emulator's parameter set as emulated (a file), if the run has one; ``separate``:
+    the nodes ran as a process each (else composed)."""
     emu = _set_mapping(emulated) if emulated is not None else None
     params: dict[str, Any] | None
     if spec.plant_kind == "emulator":
@@ -157,7 +162,17 @@ def build(spec: Any, nodes: Mapping[str, Mapping[str, Any]], *, emulated: str | 
     return {"recipe_version": RECIPE_VERSION, "torsion": project_version(), "name": spec.name, "source": spec.source,
             "run": resolved_run(spec), "controller_file": ctl_file, "params": params, "emulated_params": emu,
             "controller": ctl, "sweep": sweep, "plan": plan,
-            "nodes": {n: {"ros__parameters": dict(p)} for n, p in nodes.items()}}
+            "nodes": {n: {"ros__parameters": dict(p)} for n, p in nodes.items()}, "separate": bool(separate),
+            "driver_config": _driver_config() if spec.plant_kind != "sim" else None}
+
+
+def _driver_config() -> Any:
+    """The rig driver's shipped parameters (the run's rig_driver section goes over them)."""
+    from torsion.runs.spec import shipped_driver_config
+    try:
+        return yaml.safe_load(shipped_driver_config().read_text())
+    except (OSError, yaml.YAMLError):
+        return None
 
 
 def dumps(recipe: Mapping[str, Any]) -> str:

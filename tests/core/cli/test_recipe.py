@@ -60,7 +60,7 @@ def test_the_recipe_holds_the_keys_the_fit_reads(tmp_path):
     plan = rec["plan"]
     assert plan["excitation"] == "stepped" and len(plan["points"]) >= 4
     assert all(p["measure_samples"] > 0 for p in plan["points"])
-    assert rec["emulated_params"] is None
+    assert rec["emulated_params"] is None and rec["separate"] is False and rec["driver_config"] is None
     assert set(rec["torsion"]) == {"version", "git_commit", "git_dirty"}
     assert rec["torsion"]["git_commit"] == "unknown" or len(rec["torsion"]["git_commit"]) == 40
     # the bag alone suffices: no path in the run, every file inlined as its content
@@ -139,6 +139,7 @@ def test_a_rig_run_replays_only_on_ports_given(tmp_path):
     spec = load_run(f)
     _, sec = sections(spec, tmp_path / "bag", tmp_path / "logs", separate=False)
     rec = R.build(spec, sec)
+    assert "rig_driver" in rec["driver_config"]                   # the shipped driver.yaml, for the record
     with pytest.raises(R.RecipeError, match="replays only on ports given: --ports"):
         R.replay_files(rec, tmp_path / "a")
     again = load_run(R.replay_files(rec, tmp_path / "b", ports=("/dev/a", "/dev/b", "/dev/c")))
