@@ -128,6 +128,11 @@ class FileInfo:
         return max(0, self.end_ns - self.start_ns) if self.count else 0
 
 
+#: custom_data entries a bag also holds as MCAP metadata records (record name -> the record's key):
+#: ``torsion bag repair`` puts them back into a metadata.yaml it rebuilds (torsion.runs.recipe)
+CUSTOM_DATA_RECORDS = {"torsion.recipe": "json"}
+
+
 @dataclass
 class BagInfo:
     topics: list[TopicInfo]

@@ -420,6 +420,11 @@ def repair(bag: str | os.PathLike[str]) -> dict[str, Any]:
                 info.custom_data = dict(prev.get("custom_data") or {})
                 info.compression_format = prev.get("compression_format", "")
                 info.compression_mode = prev.get("compression_mode", "")
+            for res in scans:      # custom_data the writer also keeps as MCAP records (a run's recipe)
+                for _, meta in res.metadata:
+                    key = md.CUSTOM_DATA_RECORDS.get(meta.name)
+                    if key is not None and key in meta.metadata:
+                        info.custom_data.setdefault(meta.name, meta.metadata[key])
             md.write(folder, info)
             report.update(metadata_written=True, metadata_problem=problem)
         reserve = folder / RESERVE_NAME

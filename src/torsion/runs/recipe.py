@@ -47,12 +47,13 @@ from typing import Any
 
 import yaml
 
+from torsion.bag.metadata import CUSTOM_DATA_RECORDS
 from torsion.errors import TorsionError
 
 #: the bag's metadata.yaml custom_data key and the MCAP metadata record's name
 RECIPE_KEY = "torsion.recipe"
-#: the MCAP metadata record's key holding the JSON
-MCAP_FIELD = "json"
+#: the MCAP metadata record's key holding the JSON (torsion bag repair restores custom_data from it)
+MCAP_FIELD = CUSTOM_DATA_RECORDS[RECIPE_KEY]
 #: the recipe layout this torsion writes and reads
 RECIPE_VERSION = 1
 #: the recipe's file in a run's folder (and what the recorder's recipe_file names)

@@ -77,10 +77,15 @@ def test_a_bag_holds_the_recipe_twice_and_gives_it_back(tmp_path):
     assert json.loads(meta["custom_data"][R.RECIPE_KEY]) == rec
     assert R.read_recipe(bag) == rec
     assert R.read_recipe(bag / "bag_0.mcap") == rec                # a lone file: the MCAP record
-    # metadata.yaml rebuilt without custom_data (a repaired bag): the MCAP record still has it
+    # metadata.yaml without custom_data: the MCAP record still has it
     meta["custom_data"] = {}
     (bag / "metadata.yaml").write_text(yaml.safe_dump({"rosbag2_bagfile_information": meta}))
     assert R.read_recipe(bag) == rec
+    # a killed recorder leaves no metadata.yaml: torsion bag repair rebuilds it with the recipe
+    (bag / "metadata.yaml").unlink()
+    assert main(["bag", "repair", str(bag)]) == 0
+    custom = yaml.safe_load((bag / "metadata.yaml").read_text())["rosbag2_bagfile_information"]["custom_data"]
+    assert json.loads(custom[R.RECIPE_KEY]) == rec
 
 
 def test_the_rebuilt_run_gives_the_nodes_what_the_original_gave(tmp_path):
