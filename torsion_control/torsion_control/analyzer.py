@@ -47,6 +47,7 @@ import os
 import time
 from typing import Any
 
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from rclpy.node import Node
 from std_msgs.msg import Header
 
@@ -174,6 +175,9 @@ class Analyzer(Node):
         self.hot_subscriptions = subs
         if self.inj is not PLANT_INPUT:      # a controller is in the loop: its faults end the sweep
             self.create_subscription(ControllerStatus, "controller_status", self.on_controller_status, LATCHED_QOS)
+        # the plant's own word on faults (the rig driver's diagnostics): the points they disturb are marked
+        self.create_subscription(DiagnosticArray, "diagnostics", self.on_diagnostics, 10)
+        self.noted: set[tuple[int, str]] = set()
         self.wall0 = time.monotonic()
         self.seen_state = False
         self.sweep_wall0 = math.nan
@@ -271,6 +275,22 @@ class Analyzer(Node):
             self.sweep.abort(f"{st.law or 'the'} controller is in FAULT: {st.reason or 'no reason given'}")
             self.drain()
 
+    def on_diagnostics(self, msg: DiagnosticArray) -> None:
+        """An ERROR or STALE status from the plant (the rig driver: a port lost, the drive not answering,
+        no data) while the sweep runs marks the point in progress and measures it again from the next
+        sample (SweepMachine.note: every such status, while the fault lasts, starts it again; logged once
+        per status name and point); the sweep goes on (the driver has made the drive safe and reconnects)."""
+        if not self.seen_state or self.sweep.finished:
+            return
+        cur = self.sweep.current
+        for st in msg.status:
+            if st.level in (DiagnosticStatus.ERROR, DiagnosticStatus.STALE):
+                self.sweep.note(f"{st.name}: {st.message}")
+                key = (cur.index if cur is not None else -1, st.name)
+                if key not in self.noted:
+                    self.noted.add(key)
+                    self.get_logger().warning(f"point {key[0]} disturbed, measured again: {st.name}: {st.message}")
+
     def on_command_raw(self, c: Command) -> None:
         self.raw_of[c.state_index] = c
         self.join(c.state_index)
@@ -355,6 +375,13 @@ class Analyzer(Node):
         log(f"sweep {res.status}{': ' + res.reason if res.reason else ''}; {len(res.points)} points, "
             f"{extrema_text(res, self.p['refine'], a)}, {res.elapsed_s:.2f} s simulated in "
             f"{time.monotonic() - self.wall0:.1f} s wall")
+        hit = [q for q in res.points if q.faults]
+        if hit:
+            self.get_logger().warning(
+                f"{len(hit)} of {len(res.points)} points disturbed by plant faults (marked 'faults' in the result; "
+                f"measured again: 'remeasured' times): " + "; ".join(
+                    f"point {q.spec.index} ({q.w_rad_s:.4g} rad/s, {q.remeasured}x): {' / '.join(q.faults)}"
+                    for q in hit))
         self.write_result(res.as_dict())
         if res.status != "complete":
             self.exit_code = 3
@@ -384,6 +411,7 @@ class Analyzer(Node):
         return {"status": status, "reason": reason, "failed_point_index": -1, "w_r_rad_s": math.nan,
                 "w_ar_rad_s": math.nan, "peak_db": math.nan, "dip_db": math.nan, "peak_to_dip_db": math.nan,
                 "elapsed_s": self.sweep.elapsed_s() if hasattr(self.sweep, "elapsed_s") else math.nan,
+                "affected_points": [r.spec.index for r in pts if r.faults],
                 "points": [r.as_dict() for r in pts]}
 
     def ready_to_start(self) -> bool:

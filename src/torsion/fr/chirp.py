@@ -215,6 +215,7 @@ class ChirpMachine:
         self.u, self.y = np.empty(m), np.empty(m)
         self.events: list[tuple[str, Any]] = []
         self.result: SweepResult | None = None
+        self._faults: list[str] = []
         self._k0: int | None = None
         self._fed = 0
         self._spec: PointSpec | None = None
@@ -305,8 +306,16 @@ class ChirpMachine:
         if self._fed == self.total:
             h = h1_estimate(self.u, self.y, self.chirp)
             self.result = chirp_result(h, self.chirp, p, self.total * p.dt_s)
+            if self._faults:        # every bin is estimated from the whole record: a fault marks them all
+                self.result.points = [dataclasses.replace(q, faults=tuple(self._faults)) for q in self.result.points]
             self._progress("done")
             self.events.append(("done", self.result))
+
+    def note(self, why: str) -> None:
+        """A fault outside the machine's view while the chirp runs (as SweepMachine.note): every bin is
+        marked with it."""
+        if not self.finished and why not in self._faults:
+            self._faults.append(why)
 
     def abort(self, why: str, k: int | None = None) -> None:
         if self.finished:

@@ -42,6 +42,7 @@ from torsion.fr.chirp import CHIRP_MARK, ChirpPlan, chirp_result
 from torsion.fr.errors import EstimateError
 from torsion.fr.lockin import estimate_point, estimate_point_t, unwrap_deg
 from torsion.fr.refine import locate
+from torsion.fr.windows import gap_limit_s
 from torsion.sim.injection import BY_CODE, PLANT_INPUT, Injection
 from torsion.sim.injection import injection as injection_point
 
@@ -102,10 +103,8 @@ def recompute(excitation: dict[str, np.ndarray], command: dict[str, np.ndarray],
     skipped: list[dict[str, Any]] = []
     pt: dict[str, Any]
     for p in np.unique(pidx[meas]):
-        sel = np.flatnonzero(meas & (pidx == p))
+        sel = _last_window(np.flatnonzero(pidx == p), ek, meas)
         ks = ek[sel]
-        order = np.argsort(ks)
-        sel, ks = sel[order], ks[order]
         w = float(w_all[sel[0]])
         gaps = int(np.sum(np.diff(ks) - 1)) if ks.size > 1 else 0
         missing = [int(k) for k in ks if k not in y_of or (inj.uses_command and k not in cmd_of)
@@ -156,6 +155,19 @@ def recompute(excitation: dict[str, np.ndarray], command: dict[str, np.ndarray],
             "peak_to_dip_db": (pk.gain_db - dp.gain_db) if (pk and dp) else math.nan}
 
 
+def _last_window(sel: np.ndarray, ek: np.ndarray, meas: np.ndarray) -> np.ndarray:
+    """The measuring samples of one point (``sel``: its records) after its last settling one, in sample
+    order: a point measured again after a fault (torsion.fr.sweep) settles again first, so its earlier,
+    disturbed window is left out as the analyzer left it out."""
+    sel = sel[np.argsort(ek[sel], kind="stable")]
+    m = meas[sel]
+    if not m.any():
+        return sel[:0]
+    sel, m = sel[:np.flatnonzero(m)[-1] + 1], m[:np.flatnonzero(m)[-1] + 1]   # (records after the sweep: point 0)
+    settling = np.flatnonzero(~m)
+    return sel[settling[-1] + 1:] if settling.size else sel
+
+
 def _stamp_point(p: int, w: float, ks: np.ndarray, sel: np.ndarray, missing: list[int], y_of: dict[int, float],
                  cmd_of: dict[int, float], val: Any, amp: np.ndarray, t_exc: np.ndarray,
                  inj: Injection, signals: Mapping[str, Mapping[int, float]]) -> dict[str, Any]:
@@ -175,6 +187,8 @@ def _stamp_point(p: int, w: float, ks: np.ndarray, sel: np.ndarray, missing: lis
           "coherence": est.coherence, "thd": est.thd, "response": est.response,
           "dt_median_s": est.dt_median_s, "dt_max_s": est.dt_max_s,
           "samples_missing_from_recording": len(missing)}
+    if est.dt_max_s > gap_limit_s(est.dt_median_s):   # a fault, as the analyzer sees it online (torsion.fr.sweep)
+        pt["faults"] = [f"no sample for {est.dt_max_s:.3f} s (median period {est.dt_median_s:.4g} s)"]
     if signals:
         pt["signals"] = {name: _against(estimate_point_t(t, u, _column(x, ks), w, periods))
                          for name, x in signals.items()}

@@ -24,6 +24,8 @@ class PointResult:
     estimate: PointEstimate
     phase_deg: float          # unwrapped along the sweep
     refined: bool             # measured by the refinement, not the base grid
+    faults: tuple[str, ...] = ()   # what disturbed the plant while the point ran (SweepMachine.note): () = clean
+    remeasured: int = 0            # times the point was started again after a fault (its estimate: the last run)
 
     @property
     def w_rad_s(self) -> float:
@@ -38,7 +40,8 @@ class PointResult:
         return {"point_index": self.spec.index, "w_rad_s": self.spec.w_rad_s, "gain_db": e.gain_db,
                 "phase_deg": self.phase_deg, "amplitude": self.spec.amplitude, "periods": e.periods,
                 "settle_s": self.spec.settle_s, "quality_db": e.quality_db, "coherence": e.coherence,
-                "thd": e.thd, "refined": self.refined}
+                "thd": e.thd, "refined": self.refined, "faults": list(self.faults),
+                "remeasured": self.remeasured}
 
 
 @dataclasses.dataclass(frozen=True)
@@ -96,6 +99,7 @@ class SweepResult:
                 "peak_db": self.peak.gain_db if self.peak else math.nan,
                 "dip_db": self.dip.gain_db if self.dip else math.nan,
                 "peak_to_dip_db": self.peak_to_dip_db, "elapsed_s": self.elapsed_s,
+                "affected_points": [p.spec.index for p in self.points if p.faults],
                 "points": [p.as_dict() for p in self.points]}
 
 

@@ -107,8 +107,10 @@ class Schedule:
             self._refiners.append([kind, gen, golden_steps(w[i + 1] / w[i - 1], self.plan.refine_tol), 0])
 
     # --- what was measured ------------------------------------------------------
-    def record(self, spec: PointSpec, est: PointEstimate) -> PointResult:
-        """One measured point, its phase unwrapped against its neighbour."""
+    def record(self, spec: PointSpec, est: PointEstimate, faults: tuple[str, ...] = (),
+               remeasured: int = 0) -> PointResult:
+        """One measured point, its phase unwrapped against its neighbour; ``faults``: what disturbed it,
+        ``remeasured``: how often it was started again for them."""
         refined = spec.index >= self.base_count
         if refined:
             near = min(self.results, key=lambda r: abs(math.log(r.w_rad_s / spec.w_rad_s)))
@@ -119,7 +121,8 @@ class Schedule:
             else float(unwrap_deg(np.array([est.phase_deg]))[0])
         if not refined:
             self._last_phase = ph
-        res = PointResult(spec=spec, estimate=est, phase_deg=ph, refined=refined)
+        res = PointResult(spec=spec, estimate=est, phase_deg=ph, refined=refined, faults=faults,
+                          remeasured=remeasured)
         self.results.append(res)
         return res
 

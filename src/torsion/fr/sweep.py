@@ -38,6 +38,16 @@ with the sample's time stamp (s, any origin, strictly increasing); indices must
 increase but may skip (:class:`torsion.fr.windows.StampWindow` says how a point
 settles, is measured and estimated).
 
+Faults (:meth:`SweepMachine.note`): what disturbed the plant while a point ran (the rig driver's
+diagnostics: a port lost, the drive not answering) marks that point (``PointResult.faults``; a note
+between two points marks the next one) and measures it again from the next sample, settling included
+(``PointResult.remeasured``; it then settles ``FAULT_SETTLE_FACTOR`` times its planned settle: a
+fault leaves the loop further from its steady state than a change of frequency does; at most
+``MAX_REMEASURE`` times a point, then it is measured through the fault and kept as it is; not by
+blocks); in the stamps timebase a gap of more than
+:func:`torsion.fr.windows.gap_limit_s` between two samples (no sample: an encoder port gone) is such
+a fault. The sweep goes on: a fault costs the time of the point it hit, not the sweep.
+
 Progress: an event when a point starts settling (or refining), when it starts
 measuring, and at least every ``progress_every_s`` of wall time (``clock``)
 within a long point (:meth:`SweepMachine.heartbeat`). Each carries the planned total of points
@@ -59,12 +69,16 @@ from torsion.fr.errors import SweepStateError
 from torsion.fr.plan import PointSpec, SweepPlan
 from torsion.fr.results import PointResult, Progress, SweepResult
 from torsion.fr.schedule import Schedule
-from torsion.fr.windows import SampleWindow, StampWindow, WindowAbort
+from torsion.fr.windows import SampleWindow, StampWindow, WindowAbort, gap_limit_s
 from torsion.sim.injection import PLANT_INPUT, injection
 
 #: A signal the guards check: one sample's value, or a block's array.
 _Signal = TypeVar("_Signal", float, np.ndarray)
 
+#: Times a point is measured again after faults (SweepMachine.note) before it is kept as measured.
+MAX_REMEASURE = 20
+#: A point measured again after a fault settles this many times its planned settle first.
+FAULT_SETTLE_FACTOR = 3
 #: Wall seconds between progress events within a long point, by default.
 PROGRESS_EVERY_S = 10.0
 #: Wall seconds measured before the wall-clock ETA is given (the rate of the first instants is noise).
@@ -117,6 +131,10 @@ class SweepMachine:
         self.value = 0.0      # excitation at the last sample, its rate (/s) and acceleration (/s^2)
         self.rate = 0.0
         self.accel = 0.0
+        self._faults: list[str] = []   # notes on the point in progress (or the next one, between points)
+        self._remeasured = 0           # times the point in progress was started again after a fault
+        self._remeasure = False        # a fault since the last sample: start the point again at the next
+        self._planned_spec: PointSpec | None = None
 
     # ------------------------------------------------------------------
     @property
@@ -182,6 +200,7 @@ class SweepMachine:
     # --- sample by sample -------------------------------------------------------------
     def excitation(self, k: int, t_s: float | None = None) -> float:
         """Injected value at sample k (call once per sample, k consecutive; stamps: t_s its time, s)."""
+        gap = 0.0
         if self.seekable:
             raise SweepStateError("a seekable sweep is fed by want() / feed_block()")
         if self.stamps:
@@ -193,6 +212,7 @@ class SweepMachine:
                 self._next_k = k + 1
                 self.abort(f"sample {k} stamp {t_s:.9f} s is not after the previous one ({self._t_now:.9f} s)", k)
                 return 0.0
+            gap = t_s - self._t_now if self._t_now is not None else 0.0
             self._t_now = t_s
         else:
             if self._next_k is not None and k != self._next_k:
@@ -205,7 +225,11 @@ class SweepMachine:
             self._wall0 = self._last_progress_wall = self._clock()
         if self.finished:
             return self._zero()
+        if self.stamps and gap > gap_limit_s(self.plan.dt_s):
+            self.note(f"no sample for {gap:.3f} s before sample {k} (nominal period {self.plan.dt_s:g} s)")
         win = self._win
+        if win is not None and self._remeasure:
+            win = self._reopen(k)
         if win is not None and win.closes_at(self._tau()):
             try:
                 est = win.finish()
@@ -342,6 +366,18 @@ class SweepMachine:
             self._close(est)
 
     # ------------------------------------------------------------------------------------
+    def note(self, why: str) -> None:
+        """A fault outside the machine's view (e.g. the rig driver's diagnostics) while the current point
+        runs: the point is marked with ``why`` (once per reason) and measured again from the next sample
+        (up to MAX_REMEASURE times; a sweep by blocks only marks it); between points, the next one is
+        marked."""
+        if self.finished:
+            return
+        if why not in self._faults:
+            self._faults.append(why)
+        if self._win is not None and not self.seekable and self._remeasured < MAX_REMEASURE:
+            self._remeasure = True
+
     def abort(self, why: str, k: int | None = None) -> None:
         """Stop the sweep now (guards call this; a node may too, e.g. on a plant fault)."""
         if self.finished:
@@ -400,17 +436,34 @@ class SweepMachine:
         self._k_start = k
         self._t_start = self._t_now
         self._point_plan = spec.total_samples
+        self._remeasure = False
+        self._planned_spec = spec
+        return self._window(spec, k)
+
+    def _window(self, spec: PointSpec, k: int) -> SampleWindow | StampWindow:
         self._win = (StampWindow(spec, self.plan) if self.stamps
                      else SampleWindow(spec, self.plan, seekable=self.seekable))
         self._progress(k)
         return self._win
+
+    def _reopen(self, k: int) -> SampleWindow | StampWindow:
+        """The point in progress again from sample k, settling included (a fault disturbed it)."""
+        assert self._win is not None and self._planned_spec is not None
+        self._remeasure = False
+        self._remeasured += 1
+        self._k_start = k
+        self._t_start = self._t_now
+        spec = self._planned_spec
+        return self._window(dataclasses.replace(spec, settle_samples=FAULT_SETTLE_FACTOR * spec.settle_samples), k)
 
     def _close(self, est) -> None:
         spec = self._win.spec
         tau = self._tau()
         self._planned_done += self._point_plan
         self._taken_done += tau / self.plan.dt_s if tau is not None else max((self._next_k or 0) - self._k_start, 1)
-        res = self.schedule.record(spec, est)
+        res = self.schedule.record(spec, est, tuple(self._faults), self._remeasured)
+        self._faults.clear()
+        self._remeasured = 0
         self.events.append(("point", res))
         self._win = None
 
@@ -434,4 +487,5 @@ class SweepMachine:
             eta_s=eta, elapsed_s=elapsed, eta_wall_s=eta_wall, elapsed_wall_s=wall, heartbeat=heartbeat)))
 
 
-__all__ = ["Block", "PointResult", "Progress", "SweepResult", "SweepMachine", "PROGRESS_EVERY_S"]
+__all__ = ["Block", "FAULT_SETTLE_FACTOR", "MAX_REMEASURE", "PointResult", "Progress", "SweepResult", "SweepMachine",
+           "PROGRESS_EVERY_S"]

@@ -63,6 +63,17 @@ import numpy as np
 from torsion.fr.lockin import PointEstimate, estimate_point, estimate_point_t
 from torsion.fr.plan import PointSpec, SweepPlan
 
+#: Stamps timebase: an interval between two samples longer than this many periods and than GAP_S is a
+#: fault (no sample: e.g. an encoder port gone; a missed cycle or a host's stall of a few periods is the
+#: rig's normal jitter): torsion.fr.sweep measures the point again, torsion.fr.offline marks it.
+GAP_PERIODS = 5.0
+GAP_S = 0.1
+
+
+def gap_limit_s(dt_s: float) -> float:
+    """The longest interval between two samples of period ``dt_s`` (nominal or median) that is not a fault, s."""
+    return max(GAP_PERIODS * dt_s, GAP_S)
+
 
 class WindowAbort(Exception):
     """A window's guard tripped; the message says why (the machine aborts the sweep with it)."""
@@ -415,5 +426,6 @@ class StampWindow:
         return estimate_point_t(t, np.array(self._ul), np.array(self._yl), p.w_rad_s, p.periods)
 
 
-__all__ = ["SampleWindow", "StampWindow", "WindowAbort", "settled_change", "settle_search", "max_extra_periods",
+__all__ = ["GAP_PERIODS", "GAP_S", "gap_limit_s", "SampleWindow", "StampWindow", "WindowAbort", "settled_change",
+           "settle_search", "max_extra_periods",
            "test_offsets"]

@@ -171,6 +171,8 @@ def _emulator(spec: RunSpec, logs: Path, env: dict[str, str]) -> tuple[_Part, tu
     cmd = [_executable("torsion_rig_driver", "emulator"), "--dir", str(logs / "ports"), "--ports-json",
            str(ports_json), "--trace", str(logs / "drive_trace.jsonl"), "--params", emulated_params(spec, logs),
            "--encoder-baud", str(spec.encoder_baud), "--drive-baud", str(spec.drive_baud)]
+    for k, v in spec.emulator_faults.items():           # plant.faults: the emulator's random link faults
+        cmd += [f"--{k.replace('_', '-')}", str(v)]
     emu = _Part("emulator", cmd, logs / "emulator.log", env, None)
     if not _wait_for(ports_json.is_file, 30.0, emu):
         emu.stop()

@@ -25,7 +25,10 @@ One YAML file names the plant, the controller, the sweep and the output folder::
 ``emulated_params.yaml``, which the measured loop is compared with) behind the rig driver; ``rig``: the
 physical rig's serial ``ports: [motor, load, drive]`` behind the rig driver (``params``, if given,
 is the model the result is compared with). Both take ``period_s`` (the driver's minimum cycle),
-``encoder_baud``, ``drive_baud`` and ``driver: {...}`` (rig driver parameters); their sweeps run
+``encoder_baud``, ``drive_baud`` and ``driver: {...}`` (rig driver parameters); the emulator also
+``faults: {garbage_rate, drop_rate, stall_rate, stall_s, seed}`` (the emulator's random link faults on
+every port: junk bytes before a reply, a reply byte lost, a reply held ``stall_s``; per reply, byte,
+request; docs/faults.md), to try a loop against a noisy link; their sweeps run
 with ``timebase: stamps`` and ``input: duty`` unless the sweep says otherwise. ``plant.set``:
 plant node parameters (kind sim). ``max_wall_s``: stop a run that takes longer (0: no limit).
 
@@ -51,7 +54,7 @@ INPUTS = ("torque", "voltage", "duty")
 TOP_KEYS = {"title", "out", "plant", "controller", "sweep", "max_wall_s"}
 PLANT_KEYS = {
     "sim": {"kind", "params", "input", "period_s", "set"},
-    "emulator": {"kind", "params", "drive_pole_rad_s", "period_s", "encoder_baud", "drive_baud", "driver"},
+    "emulator": {"kind", "params", "drive_pole_rad_s", "period_s", "encoder_baud", "drive_baud", "driver", "faults"},
     "rig": {"kind", "params", "ports", "period_s", "encoder_baud", "drive_baud", "driver"},
 }
 CONTROLLER_KEYS = {"config", "set"}
@@ -89,6 +92,7 @@ class RunSpec:
     controller_file_changed: bool     # `set` changed the file's parameters (the prediction then reads the run's)
     sweep: dict[str, Any]             # analyzer parameters
     max_wall_s: float
+    emulator_faults: dict[str, Any] = dataclasses.field(default_factory=dict)   # plant.faults (emulator)
 
     @property
     def law(self) -> str | None:
@@ -327,6 +331,7 @@ def build_run(data: dict[str, Any], *, src: str, base: Path | None, name: str, q
         if isinstance(v, bool) or not isinstance(v, int) or v <= 0:
             raise _err(src, f"plant.{k}", f"must be a positive integer, got {v!r}")
         bauds[k] = v
+    faults = _emulator_faults(src, plant.get("faults"))
     out = data.get("out", f"out/{name}")
     if not isinstance(out, str) or not out:
         raise _err(src, "out", f"must be a folder, got {out!r}")
@@ -356,7 +361,29 @@ def build_run(data: dict[str, Any], *, src: str, base: Path | None, name: str, q
         drive_pole_rad_s=None if pole is None else _num(src, "plant.drive_pole_rad_s", pole),
         ports=ports, encoder_baud=bauds["encoder_baud"], drive_baud=bauds["drive_baud"],
         driver=_mapping(src, "plant.driver", plant.get("driver")), controller_file=ctl_file,
-        controller_node=ctl_node, controller=ctl, controller_file_changed=changed, sweep=sweep, max_wall_s=wall)
+        controller_node=ctl_node, controller=ctl, controller_file_changed=changed, sweep=sweep, max_wall_s=wall,
+        emulator_faults=faults)
+
+
+#: plant.faults (emulator): the emulator's random link faults (torsion.rig.emulator.EmulatorConfig)
+EMULATOR_FAULTS = ("garbage_rate", "drop_rate", "stall_rate", "stall_s", "seed")
+
+
+def _emulator_faults(src: str, value: Any) -> dict[str, Any]:
+    faults = _mapping(src, "plant.faults", value)
+    _unknown(src, "plant.faults", faults, set(EMULATOR_FAULTS))
+    for k, v in faults.items():
+        if k == "seed":
+            if isinstance(v, bool) or not isinstance(v, int) or v < 0:
+                raise _err(src, "plant.faults.seed", f"must be an integer >= 0, got {v!r}")
+            continue
+        x = _num(src, f"plant.faults.{k}", v)
+        if k.endswith("_rate") and not 0.0 <= x <= 1.0:
+            raise _err(src, f"plant.faults.{k}", f"is a probability: 0..1, got {v!r}")
+        if k == "stall_s" and not x > 0:
+            raise _err(src, "plant.faults.stall_s", f"must be > 0 s, got {v!r}")
+        faults[k] = x
+    return faults
 
 
 __all__ = ["RunFileError", "RunSpec", "build_run", "load_run", "shipped_config", "shipped_driver_config", "tr_grid"]

@@ -30,6 +30,7 @@ def write(tmp_path: Path, data: dict, name: str = "run.yaml") -> Path:
     ({"sweep": {"control_period_s": 1e-3}}, "sweep.control_period_s"),   # the run sets it from the plant
     ({"controller": {"config": "p", "gains": {}}}, "controller.gains"),
     ({"plant": {"kind": "emulator", "ports": ["a", "b", "c"]}}, "plant.ports"),
+    ({"plant": {"kind": "emulator", "faults": {"garbage": 0.01}}}, "plant.faults.garbage"),
 ])
 def test_an_unknown_key_is_one_line_naming_the_file_and_the_key(tmp_path, data, key, capsys):
     f = write(tmp_path, data)
@@ -53,6 +54,10 @@ def test_an_unknown_key_is_one_line_naming_the_file_and_the_key(tmp_path, data, 
     ({"controller": "smc", "plant": {"input": "voltage"}}, "plant.input", "commands torque"),
     ({"plant": {"period_s": 1e-3}, "sweep": {"w_max_rad_s": 4000.0}}, "sweep", "Nyquist"),
     ({"sweep": {"injection": "reference"}}, "sweep.injection", "needs a controller"),
+    ({"plant": {"kind": "emulator", "faults": {"garbage_rate": 1.5}}}, "plant.faults.garbage_rate", "probability"),
+    ({"plant": {"kind": "emulator", "faults": {"stall_s": 0}}}, "plant.faults.stall_s", "must be > 0"),
+    ({"plant": {"kind": "emulator", "faults": {"seed": 1.5}}}, "plant.faults.seed", "integer"),
+    ({"plant": {"kind": "sim", "faults": {"seed": 1}}}, "plant.faults", "unknown key"),
 ])
 def test_a_bad_value_is_one_line_naming_the_key(tmp_path, data, key, what):
     f = write(tmp_path, data)

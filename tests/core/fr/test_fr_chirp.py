@@ -146,3 +146,24 @@ def test_chirp_machine_guards_and_plans():
     mach.feed(0, 0.02, 0.0, command=0.02)
     assert mach.aborted and "command |u| = 0.02 exceeds command_limit 0.01" in mach.result.reason
     assert mach.excitation(1) == 0.0
+
+
+def test_a_fault_note_marks_every_bin_of_the_chirp():
+    """Issue 21 item 6, the chirp's share: every bin is estimated from the whole record, so a plant fault
+    noted while the chirp runs (ChirpMachine.note, as SweepMachine.note) marks every bin, once per reason;
+    the estimate itself is the record's (y = u / 2: -6.02 dB on every bin)."""
+    from torsion.fr.chirp import ChirpMachine, ChirpPlan
+    mach = ChirpMachine(ChirpPlan(dt_s=DT, w_min_rad_s=20.0, w_max_rad_s=200.0, resolution_rad_s=5.0))
+    k = 0
+    while not mach.finished:
+        r = mach.excitation(k)
+        if k == 100:
+            mach.note("rig/drive: drive: 5 status replies in a row timed out")
+            mach.note("rig/drive: drive: 5 status replies in a row timed out")
+        mach.feed(k, r, 0.5 * r)
+        k += 1
+    res = mach.result
+    assert res.status == "complete" and res.points
+    assert all(p.faults == ("rig/drive: drive: 5 status replies in a row timed out",) for p in res.points)
+    assert res.as_dict()["affected_points"] == [p.spec.index for p in res.points]
+    assert all(abs(p.gain_db - 20 * math.log10(0.5)) < 1e-6 for p in res.points)

@@ -178,3 +178,49 @@ def test_offline_recompute_of_a_stamp_run_equals_the_online_points():
     # without the mark, the varying dt_s alone selects the stamp estimator
     exc.pop("header.frame_id")
     assert recompute(exc, {"state_index": k, "value": u}, st)["timebase"] == "stamps"
+
+
+def test_a_gap_in_the_stamps_and_a_fault_note_mark_the_points_and_measure_them_again():
+    """Issue 21 item 6: a plant fault marks the point it disturbs (PointResult.faults) and measures it
+    again from the next sample (remeasured); the sweep goes on. A gap longer than gap_limit_s (no
+    sample: an encoder port gone) is one, a missed cycle (2 periods) is not; SweepMachine.note (the
+    analyzer: the driver's ERROR diagnostics) is one, each reason listed once. The gap point's first
+    window would have held 1 sample: measured again, it holds a whole window."""
+    from torsion.fr.windows import gap_limit_s
+    dt = 7e-3
+    plan = SweepPlan(dt_s=dt, frequencies_rad_s=(10.0, 20.0, 40.0, 60.0), amplitude=0.05, settle_s=0.3,
+                     measure_periods=3, refine=False, timebase="stamps")
+    s = SweepMachine(plan)
+    t, k, done = 0.0, 0, set()
+    y = {}
+    while not s.finished:
+        cur, meas = s.current, s.measuring
+        i = cur.index if cur is not None else -1
+        if i == 0 and meas and "miss" not in done:
+            t, _ = t + dt, done.add("miss")               # one missed cycle: the rig's normal jitter
+        if i == 1 and meas and "gap" not in done:
+            t, _ = t + 2.0, done.add("gap")               # no sample for 2.007 s: longer than the window
+        if i == 2 and meas and "note" not in done:
+            done.add("note")
+            for _ in range(3):                            # the same status again: listed once
+                s.note("rig/drive: drive: 5 status replies in a row timed out")
+        r = s.excitation(k, t)
+        # the plant: y = r / 2, but r / 4 while a fault is "on" (the sample after the gap, point 2's note)
+        y[k] = 0.25 * r if ("gap" in done and "gap_fed" not in done) or ("note" in done and "note_fed" not in done) \
+            else 0.5 * r
+        s.feed(k, r, y[k], t_s=t)
+        done.update({"gap_fed"} if "gap" in done else set(), {"note_fed"} if "note" in done else set())
+        t += dt
+        k += 1
+    res = s.result
+    assert res.status == "complete" and len(res.points) == 4, res.reason
+    faults = [p.faults for p in res.points]
+    assert faults[0] == () and res.points[0].remeasured == 0
+    assert len(faults[1]) == 1 and faults[1][0].startswith(f"no sample for {2.0 + dt:.3f} s"), faults[1]
+    assert faults[2] == ("rig/drive: drive: 5 status replies in a row timed out",)
+    assert [p.remeasured for p in res.points] == [0, 1, 1, 0] and faults[3] == ()
+    d = res.as_dict()
+    assert d["affected_points"] == [1, 2] and d["points"][0]["faults"] == [] and d["points"][1]["remeasured"] == 1
+    # measured again after the fault, every point is the clean plant's y = r / 2 (-6.02 dB), not the faulted
+    assert all(abs(p.gain_db - 20 * math.log10(0.5)) < 1e-9 for p in res.points)
+    assert 2 * dt < gap_limit_s(dt) < 2.0
