@@ -6,7 +6,7 @@ I/O, select), so a cycle lasts one encoder transaction (5 bytes on the wire,
 5.2 ms at 9600 baud, plus the adapter's turnaround), not two, and neither
 encoder waits for the other. The next reads go out as soon as both replies
 are in, and the counts become a sample while those are on the wire (with
-``period_s``, the next reads wait for the period instead).
+``period_s``, the next reads wait for the next deadline: cycles ``period_s`` apart on average).
 
 Sample time: the AD4-B latches when the command byte has arrived, so a read's
 latch time is the write time plus one byte time; the sample time is the mean
@@ -237,10 +237,17 @@ class EncoderCycle:
             else:
                 self._publish(m, ld, totals)
             if cfg.period_s:
-                rest = t_start + cfg.period_s - d.clock()
+                # absolute deadlines: the cycles start period_s apart on average (a relative sleep
+                # added each cycle's overhead: a 7.2 ms median for 7 ms); after an overrun the next
+                # cycle starts at once and the schedule restarts from it (no burst to catch up)
+                t_next = t_start + cfg.period_s
+                rest = t_next - d.clock()
                 if rest > 0:
                     time.sleep(rest)
-                pending, t_start = self._start_reads(), d.clock()
+                    t_start = t_next
+                else:
+                    t_start = d.clock()
+                pending = self._start_reads()
 
     def _unwrap(self, m: tuple[int, float], ld: tuple[int, float]) -> list[int] | None:
         """Both reads unwrapped, or None when one is rejected by the speed bound (that port is
