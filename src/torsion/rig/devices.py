@@ -7,12 +7,15 @@ The plant is a :class:`torsion.sim.PlantSim` of the core
 :class:`~torsion.model.ChainModel` with ``input="duty"`` (motor electrics,
 V = duty * supply) stepped by exact ZOH at ``step_s`` with the drive's duty
 held; the optional drive pole is the parameter set's
-``motor.drive_pole_rad_s``. While the drive is disabled the PlantSim is
-disabled: the bridge is open, the motor current is held at zero (no torque,
-the chain coasts).
+``motor.drive_pole_rad_s``, the optional delay its ``delay_s``: what the drive
+executes (W, EN, DI) reaches the bridge that much later (a queue of held
+inputs, on the ``step_s`` grid: the delay is rounded down to it; a power cycle
+acts at once). While the drive is disabled the PlantSim is disabled: the bridge
+is open, the motor current is held at zero (no torque, the chain coasts).
 """
 from __future__ import annotations
 
+import collections
 import dataclasses
 import math
 
@@ -33,8 +36,12 @@ class RigPlant(PlantSim):
         if params.motor is None:
             raise RigConfigError("the rig emulator needs a parameter set with motor electrics ('motor' key)")
         step_s = number(step_s, "step_s", kind="emulator option", error=RigConfigError, positive=True)
-        super().__init__(ChainModel(params, input="duty"), step_s, t0_s=t0_s)
+        # the delay as a queue of the drive's inputs, not as the sampled model's delay states (40 states
+        # of 4 ms at 0.1 ms: an interpreted step would be O(states^2) and fall behind real time)
+        self.delay_s = float(params.delay_s)
+        super().__init__(ChainModel(dataclasses.replace(params, delay_s=0.0), input="duty"), step_s, t0_s=t0_s)
         self.step_s = self.T
+        self._queue: collections.deque[tuple[float, float, bool]] = collections.deque()
         self.hold(0.0, enabled=False)
 
     @property
@@ -47,12 +54,25 @@ class RigPlant(PlantSim):
         return self.k
 
     def advance_to(self, t_s: float) -> None:
-        n = int((t_s - self.t_s) / self.T)
+        while self._queue and self._queue[0][0] <= t_s:     # delayed inputs reaching the bridge by t_s
+            t_act, duty, enabled = self._queue.popleft()
+            self._advance_to(t_act)
+            self.hold(duty, enabled)
+        self._advance_to(t_s)
+
+    def _advance_to(self, t_s: float) -> None:
+        n = int((t_s - self.t_s) / self.T + 1e-6)    # a time on the grid is that step (not one before, by rounding)
         if n > 0:
             self.advance(n)
 
-    def set_duty(self, t_s: float, duty: float, enabled: bool) -> None:
+    def set_duty(self, t_s: float, duty: float, enabled: bool, *, at_once: bool = False) -> None:
+        """The drive executes (duty, enabled) at t_s; it acts on the plant ``delay_s`` later
+        (``at_once``: now, the queue dropped: a power cycle)."""
         self.advance_to(t_s)
+        if self.delay_s and not at_once:
+            self._queue.append((t_s + self.delay_s, duty, enabled))
+            return
+        self._queue.clear()
         self.hold(duty, enabled)
 
     def angle_rad(self, t_s: float, index: int) -> float:
@@ -133,7 +153,7 @@ class MvpDevice:
         self.values: dict[str, int] = {name: 0 for name, s in mvp.COMMANDS.items() if s.kind == "parameter"}
         self.values["SM"] = mvp.DUTY_FULL_SCALE
         self.pos_offset = 0
-        self.plant.set_duty(self.plant.t_s, 0.0, False)
+        self.plant.set_duty(self.plant.t_s, 0.0, False, at_once=True)
 
     def _duty(self) -> float:
         cap = max(0, min(self.values["SM"], mvp.DUTY_FULL_SCALE)) / mvp.DUTY_FULL_SCALE

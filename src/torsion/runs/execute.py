@@ -149,17 +149,19 @@ EMULATED_PARAMS = "emulated_params.yaml"
 
 
 def emulated_params(spec: RunSpec, logs: Path) -> str:
-    """The parameter set the emulator runs: the run's, or with the run file's drive pole written to
-    ``logs/emulated_params.yaml`` (moved into the run's folder at its end: the set the measured loop
+    """The parameter set the emulator runs: the run's, or with the run file's drive pole and delay written
+    to ``logs/emulated_params.yaml`` (moved into the run's folder at its end: the set the measured loop
     is compared with; the comparison read the named set without the pole before)."""
-    if spec.drive_pole_rad_s is None:
+    if spec.drive_pole_rad_s is None and spec.delay_s is None:
         return str(spec.params)
     import dataclasses
 
     from torsion import params as params_mod
     p = params_mod.load(str(spec.params))
-    if p.motor is not None:
+    if p.motor is not None and spec.drive_pole_rad_s is not None:
         p = p.with_motor(dataclasses.replace(p.motor, drive_pole_rad_s=spec.drive_pole_rad_s or None))
+    if spec.delay_s is not None:
+        p = dataclasses.replace(p, delay_s=spec.delay_s)
     f = logs / EMULATED_PARAMS
     f.write_text(yaml.safe_dump(params_mod.to_mapping(p), sort_keys=False))
     return str(f)
@@ -203,7 +205,8 @@ def run(spec: RunSpec, out: Path, *, separate: bool = False, env: dict[str, str]
                 emu, ports = _emulator(spec, logs, env)
                 parts.append(emu)
                 say(f"emulator up ({Path(str(spec.params)).name}, drive pole "
-                    f"{'of the set' if spec.drive_pole_rad_s is None else f'{spec.drive_pole_rad_s:g} rad/s'}): "
+                    f"{'of the set' if spec.drive_pole_rad_s is None else f'{spec.drive_pole_rad_s:g} rad/s'}, "
+                    f"delay {'of the set' if spec.delay_s is None else f'{spec.delay_s:g} s'}): "
                     + " ".join(ports))
             else:
                 assert spec.ports is not None

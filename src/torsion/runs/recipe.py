@@ -124,6 +124,8 @@ def resolved_run(spec: Any) -> dict[str, Any]:
         plant.update(encoder_baud=spec.encoder_baud, drive_baud=spec.drive_baud, driver=dict(spec.driver))
         if spec.plant_kind == "emulator" and spec.drive_pole_rad_s is not None:
             plant["drive_pole_rad_s"] = spec.drive_pole_rad_s
+        if spec.plant_kind == "emulator" and spec.delay_s is not None:
+            plant["delay_s"] = spec.delay_s
         if spec.plant_kind == "emulator" and spec.emulator_faults:
             plant["faults"] = dict(spec.emulator_faults)
         if spec.plant_kind == "rig":

@@ -21,7 +21,8 @@ One YAML file names the plant, the controller, the sweep and the output folder::
       amplitude: 0.01
 
 ``plant.kind`` ``emulator``: the rig emulator on pseudo-terminals with ``params`` (and
-``drive_pole_rad_s``: its drive lag, default the set's; the set as emulated is then the run's
+``drive_pole_rad_s``: its drive lag, default the set's; ``delay_s``: the drive's delay, s, default the
+set's; with either, the set as emulated is then the run's
 ``emulated_params.yaml``, which the measured loop is compared with) behind the rig driver; ``rig``: the
 physical rig's serial ``ports: [motor, load, drive]`` behind the rig driver (``params``, if given,
 is the model the result is compared with). Both take ``period_s`` (the driver's minimum cycle),
@@ -54,7 +55,8 @@ INPUTS = ("torque", "voltage", "duty")
 TOP_KEYS = {"title", "out", "plant", "controller", "sweep", "max_wall_s"}
 PLANT_KEYS = {
     "sim": {"kind", "params", "input", "period_s", "set"},
-    "emulator": {"kind", "params", "drive_pole_rad_s", "period_s", "encoder_baud", "drive_baud", "driver", "faults"},
+    "emulator": {"kind", "params", "drive_pole_rad_s", "delay_s", "period_s", "encoder_baud", "drive_baud", "driver",
+                 "faults"},
     "rig": {"kind", "params", "ports", "period_s", "encoder_baud", "drive_baud", "driver"},
 }
 CONTROLLER_KEYS = {"config", "set"}
@@ -93,6 +95,7 @@ class RunSpec:
     sweep: dict[str, Any]             # analyzer parameters
     max_wall_s: float
     emulator_faults: dict[str, Any] = dataclasses.field(default_factory=dict)   # plant.faults (emulator)
+    delay_s: float | None = None      # plant.delay_s (emulator): the drive's delay, s; None: the set's
 
     @property
     def law(self) -> str | None:
@@ -362,7 +365,15 @@ def build_run(data: dict[str, Any], *, src: str, base: Path | None, name: str, q
         ports=ports, encoder_baud=bauds["encoder_baud"], drive_baud=bauds["drive_baud"],
         driver=_mapping(src, "plant.driver", plant.get("driver")), controller_file=ctl_file,
         controller_node=ctl_node, controller=ctl, controller_file_changed=changed, sweep=sweep, max_wall_s=wall,
-        emulator_faults=faults)
+        emulator_faults=faults, delay_s=None if plant.get("delay_s") is None else _nonneg(src, "plant.delay_s",
+                                                                                          plant["delay_s"]))
+
+
+def _nonneg(src: str, key: str, value: Any) -> float:
+    v = _num(src, key, value)
+    if v < 0:
+        raise _err(src, key, f"must be >= 0, got {value!r}")
+    return v
 
 
 #: plant.faults (emulator): the emulator's random link faults (torsion.rig.emulator.EmulatorConfig)

@@ -162,3 +162,21 @@ def test_the_emulator_runs_the_set_with_the_run_files_drive_pole(tmp_path):
     assert (p.inertias, p.stiffness, p.damping, p.delay_s) == (ref.inertias, ref.stiffness, ref.damping, ref.delay_s)
     plain = load_run(write(tmp_path, {"plant": plant, "sweep": sweep}))
     assert emulated_params(plain, tmp_path / "x") == "lofaro2008"
+
+
+def test_the_emulator_runs_the_set_with_the_run_files_delay(tmp_path):
+    """plant.delay_s of an emulator run (issue 18: the emulator with a parameter set, drive pole and
+    delay): written into the set as emulated (the emulator queues the drive's inputs by it,
+    torsion.rig.devices.RigPlant; the sweep is compared with that set, delay included); a negative
+    delay is refused naming the key."""
+    from torsion import params
+    from torsion.runs.execute import emulated_params
+    plant = {"kind": "emulator", "params": "lofaro2008", "period_s": 0.007}
+    sweep = {"w_max_rad_s": 100.0}
+    spec = load_run(write(tmp_path, {"plant": {**plant, "delay_s": 0.004, "drive_pole_rad_s": 70.0}, "sweep": sweep}))
+    p = params.load(emulated_params(spec, tmp_path))
+    assert (p.delay_s, p.motor.drive_pole_rad_s) == (0.004, 70.0)
+    ref = params.load("lofaro2008")
+    assert (p.inertias, p.stiffness, p.damping) == (ref.inertias, ref.stiffness, ref.damping)
+    with pytest.raises(RunFileError, match=r"plant\.delay_s: must be >= 0"):
+        load_run(write(tmp_path, {"plant": {**plant, "delay_s": -0.001}, "sweep": sweep}))

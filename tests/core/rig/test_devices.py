@@ -140,3 +140,28 @@ def test_drive_pole_slows_the_current_rise():
 def test_plant_needs_motor_electrics():
     with pytest.raises(RigConfigError, match="motor"):
         RigPlant(params.load("whalley2000"))
+
+
+def test_a_delay_in_the_set_reaches_the_bridge_that_much_later_and_a_power_cycle_at_once():
+    """Issue 18 item 1 (the emulator with a delay): the set's delay_s delays what the drive executes (W,
+    EN, DI) on its way to the bridge, exactly (4 ms on the 0.1 ms grid: the delayed plant is the plain
+    one 4 ms later, to rounding), without delay states in the stepped model; a power cycle is not delayed."""
+    import dataclasses
+    p = params.load("lofaro2008")
+    plain, delayed = RigPlant(p, step_s=1e-4), RigPlant(dataclasses.replace(p, delay_s=4e-3), step_s=1e-4)
+    assert delayed.model.delay_s == 0.0 and delayed.x.size == plain.x.size     # a queue, not 40 delay states
+    seen = {}
+    for plant, t0 in ((plain, 0.104), (delayed, 0.1)):        # the same commands, to the plain plant 4 ms later
+        d = MvpDevice(plant, node=4)
+        d.handle(req("W", 1024), t0)
+        d.handle(req("EN"), t0)
+        if plant is delayed:
+            assert plant.velocity_rad_s(0.1039, 0) == 0.0      # not yet at the bridge
+        a = [plant.angle_rad(t, 0) for t in (0.11, 0.13, 0.1499)]
+        d.handle(req("W", 3000), t0 + 0.05)                # a negative duty 50 ms later
+        seen[plant is delayed] = a + [plant.angle_rad(t, 0) for t in (0.16, 0.17, 0.25)]
+    assert seen[True] == pytest.approx(seen[False], rel=1e-9, abs=1e-12)
+    assert seen[True][2] > 0.1 and seen[True][-1] < seen[True][-2]     # it moved, and turned back
+    # a power cycle: disabled at once, the queued W dropped
+    d = MvpDevice(delayed, node=4)
+    assert delayed.duty == 0.0 and not delayed.enabled and not delayed._queue
