@@ -16,7 +16,9 @@ one ``torsion bode --law`` and ``torsion closed-loop`` use, and against the loop
 ``analyzer.json`` (the online result), ``params.yaml`` (every node's section) and the nodes' logs.
 
 Several run files are independent runs: they run as parallel processes, ``--jobs`` at a time (default
-one per core), each on a ROS domain of its own, each folder as a run of its own would write it; with
+one per core), longest first (by the planned sweep: its simulated seconds at ~0.1 ms of CPU a lockstep
+step, a realtime run's seconds as they are; so the last to start is a short one), each on a ROS domain
+of its own, each folder as a run of its own would write it; with
 one file ``--out`` is the run's folder, with several each run goes to ``--out/<file stem>``. A folder
 that holds a run is refused (``--replace``: replaced). ROS_DOMAIN_ID: a single run honours yours;
 otherwise each run claims a free one (an flock'ed /tmp file, as the tests and benchmarks do).
@@ -259,6 +261,27 @@ def _child(spec: RunSpec, out: Path, args: Namespace, lock: threading.Lock, code
     codes[spec.name] = p.wait()
 
 
+#: CPU seconds of one composed lockstep step, roughly (README: 10-17 k steps/s): only to order the runs
+LOCKSTEP_STEP_S = 1e-4
+
+
+def expected_s(spec: Any) -> float:
+    """A run's planned length, for the order of parallel runs only: a lockstep (sim) run its planned
+    steps x LOCKSTEP_STEP_S, a realtime one (emulator, rig) its planned seconds; 0 when the plan is
+    not known ahead (a chirp; the analyzer then says what it takes)."""
+    from torsion.fr.keys import ANALYZER_KEYS
+    from torsion.runs.recipe import plan_of
+    try:
+        plan = plan_of({**{k: v[0] for k, v in ANALYZER_KEYS.items()}, **spec.sweep,
+                        "control_period_s": spec.period_s})
+    except (ValueError, KeyError, TypeError):
+        return 0.0
+    if "duration_s" not in plan:
+        return 0.0
+    steps = plan["duration_s"] / plan["dt_s"]
+    return float(steps * LOCKSTEP_STEP_S if spec.plant_kind == "sim" else plan["duration_s"])
+
+
 def run(args: Namespace) -> int:
     runs = specs(args)
     several = len(runs) > 1
@@ -286,7 +309,7 @@ def run(args: Namespace) -> int:
                 check_out(o, False)
         lock = threading.Lock()
         codes: dict[str, int] = {}
-        pending = list(zip(runs, outs))
+        pending = sorted(zip(runs, outs), key=lambda so: -expected_s(so[0]))     # longest first (stable)
         threads: list[threading.Thread] = []
         print(f"[sweep] {len(runs)} runs, {min(jobs, len(runs))} at a time, each on a ROS domain of its own")
         while pending or threads:

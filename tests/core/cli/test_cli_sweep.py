@@ -180,3 +180,13 @@ def test_the_emulator_runs_the_set_with_the_run_files_delay(tmp_path):
     assert (p.inertias, p.stiffness, p.damping) == (ref.inertias, ref.stiffness, ref.damping)
     with pytest.raises(RunFileError, match=r"plant\.delay_s: must be >= 0"):
         load_run(write(tmp_path, {"plant": {**plant, "delay_s": -0.001}, "sweep": sweep}))
+
+
+def test_parallel_runs_start_longest_first():
+    """Issue 23 (the main job's wall time): several runs start longest first, by their planned sweep
+    (a lockstep run: planned steps x ~0.1 ms; the main job's: re and smc at 0.1 ms, ~208 k steps each,
+    before open_loop's 31 k at 1 ms), so the run that starts last is the short one."""
+    from torsion.cli.sweep import LOCKSTEP_STEP_S, expected_s
+    ol, re_, smc = (load_run(RUNS / f"{n}.yaml") for n in ("open_loop", "re", "smc"))
+    assert expected_s(re_) > expected_s(ol) * 5 and expected_s(smc) > expected_s(ol) * 5
+    assert expected_s(ol) == pytest.approx(31_172 * LOCKSTEP_STEP_S, rel=0.01)
