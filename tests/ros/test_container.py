@@ -232,3 +232,24 @@ def test_a_ros2_component_container_lists_loads_and_unloads(spawn, ros_context, 
     assert spawn.stop(c) == 0, spawn.log(c)
     log = spawn.log(c)
     assert "Traceback" not in log and "unloaded /smc_controller (unique_id 3)" in log, log
+
+
+def test_a_realtime_plant_publishes_sample_0_first(spawn, tmp_path):
+    """The free-running plant's first State is sample 0 (the initial state at the clock's start), as in
+    lockstep: its first tick stepped before publishing, so sample 0 reached no reader (the soak found
+    it missing from the bag and the outside reader, issue 21). Composed recorder, trivial controller and
+    realtime plant for 0.3 s: the bag's States are 0, 1, 2, ... with no gap, and Command 0 answers State 0."""
+    from torsion.bag import field_arrays
+    pf = params_file(tmp_path / "run.yaml", {
+        "recorder": {"bag": str(tmp_path / "bag"), "topics": "state:torsion_msgs/msg/State,"
+                                                             "command:torsion_msgs/msg/Command"},
+        "trivial_controller": {"kp": 1.0, "kd": 0.01},
+        "plant": {"mode": "realtime", "control_period_s": 1e-3, "duration_s": 0.3, "wait_for_subscribers": 2,
+                  "joint_states_every": 0}})
+    c = spawn("torsion_ros", "container", "recorder", "trivial_controller", "plant", "--until", "plant",
+              ros_args=["--params-file", str(pf)])
+    assert c.wait(60) == 0, spawn.log(c)
+    k = field_arrays(tmp_path / "bag", "/state", ["sample_index"])["sample_index"]
+    cmd = field_arrays(tmp_path / "bag", "/command", ["state_index"])["state_index"]
+    assert k.size > 200 and k[0] == 0 and (k == range(k.size)).all(), k[:5]
+    assert cmd[0] == 0, cmd[:5]

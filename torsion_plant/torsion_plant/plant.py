@@ -329,6 +329,10 @@ class PlantNode(Node):
                 self.tick_settings["gil_switch_interval_s"] = self.ticker.switch_interval_s
                 self.say_scheduling(self.scheduling.startswith("SCHED_FIFO"))
             self.get_logger().info(f"realtime clock started: {n} state reader(s) matched")
+            # State 0 (the initial state, at the clock's start) first, as in lockstep; each later tick steps
+            # and publishes the next (the first tick stepped at once: sample 0 reached no reader)
+            self.publish_state()
+            return
         k = self.sim.k
         if k < self.tick_wall.size:
             now = self.tick_wall[k] = time.monotonic()
