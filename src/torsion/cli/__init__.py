@@ -50,15 +50,28 @@ def build_parser(argv: list[str]) -> argparse.ArgumentParser:
     return parser
 
 
+def _terminated(signum: int, frame: object) -> None:
+    raise KeyboardInterrupt     # SIGTERM as Ctrl-C: the commands' cleanups (their child processes) run
+
+
 def main(argv: list[str] | None = None) -> int:
+    """The command line. A clean stop (Ctrl-C, SIGTERM) stops what the command started (its nodes,
+    an emulator, a benchmark's processes), says so in one line and exits 0."""
+    import signal
+    import threading
     argv = sys.argv[1:] if argv is None else argv
     args = build_parser(argv).parse_args(argv)
+    if threading.current_thread() is threading.main_thread():
+        signal.signal(signal.SIGTERM, _terminated)
     try:
         return int(args.func(args) or 0)
     except TorsionError as err:
         print(f"torsion {args.command}: error: {err}", file=sys.stderr)
         return 2
     except BrokenPipeError:
+        return 0
+    except KeyboardInterrupt:
+        print(f"torsion {args.command}: interrupted; what it started is stopped", file=sys.stderr)
         return 0
 
 

@@ -242,6 +242,10 @@ def run_one(spec: RunSpec, out: Path, args: Namespace, say: Any = print) -> int:
     return 0 if r["exit_code"] == 0 else 3
 
 
+#: the parallel runs' processes while they run (a stop of this command stops them: SIGTERM, each its parts)
+_CHILDREN: list[subprocess.Popen[str]] = []
+
+
 def _child(spec: RunSpec, out: Path, args: Namespace, lock: threading.Lock, codes: dict[str, int]) -> None:
     """One run as a process of its own (``torsion sweep FILE --out DIR``) on a domain claimed for it."""
     from torsion.bench._proc import claim_domain, domain_lock_fd
@@ -254,6 +258,7 @@ def _child(spec: RunSpec, out: Path, args: Namespace, lock: threading.Lock, code
     p = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, bufsize=1,
                          env={**os.environ, "ROS_DOMAIN_ID": str(domain)}, pass_fds=() if fd is None else (fd,),
                          errors="replace")
+    _CHILDREN.append(p)
     assert p.stdout is not None
     for line in p.stdout:
         with lock:
@@ -312,14 +317,25 @@ def run(args: Namespace) -> int:
         pending = sorted(zip(runs, outs), key=lambda so: -expected_s(so[0]))     # longest first (stable)
         threads: list[threading.Thread] = []
         print(f"[sweep] {len(runs)} runs, {min(jobs, len(runs))} at a time, each on a ROS domain of its own")
-        while pending or threads:
-            threads = [t for t in threads if t.is_alive()]
-            while pending and len(threads) < jobs:
-                s, o = pending.pop(0)
-                t = threading.Thread(target=_child, args=(s, o, args, lock, codes))
-                t.start()
-                threads.append(t)
-            time.sleep(0.2)
+        try:
+            while pending or threads:
+                threads = [t for t in threads if t.is_alive()]
+                while pending and len(threads) < jobs:
+                    s, o = pending.pop(0)
+                    t = threading.Thread(target=_child, args=(s, o, args, lock, codes), daemon=True)
+                    t.start()
+                    threads.append(t)
+                time.sleep(0.2)
+        except KeyboardInterrupt:        # stopped: each run stops its own parts (torsion.cli.main: SIGTERM)
+            for p in _CHILDREN:
+                if p.poll() is None:
+                    p.terminate()
+            for p in _CHILDREN:
+                try:
+                    p.wait(30)
+                except subprocess.TimeoutExpired:
+                    p.kill()
+            raise
         bad = {n: c for n, c in codes.items() if c}
         for n, c in bad.items():
             print(f"[sweep] {n} FAILED (exit {c})", file=sys.stderr)
