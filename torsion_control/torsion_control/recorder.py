@@ -36,7 +36,9 @@ SCHEMA = ParamSchema({
     "chunk_interval_s": (0.5, "a chunk is closed at least this often, s (what a kill -9 may lose)"),
     "compression": ("", "'' or 'zstd' (zstd-compressed chunks)"),
     "max_file_size": (0, "split into a new .mcap beyond this many bytes (0 = never)"),
-    "max_file_duration_s": (0.0, "split into a new .mcap after this much log time, s (0 = never)"),
+    "max_file_duration_s": (600.0, "split into a new .mcap after this much log time, s (0 = never); an open file's "
+                                   "MCAP chunk index is held in memory until it closes (~3 MiB an hour at 1 kHz), so a "
+                                   "split bounds the recorder's memory on long runs"),
     "stats_period_s": (0.0, "log counts every this many s (0 = only at exit)"),
     "recipe_file": ("", "the run's recipe, a JSON file (torsion.runs.recipe; torsion sweep writes it), stored in the "
                         "bag: metadata.yaml custom_data 'torsion.recipe' and an MCAP metadata record of that name; "

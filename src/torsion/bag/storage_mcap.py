@@ -210,6 +210,10 @@ class McapStorage:
         f.writer.add_metadata("rosbag2", {"serialized_metadata": serialized_metadata})
         f.writer.finish()
         f.stream.close()
+        # the finished file's writer goes: it holds an index entry per chunk written (~400 B each, two
+        # chunks a second at 1 kHz: 3 MiB an hour), which a split is there to bound; path, info and
+        # counts stay
+        f.writer = cast(McapWriter, None)
         self.file = None
 
     def split(self, serialized_metadata: str) -> None:

@@ -116,3 +116,24 @@ def test_split_keeps_every_message(tmp_path, types, split):
     with AnyReader([bag]) as r:
         assert sum(1 for _ in r.messages()) == n
     shutil.rmtree(bag)
+
+
+def test_a_split_bounds_the_writers_memory(tmp_path, types):
+    """An open MCAP file's writer holds an index entry per chunk until the file closes; a split is what
+    bounds that on a long recording, so a finished file's writer must go (each was kept, and a 60-minute
+    1 kHz soak grew ~0.1 MiB a minute). 12,000 messages in 100-message chunks (120 chunks), files of 1 s
+    of log time (12 files): the tracked objects after the last split are those of the first files, not
+    ten times as many."""
+    import gc
+    st = state_cdr(types, 0)
+    with BagWriter(tmp_path / "b", types=types, chunk_size=len(st) * 100, max_file_duration_s=1.0) as bag:
+        bag.add_topic("/state", "torsion_msgs/msg/State")
+        counts = []
+        for k in range(12_000):
+            bag.write("/state", T0_NS + k * 1_000_000, st)
+            if k in (2_500, 11_500):
+                gc.collect()
+                counts.append(len(gc.get_objects()))
+    assert len(info(tmp_path / "b")["files"]) >= 12
+    # 90 more chunks written between the two counts; an index kept per chunk is several objects each
+    assert counts[1] - counts[0] < 60, counts
