@@ -17,6 +17,7 @@ import time
 
 def _figures(every_s: float, trace: bool) -> None:
     import tracemalloc
+
     from torsion_ros.container import _rss_mib
     t0, period, first = time.monotonic(), 0, None
     while True:
