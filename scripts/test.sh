@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # README command 2: set the workspace up (idempotent) and run the test suite.
-#   ./scripts/test.sh            default suite (7.5 min on 2 cores after set-up, README "Tests")
+#   ./scripts/test.sh            default suite (7.5-10 min on 2 cores after set-up, README "Tests")
 #   ./scripts/test.sh --long     also the long runs (marked `long`)
 #   ./scripts/test.sh -k smc     extra arguments go to pytest
 #   ./scripts/test.sh --no-lint  skip ruff + mypy (quick local runs; the default and CI run them)
