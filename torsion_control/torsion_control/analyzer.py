@@ -52,7 +52,7 @@ from rclpy.node import Node
 from std_msgs.msg import Header
 
 from torsion import params as params_mod
-from torsion.fr import INJECTIONS, StabilizingLoop, SweepMachine, gains_for
+from torsion.fr import INJECTIONS, StabilizingLoop, SweepMachine, SweepResult, gains_for
 from torsion.fr.chirp import ChirpMachine, ChirpPlan
 from torsion.fr.keys import ANALYZER_KEYS
 from torsion.fr.plan import PLAN_KEYS
@@ -408,11 +408,8 @@ class Analyzer(Node):
     def partial_result(self, status: str, reason: str = "") -> dict[str, Any]:
         """The points measured so far, as the final result's keys (extrema not located: nan)."""
         pts = sorted(getattr(self.sweep, "results", []), key=lambda r: r.w_rad_s)
-        return {"status": status, "reason": reason, "failed_point_index": -1, "w_r_rad_s": math.nan,
-                "w_ar_rad_s": math.nan, "peak_db": math.nan, "dip_db": math.nan, "peak_to_dip_db": math.nan,
-                "elapsed_s": self.sweep.elapsed_s() if hasattr(self.sweep, "elapsed_s") else math.nan,
-                "affected_points": [r.spec.index for r in pts if r.faults],
-                "points": [r.as_dict() for r in pts]}
+        elapsed = self.sweep.elapsed_s() if hasattr(self.sweep, "elapsed_s") else math.nan
+        return SweepResult(status, reason, -1, pts, None, None, elapsed).as_dict()
 
     def ready_to_start(self) -> bool:
         p = self.p

@@ -274,11 +274,9 @@ def expected_s(spec: Any) -> float:
     """A run's planned length, for the order of parallel runs only: a lockstep (sim) run its planned
     steps x LOCKSTEP_STEP_S, a realtime one (emulator, rig) its planned seconds; 0 when the plan is
     not known ahead (a chirp; the analyzer then says what it takes)."""
-    from torsion.fr.keys import ANALYZER_KEYS
-    from torsion.runs.recipe import plan_of
+    from torsion.runs.recipe import analyzer_parameters, plan_of
     try:
-        plan = plan_of({**{k: v[0] for k, v in ANALYZER_KEYS.items()}, **spec.sweep,
-                        "control_period_s": spec.period_s})
+        plan = plan_of(analyzer_parameters({**spec.sweep, "control_period_s": spec.period_s}))
     except (ValueError, KeyError, TypeError):
         return 0.0
     if "duration_s" not in plan:

@@ -125,13 +125,15 @@ def _unknown(src: str, where: str, got: Mapping[str, Any], known: set[str]) -> N
         raise _err(src, pre + str(bad[0]), f"unknown key (known: {', '.join(sorted(known))})")
 
 
-def _num(src: str, key: str, value: Any, *, positive: bool = False) -> float:
+def _num(src: str, key: str, value: Any, *, positive: bool = False, nonneg: bool = False) -> float:
     try:
         v = number(value, key, error=RunFileError)
     except RunFileError as err:
         raise _err(src, key, "must" + str(err).split(" must", 1)[-1]) from None
     if positive and not v > 0:
         raise _err(src, key, f"must be > 0, got {value!r}")
+    if nonneg and v < 0:
+        raise _err(src, key, f"must be >= 0, got {value!r}")
     return v
 
 
@@ -365,15 +367,8 @@ def build_run(data: dict[str, Any], *, src: str, base: Path | None, name: str, q
         ports=ports, encoder_baud=bauds["encoder_baud"], drive_baud=bauds["drive_baud"],
         driver=_mapping(src, "plant.driver", plant.get("driver")), controller_file=ctl_file,
         controller_node=ctl_node, controller=ctl, controller_file_changed=changed, sweep=sweep, max_wall_s=wall,
-        emulator_faults=faults, delay_s=None if plant.get("delay_s") is None else _nonneg(src, "plant.delay_s",
-                                                                                          plant["delay_s"]))
-
-
-def _nonneg(src: str, key: str, value: Any) -> float:
-    v = _num(src, key, value)
-    if v < 0:
-        raise _err(src, key, f"must be >= 0, got {value!r}")
-    return v
+        emulator_faults=faults, delay_s=None if plant.get("delay_s") is None else _num(src, "plant.delay_s",
+                                                                                       plant["delay_s"], nonneg=True))
 
 
 #: plant.faults (emulator): the emulator's random link faults (torsion.rig.emulator.EmulatorConfig)
@@ -388,11 +383,9 @@ def _emulator_faults(src: str, value: Any) -> dict[str, Any]:
             if isinstance(v, bool) or not isinstance(v, int) or v < 0:
                 raise _err(src, "plant.faults.seed", f"must be an integer >= 0, got {v!r}")
             continue
-        x = _num(src, f"plant.faults.{k}", v)
+        x = _num(src, f"plant.faults.{k}", v, positive=k == "stall_s")
         if k.endswith("_rate") and not 0.0 <= x <= 1.0:
             raise _err(src, f"plant.faults.{k}", f"is a probability: 0..1, got {v!r}")
-        if k == "stall_s" and not x > 0:
-            raise _err(src, "plant.faults.stall_s", f"must be > 0 s, got {v!r}")
         faults[k] = x
     return faults
 
