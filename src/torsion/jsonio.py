@@ -9,6 +9,8 @@ from __future__ import annotations
 
 import json
 import math
+import os
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -37,4 +39,19 @@ def dump_json(obj: Any) -> str:
     return json.dumps(jsonable(obj), indent=2)
 
 
-__all__ = ["dump_json", "jsonable"]
+def write_json_atomic(path: str | Path, obj: Any) -> None:
+    """``obj`` as JSON (:func:`dump_json`) to ``path``, replaced atomically (a temporary file in the same
+    folder, fsync, rename): a reader never sees half a file. Raises OSError."""
+    tmp = f"{path}.tmp{os.getpid()}"
+    try:
+        with open(tmp, "w") as fh:
+            fh.write(dump_json(obj))
+            fh.flush()
+            os.fsync(fh.fileno())
+        os.replace(tmp, path)
+    finally:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+
+
+__all__ = ["dump_json", "jsonable", "write_json_atomic"]

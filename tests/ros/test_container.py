@@ -57,19 +57,20 @@ def test_a_long_composed_run_does_not_leak(spawn, tmp_path):
     leave < 900 more tracked Python objects (one leaked object per 20 steps would exceed it;
     measured +300..+355) and < 2 MiB more resident memory (a leaked 100 B per message would be
     +3.6 MB; measured +0.1 MiB); every State recorded."""
-    import re
+    import json
 
     def run(n: int) -> dict[str, float]:
         pf = params_file(tmp_path / f"run{n}.yaml", {
             "plant": {"duration_s": n * 1e-3, "control_period_s": 1e-3, "wait_for_subscribers": 2},
             "trivial_controller": {"kp": 1.0, "kd": 0.01},
             "recorder": {"bag": str(tmp_path / f"bag{n}"), "topics": TOPICS}})
-        c = spawn("torsion_ros", "container", "recorder", "trivial_controller", "plant", "--stats",
+        stats = tmp_path / f"stats{n}.json"
+        c = spawn("torsion_ros", "container", "recorder", "trivial_controller", "plant", "--stats-file", str(stats),
                   ros_args=["--params-file", str(pf)])
         assert c.wait(600) == 0, spawn.log(c)
         log = spawn.log(c)
         assert f"per_topic={{'/state': {n}, '/command': {n}}}" in log, log[-2000:]
-        figs = {k: float(v) for k, v in re.findall(r"(container_\w+)=([-0-9.]+)", log)}
+        figs = json.loads(stats.read_text())     # the container's figures as data (--stats-file)
         assert figs["container_gc_collections"] >= 1, figs      # the loop's own collections ran
         return figs
 

@@ -74,10 +74,18 @@ def test_rig_faults_in_a_closed_loop_sweep_leave_the_drive_safe_and_mark_the_poi
         logs = wait_for(lambda: next(iter(tmp_path.glob(".cl.run-*")), None), 60)
         assert logs, "no run folder"
         control, result = logs / "ports" / "control", logs / "analyzer.json"
-        assert wait_for(lambda: measured(result) >= 2, 120), (logs / "container.log").read_text()[-3000:]
+
+        def until(n: int) -> None:     # n points measured, or the sweep ended (then say how)
+            wait_for(lambda: measured(result) >= n or proc.poll() is not None, 120)
+            if proc.poll() is not None:
+                pytest.fail(f"the sweep ended (exit {proc.returncode}) before point {n}:\n"
+                            + proc.communicate()[0][-4000:])
+            assert measured(result) >= n, (logs / "container.log").read_text()[-3000:]
+
+        until(2)
         send_fault(control, fault="vanish", port="motor_encoder", for_s=1.0)    # while point 2 runs
         sent["vanish"] = time.monotonic()
-        assert wait_for(lambda: measured(result) >= 4, 120), (logs / "container.log").read_text()[-3000:]
+        until(4)
         send_fault(control, fault="stall", port="drive", for_s=1.5)             # while point 4 runs
         sent["stall"] = time.monotonic()
         out, _ = proc.communicate(timeout=300)

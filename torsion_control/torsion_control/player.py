@@ -18,6 +18,7 @@ from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 
 from torsion.bag import BagError, Player
+from torsion.jsonio import write_json_atomic
 from torsion_ros import CLOCK_QOS, ParamSchema, message_class, rclpy_qos, run, stop_requested, time_msg, wait_acked
 from torsion_ros.params import explain
 
@@ -34,6 +35,7 @@ SCHEMA = ParamSchema({
     "start_delay_s": (0.0, "after the subscribers are there, wait this long before playing, s (lets both ends "
                             "of every DDS match finish)"),
     "ack_timeout_s": (5.0, "at the end, wait up to this long for reliable subscribers to acknowledge everything, s"),
+    "stats_file": ("", "at the end, write played_messages and wall_s (s) to this JSON file ('' = only the log line)"),
 })
 
 
@@ -105,6 +107,8 @@ class PlayerNode(Node):
         if unacked:
             self.get_logger().warn(f"not acknowledged by every subscriber within {self.p['ack_timeout_s']:g} s: {unacked}")
         print(f"played_messages={n} wall_s={wall:.3f}", flush=True)
+        if self.p["stats_file"]:
+            write_json_atomic(self.p["stats_file"], {"played_messages": n, "wall_s": wall})
         self.done = True
 
 

@@ -7,7 +7,8 @@ transport's own floor.
 Two processes: ``pingpong --ros-args -p role:=ping -p count:=N`` publishes
 std_msgs/Float64 on ``ping`` and waits for the answer on ``pong`` before the
 next; ``role:=pong`` answers each. The plain executor (what ``rclpy.spin`` does), default QoS: the
-"naive code" figure of docs/ros-setup.md. Ping prints ``round_trips_per_s=...``.
+"naive code" figure of docs/ros-setup.md. Ping prints ``round_trips_per_s=...`` (and writes it to
+``stats_file`` as JSON when given).
 """
 from __future__ import annotations
 
@@ -16,6 +17,7 @@ import time
 from rclpy.node import Node
 from std_msgs.msg import Float64
 
+from torsion.jsonio import write_json_atomic
 from torsion_ros import run
 
 
@@ -25,6 +27,7 @@ class PingPong(Node):
         self.role = self.declare_parameter("role", "pong").value
         self.count = self.declare_parameter("count", 5000).value
         self.hot = self.declare_parameter("hot", False).value  # serve ping/pong from the hot loop
+        self.stats_file = self.declare_parameter("stats_file", "").value
         self.n, self.done = 0, False
         if self.role == "ping":
             self.pub = self.create_publisher(Float64, "ping", 10)
@@ -47,6 +50,8 @@ class PingPong(Node):
         if self.n >= self.count:
             dt = time.monotonic() - self.t0
             print(f"round_trips_per_s={self.n / dt:.1f}", flush=True)
+            if self.stats_file:
+                write_json_atomic(self.stats_file, {"round_trips_per_s": self.n / dt, "round_trips": self.n})
             self.done = True
             return
         self.pub.publish(Float64(data=float(self.n)))

@@ -20,14 +20,15 @@ from typing import Any
 _WHERE = {
     "Every": "loop", "Hot": "loop", "HotLoop": "loop", "TickThread": "loop", "spin_hot": "loop",
     "fill_state": "msgs", "finite": "msgs", "joint_names": "msgs", "measurement": "msgs", "message_class": "msgs",
-    "set_stamp": "msgs", "stamp_ns": "msgs", "time_msg": "msgs",
+    "set_stamp": "msgs", "stamp_ns": "msgs", "time_msg": "msgs", "fill_excitation": "msgs", "progress_msg": "msgs",
+    "point_msg": "msgs", "response_msg": "msgs", "log_lines": "msgs",
     "ParamSchema": "params",
     "state_source_clash": "graph",
     "wait_state_source_clash": "graph",
-    "ClashWatch": "graph",
+    "ClashWatch": "graph", "StartHold": "graph",
     "CLOCK_QOS": "qos", "COMMAND_TOPIC": "qos", "CONTROL_QOS": "qos", "JOINT_STATES_TOPIC": "qos",
     "LATCHED_QOS": "qos", "RECORDED_QOS": "qos", "REFERENCE_TOPIC": "qos", "STATE_TOPIC": "qos", "rclpy_qos": "qos",
-    "wait_acked": "qos",
+    "wait_acked": "qos", "wait_for_subscribers": "qos",
     "run": "runner", "run_nodes": "runner",
     "stop_requested": "stop",
 }

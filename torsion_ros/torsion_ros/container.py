@@ -40,7 +40,8 @@ analyzer's sweep), when every node is (``--until all``) or the named ones are
 (``--until plant,analyzer``), or on SIGINT/SIGTERM (exit 0). Exit status: the first node's
 non-zero exit code, else 0; a bad parameter of any node: 2. ``--stats`` prints, at the end,
 the loop's garbage collections and the process's memory (``container_rss_start_mib=``
-``container_rss_end_mib=``, ``container_objects_start=`` ...), for the benchmarks.
+``container_rss_end_mib=``, ``container_objects_start=`` ...); ``--stats-file FILE`` also writes
+them as JSON (numbers; what the benchmarks read).
 """
 from __future__ import annotations
 
@@ -75,9 +76,12 @@ def parse(argv: list[str]) -> tuple[argparse.Namespace, list[str]]:
     p.add_argument("--until", default="any", help="any (default) | all | comma-separated node names")
     p.add_argument("--list", action="store_true", help="list the components and exit")
     p.add_argument("--stats", action="store_true", help="print loop and memory figures at the end")
+    p.add_argument("--stats-file", default="", help="also write them to this JSON file (implies --stats)")
     p.add_argument("--name", default="ComponentManager",
                    help="name of the container's manager node (serves ~/_container/load_node ...)")
-    return p.parse_args(own), ros
+    opts = p.parse_args(own)
+    opts.stats = opts.stats or bool(opts.stats_file)
+    return opts, ros
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -131,10 +135,14 @@ def main(argv: list[str] | None = None) -> int:
     def finished(nodes, stats: dict) -> None:
         if opts.stats:
             gc.collect()
-            figures = {"container_rss_start_mib": f"{start['rss']:.2f}", "container_rss_end_mib": f"{_rss_mib():.2f}",
+            figures = {"container_rss_start_mib": start["rss"], "container_rss_end_mib": _rss_mib(),
                        "container_objects_start": start["objects"], "container_objects_end": len(gc.get_objects()),
-                       **{f"container_{k}": (f"{v:.3f}" if isinstance(v, float) else v) for k, v in stats.items()}}
-            print(" ".join(f"{k}={v}" for k, v in figures.items()), flush=True)
+                       **{f"container_{k}": v for k, v in stats.items()}}
+            print(" ".join(f"{k}={v:.3f}" if isinstance(v, float) else f"{k}={v}" for k, v in figures.items()),
+                  flush=True)
+            if opts.stats_file:
+                from torsion.jsonio import write_json_atomic
+                write_json_atomic(opts.stats_file, figures)
 
     try:
         return run_nodes(factories, [sys.argv[0], *ros], until=ended, built=built, finished=finished)

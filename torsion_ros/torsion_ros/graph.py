@@ -109,3 +109,44 @@ class ClashWatch:
 
 
 __all__ = ["state_source_clash", "wait_state_source_clash", "ClashWatch"]
+
+
+class StartHold:
+    """Hold the first message of a run (the plant's first State) until ``delay_s`` wall seconds have
+    passed since it came and ``topic`` has 1 + ``subscribers`` subscribers, so a recorder matches the
+    plant first (a lockstep plant waits for the answer: nothing is lost). ``hold(msg)``: True while
+    held (the caller drops it); ``release()`` and ``kick_due()``, from a timer: the held message once
+    ready; whether to answer a first message never seen."""
+
+    def __init__(self, node: Node, topic: str, delay_s: float, subscribers: int) -> None:
+        self.node, self.topic, self.delay_s, self.subscribers = node, topic, delay_s, subscribers
+        self.held, self.since, self.passed = None, None, False
+        self.t0, self.kicks = time.monotonic(), 0
+
+    def ready(self) -> bool:
+        waited = time.monotonic() - self.since if self.since is not None else 0.0
+        return (self.delay_s <= 0 and self.subscribers <= 0) or (
+            waited >= self.delay_s and self.node.count_subscribers(self.topic) >= 1 + self.subscribers)
+
+    def hold(self, msg) -> bool:
+        if self.passed or (self.held is None and self.ready()):
+            self.passed = True
+            return False
+        if self.held is None:
+            self.held, self.since = msg, time.monotonic()
+        return True
+
+    def release(self):
+        if self.held is None or not self.ready():
+            return None
+        msg, self.held, self.passed = self.held, None, True
+        return msg
+
+    def kick_due(self) -> bool:
+        """Nothing came 1, 2, 3 ... s after the start: once per second, True. Discovery race: a lockstep
+        plant published its first State before our subscription matched and waits for its answer (the
+        caller answers sample 0 with zero)."""
+        if self.passed or self.held is not None or time.monotonic() - self.t0 <= 1.0 + self.kicks:
+            return False
+        self.kicks += 1
+        return True

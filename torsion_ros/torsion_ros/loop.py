@@ -50,6 +50,8 @@ from collections.abc import Callable, Iterable
 
 from rclpy.callback_groups import CallbackGroup
 
+from torsion.sched import ask_fifo
+
 
 class Every:
     """``fn()`` every ``period_s`` on absolute deadlines t0 + first_s + n period (t0: when the loop
@@ -116,22 +118,13 @@ class TickThread:
         self._stop = False
         self._thread = None
 
-    def _ask_fifo(self, priority: int) -> str:
-        if priority <= 0:
-            return "normal scheduling (priority 0)"
-        try:
-            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))   # 0: the calling thread
-            return f"SCHED_FIFO priority {priority}"
-        except (OSError, AttributeError) as err:
-            return f"normal scheduling: SCHED_FIFO priority {priority} refused ({err})"
-
     def start(self) -> None:
         import sys
         import threading
         self._switch = sys.getswitchinterval()
         sys.setswitchinterval(self.switch_interval_s)
         if self.priority > 1:
-            self._ask_fifo(self.priority - 1)                # the loop thread: below the ticks
+            ask_fifo(self.priority - 1)                # the loop thread: below the ticks
         self._thread = threading.Thread(target=self._run, name="tick", daemon=True)
         self._thread.start()
 
@@ -143,7 +136,7 @@ class TickThread:
         sys.setswitchinterval(getattr(self, "_switch", 5e-3))
 
     def _run(self) -> None:
-        self.scheduling = self._ask_fifo(self.priority)
+        self.scheduling = ask_fifo(self.priority)[1]
         monotonic, sleep, period = time.monotonic, time.sleep, self.period_s
         nxt = monotonic() + period
         while not self._stop:

@@ -61,3 +61,54 @@ def fill_state(msg, meas: Measurement, *, electrics: bool = True) -> None:
     if electrics:
         msg.motor_current = float(meas.current)
         msg.motor_voltage = float(meas.voltage)
+
+
+# --- a sweep's messages, from the core's results (torsion.fr) ------------------------------
+def fill_excitation(e, stamp, answer) -> None:
+    """Excitation ``e`` for a session's Answer (torsion.fr.session): sample, value, point."""
+    p = answer.point
+    e.header.stamp, e.sample_index, e.value, e.measuring = stamp, answer.k, float(answer.excitation), answer.measuring
+    e.point_index, e.w_rad_s, e.amplitude = (p.index, p.w_rad_s, p.amplitude) if p else (0, 0.0, 0.0)
+
+
+def progress_msg(pr, header):
+    """torsion_msgs/SweepProgress of a torsion.fr.Progress."""
+    from torsion_msgs.msg import SweepProgress
+    return SweepProgress(header=header, point_index=pr.point_index, point_count=pr.point_count,
+                         w_rad_s=float(pr.w_rad_s), phase=pr.phase, eta_s=float(pr.eta_s),
+                         elapsed_s=float(pr.elapsed_s), eta_wall_s=float(pr.eta_wall_s),
+                         elapsed_wall_s=float(pr.elapsed_wall_s))
+
+
+def point_msg(pt, header, input_signal: str, output_signal: str):
+    """torsion_msgs/FrequencyPoint of a torsion.fr.PointResult."""
+    from torsion_msgs.msg import FrequencyPoint
+    e, sp = pt.estimate, pt.spec
+    return FrequencyPoint(header=header, point_index=sp.index, w_rad_s=sp.w_rad_s, gain_db=e.gain_db,
+                          phase_deg=pt.phase_deg, amplitude=sp.amplitude, periods=e.periods, settle_s=sp.settle_s,
+                          quality_db=e.quality_db, coherence=e.coherence, thd=e.thd, input_signal=input_signal,
+                          output_signal=output_signal)
+
+
+def response_msg(res, header):
+    """torsion_msgs/FrequencyResponse of a torsion.fr.SweepResult."""
+    from torsion_msgs.msg import FrequencyResponse
+    a = res.arrays()
+    return FrequencyResponse(
+        header=header, status=FrequencyResponse.STATUS_COMPLETE if res.status == "complete" else
+        FrequencyResponse.STATUS_ABORTED, reason=res.reason, failed_point_index=res.failed_point_index,
+        w_rad_s=a["w_rad_s"].tolist(), gain_db=a["gain_db"].tolist(), phase_deg=a["phase_deg"].tolist(),
+        quality_db=a["quality_db"].tolist(), w_r_rad_s=res.w_r_rad_s, w_ar_rad_s=res.w_ar_rad_s,
+        peak_to_dip_db=res.peak_to_dip_db)
+
+
+def log_lines(logger, lines) -> None:
+    """(level, text) pairs to an rclpy logger (one call site per severity: rclpy refuses a severity
+    that changes between calls from one line)."""
+    for level, text in lines:
+        if level == "error":
+            logger.error(text)
+        elif level == "warning":
+            logger.warning(text)
+        else:
+            logger.info(text)

@@ -69,3 +69,16 @@ def wait_acked(publishers: Iterable[Any], timeout_s: float) -> list[str]:
         except Exception:  # noqa: BLE001 - the context is already shut down: nothing left to wait for
             pass
     return late
+
+
+def wait_for_subscribers(publishers: Iterable[Any], n: int, timeout_s: float = 20.0) -> None:
+    """Block until every publisher has ``n`` subscribers (graph updates need no spinning); ValueError
+    after ``timeout_s``; returns early on a stop request."""
+    from torsion_ros.stop import stop_requested
+    pubs = list(publishers)
+    end = time.monotonic() + timeout_s
+    while n > 0 and not stop_requested() and any(pb.get_subscription_count() < n for pb in pubs):
+        if time.monotonic() > end:
+            raise ValueError(f"wait_subscribers: fewer than {n} subscriber(s) on "
+                             f"{[pb.topic_name for pb in pubs]} after {timeout_s:g} s")
+        time.sleep(0.05)

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import os
-import re
 import signal
 import subprocess
 import tempfile
@@ -172,12 +171,15 @@ def median_min_max(values: Iterable[float]) -> tuple[float, float, float]:
     return statistics.median(v), min(v), max(v)
 
 
-def figure(log: str, key: str) -> float:
-    """The last ``key=<number>`` in a node's log."""
-    found = re.findall(rf"{re.escape(key)}=([-+0-9.eE]+|nan|inf)", log)
-    if not found:
-        raise TorsionError(f"no {key}= figure in the log:\n{log[-2000:]}")
-    return float(found[-1])
+def read_figures(path: Path | str, proc: Proc) -> dict[str, Any]:
+    """The figures ``proc`` wrote as JSON at its end (its ``stats_file``: what a benchmark reads, never
+    its log text); TorsionError with the log's tail when it wrote none."""
+    import json
+    try:
+        figs: dict[str, Any] = json.loads(Path(path).read_text())
+    except (OSError, ValueError) as err:
+        raise TorsionError(f"{proc.name} wrote no figures to {path} ({err}); log:\n{proc.log()[-2000:]}") from None
+    return figs
 
 
 def wait_all(procs: Iterable[Proc], timeout: float) -> None:

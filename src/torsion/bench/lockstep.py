@@ -46,7 +46,7 @@ from collections.abc import Iterable
 from pathlib import Path
 from typing import Any
 
-from torsion.bench._proc import Proc, figure, median_min_max
+from torsion.bench._proc import Proc, median_min_max, read_figures
 
 #: law -> (period s, plant input, parameter set)
 LOOPS = {
@@ -99,10 +99,12 @@ def lockstep_rate(steps: int, plant_params: dict[str, Any] | None = None, ctl_pa
     if "control_period_s" in (plant_params or {}):
         pp["duration_s"] = steps * pp["control_period_s"]  # from plant_params (checked above)
     cp = {**TRIVIAL_GAINS, **(ctl_params or {})} if controller[1] == "trivial_controller" else ctl_params
-    with Proc(*controller, params=cp, env=env, cpu=1 if pin else None), \
-            Proc("torsion_plant", "plant", params=pp, env=env, cpu=0 if pin else None) as plant:
-        plant.wait(timeout)
-        return figure(plant.log(), "steps_per_s")
+    with tempfile.TemporaryDirectory(prefix="torsion-bench-") as tmp:
+        pp["stats_file"] = f"{tmp}/plant.json"
+        with Proc(*controller, params=cp, env=env, cpu=1 if pin else None), \
+                Proc("torsion_plant", "plant", params=pp, env=env, cpu=0 if pin else None) as plant:
+            plant.wait(timeout)
+            return float(read_figures(pp["stats_file"], plant)["steps_per_s"])
 
 
 def _config(law: str) -> str:
@@ -120,18 +122,22 @@ LAW_REFERENCE = {"lockstep": False, "kind": "step", "amplitude": 0.01, "rate_hz"
 
 
 def law_rate(law: str, steps: int, timeout: float = 600) -> float:
-    with Proc("torsion_control", "reference", params=LAW_REFERENCE), \
-            Proc("torsion_control", f"{law}_controller", args=["--ros-args", "--params-file", _config(law)]), \
-            Proc("torsion_plant", "plant", params=_law_plant(law, steps)) as plant:
-        plant.wait(timeout)
-        return figure(plant.log(), "steps_per_s")
+    with tempfile.TemporaryDirectory(prefix="torsion-bench-") as tmp:
+        pp = {**_law_plant(law, steps), "stats_file": f"{tmp}/plant.json"}
+        with Proc("torsion_control", "reference", params=LAW_REFERENCE), \
+                Proc("torsion_control", f"{law}_controller", args=["--ros-args", "--params-file", _config(law)]), \
+                Proc("torsion_plant", "plant", params=pp) as plant:
+            plant.wait(timeout)
+            return float(read_figures(pp["stats_file"], plant)["steps_per_s"])
 
 
 def baseline_rate(count: int, timeout: float = 120, hot: bool = False) -> float:
-    with Proc("torsion_plant", "pingpong", params={"role": "pong", "hot": hot}), \
-            Proc("torsion_plant", "pingpong", params={"role": "ping", "count": count, "hot": hot}) as ping:
+    with tempfile.TemporaryDirectory(prefix="torsion-bench-") as tmp, \
+            Proc("torsion_plant", "pingpong", params={"role": "pong", "hot": hot}), \
+            Proc("torsion_plant", "pingpong", params={"role": "ping", "count": count, "hot": hot,
+                                                      "stats_file": f"{tmp}/ping.json"}) as ping:
         ping.wait(timeout)
-        return figure(ping.log(), "round_trips_per_s")
+        return float(read_figures(f"{tmp}/ping.json", ping)["round_trips_per_s"])
 
 
 def write_params(path: Path, sections: dict[str, dict[str, Any]]) -> Path:
@@ -157,6 +163,7 @@ def composed_run(steps: int, *, recorder: bool = False, law: str = "", timeout: 
                         "trivial_controller": dict(TRIVIAL_GAINS)}
             nodes = ["trivial_controller", "plant"]
             files = []
+        sections["plant"]["stats_file"] = str(Path(tmp) / "plant.json")
         if recorder:
             sections["recorder"] = {"bag": str(bag), "topics": "state:torsion_msgs/msg/State,"
                                                                "command:torsion_msgs/msg/Command"}
@@ -166,19 +173,20 @@ def composed_run(steps: int, *, recorder: bool = False, law: str = "", timeout: 
         ros = ["--ros-args"] + [x for f in files for x in ("--params-file", f)]
         if not intra:
             ros += ["-p", "use_intra_process_comms:=false"]
-        with Proc("torsion_ros", "container", args=[*nodes, "--stats", *ros], env=env) as c:
+        stats = Path(tmp) / "container.json"
+        with Proc("torsion_ros", "container", args=[*nodes, "--stats-file", str(stats), *ros], env=env) as c:
             code = c.wait(timeout)
             log = c.log()
         if code != 0:
             from torsion.errors import TorsionError
             raise TorsionError(f"container exited {code}:\n{log[-2000:]}")
-        out = {"steps_per_s": figure(log, "steps_per_s"),
-               "rss_growth_mib": figure(log, "container_rss_end_mib") - figure(log, "container_rss_start_mib"),
-               "objects_growth": figure(log, "container_objects_end") - figure(log, "container_objects_start"),
-               "gc_max_pause_ms": figure(log, "container_gc_max_pause_ms"),
-               "gc_collections": figure(log, "container_gc_collections"),
+        f = read_figures(stats, c)
+        out = {"steps_per_s": float(read_figures(sections["plant"]["stats_file"], c)["steps_per_s"]),
+               "rss_growth_mib": f["container_rss_end_mib"] - f["container_rss_start_mib"],
+               "objects_growth": f["container_objects_end"] - f["container_objects_start"],
+               "gc_max_pause_ms": f["container_gc_max_pause_ms"], "gc_collections": f["container_gc_collections"],
                # the loop thread's CPU per step: what the rate would be on an idle core, less the load's share
-               "cpu_us_per_step": figure(log, "container_loop_cpu_s") / steps * 1e6}
+               "cpu_us_per_step": f["container_loop_cpu_s"] / steps * 1e6}
         if recorder:
             from torsion.bag import field_arrays
             k = field_arrays(bag, "/state", ["sample_index"])["sample_index"]

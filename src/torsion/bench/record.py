@@ -31,7 +31,7 @@ import time
 from pathlib import Path
 from typing import Any
 
-from torsion.bench._proc import Proc, figure
+from torsion.bench._proc import Proc, read_figures
 from torsion.errors import TorsionError
 
 FLOOR_MSGS_PER_S = 20000.0
@@ -100,15 +100,16 @@ def _run_with_recorder(bag: Path, out_dir: Path, count: int, niceness: int, pub_
         params["niceness"] = niceness
     with Proc("torsion_control", "recorder", params=params) as rec:
         _wait_in_log(rec, r"recording /state", 30)
+        played = out_dir / f"played_{bag.name}.json"
         with Proc("torsion_control", "player", params={
                 "bag": str(bag), "rate": 1.0, "publish_clock": False, "wait_for_subscribers_s": 30.0,
-                "start_delay_s": 1.0}, env=pub_env) as player:
+                "start_delay_s": 1.0, "stats_file": str(played)}, env=pub_env) as player:
             _wait_in_log(rec, r"matched /state: 1 publisher", 30)
             ps = psutil.Process(rec.pid)
             cpu0 = ps.cpu_times()
             player.wait(300)
-            achieved = figure(player.log(), "played_messages") / figure(player.log(), "wall_s")
-            wall = figure(player.log(), "wall_s")
+            f = read_figures(played, player)
+            achieved, wall = f["played_messages"] / f["wall_s"], float(f["wall_s"])
         # let the recorder drain what is queued, then stop it
         last, still = -1, 0
         while still < 3:
@@ -142,10 +143,12 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
         _state_bag(fast, count, 1, args.publisher_depth)
         # 1. the publisher alone
         pub_env = {"RMW_FASTRTPS_PUBLICATION_MODE": args.publication_mode}
-        with Proc("torsion_control", "player", params={"bag": str(fast), "rate": 1.0,
-                                                        "publish_clock": False}, env=pub_env) as player:
+        with Proc("torsion_control", "player", params={"bag": str(fast), "rate": 1.0, "publish_clock": False,
+                                                        "stats_file": str(out_dir / "played.json")},
+                  env=pub_env) as player:
             player.wait(300)
-            pub_max = figure(player.log(), "played_messages") / figure(player.log(), "wall_s")
+            f = read_figures(out_dir / "played.json", player)
+            pub_max = f["played_messages"] / f["wall_s"]
         # 2. with the recorder: at the publisher's maximum, then lower target rates until lossless
         runs = []
         targets = [0.0] + sorted({float(r) for r in args.rates.split(",") if r.strip()}, reverse=True)

@@ -39,7 +39,7 @@ from torsion.fr.errors import EstimateError, PlanError, SweepStateError
 
 if TYPE_CHECKING:
     from torsion.fr.plan import PointSpec
-    from torsion.fr.results import SweepResult
+    from torsion.fr.results import PointResult, SweepResult
 
 #: Excitation header.frame_id of a chirp run starts with this (the offline recompute reads the rest).
 CHIRP_MARK = "excitation=chirp"
@@ -251,6 +251,15 @@ class ChirpMachine:
     @property
     def current(self) -> PointSpec | None:
         return None if self.finished else self._spec
+
+    @property
+    def results(self) -> list[PointResult]:
+        """The bins measured so far: all at the end (every bin is estimated from the whole record)."""
+        return list(self.result.points) if self.result is not None else []
+
+    def elapsed_s(self) -> float:
+        """Simulated time since the chirp started, s."""
+        return self._fed * self.plan.dt_s
 
     def pop_events(self) -> list[tuple[str, Any]]:
         ev, self.events = self.events, []

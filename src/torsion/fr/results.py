@@ -103,4 +103,30 @@ class SweepResult:
                 "points": [p.as_dict() for p in self.points]}
 
 
-__all__ = ["PointResult", "Progress", "SweepResult"]
+def progress_line(pr: Progress) -> str:
+    """One progress line: point i of the planned total, phase, frequency, ETA and elapsed in wall-clock
+    seconds, the simulated time beside them."""
+    eta = f"ETA {pr.eta_wall_s:.0f} s" if math.isfinite(pr.eta_wall_s) else "ETA -- (rate not measured yet)"
+    return (f"point {pr.point_index + 1}/{pr.point_count} {pr.phase}{' (still)' if pr.heartbeat else ''} "
+            f"w = {pr.w_rad_s:.5g} rad/s: {eta}, elapsed {pr.elapsed_wall_s:.1f} s (wall clock); simulated "
+            f"{pr.elapsed_s:.2f} s, {pr.eta_s:.2f} s to go")
+
+
+def extrema_text(res: SweepResult, refine: bool, a: dict[str, Any] | None = None) -> str:
+    """w_r, w_ar and the peak-to-dip of a sweep result, or why they are not given (never nan); when
+    they are not, the gain and phase ranges of the points ``a`` (``res.arrays()``): what an
+    equalized closed loop (no resonant peak, no anti-resonant dip) does show."""
+    figs = [("w_r", res.w_r_rad_s, "{:.5g} rad/s"), ("w_ar", res.w_ar_rad_s, "{:.5g} rad/s"),
+            ("peak-to-dip", res.peak_to_dip_db, "{:.3f} dB")]
+    text = ", ".join(f"{n} = {f.format(v)}" if math.isfinite(v) else f"{n} not located" for n, v, f in figs)
+    if all(math.isfinite(v) for _, v, _ in figs):
+        return text
+    why = ("refine: false, and a grid does not resolve them; `torsion bode` on the bag says where they are"
+           if not refine else "no resonance peak / anti-resonance dip stands out 3 dB from the grid's trend")
+    if a is not None and len(a["w_rad_s"]):
+        text += (f"; gain {a['gain_db'].min():.3f} .. {a['gain_db'].max():.3f} dB, phase "
+                 f"{a['phase_deg'].min():.2f} .. {a['phase_deg'].max():.2f} deg")
+    return f"{text} ({why})"
+
+
+__all__ = ["PointResult", "Progress", "SweepResult", "extrema_text", "progress_line"]

@@ -22,6 +22,7 @@ import numpy as np
 
 from torsion.fr.loop import StabilizingLoop
 from torsion.fr.plan import SweepPlan
+from torsion.fr.session import AnalyzerSession
 from torsion.fr.sweep import SweepMachine, SweepResult
 from torsion.model import ChainModel
 from torsion.sim import PlantSim, injection, signal_getter
@@ -89,31 +90,22 @@ def simulate_sweep(model: ChainModel, plan: SweepPlan, *, output: str = "positio
         _sweep_compiled(sim, sweep, inj, iy, klaw, lp, rec if record else None, max_samples, on_event)
         out = Recording(**{n: np.concatenate(v) if v else np.zeros(0) for n, v in rec.items()}) if record else None
         return sweep.result, out
+    ses = AnalyzerSession(sweep, inj.name, output, loop=lp, law=step)    # the analyzer node's per-sample path
     k = 0
     while not sweep.finished and k < max_samples:
         meas = sim.measurement()
-        y = out_of(meas)
-        r = sweep.excitation(k)
-        if sweep.finished:
+        a = ses.state(k, meas, dt, round(k * dt * 1e9) if ses.stamps else None)   # stamps: the ideal sample times
+        if a is None or a.idle:
             break
-        cur, meas_flag = sweep.current, sweep.measuring
-        if step is None:
-            c = None
-            u = lp.command(r, meas.position[0], meas.velocity[0])
-        else:
-            c = float(step(meas, inj.reference(r, sweep.rate, sweep.accel), dt))
-            u = inj.command(r, c)
-        u_in, y_out = inj.pair(r, y, u, c)
-        sweep.feed(k, u_in, y_out, command=u)
         if record:
             rec["k"].append(k)
-            rec["excitation"].append(r)
-            rec["command"].append(0.0 if sweep.aborted else u)
-            rec["output"].append(y)
-            rec["point_index"].append(cur.index if cur else -1)
-            rec["measuring"].append(meas_flag)
-            rec["w_rad_s"].append(cur.w_rad_s if cur else math.nan)
-        sim.step(0.0 if sweep.aborted else u)   # the guard's safe state: zero command
+            rec["excitation"].append(a.excitation)
+            rec["command"].append(a.command)
+            rec["output"].append(out_of(meas))
+            rec["point_index"].append(a.point.index if a.point else -1)
+            rec["measuring"].append(a.measuring)
+            rec["w_rad_s"].append(a.point.w_rad_s if a.point else math.nan)
+        sim.step(a.command)   # 0 once a guard tripped: the safe state
         k += 1
         if on_event is not None and sweep.events:
             for ev in sweep.pop_events():

@@ -48,6 +48,12 @@ class CommandGate:
         self.limit = min(limit, 1.0) if (input == "duty" and limit > 0) else (1.0 if input == "duty" else limit)
         self.counters = GateCounters()
 
+    def with_limit(self, limit: float) -> CommandGate:
+        """The same gate with a new saturation limit (a live change); the counters go on."""
+        gate = CommandGate(self.input, limit)
+        gate.counters = self.counters
+        return gate
+
     def check(self, mode: int, value: float, state_index: int, pending_index: int | None) -> Verdict:
         c = self.counters
         if pending_index is not None and state_index != pending_index:

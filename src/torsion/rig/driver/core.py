@@ -17,7 +17,6 @@ has no current sensor: samples carry no current.
 from __future__ import annotations
 
 import dataclasses
-import os
 import threading
 import time
 from collections.abc import Callable
@@ -29,6 +28,7 @@ from torsion.rig.driver.encoders import EncoderCycle
 from torsion.rig.driver.gate import CommandGate
 from torsion.rig.driver.samples import DriverCounters, RigSample
 from torsion.rig.link import SerialPort
+from torsion.sched import ask_fifo
 
 #: diagnostics: the loop rate is counted over the samples of the last this many seconds
 RATE_WINDOW_S = 2.0
@@ -92,11 +92,9 @@ class RigDriver:
 
     def _guard(self, what: str, body: Callable[[], None]) -> None:
         """A driver thread never dies silently: a bug stops the loop and says why ("fatal")."""
-        if self.cfg.rt_priority > 0:
-            try:  # Linux: applies to the calling thread
-                os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(self.cfg.rt_priority))
-            except (OSError, AttributeError) as err:
-                self.on_event("warn", f"rt_priority {self.cfg.rt_priority} refused ({err}): normal scheduling")
+        got, how = ask_fifo(self.cfg.rt_priority)     # torsion.sched: for this (the calling) thread
+        if self.cfg.rt_priority > 0 and not got:
+            self.on_event("warn", f"rt_priority {self.cfg.rt_priority}: {how}")
         try:
             body()
         except Exception as err:  # noqa: BLE001 - reported, then the driver stops

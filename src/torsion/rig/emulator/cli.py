@@ -21,6 +21,7 @@ from torsion.rig import ad4
 from torsion.rig.emulator.config import PORT_NAMES, EmulatorConfig
 from torsion.rig.emulator.core import RigEmulator
 from torsion.rig.errors import RigConfigError
+from torsion.sched import ask_fifo
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -62,17 +63,14 @@ def build_parser() -> argparse.ArgumentParser:
 
 def _set_realtime(priority: int) -> str:
     """Real devices answer on time whatever the host's load: run the emulator at a real-time priority."""
-    if priority <= 0:
-        return "normal scheduling (--rt-priority 0)"
+    got, how = ask_fifo(priority, "--rt-priority 0")
+    if got or priority <= 0:
+        return how
     try:
-        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
-        return f"SCHED_FIFO priority {priority}"
-    except (OSError, AttributeError) as err:
-        try:
-            os.nice(-10)
-            return f"normal scheduling, nice -10 (SCHED_FIFO refused: {err})"
-        except OSError:
-            return f"normal scheduling (SCHED_FIFO refused: {err})"
+        os.nice(-10)
+        return f"{how}, nice -10"
+    except OSError:
+        return how
 
 
 def config_from_args(a: argparse.Namespace) -> EmulatorConfig:
