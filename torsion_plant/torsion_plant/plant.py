@@ -11,13 +11,9 @@ first State, once discovery has had CLASH_WAIT_S). Realtime: ``stats_file`` gets
 from __future__ import annotations
 
 import dataclasses
-import math
-import os
 import time
 
 from rclpy.node import Node
-from rosgraph_msgs.msg import Clock
-from sensor_msgs.msg import JointState
 
 import torsion_ros as ros
 from torsion import params as params_mod
@@ -27,7 +23,7 @@ from torsion.sched import ask_fifo
 from torsion.sim import CommandGate, PlantSim
 from torsion.sim.keys import PLANT_KEYS, PLANT_LIVE, check_plant_params
 from torsion.sim.runner import PlantRunner
-from torsion_msgs.msg import Command, State
+from torsion_msgs.msg import Command
 from torsion_ros.foreign import Tally
 from torsion_ros.params import ParamError, explain
 
@@ -49,73 +45,41 @@ class PlantNode(Node):
         except ValueError as err:
             raise ValueError(explain(self, err, SCHEMA.entries)) from err
         self.sim, self.refused, self.exit_code = sim, Tally(self, ros.COMMAND_TOPIC), 0
-        self.state_pub = self.create_publisher(State, ros.STATE_TOPIC, ros.RECORDED_QOS)
+        self.out = ros.PlantOutputs(self, model, sim.T, publish_clock=p["publish_clock"],
+                                    joint_states_every=p["joint_states_every"])
+        self.state_pub = self.out.state_pub
         clash = ros.state_source_clash(self, ros.STATE_TOPIC)   # again before the start (discovery takes a while)
         if clash:
             raise ValueError(f"plant: {clash}")
         self.clash_clear_wall = time.monotonic() + CLASH_WAIT_S
-        self.js_pub, self.clock = None, Clock()
-        self.clock_pub = self.create_publisher(Clock, "/clock", ros.CLOCK_QOS) if p["publish_clock"] else None
-        # /clock and JointState are written only while someone reads them (each write is on the loop's
-        # critical path); the reader counts are looked at every 50 ms and before the start
-        self.clock_read = self.js_read = False
-        self.create_timer(0.05, self.look_for_readers)
+        self.create_timer(0.05, self.out.look)     # /clock and JointState: written while read
         self.hot_subscriptions = [self.create_subscription(Command, ros.COMMAND_TOPIC, self.on_command, ros.CONTROL_QOS)]
-        self.msg = State(units=model.params.units, dt_s=sim.T, current_measured=model.has_current,
-                         motor_current=math.nan, motor_voltage=math.nan)
-        names = ros.joint_names(model.params.m)
-        self.js = JointState(name=names, effort=[0.0] * model.params.m)
-        self.apply_params({"joint_states_every"})
         self.ticker, self.tick_settings = None, {}
         if self.run.lockstep:
             self.create_timer(0.05, self.watch_lockstep)
-        else:    # the tick: TORSION_TICK=thread|loop (default: a SCHED_FIFO thread with rt_priority, else the
-            # hot loop's Every); TORSION_HOT_LOOP=0: an rclpy timer (torsion_ros.loop)
-            how = "rclpy timer" if os.environ.get("TORSION_HOT_LOOP", "1") == "0" else \
-                os.environ.get("TORSION_TICK", "thread" if p["rt_priority"] > 0 else "loop")
+        else:     # the tick (torsion_ros.every_period): a SCHED_FIFO thread with rt_priority, else the hot loop
+            self.ticker, how = ros.every_period(self, sim.T, self.tick_realtime, p["rt_priority"])
             self.tick_settings = {"tick": how}
-            if how == "rclpy timer":
-                self.create_timer(sim.T, self.tick_realtime)
-            elif how == "loop":
-                self.hot_periodic = [ros.Every(sim.T, self.tick_realtime)]
-            else:
-                self.ticker = self.hot_ticker = ros.TickThread(sim.T, self.tick_realtime, priority=p["rt_priority"])
-            self.scheduling = "(asked in the tick thread)" if self.ticker else self.say_scheduling(*ask_fifo(p["rt_priority"], "rt_priority 0"))
+            self.scheduling = ("(asked in the tick thread)" if self.ticker else
+                               self.say_scheduling(*ask_fifo(p["rt_priority"], "rt_priority 0")))
         self.get_logger().info(
             f"plant {model.params.name} ({model.params.units}), input {p['input']}, {p['mode']}, T = {sim.T:g} s, "
-            f"{model.params.m} inertias {names}, w_r = " + (f"{model.w_r_rad_s:.2f} rad/s" if model.params.m == 2 else "n/a"))
+            f"{model.params.m} inertias {self.out.names}, w_r = " + (f"{model.w_r_rad_s:.2f} rad/s" if model.params.m == 2 else "n/a"))
 
     def apply_params(self, changed: set[str]) -> None:
         """A live change (torsion_ros.params), between two steps: the loop's executor turn."""
         p, run = self.p, self.run
-        if "joint_states_every" in changed and p["joint_states_every"] > 0 and self.js_pub is None:
-            self.js_pub = self.create_publisher(JointState, ros.JOINT_STATES_TOPIC, 10)
+        if "joint_states_every" in changed:
+            self.out.set_joint_states_every(p["joint_states_every"])
         if "command_limit" in changed:       # a new saturation; the counters go on
             run.gate = run.gate.with_limit(p["command_limit"])
         if "duration_s" in changed:
             run.set_duration(p["duration_s"])
         run.command_timeout_s = p["command_timeout_s"]
-        self.look_for_readers()
+        self.out.look()
 
-    # --- publishing ------------------------------------------------------
     def publish_state(self) -> None:
-        """State k (+ /clock, JointState); message objects are reused, only fields change."""
-        sim, msg = self.sim, self.msg
-        st = msg.header.stamp
-        ros.set_stamp(st, sim.t_ns)
-        msg.sample_index = sim.k
-        ros.fill_state(msg, sim.measurement(), electrics=self.run.gate.input != "torque")
-        c = self.run.gate.counters
-        msg.rejected_commands, msg.saturated_commands = c.rejected, c.saturated
-        self.state_pub.publish(msg)  # first: the controller's critical path starts here
-        if self.clock_read:
-            self.clock.clock = st
-            self.clock_pub.publish(self.clock)
-        if self.js_read and sim.k % self.p["joint_states_every"] == 0:
-            js = self.js
-            js.header.stamp, js.position, js.velocity = st, msg.position, msg.velocity
-            js.effort[0] = msg.torque
-            self.js_pub.publish(js)
+        self.out.publish(self.sim, self.run.gate.counters, electrics=self.run.gate.input != "torque")
 
     def stepped(self) -> None:
         """After a step: State k + 1, or the end: its figures (realtime: the tick figures too) logged and
@@ -135,8 +99,9 @@ class PlantNode(Node):
             write_json_atomic(self.p["stats_file"], figs)
 
     def say_scheduling(self, got: bool, how: str) -> str:
-        (self.get_logger().info if got or self.p["rt_priority"] <= 0 else self.get_logger().warning)(
-            f"scheduling: {how}" + ("" if got or self.p["rt_priority"] <= 0 else "; the period jitter will show it"))
+        ok = got or self.p["rt_priority"] <= 0
+        ros.log_lines(self.get_logger(), [("info", f"scheduling: {how}") if ok else
+                                          ("warning", f"scheduling: {how}; the period jitter will show it")])
         return how
 
     # --- commands, timers ----------------------------------------------------
@@ -156,11 +121,6 @@ class PlantNode(Node):
     def done(self) -> bool:
         return self.run.done
 
-    def look_for_readers(self) -> None:
-        self.clock_read = self.clock_pub is not None and self.clock_pub.get_subscription_count() > 0
-        self.js_read = (self.js_pub is not None and self.p["joint_states_every"] > 0
-                        and self.js_pub.get_subscription_count() > 0)
-
     def may_start(self, readers: int, commanders: bool = True) -> bool:
         """Start now? Not while another State source is on the domain (one line, exit 2) or discovery has
         not had CLASH_WAIT_S, nor before ``state`` has its readers."""
@@ -174,7 +134,7 @@ class PlantNode(Node):
         if self.state_pub.get_subscription_count() < readers:
             return False
         self.run.start()
-        self.look_for_readers()
+        self.out.look()
         return True
 
     def watch_lockstep(self) -> None:
@@ -205,7 +165,7 @@ class PlantNode(Node):
 
     def close(self) -> None:
         """Before the node goes: let every subscriber (a recorder) acknowledge what was sent."""
-        late = ros.wait_acked((self.state_pub, self.js_pub, self.clock_pub), 5.0)
+        late = ros.wait_acked(self.out.publishers(), 5.0)
         if late:
             self.get_logger().warning(f"not acknowledged by every subscriber within 5 s: {late}")
 

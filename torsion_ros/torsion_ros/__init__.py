@@ -7,6 +7,7 @@
 - ``torsion_ros.intra``: intra-process delivery (``IntraProcess``); ``torsion_ros.cdr``: ``serialize``
 - ``torsion_ros.runner``: ``run`` (the standard main), ``run_nodes``
 - ``torsion_ros.stop``: SIGINT/SIGTERM from an executable's first instant, ``stop_requested``
+- ``torsion_ros.outputs``: ``PlantOutputs`` (a simulated plant's State, /clock and JointState)
 - ``torsion_ros.graph``: ``state_source_clash``, ``wait_state_source_clash``, ``ClashWatch`` (another plant or driver on the domain, before and after the start)
 
 The names below are loaded when first used (``from torsion_ros import CONTROL_QOS`` imports
@@ -18,11 +19,11 @@ import importlib
 from typing import Any
 
 _WHERE = {
-    "Every": "loop", "Hot": "loop", "HotLoop": "loop", "TickThread": "loop", "spin_hot": "loop",
+    "Every": "loop", "every_period": "loop", "Hot": "loop", "HotLoop": "loop", "TickThread": "loop", "spin_hot": "loop",
     "fill_state": "msgs", "finite": "msgs", "joint_names": "msgs", "measurement": "msgs", "message_class": "msgs",
     "set_stamp": "msgs", "stamp_ns": "msgs", "time_msg": "msgs", "fill_excitation": "msgs", "progress_msg": "msgs",
     "point_msg": "msgs", "response_msg": "msgs", "log_lines": "msgs",
-    "ParamSchema": "params",
+    "ParamSchema": "params", "PlantOutputs": "outputs",
     "state_source_clash": "graph",
     "wait_state_source_clash": "graph",
     "ClashWatch": "graph", "StartHold": "graph",

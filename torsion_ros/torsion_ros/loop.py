@@ -155,6 +155,23 @@ class TickThread:
                 self.gc_s = max(0.9 * self.gc_s, monotonic() - t)
 
 
+def every_period(node, period_s: float, fn: Callable[[], None], priority: int = 0) -> tuple[TickThread | None, str]:
+    """Call ``fn`` every ``period_s`` for ``node``: from a TickThread (absolute deadlines, SCHED_FIFO at
+    ``priority``; the default when priority > 0) or from the hot loop (``Every``; the default
+    otherwise); ``TORSION_TICK=thread|loop`` chooses, ``TORSION_HOT_LOOP=0`` makes it an rclpy timer.
+    Returns (the TickThread, None without one; how it ticks)."""
+    how = "rclpy timer" if os.environ.get("TORSION_HOT_LOOP", "1") == "0" else \
+        os.environ.get("TORSION_TICK", "thread" if priority > 0 else "loop")
+    if how == "rclpy timer":
+        node.create_timer(period_s, fn)
+    elif how == "loop":
+        node.hot_periodic = [*(getattr(node, "hot_periodic", None) or ()), Every(period_s, fn)]
+    else:
+        node.hot_ticker = TickThread(period_s, fn, priority=priority)
+        return node.hot_ticker, how
+    return None, how
+
+
 class Hot:
     """A subscription served by the hot loop with its own callback: ``callback(msg)``, or
     ``callback(msg, info)`` with ``with_info`` (info: rmw message info, e.g.
