@@ -108,10 +108,10 @@ class Analyzer(Node):
 
     def on_diagnostics(self, d: DiagnosticArray) -> None:
         for st in d.status:
-            if st.level in (DiagnosticStatus.ERROR, DiagnosticStatus.STALE):
-                line = self.ses.plant_fault(st.name, st.message)
-                if line:
-                    self.get_logger().warning(line)
+            if st.level not in (DiagnosticStatus.ERROR, DiagnosticStatus.STALE):
+                self.ses.plant_ok(st.name)
+            elif line := self.ses.plant_fault(st.name, st.message):
+                self.get_logger().warning(line)
 
     # --- events ----------------------------------------------------------------
     def drain(self) -> None:

@@ -326,6 +326,10 @@ class ChirpMachine:
         if not self.finished and why not in self._faults:
             self._faults.append(why)
 
+    def hold(self, on: bool) -> None:
+        """The plant still faulted (as SweepMachine.hold): the chirp is not restarted; the bins are
+        marked (note)."""
+
     def abort(self, why: str, k: int | None = None) -> None:
         if self.finished:
             return

@@ -34,6 +34,10 @@ from torsion.fr.sweep import SweepMachine
 from torsion.jsonio import write_json_atomic
 from torsion.sim import CONTROLLER_OUTPUT, MODE_OF_INPUT, PLANT_INPUT, REFERENCE, Measurement, injection, signal_getter
 
+#: wall s a plant fault holds the sweep after the plant last said it (the rig driver repeats its
+#: diagnostics every diagnostics_period_s, 1 s by default, while a fault lasts, and says OK after it)
+FAULT_HOLD_S = 2.5
+
 
 class Machine(Protocol):
     """What a session drives: the stepped sine and the chirp alike."""
@@ -66,6 +70,7 @@ class Machine(Protocol):
     def feed(self, k: int, input_value: float, output_value: float, command: float | None = None,
              t_s: float | None = None) -> None: ...
     def note(self, why: str) -> None: ...
+    def hold(self, on: bool) -> None: ...
     def abort(self, why: str, k: int | None = None) -> None: ...
     def heartbeat(self, k: int | None = None) -> bool: ...
     def pop_events(self) -> list[tuple[str, Any]]: ...
@@ -141,6 +146,7 @@ class AnalyzerSession:
         self.y_of: dict[int, float] = {}
         self.raw_of: dict[int, float] = {}
         self.noted: set[tuple[int, str]] = set()
+        self.faulted: dict[str, float] = {}       # plant status name -> wall time it was last said faulted
 
     @property
     def frame_id(self) -> str:
@@ -190,6 +196,10 @@ class AnalyzerSession:
             if not self.stamps and abs(dt_s - sw.plan.dt_s) > 1e-9 * sw.plan.dt_s:
                 sw.abort(f"State.dt_s = {dt_s:g} s but control_period_s = {sw.plan.dt_s:g} s")
         y = self.out_get(meas)
+        if self.faulted:        # the plant still faulted: the point waits (Machine.hold)
+            now = self.clock()
+            self.faulted = {n: t for n, t in self.faulted.items() if now - t <= FAULT_HOLD_S}
+        sw.hold(bool(self.faulted))
         was_finished = sw.finished
         r = sw.excitation(k, t) if self.stamps else sw.excitation(k)
         a = self.last = Answer(k, r, sw.current, sw.measuring, idle=was_finished or sw.finished)
@@ -238,11 +248,13 @@ class AnalyzerSession:
 
     def plant_fault(self, name: str, message: str) -> str | None:
         """A plant fault (the rig driver's ERROR or STALE diagnostics) while the sweep runs: the point
-        in progress is marked and measured again from the next sample (Machine.note); the line to log,
-        once per status name and point."""
+        in progress is marked, and measured again once the plant says that status is OK again
+        (:meth:`plant_ok`; or has not repeated it for FAULT_HOLD_S): Machine.note, Machine.hold. The
+        line to log, once per status name and point."""
         sw = self.machine
         if not self.started or sw.finished:
             return None
+        self.faulted[name] = self.clock()
         cur = sw.current
         sw.note(f"{name}: {message}")
         key = (cur.index if cur is not None else -1, name)
@@ -250,6 +262,10 @@ class AnalyzerSession:
             return None
         self.noted.add(key)
         return f"point {key[0]} disturbed, measured again: {name}: {message}"
+
+    def plant_ok(self, name: str) -> None:
+        """The plant says status ``name`` is OK (or a warning) again: it holds the sweep no more."""
+        self.faulted.pop(name, None)
 
     # --- results ------------------------------------------------------------------
     def partial(self, status: str, reason: str = "") -> dict[str, Any]:
@@ -315,4 +331,4 @@ class AnalyzerSession:
         return 3 if res is not None and res.status != "complete" else 0
 
 
-__all__ = ["AnalyzerSession", "Answer", "Machine", "check_params", "machine_for"]
+__all__ = ["FAULT_HOLD_S", "AnalyzerSession", "Answer", "Machine", "check_params", "machine_for"]

@@ -134,6 +134,7 @@ class SweepMachine:
         self._faults: list[str] = []   # notes on the point in progress (or the next one, between points)
         self._remeasured = 0           # times the point in progress was started again after a fault
         self._remeasure = False        # a fault since the last sample: start the point again at the next
+        self._held = False             # the plant says it is still faulted: every sample starts the point again
         self._planned_spec: PointSpec | None = None
 
     # ------------------------------------------------------------------
@@ -228,7 +229,7 @@ class SweepMachine:
         if self.stamps and gap > gap_limit_s(self.plan.dt_s):
             self.note(f"no sample for {gap:.3f} s before sample {k} (nominal period {self.plan.dt_s:g} s)")
         win = self._win
-        if win is not None and self._remeasure:
+        if win is not None and (self._remeasure or self._held):
             win = self._reopen(k)
         if win is not None and win.closes_at(self._tau()):
             try:
@@ -375,8 +376,16 @@ class SweepMachine:
             return
         if why not in self._faults:
             self._faults.append(why)
-        if self._win is not None and not self.seekable and self._remeasured < MAX_REMEASURE:
-            self._remeasure = True
+        if self._win is not None and not self.seekable and self._remeasured < MAX_REMEASURE and not self._held:
+            self._remeasure = True      # (held: the point is started again at every sample anyway)
+
+    def hold(self, on: bool) -> None:
+        """While ``on`` (the plant says it is still faulted, e.g. the rig driver's diagnostics are not OK
+        again yet): the point in progress is not measured, every sample starts it again (settling
+        included; one re-measurement after the fault however long it lasts, no progress event per
+        sample). A window opened while the drive is down would take its settling and its divergence
+        reference from a loop that is not running."""
+        self._held = bool(on)
 
     def abort(self, why: str, k: int | None = None) -> None:
         """Stop the sweep now (guards call this; a node may too, e.g. on a plant fault)."""
@@ -440,21 +449,23 @@ class SweepMachine:
         self._planned_spec = spec
         return self._window(spec, k)
 
-    def _window(self, spec: PointSpec, k: int) -> SampleWindow | StampWindow:
+    def _window(self, spec: PointSpec, k: int, say: bool = True) -> SampleWindow | StampWindow:
         self._win = (StampWindow(spec, self.plan) if self.stamps
                      else SampleWindow(spec, self.plan, seekable=self.seekable))
-        self._progress(k)
+        if say:
+            self._progress(k)
         return self._win
 
     def _reopen(self, k: int) -> SampleWindow | StampWindow:
         """The point in progress again from sample k, settling included (a fault disturbed it)."""
         assert self._win is not None and self._planned_spec is not None
-        self._remeasure = False
-        self._remeasured += 1
+        counted, self._remeasure = self._remeasure, False
+        self._remeasured += counted
         self._k_start = k
         self._t_start = self._t_now
         spec = self._planned_spec
-        return self._window(dataclasses.replace(spec, settle_samples=FAULT_SETTLE_FACTOR * spec.settle_samples), k)
+        return self._window(dataclasses.replace(spec, settle_samples=FAULT_SETTLE_FACTOR * spec.settle_samples), k,
+                            say=counted)
 
     def _close(self, est) -> None:
         spec = self._win.spec

@@ -12,7 +12,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from torsion.fr import SweepMachine, SweepPlan
+from torsion.fr import SweepMachine, SweepPlan, gains_for
 from torsion.fr.session import AnalyzerSession
 from torsion.fr.simulate import simulate_sweep
 from torsion.laws.base import Reference
@@ -100,3 +100,59 @@ def test_a_plant_fault_marks_the_point_and_is_logged_once_per_name_and_point():
     assert pts[0].faults == ("rig/drive: not answering",) and pts[0].remeasured >= 1
     assert pts[1].faults == () and pts[1].remeasured == 0
     assert np.isfinite(pts[0].estimate.gain_db)
+
+
+def test_a_plant_fault_holds_the_point_until_the_plant_is_ok_again():
+    """The rig driver says ERROR while its drive is down and OK once it is back: the point in progress
+    is not measured in between (a window opened on a stopped loop would take its divergence reference
+    from it), then measured once, as a clean point is (the same plant, the same samples after the
+    fault: its gain within 0.05 dB of the sampled model's)."""
+    model = ChainModel(load("lofaro2008"), "torque")
+    clock = [0.0]
+    sim = PlantSim(model, DT_S)
+    loop = gains_for(load("lofaro2008"), 20.0)     # the weak loop: the free plant does not drift while held
+    ses = AnalyzerSession(SweepMachine(_plan("plant_input")), "plant_input", "position[0]", loop=loop,
+                          clock=lambda: clock[0])
+    k, held, done_at = 0, [], None
+    while not ses.machine.finished:
+        clock[0] = k * DT_S           # the wall clock, at the simulated rate
+        a = ses.state(k, sim.measurement(), DT_S)
+        if k == 30:
+            ses.plant_fault("rig/loop", "fault: drive not answering; duty 0, drive disabled")
+        if 30 <= k < 2000 and k % 500 == 0:       # repeated while it lasts (diagnostics_period_s)
+            ses.plant_fault("rig/loop", "fault: drive not answering; duty 0, drive disabled")
+        if k == 2000:
+            ses.plant_ok("rig/loop")
+        if 31 <= k <= 2000:
+            held.append(ses.machine.results == [] and a.point is not None and not a.measuring)
+        for kind, ev in ses.machine.pop_events():
+            if kind == "point" and ev.spec.index == 0:
+                done_at = k
+        sim.step(a.command)
+        k += 1
+    assert all(held), "a point was measured while the plant was faulted"
+    pts = {p.spec.index: p for p in ses.machine.result.points}
+    assert pts[0].remeasured == 1 and pts[0].faults and done_at > 2000
+    from torsion.fr.compare import model_response
+    w = pts[0].w_rad_s
+    g_model = 20 * np.log10(abs(model_response(model, np.array([w]), dt_s=DT_S)[0]))
+    assert abs(pts[0].estimate.gain_db - g_model) < 0.05, (pts[0].estimate.gain_db, g_model)
+
+
+def test_a_fault_the_plant_does_not_repeat_holds_no_longer_than_fault_hold_s():
+    from torsion.fr.session import FAULT_HOLD_S
+    clock = [0.0]
+    sim = PlantSim(ChainModel(load("lofaro2008"), "torque"), DT_S)
+    ses = AnalyzerSession(SweepMachine(_plan("plant_input")), "plant_input", "position[0]", clock=lambda: clock[0])
+    k = 0
+    while not ses.machine.finished:
+        clock[0] = k * DT_S
+        a = ses.state(k, sim.measurement(), DT_S)
+        if k == 30:
+            ses.plant_fault("other/plant", "ERROR once, never OK")
+        sim.step(a.command)
+        k += 1
+    first = ses.machine.result.points[0]
+    assert first.remeasured == 1
+    # held for FAULT_HOLD_S (2.5 s at 1 ms samples: 2,500 samples), then settled 3x and measured: the sweep ends
+    assert k > 30 + FAULT_HOLD_S / DT_S
