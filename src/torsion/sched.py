@@ -23,4 +23,12 @@ def ask_fifo(priority: int, zero: str = "priority 0") -> tuple[bool, str]:
         return False, f"normal scheduling: SCHED_FIFO priority {int(priority)} refused ({err})"
 
 
-__all__ = ["ask_fifo"]
+def scheduling_line(asked: int, got: bool, how: str) -> tuple[str, str]:
+    """(level, text) that says the scheduling a thread runs at: a warning when SCHED_FIFO was asked
+    for (``asked`` > 0) and refused."""
+    if got or asked <= 0:
+        return "info", f"scheduling: {how}"
+    return "warning", f"scheduling: {how}; the period jitter will show it"
+
+
+__all__ = ["ask_fifo", "scheduling_line"]

@@ -160,6 +160,23 @@ def test_bad_commands_are_rejected_saturated_and_counted(spawn, ros_context):
     assert "paused at sample 8" in log
 
 
+def test_a_lockstep_run_writes_its_figures_as_data(spawn, ros_context, tmp_path):
+    """At duration_s the plant writes its run's figures to stats_file (what the benchmarks read, never
+    its log text): 500 samples of 1 ms, t = 0.5 s, the one NaN command counted as rejected, the
+    steps per second its own samples over its wall time; and exits 0."""
+    import json
+    stats = tmp_path / "plant.json"
+    proc = spawn("torsion_plant", "plant", ros_args=["-p", "duration_s:=0.5", "-p", f"stats_file:={stats}"])
+    d = Driver(ros_context, lambda s: (0, math.nan if s.sample_index == 5 else 0.01, s.sample_index))
+    assert d.spin_until(lambda: proc.poll() is not None, 60), spawn.log(proc)
+    d.close()
+    assert proc.returncode == 0, spawn.log(proc)
+    f = json.loads(stats.read_text())
+    assert (f["samples"], f["rejected"], f["saturated"]) == (500, 1, 0), f
+    assert abs(f["t_s"] - 0.5) < 1e-12 and abs(f["steps_per_s"] * f["wall_s"] - 500) < 1e-6, f
+    assert "ticks" not in f         # lockstep: no tick figures
+
+
 def test_unknown_parameter_is_a_clear_error(spawn):
     proc = spawn("torsion_plant", "plant", ros_args=["-p", "integration_stepp_s:=1e-4"])
     assert proc.wait(30) == 2

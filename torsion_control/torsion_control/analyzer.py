@@ -1,9 +1,7 @@
-"""Frequency-response analyzer node: a sweep session (torsion.fr.session.AnalyzerSession: the stepped
-sine or the chirp, the injection, the weak loop; docs/analyzer.md) wired to topics. Takes ``state``
-(``command_raw`` in a controller_output sweep, ``controller_status``: a FAULT aborts; ``diagnostics``:
-the driver's ERROR/STALE marks the point, measured again); publishes ``excitation`` (every sample),
-``command`` or ``reference``, ``sweep_progress``, ``frequency_point``, ``frequency_response``, and
-``result_file`` after every point. Exits ``linger_s`` after the end.
+"""Frequency-response analyzer node: a torsion.fr.session.AnalyzerSession (stepped sine or chirp, the
+injection, the weak loop; docs/analyzer.md) wired to topics: ``state``, ``command_raw``,
+``controller_status`` and ``diagnostics`` in; ``excitation``, ``command`` or ``reference``,
+``sweep_progress``, ``frequency_point``, ``frequency_response`` and ``result_file`` out.
 
     ros2 run torsion_control analyzer --ros-args --params-file share/torsion_control/config/analyzer.yaml
 """
@@ -33,18 +31,16 @@ class Analyzer(Node):
             self.ses = ses = AnalyzerSession.from_params(p, ParamError)
         except ValueError as err:
             raise ValueError(explain(self, err, SCHEMA.entries)) from err
-        self.sweep, self.inj = ses.machine, ses.inj
-        self.done, self.stamp = False, None
+        self.sweep, self.inj, self.done, self.stamp, self.exit_code = ses.machine, ses.inj, False, None, 0
         self.cmd, self.ref = msg.Command(mode=MODE_OF_INPUT[p["input"]]), msg.Reference()
         self.exc = msg.Excitation(injection=self.inj.code)
         self.exc.header.frame_id = ses.frame_id       # the offline recompute: the same estimator
         self.cmd_pub = self.create_publisher(msg.Command, ros.COMMAND_TOPIC, ros.RECORDED_QOS)
         self.exc_pub = self.create_publisher(msg.Excitation, "excitation", ros.RECORDED_QOS)
-        names = (self.sweep.input_name, self.sweep.output_name)
         self.event_pubs = {      # a machine event: its topic and message
             "progress": (self.create_publisher(msg.SweepProgress, "sweep_progress", ros.LATCHED_QOS), ros.progress_msg),
             "point": (self.create_publisher(msg.FrequencyPoint, "frequency_point", ros.CONTROL_QOS),
-                      lambda ev, h: ros.point_msg(ev, h, *names)),
+                      lambda ev, h: ros.point_msg(ev, h, self.sweep.input_name, self.sweep.output_name)),
             "done": (self.create_publisher(msg.FrequencyResponse, "frequency_response", ros.LATCHED_QOS),
                      ros.response_msg)}
         self.ref_pub = (self.create_publisher(msg.Reference, ros.REFERENCE_TOPIC, ros.RECORDED_QOS)
@@ -59,10 +55,6 @@ class Analyzer(Node):
         self.hold = ros.StartHold(self, ros.STATE_TOPIC, p["start_delay_s"], p["wait_subscribers"])
         self.create_timer(0.1, self.on_timer)
         self.get_logger().info(ses.describe())
-
-    @property
-    def exit_code(self) -> int:
-        return self.ses.exit_code      # 3 after an aborted sweep (torsion_ros.run exits with it)
 
     # --- per sample -----------------------------------------------------------
     def on_state(self, s: msg.State) -> None:
@@ -81,8 +73,7 @@ class Analyzer(Node):
         ros.fill_excitation(self.exc, s.header.stamp, a)
         self.exc_pub.publish(self.exc)
         if a.reference is not None:
-            self.ref.header.stamp, self.ref.sample_index = s.header.stamp, a.k
-            self.ref.position, self.ref.velocity, self.ref.acceleration = a.reference
+            ros.fill_reference(self.ref, s.header.stamp, a.k, a.reference)
             self.ref_pub.publish(self.ref)
         elif a.command is not None:
             self.publish_command(s.header.stamp, a.k, a.command)
@@ -95,11 +86,8 @@ class Analyzer(Node):
             self.drain()
 
     def publish_command(self, stamp, k: int, u: float) -> None:
-        c = self.cmd
-        if stamp is not None:
-            c.header.stamp.sec, c.header.stamp.nanosec = stamp.sec, stamp.nanosec
-        c.state_index, c.value = k, float(u)
-        self.cmd_pub.publish(c)
+        ros.fill_command(self.cmd, stamp, k, u)
+        self.cmd_pub.publish(self.cmd)
 
     def on_controller_status(self, st: msg.ControllerStatus) -> None:
         if st.state == msg.ControllerStatus.STATE_FAULT:
@@ -108,9 +96,8 @@ class Analyzer(Node):
 
     def on_diagnostics(self, d: DiagnosticArray) -> None:
         for st in d.status:
-            if st.level not in (DiagnosticStatus.ERROR, DiagnosticStatus.STALE):
-                self.ses.plant_ok(st.name)
-            elif line := self.ses.plant_fault(st.name, st.message):
+            bad = st.level in (DiagnosticStatus.ERROR, DiagnosticStatus.STALE)
+            if line := (self.ses.plant_fault(st.name, st.message) if bad else self.ses.plant_ok(st.name)):
                 self.get_logger().warning(line)
 
     # --- events ----------------------------------------------------------------
@@ -118,6 +105,7 @@ class Analyzer(Node):
         for kind, ev in self.sweep.pop_events():
             pub, to_msg = self.event_pubs[kind]
             pub.publish(to_msg(ev, Header(stamp=self.stamp) if self.stamp is not None else Header()))  # last State's time
+            self.exit_code = self.ses.exit_code      # 3 after an aborted sweep (torsion_ros.run exits with it)
             lines, result = self.ses.event(kind, ev, self.p["refine"])
             ros.log_lines(self.get_logger(), lines)
             if result is not None:
@@ -150,9 +138,8 @@ class Analyzer(Node):
         stopped before its end leaves its points so far in ``result_file`` as ``interrupted``."""
         if self.ses.finished_wall is None and self.ses.started:
             self.write_result(self.ses.partial("interrupted", "stopped before the sweep's end"))
-        late = ros.wait_acked((self.exc_pub, self.cmd_pub, self.ref_pub, *(p for p, _ in self.event_pubs.values())), 5.0)
-        if late:
-            self.get_logger().warning(f"not acknowledged by every subscriber within 5 s: {late}")
+        ros.wait_acked((self.exc_pub, self.cmd_pub, self.ref_pub, *(p for p, _ in self.event_pubs.values())), 5.0,
+                       self.get_logger())
 
     def on_fatal(self, err) -> None:
         if self.inj.uses_command:

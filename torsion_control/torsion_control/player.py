@@ -103,9 +103,8 @@ class PlayerNode(Node):
                 n += 1
         wall = time.monotonic() - t0
         # reliable subscribers get what is still in flight before this process ends
-        unacked = [] if stop_requested() else wait_acked(self.pubs.values(), self.p["ack_timeout_s"])
-        if unacked:
-            self.get_logger().warn(f"not acknowledged by every subscriber within {self.p['ack_timeout_s']:g} s: {unacked}")
+        if not stop_requested():
+            wait_acked(self.pubs.values(), self.p["ack_timeout_s"], self.get_logger())
         print(f"played_messages={n} wall_s={wall:.3f}", flush=True)
         if self.p["stats_file"]:
             write_json_atomic(self.p["stats_file"], {"played_messages": n, "wall_s": wall})

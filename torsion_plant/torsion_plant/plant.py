@@ -1,17 +1,11 @@
 """Plant simulation node: the m-inertia chain (optional motor electrics) paced by a
-torsion.sim.PlantRunner (lockstep: State k, then k + 1 once the Command answering k arrives;
-realtime: a wall-clock tick with the last command held, 0 after ``command_timeout_s``), wired to topics.
+torsion.sim.PlantRunner (lockstep: State k + 1 once the Command answering k arrives; realtime: a
+wall-clock tick, the last command held, 0 after ``command_timeout_s``) and wired to topics. One State
+source per domain: another plant or rig driver on its ROS_DOMAIN_ID is refused in one line, exit 2.
 
     ros2 run torsion_plant plant --ros-args -p params:=lofaro2008 -p mode:=lockstep
-
-One source of State per domain: a plant that finds another State publisher (another plant or a rig
-driver on its ROS_DOMAIN_ID) refuses to start, in one line, exit 2 (when built, and again before its
-first State, once discovery has had CLASH_WAIT_S). Realtime: ``stats_file`` gets the tick figures.
 """
 from __future__ import annotations
-
-import dataclasses
-import time
 
 from rclpy.node import Node
 
@@ -19,7 +13,7 @@ import torsion_ros as ros
 from torsion import params as params_mod
 from torsion.jsonio import write_json_atomic
 from torsion.model import ChainModel
-from torsion.sched import ask_fifo
+from torsion.sched import ask_fifo, scheduling_line
 from torsion.sim import CommandGate, PlantSim
 from torsion.sim.keys import PLANT_KEYS, PLANT_LIVE, check_plant_params
 from torsion.sim.runner import PlantRunner
@@ -47,21 +41,17 @@ class PlantNode(Node):
         self.sim, self.refused, self.exit_code = sim, Tally(self, ros.COMMAND_TOPIC), 0
         self.out = ros.PlantOutputs(self, model, sim.T, publish_clock=p["publish_clock"],
                                     joint_states_every=p["joint_states_every"])
-        self.state_pub = self.out.state_pub
-        clash = ros.state_source_clash(self, ros.STATE_TOPIC)   # again before the start (discovery takes a while)
-        if clash:
-            raise ValueError(f"plant: {clash}")
-        self.clash_clear_wall = time.monotonic() + CLASH_WAIT_S
+        self.start_gate = ros.StartGate(self, self.out.state_pub, "plant", CLASH_WAIT_S)   # one State source per domain
         self.create_timer(0.05, self.out.look)     # /clock and JointState: written while read
         self.hot_subscriptions = [self.create_subscription(Command, ros.COMMAND_TOPIC, self.on_command, ros.CONTROL_QOS)]
-        self.ticker, self.tick_settings = None, {}
+        self.ticker, self.tick_settings, self.scheduling = None, {}, "(asked in the tick thread)"
         if self.run.lockstep:
             self.create_timer(0.05, self.watch_lockstep)
         else:     # the tick (torsion_ros.every_period): a SCHED_FIFO thread with rt_priority, else the hot loop
             self.ticker, how = ros.every_period(self, sim.T, self.tick_realtime, p["rt_priority"])
             self.tick_settings = {"tick": how}
-            self.scheduling = ("(asked in the tick thread)" if self.ticker else
-                               self.say_scheduling(*ask_fifo(p["rt_priority"], "rt_priority 0")))
+            if self.ticker is None:
+                self.say_scheduling(*ask_fifo(p["rt_priority"], "rt_priority 0"))
         self.get_logger().info(
             f"plant {model.params.name} ({model.params.units}), input {p['input']}, {p['mode']}, T = {sim.T:g} s, "
             f"{model.params.m} inertias {self.out.names}, w_r = " + (f"{model.w_r_rad_s:.2f} rad/s" if model.params.m == 2 else "n/a"))
@@ -82,27 +72,20 @@ class PlantNode(Node):
         self.out.publish(self.sim, self.run.gate.counters, electrics=self.run.gate.input != "torque")
 
     def stepped(self) -> None:
-        """After a step: State k + 1, or the end: its figures (realtime: the tick figures too) logged and
-        written to ``stats_file`` (what the benchmarks read)."""
+        """After a step: State k + 1, or the end: its figures logged and written to ``stats_file``."""
         end = self.run.at_end()
         if end is None:
             if not self.run.done:
                 self.publish_state()
             return
-        self.get_logger().info(end.line())
-        figs = dataclasses.asdict(end)
-        tick = None if self.run.lockstep else self.run.tick_stats()
-        if tick is not None:
-            self.get_logger().info(tick.line())
-            figs.update(dataclasses.asdict(tick), rt_scheduling=self.scheduling, **self.tick_settings)
+        lines, figs = self.run.end_figures(end, rt_scheduling=self.scheduling, **self.tick_settings)
+        ros.log_lines(self.get_logger(), lines)
         if self.p["stats_file"]:
             write_json_atomic(self.p["stats_file"], figs)
 
-    def say_scheduling(self, got: bool, how: str) -> str:
-        ok = got or self.p["rt_priority"] <= 0
-        ros.log_lines(self.get_logger(), [("info", f"scheduling: {how}") if ok else
-                                          ("warning", f"scheduling: {how}; the period jitter will show it")])
-        return how
+    def say_scheduling(self, got: bool, how: str) -> None:
+        self.scheduling = how
+        ros.log_lines(self.get_logger(), [scheduling_line(self.p["rt_priority"], got, how)])
 
     # --- commands, timers ----------------------------------------------------
     def on_command(self, cmd: Command) -> None:
@@ -122,16 +105,11 @@ class PlantNode(Node):
         return self.run.done
 
     def may_start(self, readers: int, commanders: bool = True) -> bool:
-        """Start now? Not while another State source is on the domain (one line, exit 2) or discovery has
-        not had CLASH_WAIT_S, nor before ``state`` has its readers."""
-        clash = ros.state_source_clash(self, ros.STATE_TOPIC) if not self.run.done else None
-        if clash:
-            self.get_logger().fatal(clash)
-            self.exit_code = 2
-            self.run.fault()
-        if self.run.done or time.monotonic() < self.clash_clear_wall or not commanders:
-            return False
-        if self.state_pub.get_subscription_count() < readers:
+        """Start now (torsion_ros.StartGate)? Another State source on the domain: exit 2."""
+        if self.run.done or not self.start_gate.open(readers, commanders):
+            if self.start_gate.clashed:
+                self.exit_code = 2
+                self.run.fault()
             return False
         self.run.start()
         self.out.look()
@@ -154,9 +132,8 @@ class PlantNode(Node):
             if self.may_start(self.p["wait_for_subscribers"]):
                 if self.ticker is not None:
                     self.tick_settings["gil_switch_interval_s"] = self.ticker.switch_interval_s
-                    self.scheduling = self.say_scheduling(self.ticker.scheduling.startswith("SCHED_FIFO"),
-                                                          self.ticker.scheduling)
-                self.get_logger().info(f"realtime clock started: {self.state_pub.get_subscription_count()} state "
+                    self.say_scheduling(self.ticker.scheduling.startswith("SCHED_FIFO"), self.ticker.scheduling)
+                self.get_logger().info(f"realtime clock started: {self.out.state_pub.get_subscription_count()} state "
                                        "reader(s) matched")
                 self.publish_state()     # State 0 at the clock's start, as in lockstep; each later tick steps
             return
@@ -165,9 +142,7 @@ class PlantNode(Node):
 
     def close(self) -> None:
         """Before the node goes: let every subscriber (a recorder) acknowledge what was sent."""
-        late = ros.wait_acked(self.out.publishers(), 5.0)
-        if late:
-            self.get_logger().warning(f"not acknowledged by every subscriber within 5 s: {late}")
+        ros.wait_acked(self.out.publishers(), 5.0, self.get_logger())
 
 
 def main(args=None) -> int:

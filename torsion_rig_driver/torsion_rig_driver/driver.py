@@ -41,6 +41,7 @@ from torsion_ros import (
     ClashWatch,
     ParamSchema,
     joint_names,
+    log_lines,
     run,
     time_msg,
     wait_acked,
@@ -142,12 +143,8 @@ class RigDriverNode(Node):
             log.fatal(text)
             self.exit_code = 1
             self.done = True
-        elif level == "error":
-            log.error(text)
-        elif level == "warn":
-            log.warning(text)
         else:
-            log.info(text)
+            log_lines(log, [("warning" if level == "warn" else level, text)])
         if level in ("error", "warn", "fatal"):
             self.publish_diagnostics()
 

@@ -150,3 +150,25 @@ class StartHold:
             return False
         self.kicks += 1
         return True
+
+
+class StartGate:
+    """The start of a State source (the plant): refused at once when another State publisher is on the
+    domain as it is built (ValueError, "<who>: ..."); later, ``open(readers)`` is True once discovery
+    has had ``clash_wait_s`` with no other source and ``pub`` has ``readers`` subscribers; a source
+    found meanwhile: one fatal line, ``clashed`` (the node exits 2)."""
+
+    def __init__(self, node: Node, pub, who: str, clash_wait_s: float) -> None:
+        clash = state_source_clash(node, pub.topic_name)
+        if clash:
+            raise ValueError(f"{who}: {clash}")
+        self.node, self.pub, self.clashed = node, pub, False
+        self.clear_wall = time.monotonic() + clash_wait_s
+
+    def open(self, readers: int, also: bool = True) -> bool:
+        clash = state_source_clash(self.node, self.pub.topic_name)
+        if clash:
+            self.node.get_logger().fatal(clash)
+            self.clashed = True
+            return False
+        return also and time.monotonic() >= self.clear_wall and self.pub.get_subscription_count() >= readers

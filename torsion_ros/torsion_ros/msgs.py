@@ -71,6 +71,19 @@ def fill_excitation(e, stamp, answer) -> None:
     e.point_index, e.w_rad_s, e.amplitude = (p.index, p.w_rad_s, p.amplitude) if p else (0, 0.0, 0.0)
 
 
+def fill_reference(ref, stamp, k: int, answer_reference) -> None:
+    """Reference ``ref`` for sample k: position, velocity, acceleration of a session's Answer."""
+    ref.header.stamp, ref.sample_index = stamp, k
+    ref.position, ref.velocity, ref.acceleration = answer_reference
+
+
+def fill_command(c, stamp, k: int, value: float) -> None:
+    """Command ``c`` answering sample k (``stamp`` None: the last stamp kept)."""
+    if stamp is not None:
+        c.header.stamp = stamp
+    c.state_index, c.value = k, float(value)
+
+
 def progress_msg(pr, header):
     """torsion_msgs/SweepProgress of a torsion.fr.Progress."""
     from torsion_msgs.msg import SweepProgress

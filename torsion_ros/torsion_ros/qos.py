@@ -53,10 +53,11 @@ def rclpy_qos(profile: Any, *, depth: int | None = None, keep_all: bool = False)
                       durability=DurabilityPolicy.TRANSIENT_LOCAL if transient else DurabilityPolicy.VOLATILE)
 
 
-def wait_acked(publishers: Iterable[Any], timeout_s: float) -> list[str]:
+def wait_acked(publishers: Iterable[Any], timeout_s: float, logger: Any = None) -> list[str]:
     """Before a node goes: wait (``timeout_s`` in all) until every reliable subscriber of each
     publisher has acknowledged everything sent, so a recorder that lags gets the tail of the run
-    (what a writer still holds dies with its process). Returns the topics not acknowledged in time."""
+    (what a writer still holds dies with its process). Returns the topics not acknowledged in time
+    (and warns of them on ``logger`` when given)."""
     from rclpy.duration import Duration
     end = time.monotonic() + timeout_s
     late = []
@@ -68,6 +69,8 @@ def wait_acked(publishers: Iterable[Any], timeout_s: float) -> list[str]:
                 late.append(pub.topic_name)
         except Exception:  # noqa: BLE001 - the context is already shut down: nothing left to wait for
             pass
+    if late and logger is not None:
+        logger.warning(f"not acknowledged by every subscriber within {timeout_s:g} s: {late}")
     return late
 
 

@@ -36,6 +36,7 @@ import numpy as np
 
 from torsion.fr.broadband import Multisine, h1_estimate
 from torsion.fr.errors import EstimateError, PlanError, SweepStateError
+from torsion.fr.results import Outcome
 
 if TYPE_CHECKING:
     from torsion.fr.plan import PointSpec
@@ -196,7 +197,7 @@ def chirp_result(h: dict[str, np.ndarray], chirp: Chirp, plan: ChirpPlan, elapse
                        elapsed_s)
 
 
-class ChirpMachine:
+class ChirpMachine(Outcome):
     """The chirp survey driven one sample at a time, with the analyzer's interface of
     :class:`torsion.fr.SweepMachine`: ``excitation(k)``, ``feed(k, input, output, command=)``,
     ``current`` / ``measuring`` (the sweep number as the point, the instantaneous frequency),
@@ -225,14 +226,6 @@ class ChirpMachine:
 
     # --- what the node asks ----------------------------------------------------
     @property
-    def finished(self) -> bool:
-        return self.result is not None
-
-    @property
-    def aborted(self) -> bool:
-        return self.result is not None and self.result.status == "aborted"
-
-    @property
     def next_sample(self) -> int | None:
         return None if self._k0 is None else self._k0 + self._fed
 
@@ -260,10 +253,6 @@ class ChirpMachine:
     def elapsed_s(self) -> float:
         """Simulated time since the chirp started, s."""
         return self._fed * self.plan.dt_s
-
-    def pop_events(self) -> list[tuple[str, Any]]:
-        ev, self.events = self.events, []
-        return ev
 
     def heartbeat(self, k: int | None = None) -> bool:
         return False          # a sweep is a few seconds: each one reports when it starts

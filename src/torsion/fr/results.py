@@ -103,6 +103,26 @@ class SweepResult:
                 "points": [p.as_dict() for p in self.points]}
 
 
+class Outcome:
+    """What a sweep machine (stepped sine, chirp) holds of its end and its events: ``result`` (None
+    while it runs), ``events`` (kind, event) for the node to take with :meth:`pop_events`."""
+
+    result: SweepResult | None
+    events: list[tuple[str, Any]]
+
+    @property
+    def finished(self) -> bool:
+        return self.result is not None
+
+    @property
+    def aborted(self) -> bool:
+        return self.result is not None and self.result.status == "aborted"
+
+    def pop_events(self) -> list[tuple[str, Any]]:
+        ev, self.events = self.events, []
+        return ev
+
+
 def progress_line(pr: Progress) -> str:
     """One progress line: point i of the planned total, phase, frequency, ETA and elapsed in wall-clock
     seconds, the simulated time beside them."""
@@ -129,4 +149,4 @@ def extrema_text(res: SweepResult, refine: bool, a: dict[str, Any] | None = None
     return f"{text} ({why})"
 
 
-__all__ = ["PointResult", "Progress", "SweepResult", "extrema_text", "progress_line"]
+__all__ = ["Outcome", "PointResult", "Progress", "SweepResult", "extrema_text", "progress_line"]

@@ -67,7 +67,7 @@ import numpy as np
 
 from torsion.fr.errors import SweepStateError
 from torsion.fr.plan import PointSpec, SweepPlan
-from torsion.fr.results import PointResult, Progress, SweepResult
+from torsion.fr.results import Outcome, PointResult, Progress, SweepResult
 from torsion.fr.schedule import Schedule
 from torsion.fr.windows import SampleWindow, StampWindow, WindowAbort, gap_limit_s
 from torsion.sim.injection import PLANT_INPUT, injection
@@ -99,7 +99,7 @@ class Block:
     index: np.ndarray   # the samples j of the point (0 = its first) wanted
 
 
-class SweepMachine:
+class SweepMachine(Outcome):
     """Stepped-sine sweep driven one sample (or one block) at a time; see the module docstring."""
 
     def __init__(self, plan: SweepPlan, *, output_name: str = "position[0]", input_name: str | None = None,
@@ -138,14 +138,6 @@ class SweepMachine:
         self._planned_spec: PointSpec | None = None
 
     # ------------------------------------------------------------------
-    @property
-    def finished(self) -> bool:
-        return self.result is not None
-
-    @property
-    def aborted(self) -> bool:
-        return self.result is not None and self.result.status == "aborted"
-
     @property
     def current(self) -> PointSpec | None:
         return self._win.spec if self._win is not None else None
@@ -407,10 +399,6 @@ class SweepMachine:
             return False
         self._progress((self._next_k or 1) - 1 if k is None else k, heartbeat=True)
         return True
-
-    def pop_events(self) -> list[tuple[str, Any]]:
-        ev, self.events = self.events, []
-        return ev
 
     # ------------------------------------------------------------------------------------
     def _tau(self) -> float | None:

@@ -158,6 +158,18 @@ class PlantRunner:
                         c.saturated, c.stale)
 
 
+    def end_figures(self, end: RunStats, **extra: object) -> tuple[Lines, dict[str, object]]:
+        """The end's lines to say and its figures as data (``stats_file``): the run's, and in realtime
+        the tick figures with ``extra`` (how it ticked)."""
+        lines: Lines = [("info", end.line())]
+        figs: dict[str, object] = dict(dataclasses.asdict(end))
+        tick = None if self.lockstep else self.tick_stats()
+        if tick is not None:
+            lines.append(("info", tick.line()))
+            figs.update(dataclasses.asdict(tick), **extra)
+        return lines, figs
+
+
 @dataclasses.dataclass(frozen=True)
 class RunStats:
     """A run's figures at its end: samples stepped, simulated time (s), wall time (s) from the start,
