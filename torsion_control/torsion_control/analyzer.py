@@ -33,8 +33,7 @@ class Analyzer(Node):
             raise ValueError(explain(self, err, SCHEMA.entries)) from err
         self.sweep, self.inj, self.done, self.stamp, self.exit_code = ses.machine, ses.inj, False, None, 0
         self.cmd, self.ref = msg.Command(mode=MODE_OF_INPUT[p["input"]]), msg.Reference()
-        self.exc = msg.Excitation(injection=self.inj.code)
-        self.exc.header.frame_id = ses.frame_id       # the offline recompute: the same estimator
+        self.exc = msg.Excitation(injection=self.inj.code, header=Header(frame_id=ses.frame_id))   # offline: the same estimator
         self.cmd_pub = self.create_publisher(msg.Command, ros.COMMAND_TOPIC, ros.RECORDED_QOS)
         self.exc_pub = self.create_publisher(msg.Excitation, "excitation", ros.RECORDED_QOS)
         self.event_pubs = {      # a machine event: its topic and message
@@ -66,16 +65,14 @@ class Analyzer(Node):
         if a is None:
             return
         if a.repeat:     # republished by a paused lockstep plant: the answer again (a late controller missed it)
-            if a.reference is not None or self.inj is PLANT_INPUT:
-                (self.ref_pub or self.cmd_pub).publish(self.ref if a.reference is not None else self.cmd)
             self.get_logger().warning(f"State {a.k} republished by the plant: answer re-sent")
-            return
-        ros.fill_excitation(self.exc, s.header.stamp, a)
-        self.exc_pub.publish(self.exc)
+        else:
+            ros.fill_excitation(self.exc, s.header.stamp, a)
+            self.exc_pub.publish(self.exc)
         if a.reference is not None:
             ros.fill_reference(self.ref, s.header.stamp, a.k, a.reference)
             self.ref_pub.publish(self.ref)
-        elif a.command is not None:
+        elif a.command is not None and (not a.repeat or self.inj is PLANT_INPUT):
             self.publish_command(s.header.stamp, a.k, a.command)
         self.drain()
 
@@ -118,8 +115,7 @@ class Analyzer(Node):
 
     # --- start, linger, stop ------------------------------------------------------
     def on_timer(self) -> None:
-        s = self.hold.release()
-        if s is not None:
+        if (s := self.hold.release()) is not None:
             if not self.ses.stamps:
                 self.on_state(s)      # lockstep: the plant waits for this answer (stamps: start from the next State)
             return

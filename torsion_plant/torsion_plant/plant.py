@@ -21,8 +21,7 @@ from torsion_msgs.msg import Command
 from torsion_ros.foreign import Tally
 from torsion_ros.params import ParamError, explain
 
-#: wall s after it is built before a plant starts, looking for another State source on its domain
-CLASH_WAIT_S = 0.5
+CLASH_WAIT_S = 0.5   # wall s after it is built before a plant starts, looking for another State source
 
 SCHEMA = ros.ParamSchema(PLANT_KEYS, live=PLANT_LIVE, check=lambda p: check_plant_params(p, ParamError))
 
@@ -52,9 +51,7 @@ class PlantNode(Node):
             self.tick_settings = {"tick": how}
             if self.ticker is None:
                 self.say_scheduling(*ask_fifo(p["rt_priority"], "rt_priority 0"))
-        self.get_logger().info(
-            f"plant {model.params.name} ({model.params.units}), input {p['input']}, {p['mode']}, T = {sim.T:g} s, "
-            f"{model.params.m} inertias {self.out.names}, w_r = " + (f"{model.w_r_rad_s:.2f} rad/s" if model.params.m == 2 else "n/a"))
+        self.get_logger().info(self.run.describe(self.out.names))
 
     def apply_params(self, changed: set[str]) -> None:
         """A live change (torsion_ros.params), between two steps: the loop's executor turn."""

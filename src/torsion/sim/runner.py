@@ -68,6 +68,14 @@ class PlantRunner:
         self.tick_wall = np.full(n + 1, np.nan) if not lockstep else np.zeros(0)
         self.missed, self.missed_said_wall = 0, -math.inf
 
+    def describe(self, joint_names: list[str]) -> str:
+        """The start-up line: the parameter set, its units and input, the pacing, the period, the chain."""
+        m = self.sim.model
+        w_r = f"{m.w_r_rad_s:.2f} rad/s" if m.params.m == 2 else "n/a"
+        return (f"plant {m.params.name} ({m.params.units}), input {self.gate.input}, "
+                f"{'lockstep' if self.lockstep else 'realtime'}, T = {self.sim.T:g} s, {m.params.m} inertias "
+                f"{joint_names}, w_r = {w_r}")
+
     def set_duration(self, duration_s: float) -> None:
         """The run ends at sample round(duration_s / T) (a duration already passed: at the next step)."""
         self.k_end: float = math.inf if duration_s <= 0 else int(round(duration_s / self.sim.T))
