@@ -38,8 +38,11 @@ def test_node_packages_declare_torsion_ros():
 
 
 def test_torsion_ros_holds_no_physics():
-    """The shared wiring imports nothing from the core but the Measurement type."""
+    """The shared wiring imports nothing from the core but the Measurement type and two pieces of
+    plumbing with no physics in them: the JSON writer of figures (torsion.jsonio) and the real-time
+    scheduling request (torsion.sched), each with one home in the core."""
+    allowed = {"torsion.laws.base", "torsion.jsonio", "torsion.sched"}
     for f in (ROOT / "torsion_ros" / "torsion_ros").glob("*.py"):
         for name in _imports(f):
             if name.split(".")[0] == "torsion":
-                assert name == "torsion.laws.base", f"torsion_ros/{f.name} imports {name}"
+                assert name in allowed, f"torsion_ros/{f.name} imports {name}"

@@ -8,8 +8,8 @@ import re
 
 import numpy as np
 import pytest
-from torsion_testing import wait_for
 
+from torsion_testing import wait_for
 
 pytestmark = pytest.mark.ros
 

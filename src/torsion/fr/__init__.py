@@ -11,6 +11,7 @@
 - :mod:`loop`: the weak stabilizing loop that keeps an open-loop estimate of a free plant unbiased
 - :mod:`broadband`: multisine + H1 / coherence cross-check (scipy.signal.csd / welch)
 - :mod:`compare`: analytic model response, ZOH- and delay-aware (python-control)
+- :mod:`session`: :class:`AnalyzerSession`, the analyzer's per-sample work (the node and :mod:`simulate` drive it)
 - :mod:`simulate`: a sweep against the core model (no ROS), sample by sample
 - :mod:`blocksim`: closed-form sweeps of linear sampled loops, fed to the machine by blocks
 - :mod:`offline`: recompute a sweep from recorded raw signals (bags)
@@ -22,6 +23,6 @@ from torsion.fr.plan import INJECTIONS, TIMEBASES, PointSpec, SweepPlan, plan_fr
 from torsion.fr.results import PointResult, Progress, SweepResult
 from torsion.fr.sweep import SweepMachine
 
-__all__ = ["EstimateError", "PlanError", "SweepStateError", "PointEstimate", "estimate_point", "estimate_point_t", "StabilizingLoop",
-           "gains_for", "INJECTIONS", "TIMEBASES", "PointSpec", "SweepPlan", "plan_from_mapping", "PointResult", "Progress",
-           "SweepMachine", "SweepResult"]
+__all__ = ["EstimateError", "PlanError", "SweepStateError", "PointEstimate", "estimate_point", "estimate_point_t",
+           "StabilizingLoop", "gains_for", "INJECTIONS", "TIMEBASES", "PointSpec", "SweepPlan", "plan_from_mapping",
+           "PointResult", "Progress", "SweepMachine", "SweepResult"]

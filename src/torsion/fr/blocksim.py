@@ -96,24 +96,25 @@ class LinearLoop:
         self.x = (self.V @ (np.power(self.lam, total) * self._d0)).real + (self._X * self._z ** total).imag
 
 
-def loop_of(sl, output: str = "position[0]") -> LinearLoop:
+def loop_of(sl: Any, output: str = "position[0]") -> LinearLoop:
     """The response pair of a sampled closed loop (:func:`torsion.laws.closed_loop.sampled_loop`) as a
     LinearLoop: its injection's pair (:meth:`torsion.sim.Injection.pair`) taken on the loop's rows
     [state coefficients..., r coefficient] of the excitation, output, command and controller command."""
     n = sl.A.shape[0]
-    row = lambda pr: np.append(pr[0], pr[1])  # noqa: E731
+    def row(pr: Any) -> np.ndarray:
+        return np.append(pr[0], pr[1])
     r = np.append(np.zeros(n), 1.0)
     inp, out = sl.injection.pair(r, row(sl.output_row(output)), row(sl.command_row), row(sl.controller_row))
     return LinearLoop(sl.A, sl.B, out[:n], cu=inp[:n], du=float(inp[n]), dy=float(out[n]))
 
 
-def open_loop_with_weak_loop(model, dt_s: float, loop) -> LinearLoop:
+def open_loop_with_weak_loop(model: Any, dt_s: float, loop: Any) -> LinearLoop:
     """Plant driven by u = r - kp th_a - kd th_a' (the analyzer's weak loop); ratio y/u."""
     from torsion.laws.closed_loop import sampled_loop
     return loop_of(sampled_loop(model, loop, dt_s, "plant_input"))
 
 
-def reference_loop(model, law, dt_s: float, output: str = "position[0]") -> LinearLoop:
+def reference_loop(model: Any, law: Any, dt_s: float, output: str = "position[0]") -> LinearLoop:
     """Closed loop of a linear law (torsion.laws) from reference.position r to the output; ratio y/r."""
     from torsion.laws.closed_loop import sampled_loop
     return loop_of(sampled_loop(model, law, dt_s, "reference"), output)
@@ -144,6 +145,7 @@ def sweep_linear(loop: LinearLoop, plan: SweepPlan, *, output_name: str = "posit
     if on_event is not None:
         for ev in sweep.pop_events():
             on_event(*ev)
+    assert sweep.result is not None, "want() returns None only once the sweep has ended"
     return sweep.result
 
 

@@ -32,6 +32,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from collections.abc import Sequence
 
 import numpy as np
 
@@ -78,7 +79,7 @@ def fundamental(x: np.ndarray, w_rad_s: float, dt_s: float, harmonic: int = 1) -
     return complex(2.0 / x.size * np.dot(x, np.exp(-1j * harmonic * w_rad_s * dt_s * n)))
 
 
-def period_fits(x: np.ndarray, ph: np.ndarray, segments) -> np.ndarray:
+def period_fits(x: np.ndarray, ph: np.ndarray, segments: Sequence[slice | np.ndarray]) -> np.ndarray:
     """Complex amplitude of x on each segment, least squares with an offset of its own:
 
         x[n] ~ c_i + Re(X_i e^{j ph[n]}) = c_i + a cos ph[n] + b sin ph[n],   X_i = a - j b,   n in segment i
@@ -239,7 +240,7 @@ def unwrap_deg(phases_deg: np.ndarray, start_branch_deg: float | None = None) ->
     given (e.g. the model's phase), else on (-180, 180] with a value within
     1 deg of +-180 put at -180 side (a double integrator reads -180).
     """
-    p = np.asarray(phases_deg, float).copy()
+    p: np.ndarray = np.asarray(phases_deg, float).copy()
     if p.size == 0:
         return p
     if start_branch_deg is not None:

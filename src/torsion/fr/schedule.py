@@ -112,6 +112,7 @@ class Schedule:
         """One measured point, its phase unwrapped against its neighbour; ``faults``: what disturbed it,
         ``remeasured``: how often it was started again for them."""
         refined = spec.index >= self.base_count
+        ref: float | None
         if refined:
             near = min(self.results, key=lambda r: abs(math.log(r.w_rad_s / spec.w_rad_s)))
             ref = near.phase_deg
@@ -143,7 +144,7 @@ class Schedule:
         if not self._refine_started:
             return 2 * self._planned_per_extremum
         run = max(self._refiner[2], self._refiner[3]) if self._refiner else 0
-        return self._refine_done_points + run + sum(r[2] for r in self._refiners)
+        return int(self._refine_done_points + run + sum(r[2] for r in self._refiners))
 
     def planned_count(self) -> int:
         """The planned total of points (see the module docstring)."""

@@ -24,6 +24,7 @@ from torsion.fr.loop import StabilizingLoop
 from torsion.fr.plan import SweepPlan
 from torsion.fr.session import AnalyzerSession
 from torsion.fr.sweep import SweepMachine, SweepResult
+from torsion.fr.windows import SampleWindow
 from torsion.model import ChainModel
 from torsion.sim import PlantSim, injection, signal_getter
 
@@ -72,7 +73,7 @@ def simulate_sweep(model: ChainModel, plan: SweepPlan, *, output: str = "positio
     inj = injection(plan.injection)
     if inj is not injection("plant_input") and controller is None:
         raise ValueError(f"injection {inj.name!r} needs a controller")
-    step: Callable | None = None
+    step: Callable[..., float] | None = None
     if controller is not None:
         step = controller.step if hasattr(controller, "step") else controller
         if hasattr(controller, "reset"):
@@ -80,7 +81,7 @@ def simulate_sweep(model: ChainModel, plan: SweepPlan, *, output: str = "positio
     lp = loop or StabilizingLoop()
     sweep = SweepMachine(plan, output_name=output, input_name=inj.input_name)
     sim = PlantSim(model, dt)
-    rec: dict[str, list] = {n: [] for n in ("k", "excitation", "command", "output", "point_index", "measuring",
+    rec: dict[str, list[Any]] = {n: [] for n in ("k", "excitation", "command", "output", "point_index", "measuring",
                                             "w_rad_s")} if record else {}
     klaw = None
     if compiled and controller is not None:
@@ -89,6 +90,7 @@ def simulate_sweep(model: ChainModel, plan: SweepPlan, *, output: str = "positio
     if compiled and (controller is None or klaw is not None) and plan.timebase == "samples":
         _sweep_compiled(sim, sweep, inj, iy, klaw, lp, rec if record else None, max_samples, on_event)
         out = Recording(**{n: np.concatenate(v) if v else np.zeros(0) for n, v in rec.items()}) if record else None
+        assert sweep.result is not None, "the compiled loop ends the sweep"
         return sweep.result, out
     ses = AnalyzerSession(sweep, inj.name, output, loop=lp, law=step)    # the analyzer node's per-sample path
     k = 0
@@ -105,7 +107,7 @@ def simulate_sweep(model: ChainModel, plan: SweepPlan, *, output: str = "positio
             rec["point_index"].append(a.point.index if a.point else -1)
             rec["measuring"].append(a.measuring)
             rec["w_rad_s"].append(a.point.w_rad_s if a.point else math.nan)
-        sim.step(a.command)   # 0 once a guard tripped: the safe state
+        sim.step(a.command if a.command is not None else 0.0)   # 0 once a guard tripped: the safe state
         k += 1
         if on_event is not None and sweep.events:
             for ev in sweep.pop_events():
@@ -116,11 +118,12 @@ def simulate_sweep(model: ChainModel, plan: SweepPlan, *, output: str = "positio
         for ev in sweep.pop_events():
             on_event(*ev)
     out = Recording(**{n: np.asarray(v) for n, v in rec.items()}) if record else None
+    assert sweep.result is not None, "the sweep has ended (or was aborted at its budget)"
     return sweep.result, out
 
 
 def _sweep_compiled(sim: PlantSim, sweep: SweepMachine, inj: Any, iy: int, klaw: Any, lp: StabilizingLoop,
-                    rec: dict[str, list] | None, max_samples: int,
+                    rec: dict[str, list[Any]] | None, max_samples: int,
                     on_event: Callable[[str, Any], None] | None) -> None:
     """:func:`simulate_sweep`'s loop on the compiled sample loop: per call, the samples of the current
     point up to its next decision (SweepMachine.run_length); a sample that trips a guard is fed one
@@ -137,6 +140,7 @@ def _sweep_compiled(sim: PlantSim, sweep: SweepMachine, inj: Any, iy: int, klaw:
         if sweep.finished:
             break
         p, win = sweep.current, sweep._win
+        assert p is not None and isinstance(win, SampleWindow), "the compiled loop runs sample windows"
         n = min(sweep.run_length(k), max_samples - k, STRETCH)
         ip = a["ip"]
         ip[9] = win.period

@@ -66,6 +66,7 @@ from typing import Any, TypeVar
 import numpy as np
 
 from torsion.fr.errors import SweepStateError
+from torsion.fr.lockin import PointEstimate
 from torsion.fr.plan import PointSpec, SweepPlan
 from torsion.fr.results import Outcome, PointResult, Progress, SweepResult
 from torsion.fr.schedule import Schedule
@@ -121,7 +122,9 @@ class SweepMachine(Outcome):
         self._next_k: int | None = None
         self._fed_k: int | None = None
         self._k0: int | None = None
-        self._t_now = self._t0 = self._t_start = None
+        self._t_now: float | None = None     # stamps: the last sample's time, the sweep's first, the point's first (s)
+        self._t0: float | None = None
+        self._t_start: float | None = None
         self._clock, self.progress_every_s = clock, float(progress_every_s)
         self._wall0: float | None = None
         self._last_progress_wall = 0.0
@@ -168,7 +171,9 @@ class SweepMachine(Outcome):
         if self._k0 is None:
             return 0.0
         if self.stamps:
-            return self._t_now - self._t0 + self.plan.dt_s
+            assert self._t_now is not None and self._t0 is not None
+            return float(self._t_now - self._t0 + self.plan.dt_s)
+        assert self._next_k is not None
         k = self._next_k - 1 if k is None else k
         return (k - self._k0 + 1) * self.plan.dt_s
 
@@ -262,6 +267,7 @@ class SweepMachine(Outcome):
         why = self._limits(abs(output_value), self._command_of(command, input_value))
         if why:
             return self.abort(why, k)
+        assert self._win is not None, "feed() while a point runs"
         try:
             est = self._win.add(k - self._k_start, self._tau(), input_value, output_value)
         except WindowAbort as err:
@@ -280,6 +286,7 @@ class SweepMachine(Outcome):
         return win.run_length(k - self._k_start)
 
     def divergence_state(self) -> np.ndarray:
+        assert isinstance(self._win, SampleWindow), "runs of samples: a sample window"
         return self._win.divergence_state()
 
     def feed_run(self, k: int, input_values: np.ndarray, output_values: np.ndarray,
@@ -295,7 +302,7 @@ class SweepMachine(Outcome):
             return
         win = self._win
         j_last = k + n - 1 - self._k_start
-        if win is None or self._next_k != k + 1 or n > win.run_length(k - self._k_start):
+        if not isinstance(win, SampleWindow) or self._next_k != k + 1 or n > win.run_length(k - self._k_start):
             raise SweepStateError(f"feed_run({k}, {n} samples) does not follow excitation({k}) within its run")
         if n > 1:
             self._next_k = k + n
@@ -319,9 +326,10 @@ class SweepMachine(Outcome):
             return None
         win = self._win
         if win is None:
-            win = self._open(self._next_k)
+            win = self._open(self._next_k or 0)
             if win is None:
                 return None
+        assert isinstance(win, SampleWindow), "blocks: sample windows (seekable needs the samples timebase)"
         was = win.phase
         start, stop, index = win.want()
         if win.phase != was:
@@ -352,8 +360,9 @@ class SweepMachine(Outcome):
                            float(np.max(np.abs(cmd))) if cmd is not None and np.size(cmd) else None)
         if why:
             return self.abort(why, k_end)
+        assert isinstance(self._win, SampleWindow)
         est = self._win.add_block(block.start, u, y)
-        self._next_k = max(self._next_k, k_end + 1)
+        self._next_k = max(self._next_k or 0, k_end + 1)
         if est is not None:
             self._next_k = self._k_start + self._win.spec.total_samples
             self._close(est)
@@ -402,7 +411,9 @@ class SweepMachine(Outcome):
 
     # ------------------------------------------------------------------------------------
     def _tau(self) -> float | None:
-        return self._t_now - self._t_start if self.stamps and self._t_start is not None else None
+        if not self.stamps or self._t_start is None or self._t_now is None:
+            return None
+        return self._t_now - self._t_start
 
     def _zero(self) -> float:
         self.value = self.rate = self.accel = 0.0
@@ -422,7 +433,7 @@ class SweepMachine(Outcome):
             return f"command |u| = {abs(cmd):.6g} exceeds command_limit {clim:g}"
         return ""
 
-    def _open(self, k: int):
+    def _open(self, k: int) -> SampleWindow | StampWindow | None:
         """Start the next point at sample k (or finish the sweep)."""
         spec = self.schedule.next_point()
         if spec is None:
@@ -455,7 +466,8 @@ class SweepMachine(Outcome):
         return self._window(dataclasses.replace(spec, settle_samples=FAULT_SETTLE_FACTOR * spec.settle_samples), k,
                             say=counted)
 
-    def _close(self, est) -> None:
+    def _close(self, est: PointEstimate) -> None:
+        assert self._win is not None
         spec = self._win.spec
         tau = self._tau()
         self._planned_done += self._point_plan
@@ -470,8 +482,8 @@ class SweepMachine(Outcome):
         win = self._win
         p = win.spec if win is not None else None
         if phase is None:
-            phase = "refining" if (p is not None and p.index >= self.base_count and win.phase == "settling") \
-                else win.phase
+            assert win is not None and p is not None, "a phase of its own: only while a point runs"
+            phase = "refining" if (p.index >= self.base_count and win.phase == "settling") else win.phase
         elapsed = self.elapsed_s(k) if self._k0 is not None else 0.0
         eta = self.eta_s(k) if p else 0.0
         now = self._clock()

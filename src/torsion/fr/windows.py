@@ -206,7 +206,8 @@ class SampleWindow:
         self._u = np.empty(spec.measure_samples)
         self._y = np.empty(spec.measure_samples)
         self._y0 = 0.0
-        self._period_peak, self._first_peak = 0.0, None
+        self._period_peak = 0.0
+        self._first_peak: float | None = None
         self._search: Generator[int, bool, int] | None = None
         self._n, self._n_max = 0, 0
         self._test = test_offsets(self.period)
@@ -222,10 +223,10 @@ class SampleWindow:
         self._sy = np.empty(self._su.size)
 
     # --- sample by sample ---------------------------------------------------------
-    def closes_at(self, tau) -> bool:
+    def closes_at(self, tau: float | None) -> bool:
         return False
 
-    def excite(self, j: int, tau=None) -> float:
+    def excite(self, j: int, tau: float | None = None) -> float:
         p = self.spec
         if j == self.settle:
             self.phase = "measuring"
@@ -235,7 +236,7 @@ class SampleWindow:
         self.accel = -p.w_rad_s * p.w_rad_s * self.value
         return self.value
 
-    def add(self, j: int, tau, u: float, y: float) -> PointEstimate | None:
+    def add(self, j: int, tau: float | None, u: float, y: float) -> PointEstimate | None:
         # Divergence: peak of |y - y(point start)| per excitation period.
         if j == 0:
             self._y0 = y
@@ -263,7 +264,7 @@ class SampleWindow:
             return self._estimate(self._u, self._y)
         return None
 
-    def remaining(self, j: int, tau=None) -> float:
+    def remaining(self, j: int, tau: float | None = None) -> float:
         return self.spec.total_samples - j
 
     def finish(self) -> PointEstimate:
@@ -345,6 +346,7 @@ class SampleWindow:
     # --------------------------------------------------------------------------------
     def _tested(self, change: float) -> None:
         """The settled test at the current candidate: on to the next one, or settling is decided."""
+        assert self._search is not None, "the settled test runs while a search is open"
         try:
             self._n = self._search.send(change <= self.plan.settle_tol)
         except StopIteration as stop:
@@ -371,12 +373,15 @@ class StampWindow:
         self._yl: list[float] = []
         self._period_i, self._fed = 0, False
         self._y0 = 0.0
-        self._period_peak, self._first_peak = 0.0, None
+        self._period_peak = 0.0
+        self._first_peak: float | None = None
 
-    def closes_at(self, tau: float) -> bool:
+    def closes_at(self, tau: float | None) -> bool:
+        assert tau is not None, "a stamp window needs the sample's time"
         return self.phase == "measuring" and tau >= self.t_end
 
-    def excite(self, j: int, tau: float) -> float:
+    def excite(self, j: int, tau: float | None = None) -> float:
+        assert tau is not None, "a stamp window needs the sample's time"
         p = self.spec
         if self.phase == "settling" and tau >= p.settle_s:
             self.phase = "measuring"
@@ -386,7 +391,8 @@ class StampWindow:
         self.accel = -p.w_rad_s * p.w_rad_s * self.value
         return self.value
 
-    def add(self, j: int, tau: float, u: float, y: float) -> None:
+    def add(self, j: int, tau: float | None, u: float, y: float) -> None:
+        assert tau is not None, "a stamp window needs the sample's time"
         p = self.spec
         if not self._fed:
             self._fed, self._y0 = True, y
@@ -407,7 +413,8 @@ class StampWindow:
             self._yl.append(y)
         return None
 
-    def remaining(self, j: int, tau: float) -> float:
+    def remaining(self, j: int, tau: float | None = None) -> float:
+        assert tau is not None, "a stamp window needs the sample's time"
         return self.spec.total_samples - tau / self.spec.dt_s
 
     def finish(self) -> PointEstimate:

@@ -36,6 +36,8 @@ Because the model is linear and the input held, one exact ZOH step of
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
+from typing import Any, TypeAlias
 
 import numpy as np
 
@@ -43,6 +45,9 @@ from torsion.checks import number
 from torsion.errors import ParameterError
 from torsion.model import ChainModel
 from torsion.sim.signals import Measurement
+
+#: a vector the plant step reads or writes: Python floats (the interpreter) or an array (the compiled loop)
+Vec: TypeAlias = "list[float] | np.ndarray"
 
 
 class PlantSim:
@@ -68,9 +73,9 @@ class PlantSim:
         self.enabled = True
         self._electrical = 2 * self.m        # first electrical state (current, drive lag), if any
         mot = model.params.motor
-        self._volts_per_unit = (math.nan if model.input == "torque"
-                                else (mot.supply_voltage if model.input == "duty" else 1.0))
-        self._lists: tuple[list, list, list, list] | None = None
+        self._volts_per_unit = (math.nan if model.input == "torque" else 1.0 if model.input != "duty"
+                                else mot.supply_voltage if mot is not None else math.nan)
+        self._lists: tuple[list[float], list[float], list[float], list[float]] | None = None
 
     @property
     def t_s(self) -> float:
@@ -106,7 +111,7 @@ class PlantSim:
         self.x, self._past = np.array(z[:nx]), np.array(z[nx:])
         self.k += n
 
-    def _as_lists(self) -> tuple[list, list, list, list]:
+    def _as_lists(self) -> tuple[list[float], list[float], list[float], list[float]]:
         """A, B (of the delayed form with an input delay), C, D as Python floats: the interpreter
         runs :func:`zoh_step` and :func:`plant_outputs` on these, the compiled loop on the arrays
         of :meth:`kernel_arrays`, the same numbers."""
@@ -130,7 +135,7 @@ class PlantSim:
             out.append(sub.x)
         return np.array(out)
 
-    def kernel_arrays(self) -> dict:
+    def kernel_arrays(self) -> dict[str, Any]:
         """What the compiled sample loop steps (:func:`zoh_step`, :func:`plant_outputs`): this
         plant's matrices and its state z = [x, queued commands] (a copy: :meth:`load_kernel_state`
         puts a run's end state back)."""
@@ -176,7 +181,7 @@ class PlantSim:
                            float(y[3 * m]) if self.model.has_current else math.nan,
                            self.acting * self._volts_per_unit, float(y[3 * m + 1]))
 
-    def split(self, y: np.ndarray) -> dict:
+    def split(self, y: np.ndarray) -> dict[str, Any]:
         m = self.m
         return {"position": y[:m], "velocity": y[m:2 * m], "acceleration": y[2 * m:3 * m],
                 "current": float(y[3 * m]) if self.model.has_current else math.nan,
@@ -184,8 +189,7 @@ class PlantSim:
 
 
 # --- the same stepper in the compiled sample loop (torsion.kernel) ------------------------------
-def zoh_step(z: np.ndarray, A: np.ndarray, B: np.ndarray, u: float, e0: int, nx: int, enabled: bool,
-             scratch: np.ndarray) -> None:
+def zoh_step(z: Vec, A: Vec, B: Vec, u: float, e0: int, nx: int, enabled: bool, scratch: Vec) -> None:
     """One step of the plant, the one ZOH update: z <- A z + B u on PlantSim's matrices (A flat, row-major)
     (:meth:`PlantSim.kernel_arrays`; z = [x, queued commands] with an input delay); disabled (u is
     then 0), the electrical states z[e0:nx] and the queued commands z[nx:] are held at zero (open
@@ -205,8 +209,7 @@ def zoh_step(z: np.ndarray, A: np.ndarray, B: np.ndarray, u: float, e0: int, nx:
             z[i] = 0.0
 
 
-def plant_outputs(z: np.ndarray, C: np.ndarray, D: np.ndarray, acting: float, nx: int, rows: np.ndarray,
-                  y: np.ndarray) -> None:
+def plant_outputs(z: Vec, C: Vec, D: Vec, acting: float, nx: int, rows: range | list[int] | np.ndarray, y: Vec) -> None:
     """The plant's outputs y[i] = C[i] x + D[i] u_acting for the rows i listed (x = z[:nx]; C flat,
     row-major, outputs x nx): :meth:`PlantSim.outputs` (every row) and the compiled sample loop
     (the rows its law and sweep read)."""
@@ -218,7 +221,7 @@ def plant_outputs(z: np.ndarray, C: np.ndarray, D: np.ndarray, acting: float, nx
         y[i] = acc + D[i] * acting
 
 
-def signal_getter(name: str):
+def signal_getter(name: str) -> Callable[[Measurement], float]:
     """``f(measurement) -> float`` for a model output name (position[i], velocity[i], acceleration[i],
     current, torque): the sweep's measured output."""
     if name in ("current", "torque"):
