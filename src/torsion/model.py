@@ -27,6 +27,9 @@ from torsion.errors import ModelError
 from torsion.params import DriveParams
 
 INPUTS = ("torque", "voltage", "duty")
+#: torsion_msgs/Command.mode of each plant input (MODE_TORQUE 0, MODE_VOLTAGE 1, MODE_DUTY 2), and back
+MODE_OF_INPUT: dict[str, int] = {name: i for i, name in enumerate(INPUTS)}
+INPUT_OF_MODE: dict[int, str] = {i: name for name, i in MODE_OF_INPUT.items()}
 
 
 def chain_matrices(p: DriveParams) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

@@ -37,8 +37,7 @@ import numpy as np
 from torsion.cli._common import Subparsers, dump_json
 from torsion.errors import UsageError
 from torsion.fr.compare import Response
-
-INPUT_OF_MODE = {0: "torque", 1: "voltage", 2: "duty"}
+from torsion.model import INPUT_OF_MODE
 
 
 def add_parser(sub: Subparsers) -> None:

@@ -40,6 +40,7 @@ from torsion import params as params_mod
 from torsion.cli._common import Subparsers, complex_pairs, dump_json
 from torsion.errors import LawError
 from torsion.laws.modal import ModalDesign, design_modal
+from torsion.model import INPUTS
 
 
 def _floats(text: str) -> list[float]:
@@ -65,7 +66,7 @@ def add_parser(sub: Subparsers) -> None:
     n = dsub.add_parser("notch", help="PD + notch at a parameter set's w_r (e.g. a torsion fit result), "
                                       "written as a controller config; the predicted closed loop printed")
     n.add_argument("--params", required=True, help="parameter set: built-in name or YAML (e.g. fit/fit.yaml)")
-    n.add_argument("--mode", choices=("torque", "voltage", "duty"), default="torque",
+    n.add_argument("--mode", choices=INPUTS, default="torque",
                    help="command the law outputs (the rig: duty)")
     n.add_argument("--dt-s", type=float, default=1e-3, help="loop period, s (the rig: its cycle period)")
     n.add_argument("--crossover-rad-s", type=float, default=0.0,

@@ -38,6 +38,7 @@ from typing import TYPE_CHECKING, Any
 
 from torsion.cli._common import Subparsers
 from torsion.jsonio import dump_json
+from torsion.model import INPUTS
 
 if TYPE_CHECKING:
     from torsion.fit.data import FrequencyData
@@ -51,7 +52,7 @@ def add_parser(sub: Subparsers) -> None:
     p.add_argument("source", nargs="+", help="bag folder (or .mcap) of a sweep, or a bode.json; several: their "
                    "points together (one plant, one input; e.g. a low band and a high band)")
     p.add_argument("--structure", required=True, help="two-inertia | chain:M (M inertias)")
-    p.add_argument("--input", choices=("torque", "voltage", "duty"),
+    p.add_argument("--input", choices=INPUTS,
                    help="plant input of the data (default: the data's, else torque)")
     p.add_argument("--motor", help="parameter set (name or YAML) whose motor electrics are held (voltage/duty input)")
     p.add_argument("--drive-pole", action="store_true", help="fit a first-order drive lag p/(s + p): voltage/duty: "

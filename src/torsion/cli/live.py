@@ -14,6 +14,8 @@ import os
 from argparse import REMAINDER, Namespace
 
 from torsion.cli._common import Subparsers
+from torsion.model import INPUTS
+from torsion.sim.injection import INJECTIONS
 
 
 def add_parser(sub: Subparsers) -> None:
@@ -23,9 +25,9 @@ def add_parser(sub: Subparsers) -> None:
     p.add_argument("--port", type=int, default=8765, help="WebSocket port (default 8765; 0 = a free one, logged)")
     p.add_argument("--params", default="lofaro2008", help="plant parameter set of the prediction")
     p.add_argument("--law", default="", help="controller YAML or law name (re, smc, ...) of a closed-loop sweep")
-    p.add_argument("--injection", default="plant_input", choices=["plant_input", "reference", "controller_output"],
+    p.add_argument("--injection", default="plant_input", choices=list(INJECTIONS),
                    help="the analyzer's injection point (default plant_input)")
-    p.add_argument("--input", default="torque", choices=["torque", "voltage", "duty"],
+    p.add_argument("--input", default="torque", choices=INPUTS,
                    help="plant input of the prediction without a law (default torque)")
     p.add_argument("--period", type=float, default=1e-3, help="the run's control period, s (default 1e-3)")
     p.add_argument("ros_args", nargs=REMAINDER, help="after --: more node arguments (e.g. -p topics:=...)")

@@ -45,7 +45,9 @@ from typing import Any
 
 from torsion.cli._common import Subparsers
 from torsion.errors import UsageError
+from torsion.model import INPUTS
 from torsion.runs.spec import RunSpec, build_run, load_run
+from torsion.sim.injection import INJECTIONS
 
 
 def add_parser(sub: Subparsers) -> None:
@@ -63,9 +65,9 @@ def add_parser(sub: Subparsers) -> None:
     g = p.add_argument_group("a run without a file (the common case)")
     g.add_argument("--params", help="plant parameter set (built-in name or YAML)")
     g.add_argument("--controller", help="controller: a shipped law config (p, notch, smc ...) or a YAML file")
-    g.add_argument("--input", choices=("torque", "voltage", "duty"), help="plant input (default: the law's mode)")
+    g.add_argument("--input", choices=INPUTS, help="plant input (default: the law's mode)")
     g.add_argument("--period-s", type=float, default=None, help="control period, s (default 1e-3)")
-    g.add_argument("--injection", choices=("plant_input", "reference", "controller_output"),
+    g.add_argument("--injection", choices=list(INJECTIONS),
                    help="default: reference with a controller, plant_input without")
     g.add_argument("--w-min-rad-s", type=float, default=None, help="band start, rad/s")
     g.add_argument("--w-max-rad-s", type=float, default=None, help="band end, rad/s")

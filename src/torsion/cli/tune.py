@@ -25,6 +25,7 @@ from typing import Any
 
 from torsion.cli._common import Subparsers, dump_json
 from torsion.errors import UsageError
+from torsion.model import INPUTS
 
 
 def add_parser(sub: Subparsers) -> None:
@@ -40,7 +41,7 @@ def add_parser(sub: Subparsers) -> None:
     p.add_argument("--seed", type=int, default=1, help="--fit: the draws' seed; also the search's (default 1)")
     p.add_argument("--params", help="the nominal set the start is designed on (default: the spec's, or the fit.yaml "
                    "beside FIT.json)")
-    p.add_argument("--mode", choices=("torque", "voltage", "duty"), default="torque", help="command the law outputs")
+    p.add_argument("--mode", choices=INPUTS, default="torque", help="command the law outputs")
     p.add_argument("--dt-s", type=float, default=1e-3, help="loop period, s (default 1e-3)")
     p.add_argument("--start", metavar="FILE", help="controller config to start from and compare with "
                    "(default: today's design, torsion.tune.starting_design)")

@@ -54,13 +54,12 @@ from typing import Any
 import numpy as np
 
 from torsion.fit.errors import FitError
+from torsion.model import INPUT_OF_MODE
 
 #: relative uncertainty floor of a point (0.01 dB, 0.06 deg): no point is trusted beyond it.
 SIGMA_FLOOR = 1e-3
 #: a point whose coherence is below this is left out (see the module docstring)
 COHERENCE_FLOOR = 0.5
-_INPUT_OF_MODE = {0: "torque", 1: "voltage", 2: "duty"}
-
 
 @dataclasses.dataclass(frozen=True)
 class FrequencyData:
@@ -267,7 +266,7 @@ def _from_bag(path: Path, controller: str | None = None) -> FrequencyData:
     except EstimateError as err:
         raise FitError(f"{path}: {err}") from None
     units = str(st.message.units) if st is not None and st.message.units else None
-    mode = _INPUT_OF_MODE.get(int(cm.message.mode)) if cm is not None else None
+    mode = INPUT_OF_MODE.get(int(cm.message.mode)) if cm is not None else None
     pts = res["points"]
     if ctl is None:
         return from_points([p["w_rad_s"] for p in pts], [p["gain_db"] for p in pts], [p["phase_deg"] for p in pts],

@@ -24,10 +24,11 @@ import numpy as np
 
 from torsion.checks import number
 from torsion.errors import LawError
+from torsion.model import INPUTS
 from torsion.sim.signals import Measurement as Measurement  # what a law is given (re-exported here)
 from torsion.sim.signals import Reference as Reference
 
-MODES = ("torque", "voltage", "duty")  # duty: the rig's MVP 2001 open-loop PWM, -1..1
+MODES = INPUTS  # the plant inputs a law may command (torsion.model); duty: the rig's MVP 2001 open-loop PWM, -1..1
 
 
 def signal(meas: Measurement, ref: Reference, name: str) -> float:

@@ -49,9 +49,9 @@ import yaml
 
 from torsion.checks import number
 from torsion.errors import TorsionError
+from torsion.model import INPUTS
 
 PLANT_KINDS = ("sim", "emulator", "rig")
-INPUTS = ("torque", "voltage", "duty")
 TOP_KEYS = {"title", "out", "plant", "controller", "sweep", "max_wall_s"}
 PLANT_KEYS = {
     "sim": {"kind", "params", "input", "period_s", "set"},

@@ -12,9 +12,8 @@ import math
 
 from torsion.checks import number
 from torsion.errors import ParameterError
+from torsion.model import MODE_OF_INPUT
 
-#: Command.mode values (torsion_msgs/Command), by the plant input they drive.
-MODE_OF_INPUT = {"torque": 0, "voltage": 1, "duty": 2}
 UNIT_OF_INPUT = {"torque": "torque units", "voltage": "V", "duty": "duty (-1..1)"}
 
 
