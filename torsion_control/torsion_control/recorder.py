@@ -21,6 +21,7 @@ import time
 from rclpy.node import Node
 
 from torsion.bag import BagError, BagWriteError, Recorder
+from torsion.jsonio import write_json_atomic
 from torsion.runs import recipe
 from torsion_ros import Every, Hot, ParamSchema, message_class, rclpy_qos, run
 from torsion_ros.params import explain, origin_of
@@ -40,6 +41,8 @@ SCHEMA = ParamSchema({
                                    "MCAP chunk index is held in memory until it closes (~3 MiB an hour at 1 kHz), so a "
                                    "split bounds the recorder's memory on long runs"),
     "stats_period_s": (0.0, "log counts every this many s (0 = only at exit)"),
+    "stats_file": ("", "at exit, write the counts to this JSON file (recorded_messages, recorded_bytes, cpu_s, "
+                       "max_rss_kib, per_topic, out_of_order; what the benchmarks read); '' = only the log line"),
     "recipe_file": ("", "the run's recipe, a JSON file (torsion.runs.recipe; torsion sweep writes it), stored in the "
                         "bag: metadata.yaml custom_data 'torsion.recipe' and an MCAP metadata record of that name; "
                         "'' = none"),
@@ -183,8 +186,15 @@ class RecorderNode(Node):
         self.rec.close()
         ru = resource.getrusage(resource.RUSAGE_SELF)
         s = self.rec.stats
-        print(f"recorded_messages={s.messages} recorded_bytes={s.bytes} cpu_s={ru.ru_utime + ru.ru_stime:.3f} "
+        figs = {"recorded_messages": s.messages, "recorded_bytes": s.bytes, "cpu_s": ru.ru_utime + ru.ru_stime,
+                "max_rss_kib": ru.ru_maxrss, "per_topic": dict(s.per_topic), "out_of_order": s.late}
+        print(f"recorded_messages={s.messages} recorded_bytes={s.bytes} cpu_s={figs['cpu_s']:.3f} "
               f"max_rss_kib={ru.ru_maxrss} per_topic={dict(s.per_topic)} out_of_order={s.late}", flush=True)
+        if self.p["stats_file"]:
+            try:
+                write_json_atomic(self.p["stats_file"], figs)
+            except OSError as err:
+                print(f"recorder: cannot write stats_file {self.p['stats_file']}: {err.strerror or err}", flush=True)
 
 
 def main(args=None) -> int:

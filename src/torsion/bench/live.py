@@ -30,7 +30,7 @@ import time
 from pathlib import Path
 from typing import Any
 
-from torsion.bench._proc import Proc, median_min_max
+from torsion.bench._proc import Proc, median_min_max, read_figures
 from torsion.bench.realtime import _plant_params
 from torsion.errors import TorsionError
 
@@ -91,7 +91,6 @@ def _one(seconds: float, rate_hz: float, rt_priority: int, live: bool) -> dict[s
         time.sleep(max(0.0, t0 + 1.0 + window - time.monotonic()))
         c1, w1 = _cpu_s(procs), time.monotonic()
         plant.wait(seconds + 60)
-        plant_log = plant.log()
         out: dict[str, Any] = {}
         pct = [100.0 * (b - a) / (w1 - w0) for a, b in zip(c0, c1)]
         run_pct = sum(pct[-2:])
@@ -104,8 +103,7 @@ def _one(seconds: float, rate_hz: float, rt_priority: int, live: bool) -> dict[s
             ts = client.typestore()
             k = sorted({int(ts.deserialize_cdr(p, "torsion_msgs/msg/State").sample_index)
                         for _, p in client.messages["/state"]})
-            m = re.search(r"duration reached: (\d+) samples", plant_log)
-            published = int(m.group(1)) if m else None           # "duration reached: N samples"
+            published = int(read_figures(Path(tmp.name) / "ticks.json", plant)["samples"])   # its stats_file
             taken = re.search(r"per_topic=\{[^}]*'/state': (\d+)", fox.log())
             out.update(live_cpu_percent=pct[0], received_states=len(k),
                        state_gaps=(k[-1] - k[0] + 1 - len(k)) if k else None,

@@ -94,8 +94,9 @@ def _run_with_recorder(bag: Path, out_dir: Path, count: int, niceness: int, pub_
 
     from torsion.bag import field_arrays
     rec_bag = out_dir / f"rec_{bag.name}"
+    counts = out_dir / f"recorded_{bag.name}.json"
     params = {"bag": str(rec_bag), "topics": "/state:torsion_msgs/msg/State", "stats_period_s": 0.2,
-              "discovery_period_s": 0.1}
+              "discovery_period_s": 0.1, "stats_file": str(counts)}
     if niceness:
         params["niceness"] = niceness
     with Proc("torsion_control", "recorder", params=params) as rec:
@@ -120,11 +121,7 @@ def _run_with_recorder(bag: Path, out_dir: Path, count: int, niceness: int, pub_
         cpu1 = ps.cpu_times()
         rss = ps.memory_info().rss
         rec.stop()
-        log = rec.log()
-    m = re.search(r"recorded_messages=(\d+)", log)
-    if not m:
-        raise TorsionError(f"recorder did not report its count:\n{log[-2000:]}")
-    recorded = int(m.group(1))
+    recorded = int(read_figures(counts, rec)["recorded_messages"])
     contiguous = False
     if recorded:
         k = field_arrays(rec_bag, "/state", ["sample_index"])["sample_index"]
