@@ -454,7 +454,7 @@ def step_samples(loop: SampledLoop, amplitude: float, output: str, max_duration_
         X[j] = x
         x = A @ x + b
     idx = [np.arange(k1)]
-    if N > k1:
+    if k1 < N:
         stride = int(math.ceil((N - k1) / head))
         M = np.zeros((ns + 1, ns + 1))
         M[:-1, :-1], M[:-1, -1], M[-1, -1] = A, b, 1.0

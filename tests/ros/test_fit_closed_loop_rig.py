@@ -21,6 +21,7 @@ Run alone: ./scripts/test.sh --long -k fit_closed_loop_rig.
 """
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 import signal
@@ -49,10 +50,8 @@ def _renice_descendants(root: int, nice: int, stop: threading.Event) -> None:
         parent: dict[int, int] = {}
         for proc in Path("/proc").iterdir():
             if proc.name.isdigit():
-                try:
+                with contextlib.suppress(OSError, ValueError, IndexError):
                     parent[int(proc.name)] = int((proc / "stat").read_text().rsplit(")", 1)[1].split()[1])
-                except (OSError, ValueError, IndexError):
-                    pass
         for pid in parent:
             q = pid
             while q in parent and q != root and q > 1:

@@ -15,6 +15,7 @@ error that says so); the figure is for a quiet machine: ./scripts/test.sh --long
 """
 from __future__ import annotations
 
+import contextlib
 import json
 import time
 
@@ -45,10 +46,8 @@ def renice(pid: int, nice: int) -> None:
     import os
     from pathlib import Path
     for task in Path(f"/proc/{pid}/task").iterdir():
-        try:
+        with contextlib.suppress(OSError):
             os.setpriority(os.PRIO_PROCESS, int(task.name), nice)
-        except OSError:
-            pass
 
 
 def test_fit_finds_the_hidden_drive_pole_and_the_resonances(spawn, tmp_path, capsys):

@@ -411,9 +411,8 @@ class HotLoop:
                             next_slow = min(next_slow, now)   # a timer is due: the executor's turn now
                         else:
                             wait_ns = min(wait_ns, timer_ns)
-                if now >= next_slow:
-                    if until():                                 # a stop is never held up by the gate below
-                        return
+                if now >= next_slow and until():                # a stop is never held up by the gate below
+                    return
                 # 3. the executor's turn; with periodic work only where it fits before the next
                 # deadline (right after a tick), so it does not delay one: what a turn takes is
                 # learnt (counted as at most half the shortest period), and a turn is never more

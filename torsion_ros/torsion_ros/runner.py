@@ -26,6 +26,7 @@ before their imports (a signal then stops the process once they are done) and ag
 """
 from __future__ import annotations
 
+import contextlib
 import os
 import sys
 from collections.abc import Callable, Sequence
@@ -162,7 +163,5 @@ def _close(nodes) -> None:
                 closer()
         except KeyboardInterrupt:      # a second signal while closing: stop closing this one
             pass
-        try:
+        with contextlib.suppress(KeyboardInterrupt):
             n.destroy_node()
-        except KeyboardInterrupt:
-            pass

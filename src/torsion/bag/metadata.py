@@ -7,6 +7,7 @@ rosbags' :class:`rosbags.interfaces.Qos` and its v9 serializer
 """
 from __future__ import annotations
 
+import contextlib
 import enum
 import io
 import os
@@ -205,10 +206,8 @@ def write(folder: Path, info: BagInfo) -> None:
             fh.flush()
         os.replace(tmp, path)
     except OSError:
-        try:
+        with contextlib.suppress(OSError):
             tmp.unlink()
-        except OSError:
-            pass
         raise
 
 

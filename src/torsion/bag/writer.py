@@ -70,6 +70,7 @@ from __future__ import annotations
 
 import bisect
 import collections
+import contextlib
 import errno
 import os
 import signal
@@ -384,10 +385,8 @@ class BagWriter:
 
     def _drop_reserve(self) -> None:
         if self._reserve is not None:
-            try:
+            with contextlib.suppress(OSError):
                 self._reserve.unlink()
-            except OSError:
-                pass
             self._reserve = None
 
 

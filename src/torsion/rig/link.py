@@ -6,6 +6,7 @@ and a lost port is closed and retried with exponential backoff.
 """
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import select
 import time
@@ -78,10 +79,8 @@ class SerialPort:
     def lose(self, reason: str) -> None:
         """Close after an I/O failure; the next open waits for the backoff."""
         if self.ser is not None:
-            try:
+            with contextlib.suppress(serial.SerialException, OSError):
                 self.ser.close()
-            except (serial.SerialException, OSError):
-                pass
         self.ser = None
         self.counters.losses += 1
         self.last_error = reason
@@ -90,10 +89,8 @@ class SerialPort:
 
     def close(self) -> None:
         if self.ser is not None:
-            try:
+            with contextlib.suppress(serial.SerialException, OSError):
                 self.ser.close()
-            except (serial.SerialException, OSError):
-                pass
         self.ser = None
 
     def _require(self) -> serial.Serial:

@@ -56,7 +56,7 @@ class PlantSim:
     def __init__(self, model: ChainModel, control_period_s: float, integration_step_s: float | None = None,
                  *, t0_s: float = 0.0) -> None:
         control_period_s = number(control_period_s, "control_period_s", positive=True)
-        h = control_period_s if not integration_step_s else integration_step_s
+        h = integration_step_s if integration_step_s else control_period_s
         n = control_period_s / h
         if h <= 0 or abs(n - round(n)) > 1e-9 * n:
             raise ParameterError(f"parameter 'integration_step_s' ({h!r}) must divide "

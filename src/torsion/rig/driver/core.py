@@ -16,6 +16,7 @@ has no current sensor: samples carry no current.
 """
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import threading
 import time
@@ -105,10 +106,8 @@ class RigDriver:
                 self.lock.notify_all()
             self.on_event("fatal", self.fatal + "\n" + traceback.format_exc())
             self.running = False
-            try:  # best effort: leave the drive safe
+            with contextlib.suppress(Exception):  # best effort: leave the drive safe
                 self.drive.safe_stop()
-            except Exception:  # noqa: BLE001
-                pass
 
     def command(self, mode: int, value: float, state_index: int) -> str:
         """Apply a duty command (thread-safe, never blocks on I/O); returns '' or why it was refused."""

@@ -12,6 +12,7 @@ would.
 """
 from __future__ import annotations
 
+import contextlib
 import os
 import random
 import termios
@@ -70,15 +71,11 @@ class PtyPort:
     def close(self) -> None:
         for fd in (self.master, self.slave):
             if fd >= 0:
-                try:
+                with contextlib.suppress(OSError):
                     os.close(fd)
-                except OSError:
-                    pass
         self.master = self.slave = -1
-        try:
+        with contextlib.suppress(FileNotFoundError):
             self.link.unlink()
-        except FileNotFoundError:
-            pass
 
     @property
     def is_open(self) -> bool:
