@@ -70,6 +70,14 @@ def wait_for(pred, timeout: float, interval: float = 0.01, spin=None):
     return pred()
 
 
+def ros_params(**params) -> list[str]:
+    """``-p name:=value`` arguments for a node's ``--ros-args``, one pair per keyword."""
+    out: list[str] = []
+    for k, v in params.items():
+        out += ["-p", f"{k}:={v}"]
+    return out
+
+
 def params_file(path: Path, sections: dict) -> Path:
     """A ROS 2 params file keyed by node name (``node: {ros__parameters: {...}}``) at ``path``."""
     import yaml

@@ -9,19 +9,12 @@ import re
 import numpy as np
 import pytest
 
-from torsion_testing import wait_for
+from torsion_testing import ros_params, wait_for
 
 pytestmark = pytest.mark.ros
 
 TOPICS = ("state:torsion_msgs/msg/State,command:torsion_msgs/msg/Command,"
           "excitation:torsion_msgs/msg/Excitation,frequency_response:torsion_msgs/msg/FrequencyResponse")
-
-
-def _ros(**params) -> list[str]:
-    out = []
-    for k, v in params.items():
-        out += ["-p", f"{k}:={v}"]
-    return out
 
 
 def _finish(spawn, proc, timeout):
@@ -34,14 +27,14 @@ def _open_loop_sweep(spawn, tmp_path, name: str, timeout: float, **analyzer):
     """Recorder + analyzer (plant_input, torque, 1 ms) + lockstep lofaro2008 plant, run to the
     analyzer's end: (online result, w, gain dB, phase deg, analyzer log, bag folder)."""
     bag, res_file = tmp_path / name, tmp_path / "online.json"
-    rec = spawn("torsion_control", "recorder", ros_args=_ros(bag=str(bag), topics=TOPICS))
-    an = spawn("torsion_control", "analyzer", ros_args=_ros(
+    rec = spawn("torsion_control", "recorder", ros_args=ros_params(bag=str(bag), topics=TOPICS))
+    an = spawn("torsion_control", "analyzer", ros_args=ros_params(
         injection="plant_input", input="torque", control_period_s=0.001, loop_w_rad_s=20.0,
         result_file=str(res_file), wait_subscribers=1, start_delay_s=0.5, **analyzer))
     # the plant starts once its writer has matched both State readers (analyzer, recorder): a State
     # written before the recorder's reader is matched never reaches it (the analyzer's own wait sees
     # the recorder in its graph, not in the plant's matches: one bag lacked States 0..3744)
-    plant = spawn("torsion_plant", "plant", ros_args=_ros(params="lofaro2008", input="torque",
+    plant = spawn("torsion_plant", "plant", ros_args=ros_params(params="lofaro2008", input="torque",
                                                           control_period_s=0.001, joint_states_every=0,
                                                           wait_for_subscribers=2))
     assert _finish(spawn, an, timeout) == 0, spawn.log(an)[-3000:]
@@ -117,13 +110,13 @@ def test_guard_trips_on_unstable_loop_and_commands_zero(spawn, tmp_path):
     from torsion.bag import field_arrays
 
     bag, res_file = tmp_path / "guard", tmp_path / "guard.json"
-    rec = spawn("torsion_control", "recorder", ros_args=_ros(bag=str(bag), topics=TOPICS))
-    an = spawn("torsion_control", "analyzer", ros_args=_ros(
+    rec = spawn("torsion_control", "recorder", ros_args=ros_params(bag=str(bag), topics=TOPICS))
+    an = spawn("torsion_control", "analyzer", ros_args=ros_params(
         injection="controller_output", input="torque", control_period_s=0.001, frequencies_rad_s="50.0,100.0",
         amplitude=0.01, settle_s=0.3, refine="false", output_limit=50.0, result_file=str(res_file),
         wait_subscribers=1, start_delay_s=0.5, linger_s=0.5))
-    ctl = spawn("torsion_plant", "trivial_controller", ros_args=_ros(kp=400.0) + ["-r", "command:=command_raw"])
-    plant = spawn("torsion_plant", "plant", ros_args=_ros(params="lofaro2008", input="torque",
+    ctl = spawn("torsion_plant", "trivial_controller", ros_args=ros_params(kp=400.0) + ["-r", "command:=command_raw"])
+    plant = spawn("torsion_plant", "plant", ros_args=ros_params(params="lofaro2008", input="torque",
                                                           control_period_s=0.001, joint_states_every=0,
                                                           wait_for_subscribers=3))   # analyzer, recorder, controller
     assert _finish(spawn, an, 120) == 3, spawn.log(an)[-3000:]
@@ -151,7 +144,7 @@ def test_guard_trips_on_unstable_loop_and_commands_zero(spawn, tmp_path):
     (dict(excitation="noise"), "parameter 'excitation' (-p excitation:=noise) must be stepped or chirp"),
 ])
 def test_bad_plans_rejected_at_start(spawn, params, match):
-    an = spawn("torsion_control", "analyzer", ros_args=_ros(control_period_s=0.001, **params))
+    an = spawn("torsion_control", "analyzer", ros_args=ros_params(control_period_s=0.001, **params))
     assert _finish(spawn, an, 30) == 2
     assert match in spawn.log(an)
 

@@ -12,6 +12,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from torsion_testing import ros_params
+
 ROOT = Path(__file__).resolve().parents[2]
 sys.path.insert(0, str(ROOT / "tests" / "core" / "bag"))
 
@@ -24,13 +26,6 @@ NICE = {"niceness": -10} if os.geteuid() == 0 else {}
 
 T0_NS = 1_700_000_000_000_000_000
 DT_NS = 10_000_000
-
-
-def _ros(**params) -> list[str]:
-    out = []
-    for k, v in params.items():
-        out += ["-p", f"{k}:={v}"]
-    return out
 
 
 def _synthetic_bag(path, n=100):
@@ -73,7 +68,7 @@ def test_clock_drives_a_use_sim_time_node(spawn, ros_context, tmp_path, rate):
     ex = SingleThreadedExecutor(context=ros_context)
     ex.add_node(node)
     player = spawn("torsion_control", "player",
-                   ros_args=_ros(bag=str(bag), rate=rate, remap="/state:/replay/state", wait_for_subscribers_s=20.0,
+                   ros_args=ros_params(bag=str(bag), rate=rate, remap="/state:/replay/state", wait_for_subscribers_s=20.0,
                                  clock_period_s=0.01, start_delay_s=1.0))
     # start_delay_s: the player sees this test's reader before this reader has matched the player's writer;
     # messages sent in between reach the reader late, in one burst (reliable resend), which is no pacing
@@ -125,10 +120,10 @@ def test_recorded_sweep_replayed_gives_the_live_frequency_response(spawn, ros_co
 
     bag = tmp_path / "sweep"
     rec = spawn("torsion_control", "recorder",
-                ros_args=_ros(bag=str(bag), discovery_period_s=0.05, stats_period_s=0.05, **NICE,
+                ros_args=ros_params(bag=str(bag), discovery_period_s=0.05, stats_period_s=0.05, **NICE,
                               topics="state:torsion_msgs/msg/State,command:torsion_msgs/msg/Command,"
                                      "excitation:torsion_msgs/msg/Excitation"))
-    plant = spawn("torsion_plant", "plant", ros_args=_ros(duration_s=n * T, control_period_s=T, joint_states_every=0))
+    plant = spawn("torsion_plant", "plant", ros_args=ros_params(duration_s=n * T, control_period_s=T, joint_states_every=0))
     node = rclpy.create_node("live_sweep", context=ros_context)
     ex = SingleThreadedExecutor(context=ros_context)
     ex.add_node(node)
@@ -202,7 +197,7 @@ def test_recorded_sweep_replayed_gives_the_live_frequency_response(spawn, ros_co
     node.create_subscription(Excitation, "/replay/excitation", lambda e: rep["excitation"].append(
         (e.sample_index, e.injection, e.point_index, e.w_rad_s, e.amplitude, e.value, e.measuring)), deep)
     player = spawn("torsion_control", "player",
-                   ros_args=_ros(bag=str(bag), rate=0.0, wait_for_subscribers_s=20.0, publish_clock=False,
+                   ros_args=ros_params(bag=str(bag), rate=0.0, wait_for_subscribers_s=20.0, publish_clock=False,
                                  remap="/state:/replay/state,/command:/replay/command,/excitation:/replay/excitation"))
     try:
         assert wait_for(lambda: all(len(v) >= n for v in rep.values()), 60,

@@ -13,6 +13,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from torsion_testing import ros_params
+
 ROOT = Path(__file__).resolve().parents[2]
 sys.path.insert(0, str(ROOT / "tests" / "core" / "bag"))
 
@@ -22,13 +24,6 @@ pytestmark = pytest.mark.ros
 
 #: a recorder starved of CPU loses what keep-last(100) writers no longer hold; as root, raise its priority
 NICE = {"niceness": -10} if os.geteuid() == 0 else {}
-
-
-def _ros(**params) -> list[str]:
-    out = []
-    for k, v in params.items():
-        out += ["-p", f"{k}:={v}"]
-    return out
 
 
 def _wait_log(spawn, proc, text, timeout=20.0) -> None:
@@ -58,7 +53,7 @@ def test_round_trip_all_topics_also_late_ones(spawn, ros_context, tmp_path):
 
     bag = tmp_path / "all"
     rec = spawn("torsion_control", "recorder",
-                ros_args=_ros(bag=str(bag), exclude="^/(rosout|parameter_events)$", discovery_period_s=0.1,
+                ros_args=ros_params(bag=str(bag), exclude="^/(rosout|parameter_events)$", discovery_period_s=0.1,
                               chunk_interval_s=0.2))
     node = rclpy.create_node("bag_test_pub", context=ros_context)
     ex = SingleThreadedExecutor(context=ros_context)
@@ -151,10 +146,10 @@ def test_lockstep_plant_run_loses_nothing(spawn, ros_context, tmp_path):
     bag = tmp_path / "lockstep"
     n = 4000
     rec = spawn("torsion_control", "recorder",
-                ros_args=_ros(bag=str(bag), topics="state:torsion_msgs/msg/State,command:torsion_msgs/msg/Command",
+                ros_args=ros_params(bag=str(bag), topics="state:torsion_msgs/msg/State,command:torsion_msgs/msg/Command",
                               discovery_period_s=0.05, stats_period_s=0.05, **NICE))
     _wait_log(spawn, rec, "recording /state")
-    plant = spawn("torsion_plant", "plant", ros_args=_ros(duration_s=n * 1e-3))
+    plant = spawn("torsion_plant", "plant", ros_args=ros_params(duration_s=n * 1e-3))
     node = rclpy.create_node("bag_test_controller", context=ros_context)
     ex = SingleThreadedExecutor(context=ros_context)
     ex.add_node(node)
@@ -233,10 +228,10 @@ def test_kill_9_mid_run_then_repair(spawn, tmp_path):
     bag = tmp_path / "killed"
     chunk = 32768
     rec = spawn("torsion_control", "recorder",
-                ros_args=_ros(bag=str(bag), topics="state:torsion_msgs/msg/State", chunk_interval_s=0.2,
+                ros_args=ros_params(bag=str(bag), topics="state:torsion_msgs/msg/State", chunk_interval_s=0.2,
                               chunk_size=chunk, stats_period_s=0.1))
     _wait_log(spawn, rec, "recording /state")
-    plant = spawn("torsion_plant", "plant", ros_args=_ros(mode="realtime", joint_states_every=0))
+    plant = spawn("torsion_plant", "plant", ros_args=ros_params(mode="realtime", joint_states_every=0))
     _wait_log(spawn, rec, "matched /state: 1 publisher(s)")
     assert wait_for(lambda: max(map(int, re.findall(r"recorded (\d+) messages", spawn.log(rec))), default=0) > 1000,
                     30), spawn.log(rec)
@@ -269,9 +264,9 @@ def test_disk_full_while_recording(spawn, tmp_path):
     try:
         bag = mnt / "full"
         rec = spawn("torsion_control", "recorder",
-                    ros_args=_ros(bag=str(bag), topics="state:torsion_msgs/msg/State", chunk_size=32768))
+                    ros_args=ros_params(bag=str(bag), topics="state:torsion_msgs/msg/State", chunk_size=32768))
         _wait_log(spawn, rec, "recording /state")
-        plant = spawn("torsion_plant", "plant", ros_args=_ros(mode="realtime", joint_states_every=0))
+        plant = spawn("torsion_plant", "plant", ros_args=ros_params(mode="realtime", joint_states_every=0))
         assert wait_for(lambda: rec.poll() is not None, 60), "recorder did not stop on a full disk"
         spawn.stop(plant)
         log = spawn.log(rec)

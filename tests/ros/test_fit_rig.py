@@ -27,18 +27,11 @@ from torsion.cli import main  # noqa: E402
 from torsion.model import ChainModel  # noqa: E402
 from torsion.params import load  # noqa: E402
 from torsion.rig.emulator import EmulatorProcess  # noqa: E402
-from torsion_testing import wait_for  # noqa: E402
+from torsion_testing import ros_params, wait_for  # noqa: E402
 
 ENC_BAUD, DRIVE_BAUD, PERIOD_S = 38400, 115200, 0.007
 POLE_RAD_S = 70.0
 TOPICS = "state:torsion_msgs/msg/State,command:torsion_msgs/msg/Command,excitation:torsion_msgs/msg/Excitation"
-
-
-def _ros(**params) -> list[str]:
-    out = []
-    for k, v in params.items():
-        out += ["-p", f"{k}:={v}"]
-    return out
 
 
 def renice(pid: int, nice: int) -> None:
@@ -57,15 +50,15 @@ def test_fit_finds_the_hidden_drive_pole_and_the_resonances(spawn, tmp_path, cap
     t0 = time.monotonic()
     try:
         info = emu.info
-        drv = spawn("torsion_rig_driver", "driver", ros_args=_ros(
+        drv = spawn("torsion_rig_driver", "driver", ros_args=ros_params(
             motor_port=info["motor_encoder"], load_port=info["load_encoder"], drive_port=info["drive"],
             encoder_baud=ENC_BAUD, drive_baud=DRIVE_BAUD, period_s=PERIOD_S, command_timeout_s=1.0, rt_priority=5))
         # two bands: below w_ar a few periods per point; above it many (the host's sample-time
         # jitter is a position error of w x jitter: averaged over more periods there)
         for name, lo, hi, periods in (("low", 20.0, 110.0, 6), ("high", 110.0, 350.0, 40)):
             bag, res_file = tmp_path / name, tmp_path / f"{name}.json"
-            rec = spawn("torsion_control", "recorder", ros_args=_ros(bag=str(bag), topics=TOPICS))
-            an = spawn("torsion_control", "analyzer", ros_args=_ros(
+            rec = spawn("torsion_control", "recorder", ros_args=ros_params(bag=str(bag), topics=TOPICS))
+            an = spawn("torsion_control", "analyzer", ros_args=ros_params(
                 injection="plant_input", input="duty", timebase="stamps", control_period_s=PERIOD_S,
                 w_min_rad_s=lo, w_max_rad_s=hi, points_per_decade=20.0, amplitude_schedule="20:0.03,100:0.05,400:0.1",
                 settle_s=0.5, settle_periods=2.0, measure_periods=periods, refine="false", params="lofaro2008",

@@ -10,7 +10,7 @@ from pathlib import Path
 
 import pytest
 
-from torsion_testing import wait_for
+from torsion_testing import ros_params, wait_for
 
 pytestmark = pytest.mark.ros
 
@@ -57,10 +57,6 @@ class Probe:
         self.node.destroy_node()
 
 
-def _ros(**params) -> list[str]:
-    return [a for k, v in params.items() for a in ("-p", f"{k}:={v}")]
-
-
 def _refused(res, *words: str) -> None:
     assert not res.successful, res
     for w in words:
@@ -74,7 +70,7 @@ def test_plant_joint_states_every_applies_from_the_next_sample(spawn, ros_contex
     from sensor_msgs.msg import JointState
 
     from torsion_ros import msgs
-    plant = spawn("torsion_plant", "plant", ros_args=_ros(mode="realtime", wait_for_subscribers=0,
+    plant = spawn("torsion_plant", "plant", ros_args=ros_params(mode="realtime", wait_for_subscribers=0,
                                                            joint_states_every=0, command_timeout_s=60.0))
     p = Probe(ros_context, "plant")
     js: list = []
@@ -106,7 +102,7 @@ def test_trivial_controller_gains_apply_at_the_next_state(spawn, ros_context):
     """offset set at run time: the next Command is the new law; mode (the Command's) is read-only."""
     from torsion_msgs.msg import Command, State
     from torsion_ros import CONTROL_QOS
-    ctl = spawn("torsion_plant", "trivial_controller", ros_args=_ros(kp=1.0, offset=0.25))
+    ctl = spawn("torsion_plant", "trivial_controller", ros_args=ros_params(kp=1.0, offset=0.25))
     p = Probe(ros_context, "trivial_controller")
     cmds: dict = {}
     spub = p.node.create_publisher(State, "state", CONTROL_QOS)
@@ -137,7 +133,7 @@ def test_reference_amplitude_applies_at_the_next_sample(spawn, ros_context):
     start-up check refuses a bad kind live as it does at start-up); lockstep is read-only."""
     from torsion_msgs.msg import Reference, State
     from torsion_ros import CONTROL_QOS
-    ref = spawn("torsion_control", "reference", ros_args=_ros(kind="step", amplitude=0.1))
+    ref = spawn("torsion_control", "reference", ros_args=ros_params(kind="step", amplitude=0.1))
     p = Probe(ros_context, "reference")
     refs: dict = {}
     spub = p.node.create_publisher(State, "state", CONTROL_QOS)
@@ -180,7 +176,7 @@ def test_analyzer_amplitude_applies_from_the_next_point(spawn, ros_context):
     from torsion.sim import PlantSim
     from torsion_msgs.msg import Command, Excitation, FrequencyPoint, State, SweepProgress
     from torsion_ros import CONTROL_QOS, LATCHED_QOS, fill_state, msgs
-    an = spawn("torsion_control", "analyzer", ros_args=_ros(
+    an = spawn("torsion_control", "analyzer", ros_args=ros_params(
         frequencies_rad_s="100,150", settle_s=0.05, settle_periods=1.0, settle_tol=0.0, measure_periods=2,
         refine=False, amplitude=0.05, linger_s=5.0))
     p = Probe(ros_context, "analyzer")
@@ -261,11 +257,11 @@ def test_what_cannot_change_is_read_only_and_refused(spawn, ros_context, tmp_pat
     excepted), a set is refused with the reason, and the value stays."""
     from ament_index_python.packages import get_package_share_directory
     if node == "recorder":
-        proc = spawn("torsion_control", "recorder", ros_args=_ros(bag=tmp_path / "bag"))
+        proc = spawn("torsion_control", "recorder", ros_args=ros_params(bag=tmp_path / "bag"))
         name, value = "bag", str(tmp_path / "other")
     elif node == "rig_driver":
         ports = {k: str(tmp_path / f"no-such-{k}") for k in ("motor_port", "load_port", "drive_port")}
-        proc = spawn("torsion_rig_driver", "driver", ros_args=_ros(**ports))
+        proc = spawn("torsion_rig_driver", "driver", ros_args=ros_params(**ports))
         name, value = "duty_limit", 0.5
     else:
         proc = spawn("torsion_control", "p_controller", ros_args=[

@@ -13,19 +13,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from torsion_testing import ROOT, Spawner, wait_for
+from torsion_testing import ROOT, Spawner, ros_params, wait_for
 
 pytestmark = pytest.mark.ros
 
 pytest.importorskip("websockets.sync.client")
 from torsion.bench._ws import SUBPROTOCOLS, FoxgloveClient  # noqa: E402  (client side of the framing)
-
-
-def _ros(**params) -> list[str]:
-    out = []
-    for k, v in params.items():
-        out += ["-p", f"{k}:={v}"]
-    return out
 
 
 def _port(log: str) -> int | None:
@@ -46,7 +39,7 @@ def sweep(tmp_path_factory):
         # (wait_subscribers: its excitation and command writers matched before it answers State 0):
         # what the view gets does not then depend on how fast DDS discovery is on a loaded machine
         from torsion_control.foxglove import TOPICS
-        fox = spawn("torsion_control", "foxglove", ros_args=_ros(
+        fox = spawn("torsion_control", "foxglove", ros_args=ros_params(
             port=0, control_period_s=0.001, topics=TOPICS + ",excitation:torsion_msgs/msg/Excitation"))
         assert wait_for(lambda: _port(spawn.log(fox)) or fox.poll() is not None, 60), spawn.log(fox)
         port = _port(spawn.log(fox))
@@ -56,11 +49,11 @@ def sweep(tmp_path_factory):
         client.read_advertise(set(topics))
         client.subscribe(topics)
         res_file = tmp / "analyzer.json"
-        an = spawn("torsion_control", "analyzer", ros_args=_ros(
+        an = spawn("torsion_control", "analyzer", ros_args=ros_params(
             injection="plant_input", input="torque", control_period_s=0.001, loop_w_rad_s=20.0,
             frequencies_rad_s="60.0,150.0,400.0", amplitude=0.05, settle_s=0.4, refine="false",
             result_file=str(res_file), wait_subscribers=1))
-        plant = spawn("torsion_plant", "plant", ros_args=_ros(params="lofaro2008", input="torque",
+        plant = spawn("torsion_plant", "plant", ros_args=ros_params(params="lofaro2008", input="torque",
                                                               control_period_s=0.001, joint_states_every=0,
                                                               wait_for_subscribers=2))
         assert wait_for(lambda: an.poll() is not None, 300), spawn.log(an)[-3000:]
@@ -183,10 +176,10 @@ def test_layout_names_only_what_the_live_view_serves():
 
 def test_port_in_use_is_a_one_line_error(spawn):
     """A second live view on the same port exits 2 with one [FATAL] line naming the address."""
-    a = spawn("torsion_control", "foxglove", ros_args=_ros(port=0, topics="state:torsion_msgs/msg/State"))
+    a = spawn("torsion_control", "foxglove", ros_args=ros_params(port=0, topics="state:torsion_msgs/msg/State"))
     assert wait_for(lambda: _port(spawn.log(a)) or a.poll() is not None, 60), spawn.log(a)
     port = _port(spawn.log(a))
-    b = spawn("torsion_control", "foxglove", ros_args=_ros(port=port, topics="state:torsion_msgs/msg/State"))
+    b = spawn("torsion_control", "foxglove", ros_args=ros_params(port=port, topics="state:torsion_msgs/msg/State"))
     assert wait_for(lambda: b.poll() is not None, 60)
     log = spawn.log(b)
     assert b.returncode == 2, log

@@ -42,7 +42,7 @@ from torsion.laws.closed_loop import sampled_loop  # noqa: E402
 from torsion.laws.config import build_law  # noqa: E402
 from torsion.model import ChainModel  # noqa: E402
 from torsion.rig.emulator import EmulatorProcess  # noqa: E402
-from torsion_testing import wait_for  # noqa: E402
+from torsion_testing import ros_params, wait_for  # noqa: E402
 
 ENC_BAUD, DRIVE_BAUD, PERIOD_S, POLE = 38400, 115200, 0.004, 70.0
 DESIGN_DELAY_S = 8e-3     # design for the slow end of the latency seen (3.5-8 ms): robust for 3-11 ms at 4-5 ms periods
@@ -57,13 +57,6 @@ TOPICS = ("state:torsion_msgs/msg/State,command:torsion_msgs/msg/Command,referen
           "excitation:torsion_msgs/msg/Excitation,controller_status:torsion_msgs/msg/ControllerStatus")
 
 
-def _ros(**params) -> list[str]:
-    out = []
-    for k, v in params.items():
-        out += ["-p", f"{k}:={v}"]
-    return out
-
-
 def test_digital_re_on_the_emulated_rig_matches_its_predicted_closed_loop(spawn, tmp_path):
     from torsion.bag import field_arrays
     emu = EmulatorProcess("--encoder-baud", str(ENC_BAUD), "--drive-baud", str(DRIVE_BAUD),
@@ -72,15 +65,15 @@ def test_digital_re_on_the_emulated_rig_matches_its_predicted_closed_loop(spawn,
     offset_ns = time.time_ns() - time.monotonic_ns()      # header stamps are system time
     try:
         info = emu.info
-        drv = spawn("torsion_rig_driver", "driver", ros_args=_ros(
+        drv = spawn("torsion_rig_driver", "driver", ros_args=ros_params(
             motor_port=info["motor_encoder"], load_port=info["load_encoder"], drive_port=info["drive"],
             encoder_baud=ENC_BAUD, drive_baud=DRIVE_BAUD, period_s=PERIOD_S, command_timeout_s=1.0,
             rt_priority=5))
-        ctl = spawn("torsion_control", "re_digital_controller", ros_args=_ros(
+        ctl = spawn("torsion_control", "re_digital_controller", ros_args=ros_params(
             **{k: v for k, v in LAW.items() if k != "law"}, law="re_digital", command_limit=0.9,
             reference_lockstep="true"))
-        rec = spawn("torsion_control", "recorder", ros_args=_ros(bag=str(bag), topics=TOPICS))
-        an = spawn("torsion_control", "analyzer", ros_args=_ros(
+        rec = spawn("torsion_control", "recorder", ros_args=ros_params(bag=str(bag), topics=TOPICS))
+        an = spawn("torsion_control", "analyzer", ros_args=ros_params(
             injection="reference", input="duty", timebase="stamps", control_period_s=PERIOD_S,
             frequencies_rad_s=",".join(str(w) for w in FREQS_RAD_S), amplitude=0.3, settle_s=1.5,
             settle_periods=4.0, measure_periods=6, refine="false", params="lofaro2008", output_limit=5.0,

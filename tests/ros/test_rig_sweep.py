@@ -23,19 +23,12 @@ from torsion.fr.compare import model_response  # noqa: E402
 from torsion.fr.lockin import estimate_point_t  # noqa: E402
 from torsion.model import ChainModel  # noqa: E402
 from torsion.rig.emulator import EmulatorProcess  # noqa: E402
-from torsion_testing import wait_for  # noqa: E402
+from torsion_testing import ros_params, wait_for  # noqa: E402
 
 ENC_BAUD, DRIVE_BAUD, PERIOD_S = 38400, 115200, 0.004
 FREQS_RAD_S = (10.0, 20.0, 40.0, 60.0)
 TOPICS = ("state:torsion_msgs/msg/State,command:torsion_msgs/msg/Command,"
           "excitation:torsion_msgs/msg/Excitation")
-
-
-def _ros(**params) -> list[str]:
-    out = []
-    for k, v in params.items():
-        out += ["-p", f"{k}:={v}"]
-    return out
 
 
 
@@ -69,12 +62,12 @@ def test_stamp_sweep_of_the_rig_matches_the_emulator_model(spawn, tmp_path):
     try:
         info = emu.info
         # watchdog relaxed to 1 s: on a loaded 2-core machine a process may stall for > 0.1 s
-        drv = spawn("torsion_rig_driver", "driver", ros_args=_ros(
+        drv = spawn("torsion_rig_driver", "driver", ros_args=ros_params(
             motor_port=info["motor_encoder"], load_port=info["load_encoder"], drive_port=info["drive"],
             encoder_baud=ENC_BAUD, drive_baud=DRIVE_BAUD, period_s=PERIOD_S, command_timeout_s=1.0,
             rt_priority=5))
-        rec = spawn("torsion_control", "recorder", ros_args=_ros(bag=str(bag), topics=TOPICS))
-        an = spawn("torsion_control", "analyzer", ros_args=_ros(
+        rec = spawn("torsion_control", "recorder", ros_args=ros_params(bag=str(bag), topics=TOPICS))
+        an = spawn("torsion_control", "analyzer", ros_args=ros_params(
             injection="plant_input", input="duty", timebase="stamps", control_period_s=PERIOD_S,
             frequencies_rad_s=",".join(str(w) for w in FREQS_RAD_S), amplitude=0.05, settle_s=1.0,
             settle_periods=2.0, measure_periods=4, refine="false", params="lofaro2008", loop_w_rad_s=30.0,
