@@ -15,7 +15,7 @@ costs nothing (a run's /clock, /joint_states). Each FrequencyPoint also makes a 
 JSON message: the points so far and the predicted response (torsion.fr.compare.prediction:
 ``params``, ``law``, ``injection``, ``control_period_s`` as the analyzer's and ``torsion bode
 --law``). ``port: 0`` takes a free port; the node logs ``serving ws://HOST:PORT``. Prints
-``live_messages=N`` (what it handed to the server), ``per_topic=`` and ``cpu_s=`` at exit.
+``live_messages=N`` (what it handed to the server), ``per_topic=`` and ``cpu_s=`` at exit (and to ``stats_file``).
 """
 from __future__ import annotations
 
@@ -30,6 +30,7 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 
 from torsion.bag import MessageTypes
 from torsion.errors import TorsionError
+from torsion.jsonio import write_json_atomic
 from torsion.live import BODE_SCHEMA, BODE_TOPIC, DEFAULT_BACKLOG, DEFAULT_PORT, BodeView, LiveServer
 from torsion_ros import Every, ParamSchema, message_class, run
 
@@ -57,6 +58,8 @@ SCHEMA = ParamSchema({
     "control_period_s": (1e-3, "the run's loop period (the prediction's ZOH), s"),
     "w_min_rad_s": (20.0, "predicted curve from, rad/s"),
     "w_max_rad_s": (1000.0, "predicted curve to, rad/s"),
+    "stats_file": ("", "at exit, write live_messages, per_topic and cpu_s to this JSON file (what the benchmarks "
+                       "read); '' = only the log line"),
 })
 
 
@@ -76,7 +79,7 @@ class FoxgloveNode(Node):
     def __init__(self, **node_kw: Any) -> None:
         super().__init__("foxglove", automatically_declare_parameters_from_overrides=False, **node_kw)
         p = SCHEMA.declare(self)
-        self.done, self.counts = False, {}
+        self.done, self.counts, self.stats_file = False, {}, p["stats_file"]
         types = MessageTypes()
         wanted = []
         for item in (t.strip() for t in p["topics"].split(",")):
@@ -180,8 +183,14 @@ class FoxgloveNode(Node):
         self.live.close()
         self.dds.destroy_node()
         ru = resource.getrusage(resource.RUSAGE_SELF)
-        print(f"live_messages={sum(self.counts.values())} per_topic={self.counts} "
-              f"cpu_s={ru.ru_utime + ru.ru_stime:.3f}", flush=True)
+        cpu_s = ru.ru_utime + ru.ru_stime
+        print(f"live_messages={sum(self.counts.values())} per_topic={self.counts} cpu_s={cpu_s:.3f}", flush=True)
+        if self.stats_file:
+            try:
+                write_json_atomic(self.stats_file, {"live_messages": sum(self.counts.values()),
+                                                    "per_topic": dict(self.counts), "cpu_s": cpu_s})
+            except OSError as err:
+                print(f"foxglove: cannot write stats_file {self.stats_file}: {err.strerror or err}", flush=True)
 
 
 def main(args=None) -> int:

@@ -73,7 +73,8 @@ def _one(seconds: float, rate_hz: float, rt_priority: int, live: bool) -> dict[s
     tmp = tempfile.TemporaryDirectory(prefix="torsion-bench-live-")
     try:
         if live:
-            fox = Proc("torsion_control", "foxglove", params={"port": 0, "control_period_s": 1.0 / rate_hz})
+            fox = Proc("torsion_control", "foxglove", params={"port": 0, "control_period_s": 1.0 / rate_hz,
+                                                               "stats_file": str(Path(tmp.name) / "live.json")})
             procs.append(fox)
             port = int(_wait_in_log(fox, r"serving ws://127\.0\.0\.1:(\d+)", 120).group(1))
             client = FoxgloveClient(port)
@@ -104,11 +105,11 @@ def _one(seconds: float, rate_hz: float, rt_priority: int, live: bool) -> dict[s
             k = sorted({int(ts.deserialize_cdr(p, "torsion_msgs/msg/State").sample_index)
                         for _, p in client.messages["/state"]})
             published = int(read_figures(Path(tmp.name) / "ticks.json", plant)["samples"])   # its stats_file
-            taken = re.search(r"per_topic=\{[^}]*'/state': (\d+)", fox.log())
+            taken = read_figures(Path(tmp.name) / "live.json", fox)["per_topic"].get("/state")   # its stats_file
             out.update(live_cpu_percent=pct[0], received_states=len(k),
                        state_gaps=(k[-1] - k[0] + 1 - len(k)) if k else None,
                        first_state=k[0] if k else None, last_state=k[-1] if k else None,
-                       live_took_states=int(taken.group(1)) if taken else None, published_states=published)
+                       live_took_states=int(taken) if taken is not None else None, published_states=published)
             took = out["live_took_states"]
             out["state_dropped"] = None if took is None else took - len(k)
             out["state_not_taken"] = None if (took is None or published is None) else published - took
