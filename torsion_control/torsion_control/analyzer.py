@@ -24,6 +24,7 @@ SCHEMA = ros.ParamSchema(ANALYZER_KEYS, live=ANALYZER_LIVE, check=lambda p: chec
 
 
 class Analyzer(Node):
+    exit_code = property(lambda self: self.ses.exit_code)   # 3 after an aborted sweep (torsion_ros.run exits with it)
     def __init__(self, **node_kw) -> None:
         super().__init__("analyzer", automatically_declare_parameters_from_overrides=False, **node_kw)
         p = self.p = SCHEMA.declare(self, apply=lambda changed: self.ses.apply(self.p, changed, ParamError))
@@ -31,7 +32,7 @@ class Analyzer(Node):
             self.ses = ses = AnalyzerSession.from_params(p, ParamError)
         except ValueError as err:
             raise ValueError(explain(self, err, SCHEMA.entries)) from err
-        self.sweep, self.inj, self.done, self.stamp, self.exit_code = ses.machine, ses.inj, False, None, 0
+        self.sweep, self.inj, self.done, self.stamp = ses.machine, ses.inj, False, None
         self.cmd, self.ref = msg.Command(mode=MODE_OF_INPUT[p["input"]]), msg.Reference()
         self.exc = msg.Excitation(injection=self.inj.code, header=Header(frame_id=ses.frame_id))   # offline: the same estimator
         self.cmd_pub = self.create_publisher(msg.Command, ros.COMMAND_TOPIC, ros.RECORDED_QOS)
@@ -102,7 +103,6 @@ class Analyzer(Node):
         for kind, ev in self.sweep.pop_events():
             pub, to_msg = self.event_pubs[kind]
             pub.publish(to_msg(ev, Header(stamp=self.stamp) if self.stamp is not None else Header()))  # last State's time
-            self.exit_code = self.ses.exit_code      # 3 after an aborted sweep (torsion_ros.run exits with it)
             lines, result = self.ses.event(kind, ev, self.p["refine"])
             ros.log_lines(self.get_logger(), lines)
             if result is not None:

@@ -37,7 +37,7 @@ class PlantNode(Node):
                                    command_timeout_s=p["command_timeout_s"], duration_s=p["duration_s"])
         except ValueError as err:
             raise ValueError(explain(self, err, SCHEMA.entries)) from err
-        self.sim, self.refused, self.exit_code = sim, Tally(self, ros.COMMAND_TOPIC), 0
+        self.refused, self.exit_code = Tally(self, ros.COMMAND_TOPIC), 0
         self.out = ros.PlantOutputs(self, model, sim.T, publish_clock=p["publish_clock"],
                                     joint_states_every=p["joint_states_every"])
         self.start_gate = ros.StartGate(self, self.out.state_pub, "plant", CLASH_WAIT_S)   # one State source per domain
@@ -66,7 +66,7 @@ class PlantNode(Node):
         self.out.look()
 
     def publish_state(self) -> None:
-        self.out.publish(self.sim, self.run.gate.counters, electrics=self.run.gate.input != "torque")
+        self.out.publish(self.run.sim, self.run.gate.counters, electrics=self.run.gate.input != "torque")
 
     def stepped(self) -> None:
         """After a step: State k + 1, or the end: its figures logged and written to ``stats_file``."""

@@ -198,7 +198,7 @@ class AnalyzerSession:
         y = self.out_get(meas)
         if self.faulted:        # the plant still faulted: the point waits (Machine.hold)
             now = self.clock()
-            self.faulted = {n: t for n, t in self.faulted.items() if now - t <= FAULT_HOLD_S}
+            self.faulted = {n: said for n, said in self.faulted.items() if now - said <= FAULT_HOLD_S}
         sw.hold(bool(self.faulted))
         was_finished = sw.finished
         r = sw.excitation(k, t) if self.stamps else sw.excitation(k)

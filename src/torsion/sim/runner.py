@@ -128,9 +128,9 @@ class PlantRunner:
         """Realtime, once started: one period. Records the tick time, steps with the held command (0
         after command_timeout_s without a valid one)."""
         lines: Lines = []
-        k, T = self.sim.k, self.sim.T
+        k, T, now = self.sim.k, self.sim.T, self.clock()
         if k < self.tick_wall.size:
-            now = self.tick_wall[k] = self.clock()
+            self.tick_wall[k] = now
             if k and now - self.tick_wall[k - 1] >= 1.5 * T:
                 self.missed += int(round((now - self.tick_wall[k - 1]) / T)) - 1
                 if self.missed > 0.01 * k and now - self.missed_said_wall >= MISSED_WARN_EVERY_S:
@@ -138,7 +138,7 @@ class PlantRunner:
                                              f"({100.0 * self.missed / (k + self.missed):.1f} %, more than 1 %): this "
                                              f"host does not keep the {T:g} s period (load, scheduling)"))
                     self.missed_said_wall = now
-        if self.clock() - self.last_valid_wall > self.command_timeout_s and self.held != 0.0:
+        if now - self.last_valid_wall > self.command_timeout_s and self.held != 0.0:
             lines.append(("error", f"no valid command for {self.command_timeout_s:g} s: holding 0 (safe state)"))
             self.held = 0.0
         self.sim.step(self.held)
