@@ -140,19 +140,29 @@ def test_a_plant_fault_holds_the_point_until_the_plant_is_ok_again():
 
 
 def test_a_fault_the_plant_does_not_repeat_holds_no_longer_than_fault_hold_s():
+    """A fault said once and never cleared holds the point FAULT_HOLD_S (wall, here the simulated
+    clock), not for ever: the sweep ends, later than a clean one by at least the hold and at most the
+    hold plus three clean sweeps (the re-measured point settles 3 times its plan)."""
     from torsion.fr.session import FAULT_HOLD_S
-    clock = [0.0]
-    sim = PlantSim(ChainModel(load("lofaro2008"), "torque"), DT_S)
-    ses = AnalyzerSession(SweepMachine(_plan("plant_input")), "plant_input", "position[0]", clock=lambda: clock[0])
-    k = 0
-    while not ses.machine.finished:
-        clock[0] = k * DT_S
-        a = ses.state(k, sim.measurement(), DT_S)
-        if k == 30:
-            ses.plant_fault("other/plant", "ERROR once, never OK")
-        sim.step(a.command)
-        k += 1
-    first = ses.machine.result.points[0]
-    assert first.remeasured == 1
-    # held for FAULT_HOLD_S (2.5 s at 1 ms samples: 2,500 samples), then settled 3x and measured: the sweep ends
-    assert k > 30 + FAULT_HOLD_S / DT_S
+
+    def sweep(fault_at: int | None, cap: int) -> tuple[int, AnalyzerSession]:
+        clock = [0.0]
+        sim = PlantSim(ChainModel(load("lofaro2008"), "torque"), DT_S)
+        ses = AnalyzerSession(SweepMachine(_plan("plant_input")), "plant_input", "position[0]",
+                              clock=lambda: clock[0])
+        k = 0
+        while not ses.machine.finished and k < cap:
+            clock[0] = k * DT_S
+            a = ses.state(k, sim.measurement(), DT_S)
+            if k == fault_at:
+                ses.plant_fault("other/plant", "ERROR once, never OK")
+            sim.step(a.command)
+            k += 1
+        return k, ses
+
+    k_clean, _ = sweep(None, 1_000_000)
+    hold = FAULT_HOLD_S / DT_S            # 2,500 samples at 1 ms
+    k, ses = sweep(30, int(30 + hold + 4 * k_clean))
+    assert ses.machine.finished, f"still held after {k} samples"
+    assert ses.machine.result.points[0].remeasured == 1
+    assert k_clean + hold < k <= 30 + hold + 3 * k_clean, (k, k_clean)
