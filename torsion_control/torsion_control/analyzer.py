@@ -16,7 +16,8 @@ from std_msgs.msg import Header
 import torsion_ros as ros
 from torsion.fr.keys import ANALYZER_KEYS, ANALYZER_LIVE
 from torsion.fr.session import AnalyzerSession, check_params
-from torsion.sim import CONTROLLER_OUTPUT, MODE_OF_INPUT, PLANT_INPUT, REFERENCE
+from torsion.model import MODE_OF_INPUT
+from torsion.sim import CONTROLLER_OUTPUT, PLANT_INPUT, REFERENCE
 from torsion_msgs import msg
 from torsion_ros.params import ParamError, explain
 

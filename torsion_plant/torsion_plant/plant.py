@@ -11,10 +11,11 @@ from rclpy.node import Node
 
 import torsion_ros as ros
 from torsion import params as params_mod
+from torsion.gate import CommandGate
 from torsion.jsonio import write_json_atomic
 from torsion.model import ChainModel
 from torsion.sched import ask_fifo, scheduling_line
-from torsion.sim import CommandGate, PlantSim
+from torsion.sim import PlantSim
 from torsion.sim.keys import PLANT_KEYS, PLANT_LIVE, check_plant_params
 from torsion.sim.runner import PlantRunner
 from torsion_msgs.msg import Command

@@ -117,12 +117,11 @@ class RigDriverNode(Node):
         if not self.context.ok():  # shutting down (SIGINT): the driver is being stopped
             return
         stamp = time_msg(s.stamp_ns)
-        nan = math.nan
+        nan, gc = math.nan, self.driver.gate.gate.counters
         msg = State(sample_index=s.index, dt_s=s.dt_s, units=self.units, position=list(s.position_rad),
                     velocity=list(s.velocity_rad_s), acceleration=list(s.acceleration_rad_s2), torque=nan,
                     motor_current=nan, motor_voltage=s.motor_voltage, current_measured=False,
-                    rejected_commands=self.driver.counters.rejected_commands + self.driver.counters.stale_commands,
-                    saturated_commands=self.driver.counters.saturated_commands)
+                    rejected_commands=gc.rejected + gc.stale, saturated_commands=gc.saturated)
         msg.header.stamp = stamp
         self.state_pub.publish(msg)
         js = JointState(name=self.names, position=list(s.position_rad), velocity=list(s.velocity_rad_s),

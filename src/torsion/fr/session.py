@@ -32,7 +32,8 @@ from torsion.fr.plan import INJECTIONS, PLAN_KEYS, PointSpec, stepped_plan
 from torsion.fr.results import PointResult, SweepResult, extrema_text, progress_line
 from torsion.fr.sweep import SweepMachine
 from torsion.jsonio import write_json_atomic
-from torsion.sim import CONTROLLER_OUTPUT, MODE_OF_INPUT, PLANT_INPUT, REFERENCE, Measurement, injection, signal_getter
+from torsion.model import MODE_OF_INPUT
+from torsion.sim import CONTROLLER_OUTPUT, PLANT_INPUT, REFERENCE, Measurement, injection, signal_getter
 
 #: wall s a plant fault holds the sweep after the plant last said it (the rig driver repeats its
 #: diagnostics every diagnostics_period_s, 1 s by default, while a fault lasts, and says OK after it)

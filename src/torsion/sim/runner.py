@@ -1,6 +1,6 @@
 """The plant's pacing, ROS-free: lockstep or realtime, the command watchdog, the tick figures.
 
-:class:`PlantRunner` holds a :class:`torsion.sim.PlantSim` and its :class:`torsion.sim.CommandGate`
+:class:`PlantRunner` holds a :class:`torsion.sim.PlantSim` and its :class:`torsion.gate.CommandGate`
 and decides, for the plant node, when the plant steps and with which command:
 
 - **lockstep**: a command that answers sample k (the gate checks it against k) steps the plant to
@@ -23,7 +23,7 @@ from collections.abc import Callable
 
 import numpy as np
 
-from torsion.sim.gate import CommandGate, Verdict
+from torsion.gate import CommandGate, Verdict
 from torsion.sim.plant import PlantSim
 
 #: realtime: a warning while the run goes when more than 1 % of its periods were missed, at most this often (wall s)
@@ -95,7 +95,8 @@ class PlantRunner:
         lines to say). Lockstep steps on a valid answer to sample k; realtime holds it for the ticks."""
         if self.lockstep and not self.started:
             return None, False, []
-        v = self.gate.check(mode, value, state_index, self.sim.k if self.lockstep else None)
+        k = self.sim.k
+        v = self.gate.check(mode, value, state_index, (k, k) if self.lockstep else None)
         if not self.lockstep:
             if v.advance:
                 self.held = v.value

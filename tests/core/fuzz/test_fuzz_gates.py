@@ -1,4 +1,4 @@
-"""Fuzzed command gates (plant: torsion.sim.gate; rig driver: torsion.rig.driver.gate).
+"""Fuzzed command gate (torsion.gate) and the rig driver's policy over it (torsion.rig.driver.gate).
 
 Commands with NaN, infinities, huge, subnormal and signed-zero values, any mode, stale and future sample
 indices. What holds for every sequence: the gate never raises; what it applies is finite and within the
@@ -16,11 +16,10 @@ from fuzzing import examples
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from torsion.gate import MODE_OF_INPUT, CommandGate
 from torsion.rig.driver.config import DriverConfig
-from torsion.rig.driver.gate import MODE_DUTY
-from torsion.rig.driver.gate import CommandGate as DriverGate
+from torsion.rig.driver.gate import MODE_DUTY, RigGate
 from torsion.rig.driver.samples import DriverCounters
-from torsion.sim.gate import MODE_OF_INPUT, CommandGate
 
 VALUES = (st.floats(allow_nan=True, allow_infinity=True)
           | st.sampled_from([math.nan, -math.nan, math.inf, -math.inf, 5e-324, -5e-324, 2.2e-308, 0.0, -0.0,
@@ -37,7 +36,7 @@ def test_plant_gate(input, limit, cmds):
     g = CommandGate(input, limit)
     accepted = 0
     for mode, value, idx, pending in cmds:
-        v = g.check(mode, value, idx, pending)
+        v = g.check(mode, value, idx, None if pending is None else (pending, pending))
         assert math.isfinite(v.value)
         if not v.accepted:
             assert v.value == 0.0 and v.reason
@@ -53,7 +52,7 @@ def test_plant_gate(input, limit, cmds):
         else:
             assert v.value == math.copysign(g.limit, value)
     c = g.counters
-    assert accepted + c.rejected + c.stale == len(cmds)
+    assert accepted == c.accepted and c.commands == len(cmds)
     if input == "duty":
         assert 0 < g.limit <= 1.0
 
@@ -72,7 +71,7 @@ def test_driver_gate(duty_limit, ops):
     cfg.validate()
     now = [0.0]
     c = DriverCounters()
-    g = DriverGate(cfg, c, lambda: now[0])
+    g = RigGate(cfg, c, lambda: now[0])
     for op in ops:
         if op[0] == "publish":
             g.latest_index += op[1]
@@ -99,4 +98,6 @@ def test_driver_gate(duty_limit, ops):
             assert (enabled, duty) == (False, 0.0)
         else:
             assert enabled and duty == g.duty
-    assert c.accepted_commands + c.rejected_commands + c.stale_commands == c.commands
+    n = g.command_counts()
+    assert n["accepted_commands"] + n["rejected_commands"] + n["stale_commands"] == n["commands"]
+    assert n["commands"] == sum(op[0] == "command" for op in ops)

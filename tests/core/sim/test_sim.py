@@ -7,41 +7,52 @@ from numpy.testing import assert_allclose
 
 from torsion import params
 from torsion.errors import ParameterError
+from torsion.gate import CommandGate
 from torsion.model import ChainModel
-from torsion.sim import CommandGate, PlantSim
+from torsion.sim import PlantSim
 
 
 def test_gate_accepts_applies_and_counts():
     g = CommandGate("torque", limit=0.5)
-    assert g.check(0, 0.25, 3, 3).value == 0.25 and g.check(0, 0.25, 3, 3).kind == ""
-    v = g.check(0, 2.0, 3, 3)
+    assert g.check(0, 0.25, 3, (3, 3)).value == 0.25 and g.check(0, 0.25, 3, (3, 3)).kind == ""
+    v = g.check(0, 2.0, 3, (3, 3))
     assert v.accepted and v.value == 0.5 and "saturated" in v.reason and g.counters.saturated == 1
     assert v.kind == "saturated"
-    v = g.check(0, -2.0, 3, 3)
+    v = g.check(0, -2.0, 3, (3, 3))
     assert v.value == -0.5 and g.counters.saturated == 2
 
 
 @pytest.mark.parametrize("value", [math.nan, math.inf, -math.inf])
 def test_gate_non_finite_is_rejected_and_zero_applied(value):
     g = CommandGate("torque")
-    v = g.check(0, value, 7, 7)
+    v = g.check(0, value, 7, (7, 7))
     assert not v.accepted and v.value == 0.0 and v.advance and "non-finite" in v.reason and v.kind == "non-finite"
     assert g.counters.rejected == 1
 
 
 def test_gate_wrong_index_and_mode():
     g = CommandGate("voltage")
-    v = g.check(1, 1.0, 9, 7)
+    v = g.check(1, 1.0, 9, (7, 7))
     assert not v.advance and "future sample 9" in v.reason and g.counters.rejected == 1 and v.kind == "future"
-    v = g.check(1, 1.0, 5, 7)
+    v = g.check(1, 1.0, 5, (7, 7))
     assert not v.advance and "stale" in v.reason and g.counters.stale == 1 and v.kind == "stale"
-    v = g.check(0, 1.0, 7, 7)
+    v = g.check(0, 1.0, 7, (7, 7))
     assert not v.advance and "plant input is voltage" in v.reason and g.counters.rejected == 2 and v.kind == "mode"
+
+
+def test_gate_window_of_samples():
+    """The rig's policy: any sample from the last fault (3) to the latest published (6) is answered."""
+    g = CommandGate("duty", 0.5)
+    assert [g.check(2, 0.1, i, (3, 6)).kind for i in (2, 3, 6, 7)] == ["stale", "", "", "future"]
+    assert "expected samples 3..6" in g.check(2, 0.1, 9, (3, 6)).reason
+    assert g.check(2, 0.1, -(2**63), None).accepted          # no window: any index
+    c = g.counters
+    assert (c.accepted, c.rejected, c.stale, c.commands) == (3, 2, 1, 6)
 
 
 def test_gate_duty_is_limited_to_one():
     g = CommandGate("duty")
-    assert g.check(2, 1.5, 0, 0).value == 1.0
+    assert g.check(2, 1.5, 0, (0, 0)).value == 1.0
     with pytest.raises(ParameterError, match="command_limit"):
         CommandGate("torque", limit=-1.0)
 

@@ -11,7 +11,7 @@
 One idea a module:
 
 - :mod:`.config`: :class:`DriverConfig`, its checks and the link budget (``link_limit_hz``, timeouts);
-- :mod:`.gate`: :class:`~.gate.CommandGate`, which duty the drive should have (gate, watchdog, fault epochs);
+- :mod:`.gate`: :class:`~.gate.RigGate`, which duty the drive should have (gate, watchdog, fault epochs);
 - :mod:`.encoders`: the encoder cycle (both AD4-B at once, pipelined; sample time, unwrapping, rates);
 - :mod:`.drive`: the drive worker (``W`` at once, ``ST`` polled, the safety sequence);
 - :mod:`.core`: :class:`RigDriver`, which owns the ports, the lock and the threads, and turns port

@@ -26,7 +26,7 @@ from typing import Any
 from torsion.rig.driver.config import DriverConfig
 from torsion.rig.driver.drive import DriveWorker
 from torsion.rig.driver.encoders import EncoderCycle
-from torsion.rig.driver.gate import CommandGate
+from torsion.rig.driver.gate import RigGate
 from torsion.rig.driver.samples import DriverCounters, RigSample
 from torsion.rig.link import SerialPort
 from torsion.sched import ask_fifo
@@ -47,7 +47,7 @@ class RigDriver:
         self.clock = time.monotonic
         self.counters = DriverCounters()
         self.lock = threading.Condition()
-        self.gate = CommandGate(cfg, self.counters, self.clock)
+        self.gate = RigGate(cfg, self.counters, self.clock)
         kw: dict[str, Any] = dict(backoff_initial_s=cfg.backoff_initial_s, backoff_max_s=cfg.backoff_max_s)
         self.ports = {
             "motor_encoder": SerialPort("motor_encoder", cfg.motor_port, cfg.encoder_baud, **kw),
@@ -154,7 +154,7 @@ class RigDriver:
                                "current_sensor": "none (motor_current is NaN)",
                                "drive_status_word": self.drive_state["status_word"],
                                "drive_enabled": self.drive_state["enabled_sent"],
-                               **dataclasses.asdict(self.counters)}})
+                               **dataclasses.asdict(self.counters), **self.gate.command_counts()}})
         return out
 
     def stale_after_s(self) -> float:

@@ -3,7 +3,7 @@
 Each accepted command's ``W`` goes out as soon as the gate has it (``W`` is
 silent: no reply to wait for); ``ST`` is polled every ``status_every_s``; the
 drive never waits for an encoder and no encoder waits for it. What the drive
-should have comes from :class:`~torsion.rig.driver.gate.CommandGate`: when
+should have comes from :class:`~torsion.rig.driver.gate.RigGate`: when
 not enabled (no command yet, watchdog, fault) ``W 0`` then ``DI``; when
 enabled ``W`` then ``EN``. After a (re)connect the drive gets the safe state
 first (``W 0``, ``DI``), its options (``CK``, ``SM`` = the duty limit), then

@@ -1,29 +1,33 @@
-"""The command gate and watchdog: which duty the drive should have now (pure logic, no I/O, no threads).
+"""The rig's command policy over :class:`torsion.gate.CommandGate`: fault epochs and the watchdog (pure logic).
 
-A command is applied only if it is MODE_DUTY, finite, and answers a sample
-already published and not older than the last fault or reconnect (an "epoch"
-starts at each fault and at each recovery: commands answering earlier samples
-are stale). |duty| above ``duty_limit`` is clipped and counted. No valid
-command for ``command_timeout_s``: the watchdog trips, duty 0 and the drive
-disabled until a valid command comes. While a port is down (``fault``) the
-drive is disabled whatever comes.
+The gate (the one the simulated plant uses too) applies a command only if it
+is duty, finite, and answers a sample in the window from the first sample of
+this "epoch" to the last one published (an epoch starts at each fault and at
+each recovery: commands answering earlier samples are stale). |duty| above
+``duty_limit`` is clipped and counted. Beyond the gate, the rig's own checks:
+no valid command for ``command_timeout_s`` trips the watchdog (duty 0, the
+drive disabled until a valid command comes); while a port is down
+(``fault``) the drive is disabled whatever comes.
 """
 from __future__ import annotations
 
-import math
+import dataclasses
 from collections.abc import Callable
 
+from torsion.gate import CommandGate
+from torsion.model import MODE_OF_INPUT
 from torsion.rig.driver.config import DriverConfig
 from torsion.rig.driver.samples import DriverCounters
 
-MODE_DUTY = 2  # torsion_msgs/Command.MODE_DUTY
+MODE_DUTY = MODE_OF_INPUT["duty"]  # torsion_msgs/Command.MODE_DUTY
 
 
-class CommandGate:
-    """What the drive should be doing: the command gate, watchdog and fault epochs (no I/O)."""
+class RigGate:
+    """What the drive should be doing: the command gate with fault epochs, and the watchdog (no I/O)."""
 
     def __init__(self, cfg: DriverConfig, counters: DriverCounters, clock: Callable[[], float]) -> None:
         self.cfg, self.c, self.clock = cfg, counters, clock
+        self.gate = CommandGate("duty", cfg.duty_limit)
         self.duty = 0.0
         self.last_valid_s: float | None = None
         self.epoch_index = 0          # commands answering samples < this are stale
@@ -32,30 +36,19 @@ class CommandGate:
         self.watchdog_tripped = False
 
     def command(self, mode: int, value: float, state_index: int) -> str:
-        """Gate one command; returns '' when applied, else why not."""
-        c = self.c
-        c.commands += 1
-        if mode != MODE_DUTY:
-            c.rejected_commands += 1
-            return f"mode {mode} is not MODE_DUTY ({MODE_DUTY}): the rig is driven in duty"
-        if not math.isfinite(value):
-            c.rejected_commands += 1
-            return f"non-finite duty {value!r}"
-        if state_index < self.epoch_index:
-            c.stale_commands += 1
-            return f"stale: answers sample {state_index}, before the last fault/reconnect (sample {self.epoch_index})"
-        if state_index > self.latest_index:
-            c.rejected_commands += 1
-            return f"answers sample {state_index}, not published yet (latest {self.latest_index})"
-        lim = self.cfg.duty_limit
-        if abs(value) > lim:
-            c.saturated_commands += 1
-            value = math.copysign(lim, value)
-        c.accepted_commands += 1
-        self.duty = float(value)
+        """Gate one command; returns '' when applied (saturated or not), else why not."""
+        v = self.gate.check(mode, value, state_index, (self.epoch_index, self.latest_index))
+        if not v.accepted:
+            return v.reason
+        self.duty = v.value
         self.last_valid_s = self.clock()
         self.watchdog_tripped = False
         return ""
+
+    def command_counts(self) -> dict[str, int]:
+        """The gate's counters as the diagnostics name them: commands, accepted_commands, rejected_commands, ..."""
+        c = self.gate.counters
+        return {"commands": c.commands, **{f"{k}_commands": v for k, v in dataclasses.asdict(c).items()}}
 
     def fault(self, reason: str) -> None:
         if not self.faulted:
@@ -92,4 +85,4 @@ class CommandGate:
         return self.last_valid_s + self.cfg.command_timeout_s
 
 
-__all__ = ["CommandGate", "MODE_DUTY"]
+__all__ = ["RigGate", "MODE_DUTY"]

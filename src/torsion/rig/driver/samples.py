@@ -24,11 +24,6 @@ class DriverCounters:
     samples: int = 0
     missed_cycles: int = 0          # a cycle without a sample (timeout, bad frame, port down)
     implausible_reads: int = 0      # reads rejected by the speed bound
-    commands: int = 0
-    accepted_commands: int = 0
-    rejected_commands: int = 0      # wrong mode, non-finite, future index
-    stale_commands: int = 0         # answering a sample from before the last fault/reconnect
-    saturated_commands: int = 0
     watchdog_trips: int = 0
     faults: int = 0
     drive_status_mismatch: int = 0

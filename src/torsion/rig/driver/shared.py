@@ -10,7 +10,7 @@ from collections.abc import Callable
 from typing import Any, Protocol
 
 from torsion.rig.driver.config import DriverConfig
-from torsion.rig.driver.gate import CommandGate
+from torsion.rig.driver.gate import RigGate
 from torsion.rig.driver.samples import DriverCounters, RigSample
 from torsion.rig.link import SerialPort
 
@@ -19,7 +19,7 @@ class Shared(Protocol):
     cfg: DriverConfig
     ports: dict[str, SerialPort]
     lock: threading.Condition
-    gate: CommandGate
+    gate: RigGate
     counters: DriverCounters
     drive_state: dict[str, Any]  # enabled_sent, word_sent, status_word, configured
     timeouts_in_row: dict[str, int]

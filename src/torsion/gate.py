@@ -1,9 +1,12 @@
-"""The command gate: what of a command reaches the plant.
+"""The command gate: what of a command reaches the plant (simulated or the rig).
 
-Every command the plant node receives is checked here before
-:class:`torsion.sim.PlantSim` holds it: finite, the plant's input mode, the
-sample it answers (lockstep), within the limit. A rejected command applies 0
+Every command the plant node or the rig driver receives is checked here: the
+sample it answers (within a window of sample indices, when one is given), the
+plant's input mode, finite, within the limit. A rejected command applies 0
 (the safe state) and is counted; an out-of-limit one is saturated and counted.
+The window is each user's policy: the lockstep plant accepts only the pending
+sample (``(k, k)``); the rig accepts any sample published since its last fault
+or reconnect (``(epoch, latest)``, see :mod:`torsion.rig.driver.gate`).
 """
 from __future__ import annotations
 
@@ -19,9 +22,14 @@ UNIT_OF_INPUT = {"torque": "torque units", "voltage": "V", "duty": "duty (-1..1)
 
 @dataclasses.dataclass
 class GateCounters:
-    rejected: int = 0
+    accepted: int = 0     # applied (saturated ones included)
+    rejected: int = 0     # wrong mode, non-finite, a sample not there yet
     saturated: int = 0
-    stale: int = 0
+    stale: int = 0        # a sample before the window
+
+    @property
+    def commands(self) -> int:
+        return self.accepted + self.rejected + self.stale
 
 
 @dataclasses.dataclass(frozen=True)
@@ -34,7 +42,7 @@ class Verdict:
 
 
 class CommandGate:
-    """Checks every command: finite, right mode, right sample index, within limits.
+    """Checks every command: right sample index, right mode, finite, within limits.
 
     ``limit`` <= 0 means no limit (duty is always limited to 1).
     """
@@ -53,15 +61,18 @@ class CommandGate:
         gate.counters = self.counters
         return gate
 
-    def check(self, mode: int, value: float, state_index: int, pending_index: int | None) -> Verdict:
+    def check(self, mode: int, value: float, index: int, window: tuple[int, int] | None = None) -> Verdict:
+        """``window``: the first and last sample index a command may answer (None: any)."""
         c = self.counters
-        if pending_index is not None and state_index != pending_index:
-            if state_index < pending_index:
+        if window is not None and not window[0] <= index <= window[1]:
+            lo, hi = window
+            expected = f"sample {lo}" if lo == hi else f"samples {lo}..{hi}"
+            if index < lo:
                 c.stale += 1
-                return Verdict(False, 0.0, f"stale command for sample {state_index} (plant is at {pending_index})",
+                return Verdict(False, 0.0, f"stale command for sample {index} (expected {expected})",
                                advance=False, kind="stale")
             c.rejected += 1
-            return Verdict(False, 0.0, f"command for future sample {state_index} (plant is at {pending_index})",
+            return Verdict(False, 0.0, f"command for future sample {index} (expected {expected})",
                            advance=False, kind="future")
         if mode != self.mode:
             c.rejected += 1
@@ -70,8 +81,9 @@ class CommandGate:
         if not math.isfinite(value):
             c.rejected += 1
             return Verdict(False, 0.0,
-                           f"non-finite command {value!r} for sample {state_index}: applying 0 (safe state)",
+                           f"non-finite command {value!r} for sample {index}: applying 0 (safe state)",
                            kind="non-finite")
+        c.accepted += 1
         if self.limit > 0 and abs(value) > self.limit:
             c.saturated += 1
             v = math.copysign(self.limit, value)
