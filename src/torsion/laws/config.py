@@ -55,6 +55,7 @@ from torsion.laws.re_digital import REDigitalLaw
 from torsion.laws.smc import SMCLaw
 from torsion.model import ChainModel
 from torsion.params import DriveParams
+from torsion.rig.encoder import RIG_RESOLUTION_RAD
 
 #: name -> (default, description); the controller node declares these.
 NODE_KEYS: dict[str, tuple[Any, str]] = {
@@ -217,7 +218,7 @@ register_law("re_digital", {
     "input_gain": (200.0, "the continuous RE matched: rate-loop input gain, V per unit of v_in"),
     "kp": (0.0, "outer position gain; 0 = rate loop driven by reference.position directly"),
     "drive_pole_rad_s": (0.0, "drive lag pole of the design model, rad/s; 0 = the params' (if any)"),
-    "encoder_resolution_rad": ([2.27e-4, 6.28e-4], "observer: encoder resolution per inertia, rad (the rig: "
+    "encoder_resolution_rad": (list(RIG_RESOLUTION_RAD), "observer: encoder resolution per inertia, rad (the rig: "
                                                   "1024 CPR x4 x 6.75 gear, 2500 CPR x4)"),
     "observer_input_noise": (0.01, "observer: rms command noise per sample, command units"),
     "observer_torque_noise": (0.01, "observer: rms torque disturbance per sample on each inertia, torque units"),

@@ -34,6 +34,7 @@ if TYPE_CHECKING:
     pass  # imported where used: python-control's import is ~2 s of CPU, the nodes' start-up
 from torsion.errors import LawError
 from torsion.model import ChainModel
+from torsion.rig.encoder import RIG_RESOLUTION_RAD
 
 
 @dataclasses.dataclass(frozen=True)
@@ -62,7 +63,7 @@ def position_rows(model: ChainModel, measured: Sequence[int]) -> np.ndarray:
 
 
 def kalman_estimator(model: ChainModel, dt_s: float, *, measured: Sequence[int] = (0, 1),
-                     resolution_rad: Sequence[float] = (2.27e-4, 6.28e-4), input_noise: float = 0.01,
+                     resolution_rad: Sequence[float] = RIG_RESOLUTION_RAD, input_noise: float = 0.01,
                      torque_noise: float = 0.01) -> CurrentEstimator:
     """Stationary Kalman current estimator for ``model`` at period dt_s (python-control ``dlqe``)."""
     import control

@@ -61,6 +61,7 @@ from torsion.laws.observer import CurrentEstimator, kalman_estimator
 from torsion.laws.re import RELaw
 from torsion.model import ChainModel
 from torsion.params import DriveParams, Motor
+from torsion.rig.encoder import RIG_RESOLUTION_RAD
 
 #: a continuous pole p is matched as exp(p T) while |p| T <= REACH_RAD
 REACH_RAD = 1.0
@@ -206,7 +207,7 @@ class REDigitalLaw(LinearLaw):
     def __init__(self, params: DriveParams | str = "lofaro2008", *, mode: str = "voltage", delay_s: float = 0.0,
                  period_s: float = 0.0, observer: str = "auto", velocity_gain: float = 20.0,
                  current_gain: float = -0.2, input_gain: float = 200.0, kp: float = 0.0,
-                 encoder_resolution_rad: tuple[float, ...] = (2.27e-4, 6.28e-4), observer_input_noise: float = 0.01,
+                 encoder_resolution_rad: tuple[float, ...] = RIG_RESOLUTION_RAD, observer_input_noise: float = 0.01,
                  observer_torque_noise: float = 0.01, drive_pole_rad_s: float = 0.0,
                  min_damping: float = 0.0) -> None:
         super().__init__()

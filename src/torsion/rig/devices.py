@@ -23,7 +23,7 @@ from torsion.checks import number
 from torsion.model import ChainModel
 from torsion.params import DriveParams
 from torsion.rig import ad4, mvp
-from torsion.rig.encoder import EncoderGeometry
+from torsion.rig.encoder import MOTOR_GEOMETRY, EncoderGeometry
 from torsion.rig.errors import RigConfigError
 from torsion.sim import PlantSim
 
@@ -142,7 +142,7 @@ class MvpDevice:
         if not 1 <= int(node) <= 63:
             raise RigConfigError(f"MVP node address must be 1..63, got {node!r}")
         self.plant, self.node = plant, int(node)
-        self.encoder = encoder or EncoderGeometry(1024, 4, 6.75)
+        self.encoder = encoder or MOTOR_GEOMETRY
         self.power_up()
 
     def power_up(self) -> None:

@@ -58,8 +58,22 @@ class EncoderGeometry:
         return counts * self.rad_per_count
 
 
-MOTOR_GEOMETRY = EncoderGeometry(cpr=1024, quadrature=4, gear_ratio=6.75)
-LOAD_GEOMETRY = EncoderGeometry(cpr=2500, quadrature=4, gear_ratio=1.0)
+@dataclasses.dataclass
+class RigGeometry:
+    """The rig's encoders as options (the driver's and the emulator's): the one home of the rig's geometry."""
+
+    motor_cpr: int = 1024        # motor encoder lines per revolution (on the armature, before the gearbox)
+    load_cpr: int = 2500         # load encoder lines per revolution
+    gear_ratio: float = 6.75     # motor encoder turns per actuator (gearbox output) turn
+
+    def geometry(self) -> tuple[EncoderGeometry, EncoderGeometry]:
+        """(motor, load), both x4: the motor encoder read at the gearbox output, the load direct."""
+        return EncoderGeometry(self.motor_cpr, 4, self.gear_ratio), EncoderGeometry(self.load_cpr, 4, 1.0)
+
+
+MOTOR_GEOMETRY, LOAD_GEOMETRY = RigGeometry().geometry()
+#: the rig's encoder resolution per inertia (actuator, load), rad
+RIG_RESOLUTION_RAD = (MOTOR_GEOMETRY.rad_per_count, LOAD_GEOMETRY.rad_per_count)
 
 
 class Unwrapper:
@@ -150,4 +164,5 @@ class PolyEstimator:
         return float(c[1]), float(2.0 * c[2])
 
 
-__all__ = ["EncoderGeometry", "MOTOR_GEOMETRY", "LOAD_GEOMETRY", "Unwrapper", "PolyEstimator"]
+__all__ = ["EncoderGeometry", "RigGeometry", "MOTOR_GEOMETRY", "LOAD_GEOMETRY", "RIG_RESOLUTION_RAD", "Unwrapper",
+           "PolyEstimator"]

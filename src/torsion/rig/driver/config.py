@@ -11,20 +11,20 @@ import dataclasses
 import math
 
 from torsion.rig import ad4, mvp
+from torsion.rig.encoder import RigGeometry
 from torsion.rig.errors import RigConfigError
 
 
 @dataclasses.dataclass
-class DriverConfig:
+class DriverConfig(RigGeometry):
+    """The driver's options; the encoder geometry (motor_cpr, load_cpr, gear_ratio) is :class:`RigGeometry`'s."""
+
     motor_port: str = "/dev/ttyUSB0"
     load_port: str = "/dev/ttyUSB1"
     drive_port: str = "/dev/ttyUSB2"
     encoder_baud: int = 9600
     drive_baud: int = 38400
     node: int = 1
-    motor_cpr: int = 1024
-    load_cpr: int = 2500
-    gear_ratio: float = 6.75
     byte3: str = "ignore"
     checksum: bool = False
     reply_timeout_s: float = 0.0        # 0: 3 x the transaction's wire time + 20 ms

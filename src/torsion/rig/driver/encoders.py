@@ -39,7 +39,7 @@ from typing import cast
 from torsion.rig import ad4, mvp
 from torsion.rig.driver.samples import RigSample
 from torsion.rig.driver.shared import Shared
-from torsion.rig.encoder import EncoderGeometry, PolyEstimator, Unwrapper
+from torsion.rig.encoder import PolyEstimator, Unwrapper
 from torsion.rig.errors import LinkError, ReplyTimeout
 from torsion.rig.frames import Junk
 from torsion.rig.link import SerialPort
@@ -56,7 +56,7 @@ class EncoderCycle:
     def __init__(self, d: Shared) -> None:
         self.d = d
         cfg = d.cfg
-        self.geometry = (EncoderGeometry(cfg.motor_cpr, 4, cfg.gear_ratio), EncoderGeometry(cfg.load_cpr, 4, 1.0))
+        self.geometry = cfg.geometry()
         self.unwrap = tuple(Unwrapper(ad4.COUNTER_MODULUS) for _ in range(2))
         self.estimators = tuple(PolyEstimator(cfg.velocity_window) for _ in range(2))
         self.out_of_step: set[str] = set()   # ports whose next reply must be told apart from late ones

@@ -5,13 +5,16 @@ import dataclasses
 
 from torsion import params as params_mod
 from torsion.rig import ad4
+from torsion.rig.encoder import RigGeometry
 from torsion.rig.errors import RigConfigError
 
 PORT_NAMES = ("motor_encoder", "load_encoder", "drive")
 
 
 @dataclasses.dataclass
-class EmulatorConfig:
+class EmulatorConfig(RigGeometry):
+    """The emulator's options; the encoder geometry (motor_cpr, load_cpr, gear_ratio) is :class:`RigGeometry`'s."""
+
     params: str = "lofaro2008"
     drive_pole_rad_s: float | None = None     # None: the parameter set's; 0: none
     supply_voltage: float | None = None       # None: the parameter set's
@@ -20,9 +23,6 @@ class EmulatorConfig:
     encoder_turnaround_s: float = 100e-6
     drive_turnaround_s: float = 200e-6
     node: int = 1
-    motor_cpr: int = 1024
-    load_cpr: int = 2500
-    gear_ratio: float = 6.75
     initial_motor_count: int = 0
     initial_load_count: int = 0
     byte3: str = "ignore"

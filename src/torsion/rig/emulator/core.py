@@ -39,7 +39,6 @@ from torsion.rig import ad4, mvp
 from torsion.rig.devices import Ad4Device, MvpDevice, RigPlant
 from torsion.rig.emulator.config import EmulatorConfig
 from torsion.rig.emulator.pty_port import PtyPort
-from torsion.rig.encoder import EncoderGeometry
 
 
 class RigEmulator:
@@ -52,8 +51,7 @@ class RigEmulator:
         self.folder.mkdir(parents=True, exist_ok=True)
         self.t0 = time.monotonic()
         self.plant = RigPlant(cfg.drive_params(), cfg.step_s, 0.0)
-        motor_geo = EncoderGeometry(cfg.motor_cpr, 4, cfg.gear_ratio)
-        load_geo = EncoderGeometry(cfg.load_cpr, 4, 1.0)
+        motor_geo, load_geo = cfg.geometry()
         self.encoders = {
             "motor_encoder": Ad4Device(self.plant, 0, motor_geo, initial_count=cfg.initial_motor_count,
                                        byte3=cfg.byte3),
