@@ -36,6 +36,7 @@ from typing import TYPE_CHECKING, Any, TypeGuard
 import numpy as np
 from numpy.typing import ArrayLike
 
+from torsion import lti
 from torsion.model import ChainModel
 from torsion.params import DriveParams
 
@@ -396,7 +397,7 @@ def bandwidth_rad_s(loop: SampledLoop, points: int = 100) -> float:
     then solved by scipy's brentq to 1e-9 relative); inf when it never does, 0 when the loop has no
     DC gain."""
     import scipy.optimize
-    dc = complex(loop.C_pos0 @ np.linalg.solve(np.eye(loop.A.shape[0]) - loop.A, loop.B[:, 0]))
+    dc = complex(lti.response(loop.A, loop.B[:, 0], loop.C_pos0, 0.0, 1.0)[0])
     if abs(dc) == 0.0:
         return 0.0
 

@@ -21,6 +21,8 @@ from typing import TYPE_CHECKING
 import numpy as np
 from numpy.typing import ArrayLike
 
+from torsion import lti
+
 if TYPE_CHECKING:
     import control  # imported where used: python-control's import is ~2 s of CPU, the nodes' start-up
 from torsion.errors import ModelError
@@ -67,12 +69,7 @@ class Sampled:
 
     def response(self, w_rad_s: ArrayLike, row: int) -> np.ndarray:
         """Complex response of output ``row`` at z = exp(j w dt)."""
-        w = np.atleast_1d(np.asarray(w_rad_s, float))
-        z = np.exp(1j * w * self.dt_s)
-        n = self.A.shape[0]
-        x = np.linalg.solve(z[:, None, None] * np.eye(n) - self.A, np.broadcast_to(self.B[:, None], (w.size, n, 1)))
-        out: np.ndarray = x[:, :, 0] @ self.C[row] + self.D[row]
-        return out
+        return lti.response(self.A, self.B, self.C[row], self.D[row], lti.unit_circle(w_rad_s, self.dt_s))
 
 
 class ChainModel:
@@ -178,12 +175,7 @@ class ChainModel:
         """Complex response at s = j w (continuous time)."""
         i = self.output_index(output)
         w = np.atleast_1d(np.asarray(w_rad_s, float))
-        n = self.n_states
-        out = np.empty(w.shape, complex)
-        for k, wk in enumerate(w):
-            x = np.linalg.solve(1j * wk * np.eye(n) - self.A, self.B[:, 0])
-            out[k] = self.C[i] @ x + self.D[i, 0]
-        return out
+        return lti.response(self.A, self.B[:, 0], self.C[i], self.D[i, 0], 1j * w)
 
     @functools.lru_cache(maxsize=512)  # noqa: B019 - models are few and long-lived; the cache is the point
     def discretize(self, dt_s: float) -> Discrete:

@@ -52,6 +52,7 @@ from typing import Any
 
 import numpy as np
 
+from torsion import lti
 from torsion.errors import TorsionError
 from torsion.fit.errors import FitError
 
@@ -148,17 +149,8 @@ def load_controller(source: str, metadata: Mapping[str, Any] | None, given: str 
 def input_responses(law: Any, w_rad_s: np.ndarray, dt_s: float) -> dict[str, np.ndarray]:
     """C_j(e^{j w dt}) of the law's LTI from each input to the command (see the module docstring)."""
     k = law.lti(dt_s)
-    z = np.exp(1j * np.asarray(w_rad_s, float) * dt_s)
-    out: dict[str, np.ndarray] = {}
-    n = k.n_states
-    for j, name in enumerate(k.inputs):
-        if n:
-            x = np.linalg.solve(z[:, None, None] * np.eye(n) - k.A, np.broadcast_to(k.B[:, j].astype(complex),
-                                                                                       (z.size, n))[..., None])
-            out[name] = (x[..., 0] @ k.C[0]) + k.D[0, j]
-        else:
-            out[name] = np.full(z.size, complex(k.D[0, j]))
-    return out
+    r = lti.response(k.A, k.B, k.C[0], k.D[0], lti.unit_circle(w_rad_s, dt_s))
+    return {name: r[:, j] for j, name in enumerate(k.inputs)}
 
 
 def reference_ratio(name: str, w_rad_s: np.ndarray) -> np.ndarray:

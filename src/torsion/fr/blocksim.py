@@ -31,6 +31,7 @@ from typing import Any
 
 import numpy as np
 
+from torsion import lti
 from torsion.fr.errors import EstimateError
 from torsion.fr.plan import SweepPlan
 from torsion.fr.sweep import SweepMachine, SweepResult
@@ -61,11 +62,10 @@ class LinearLoop:
 
     def begin(self, w_rad_s: float, amp: float, dt_s: float) -> None:
         """Start a point of r_j = amp sin(w j dt) from the present state."""
-        n = self.A.shape[0]
         self._z = z = np.exp(1j * w_rad_s * dt_s)
         self._w_dt = w_rad_s * dt_s
         self._amp = amp
-        self._X = X = np.linalg.solve(z * np.eye(n) - self.A, self.B * amp)
+        self._X = X = lti.state_response(self.A, self.B * amp, z)[0]
         self._d0 = d0 = self.Vi @ (self.x - X.imag)
         self._ay, self._au = (self.cy @ self.V) * d0, (self.cu @ self.V) * d0
         self._py, self._pu = self.cy @ X, self.cu @ X

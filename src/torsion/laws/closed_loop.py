@@ -34,6 +34,8 @@ from typing import TYPE_CHECKING
 import numpy as np
 from numpy.typing import ArrayLike
 
+from torsion import lti
+
 if TYPE_CHECKING:
     import control  # imported where used: python-control's import is ~2 s of CPU, the nodes' start-up
 from torsion.errors import LawError
@@ -119,7 +121,7 @@ class SampledLoop:
     def loop_at_nyquist(self) -> complex:
         """L(z = -1), solved exactly (real for a real loop)."""
         a, b, c = self.L_abc
-        return complex(c @ np.linalg.solve(-np.eye(a.shape[0]) - a, b))
+        return complex(lti.response(a, b, c, 0.0, -1.0)[0])
 
     def crossovers(self, w_min_rad_s: float = 0.1, points: int = 20000) -> dict[str, list[tuple[float, float]]]:
         """Where L crosses |L| = 1 and arg L = -180 deg (mod 360), from w_min to the Nyquist frequency.
@@ -184,17 +186,9 @@ def margins_of(c: dict[str, list[tuple[float, float]]]) -> dict[str, float]:
     return out
 
 
-def _evaluate(A: np.ndarray, b: np.ndarray, c: np.ndarray, w_rad_s: ArrayLike, dt_s: float,
-              block: int = 4096) -> np.ndarray:
-    """c (z I - A)^-1 b at z = exp(j w dt), solved in batches."""
-    w = np.atleast_1d(np.asarray(w_rad_s, float))
-    n = A.shape[0]
-    out = np.empty(w.shape, complex)
-    for k in range(0, w.size, block):
-        z = np.exp(1j * w[k:k + block] * dt_s)
-        M = z[:, None, None] * np.eye(n) - A
-        out[k:k + block] = np.linalg.solve(M, np.broadcast_to(b.astype(complex), (z.size, n))[..., None])[..., 0] @ c
-    return out
+def _evaluate(A: np.ndarray, b: np.ndarray, c: np.ndarray, w_rad_s: ArrayLike, dt_s: float) -> np.ndarray:
+    """c (z I - A)^-1 b at z = exp(j w dt)."""
+    return lti.response(A, b, c, 0.0, lti.unit_circle(w_rad_s, dt_s))
 
 
 def _measurement_rows(model: ChainModel, names: tuple[str, ...], C: np.ndarray | None = None) -> tuple[np.ndarray,
@@ -268,7 +262,7 @@ def continuous_response(model: ChainModel, law: LinearLaw, w_rad_s: ArrayLike,
     A, B = continuous_loop_matrix(model, law)
     c = model.C[model.output_index(output)]
     w = np.atleast_1d(np.asarray(w_rad_s, float))
-    return np.array([c @ np.linalg.solve(1j * wk * np.eye(A.shape[0]) - A, B[:, 0]) for wk in w])
+    return lti.response(A, B[:, 0], c, 0.0, 1j * w)
 
 
 def resonance_metrics(response: Callable[[np.ndarray], np.ndarray], w_ar_rad_s: float, w_r_rad_s: float,

@@ -15,6 +15,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from torsion import lti
 from torsion.errors import LawError
 from torsion.laws import _filters
 from torsion.laws.base import LawLTI, LinearLaw, check_gain, check_mode, series
@@ -70,9 +71,8 @@ def design_notch(model: ChainModel, dt_s: float, *, crossover_rad_s: float, phas
     filt = [np.atleast_2d(np.asarray(x, float)) for x in _filters.notch(w0, width, depth, dt_s)]
 
     def loop_parts(w: float) -> tuple[complex, complex]:
-        z = np.exp(1j * w * dt_s)
         fa, fb, fc, fd = filt
-        n = complex((fc @ np.linalg.solve(z * np.eye(fa.shape[0]) - fa, fb) + fd)[0, 0])
+        n = complex(lti.response(fa, fb[:, 0], fc[0], fd[0, 0], lti.unit_circle(w, dt_s))[0])
         return (n * plant.response([w], model.output_index("position[0]"))[0],
                 n * plant.response([w], model.output_index("velocity[0]"))[0])
 

@@ -52,6 +52,8 @@ from typing import TYPE_CHECKING, Any, cast
 import numpy as np
 from numpy.typing import ArrayLike
 
+from torsion import lti
+
 if TYPE_CHECKING:
     pass  # imported where used: python-control's import is ~2 s of CPU, the nodes' start-up
 from torsion import params as params_mod
@@ -107,9 +109,7 @@ class Design:
         i = self.model.output_index(output)
         A, B = self.A_cl, self.plant[1][:, 0] * self.N
         c = np.concatenate([self.model.C[i], np.zeros(A.shape[0] - self.model.n_states)])
-        n = A.shape[0]
-        return np.array([c @ np.linalg.solve(np.exp(1j * w * self.dt_s) * np.eye(n) - A, B)
-                         for w in np.atleast_1d(np.asarray(w_rad_s, float))])
+        return lti.response(A, B, c, 0.0, lti.unit_circle(w_rad_s, self.dt_s))
 
 
 def _reduction(model: ChainModel, extra: int = 0) -> tuple[np.ndarray, np.ndarray]:
@@ -192,9 +192,8 @@ def design(params: DriveParams, dt_s: float, *, input: str = "voltage", velocity
     Kc = np.zeros(volt.n_states)
     Kc[m], Kc[2 * m] = velocity_gain, current_gain
     Arv, Brv = Pv @ volt.A @ Qv, Pv @ volt.B
-    g_c = input_gain * np.linalg.solve(-(Arv - Brv @ (Kc @ Qv)[None, :]), Brv[:, 0])[m - 1]
-    n_r = Ad.shape[0]
-    g_d = np.linalg.solve(np.eye(n_r) - (Ad - Bd @ Kr[None, :]), Bd[:, 0])[m - 1]
+    g_c = input_gain * lti.state_response(Arv - Brv @ (Kc @ Qv)[None, :], Brv[:, 0], 0.0)[0, m - 1].real  # s = 0
+    g_d = lti.state_response(Ad - Bd @ Kr[None, :], Bd[:, 0], 1.0)[0, m - 1].real                       # z = 1
     # back to xi: no weight on the common angle (K = Kr P)
     return Design(dt, float(params.delay_s), model, (A, B, n_x), Kr @ P, float(g_c / g_d), pc, target, matched)
 

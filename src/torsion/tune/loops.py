@@ -21,6 +21,7 @@ from typing import Any
 import numpy as np
 
 from torsion import figures as F
+from torsion import lti
 from torsion.laws.base import LawLTI, LinearLaw
 from torsion.laws.closed_loop import SampledLoop, _measurement_rows, crossings, margin_grid, margins_of, sampled_loop
 from torsion.model import ChainModel
@@ -46,21 +47,8 @@ class Figures:
 
 def _law_response(k: LawLTI, z: np.ndarray) -> np.ndarray:
     """K(z) of every input of the law: (len(z), inputs) complex, from its modes (the law's A is a
-    small filter: C V diag(1 / (z - lam)) V^-1 B + D, no solve per frequency), or solved when its
-    modes are ill-conditioned."""
-    d = k.D[0].astype(complex)
-    if not k.n_states:
-        out0: np.ndarray = np.broadcast_to(d, (z.size, d.size)).copy()
-        return out0
-    lam, V = np.linalg.eig(k.A)
-    if np.linalg.cond(V) < 1e8:
-        left, right = k.C[0] @ V, np.linalg.solve(V, k.B.astype(complex))
-        out: np.ndarray = (left / (z[:, None] - lam[None, :])) @ right + d
-        return out
-    n = k.n_states
-    x = np.linalg.solve(z[:, None, None] * np.eye(n) - k.A, np.broadcast_to(k.B.astype(complex), (z.size, *k.B.shape)))
-    out = np.einsum("j,kji->ki", k.C[0], x) + d
-    return out
+    small filter)."""
+    return lti.modal_response(k.A, k.B, k.C[0], k.D[0], z)
 
 
 def step_command_peak(loop: SampledLoop, amplitude: float, max_duration_s: float, head: int = 20000) -> float:
@@ -94,12 +82,9 @@ class PlantLoops:
         self.dt_s = dt_s
         self.open_loop = F.open_loop_figures(params, "analytic")
         d = self.sampled
-        n = d.A.shape[0]
-        z = np.exp(1j * w_margin * dt_s)
         # the sampled plant's state response to the command on the grid and at z = -1
-        self._x = np.ascontiguousarray(np.linalg.solve(z[:, None, None] * np.eye(n) - d.A,
-                                                       np.broadcast_to(d.B[:, None], (z.size, n, 1)))[..., 0])
-        self._x_nyq = np.linalg.solve(-np.eye(n) - d.A, d.B)
+        self._x = lti.state_response(d.A, d.B, lti.unit_circle(w_margin, dt_s))
+        self._x_nyq = lti.state_response(d.A, d.B, -1.0)[0]
         self._reads: dict[tuple[str, ...], tuple[np.ndarray, np.ndarray]] = {}
 
     def reads(self, inputs: tuple[str, ...]) -> tuple[np.ndarray, np.ndarray]:
