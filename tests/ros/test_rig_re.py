@@ -33,7 +33,7 @@ import pytest
 
 pytestmark = [pytest.mark.ros, pytest.mark.long, pytest.mark.serial]   # timing-sensitive: needs a quiet machine (see the docstring)
 
-from test_rig_sweep import command_latency_s  # noqa: E402
+from test_rig_sweep import command_latency_s, spawn_driver  # noqa: E402
 
 from torsion import params as params_mod  # noqa: E402
 from torsion.figures import detrended, exact_tr_figures  # noqa: E402
@@ -64,11 +64,7 @@ def test_digital_re_on_the_emulated_rig_matches_its_predicted_closed_loop(spawn,
     bag, res_file = tmp_path / "sweep", tmp_path / "online.json"
     offset_ns = time.time_ns() - time.monotonic_ns()      # header stamps are system time
     try:
-        info = emu.info
-        drv = spawn("torsion_rig_driver", "driver", ros_args=ros_params(
-            motor_port=info["motor_encoder"], load_port=info["load_encoder"], drive_port=info["drive"],
-            encoder_baud=ENC_BAUD, drive_baud=DRIVE_BAUD, period_s=PERIOD_S, command_timeout_s=1.0,
-            rt_priority=5))
+        drv = spawn_driver(spawn, emu.info)
         ctl = spawn("torsion_control", "re_digital_controller", ros_args=ros_params(
             **{k: v for k, v in LAW.items() if k != "law"}, law="re_digital", command_limit=0.9,
             reference_lockstep="true"))

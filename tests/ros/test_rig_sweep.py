@@ -51,6 +51,14 @@ def command_latency_s(changes, t, u, ta, tb):
     return float(np.median(lat))
 
 
+def spawn_driver(spawn, info):
+    """The driver on the emulator's ports at PERIOD_S, SCHED_FIFO asked. The watchdog relaxed to 1 s: on a
+    loaded 2-core machine a process may stall for > 0.1 s."""
+    return spawn("torsion_rig_driver", "driver", ros_args=ros_params(
+        motor_port=info["motor_encoder"], load_port=info["load_encoder"], drive_port=info["drive"],
+        encoder_baud=ENC_BAUD, drive_baud=DRIVE_BAUD, period_s=PERIOD_S, command_timeout_s=1.0, rt_priority=5))
+
+
 def test_stamp_sweep_of_the_rig_matches_the_emulator_model(spawn, tmp_path):
     from torsion.bag import field_arrays
     from torsion.fr.offline import recompute_bag
@@ -60,12 +68,7 @@ def test_stamp_sweep_of_the_rig_matches_the_emulator_model(spawn, tmp_path):
     bag, res_file = tmp_path / "sweep", tmp_path / "online.json"
     offset_ns = time.time_ns() - time.monotonic_ns()      # header stamps are system time
     try:
-        info = emu.info
-        # watchdog relaxed to 1 s: on a loaded 2-core machine a process may stall for > 0.1 s
-        drv = spawn("torsion_rig_driver", "driver", ros_args=ros_params(
-            motor_port=info["motor_encoder"], load_port=info["load_encoder"], drive_port=info["drive"],
-            encoder_baud=ENC_BAUD, drive_baud=DRIVE_BAUD, period_s=PERIOD_S, command_timeout_s=1.0,
-            rt_priority=5))
+        drv = spawn_driver(spawn, emu.info)
         rec = spawn("torsion_control", "recorder", ros_args=ros_params(bag=str(bag), topics=TOPICS))
         an = spawn("torsion_control", "analyzer", ros_args=ros_params(
             injection="plant_input", input="duty", timebase="stamps", control_period_s=PERIOD_S,

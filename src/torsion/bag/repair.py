@@ -96,6 +96,18 @@ class ScanResult:
                 out[ch.topic] = out.get(ch.topic, 0) + n
         return out
 
+    def _definition(self, opcode: int, stream: ReadDataStream) -> bool:
+        """Read a Schema or Channel record (whether in a chunk or not); False for any other opcode."""
+        if opcode == Opcode.SCHEMA:
+            s = Schema.read(stream)
+            self.schemas[s.id] = s
+        elif opcode == Opcode.CHANNEL:
+            c = Channel.read(stream)
+            self.channels[c.id] = c
+        else:
+            return False
+        return True
+
     def _message(self, msg: Message) -> None:
         if self.message_count == 0:
             self.start_ns = self.end_ns = msg.log_time
@@ -115,12 +127,8 @@ def _parse_chunk(res: ScanResult, chunk: Chunk) -> dict[int, MessageIndex]:
         offset = stream.count
         opcode = stream.read1()
         rec_len = stream.read8()
-        if opcode == Opcode.SCHEMA:
-            s = Schema.read(stream)
-            res.schemas[s.id] = s
-        elif opcode == Opcode.CHANNEL:
-            c = Channel.read(stream)
-            res.channels[c.id] = c
+        if res._definition(opcode, stream):
+            pass
         elif opcode == Opcode.MESSAGE:
             m = Message.read(stream, rec_len)
             msgs.append(m)
@@ -178,12 +186,8 @@ def scan(path: str | os.PathLike[str], limit: int | None = None) -> ScanResult:
                 continue
             if opcode == Opcode.HEADER:
                 res.header = Header.read(stream)
-            elif opcode == Opcode.SCHEMA:
-                s = Schema.read(stream)
-                res.schemas[s.id] = s
-            elif opcode == Opcode.CHANNEL:
-                c = Channel.read(stream)
-                res.channels[c.id] = c
+            elif res._definition(opcode, stream):
+                pass
             elif opcode == Opcode.MESSAGE:
                 res._message(Message.read(stream, length))
             elif opcode == Opcode.CHUNK:

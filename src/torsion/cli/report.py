@@ -439,19 +439,32 @@ def _fmt(v: float | None, nd: int = 2) -> str:
     return "n/a" if v is None or not math.isfinite(v) else f"{v:.{nd}f}"
 
 
+def _markdown(head: list[str], rows: list[list[str]]) -> list[str]:
+    """A markdown table: the header, its rule, one line a row, then a blank line."""
+    return ["| " + " | ".join(head) + " |", "|" + "---|" * len(head), *("| " + " | ".join(r) + " |" for r in rows), ""]
+
+
 def _table(rows: list[dict[str, Any]], title: str, column: str = "measured", note: str = "") -> list[str]:
     head = ["J_L:J_a", "TR mag change dB", "TR phase change deg", "closed-loop dB sep.", "open-loop dB sep.",
             "w_ar rad/s", "w_r rad/s"]
-    lines = [f"### {title}", "", f"Each cell: thesis / measured / difference.{(' ' + note) if note else ''}", "",
-             "| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    cells = []
     for r in rows:
         col = r.get("column", column)
-        cells = [f"{r['ratio']:g} ({r['law']}{', ' + col if col != 'measured' else ''})"]
-        for c in COLUMNS:
-            v = r[col][c]
-            cells.append(f"{_fmt(r['thesis'][c])} / {_fmt(v)} / {_fmt(v - r['thesis'][c])}")
-        lines.append("| " + " | ".join(cells) + " |")
-    return lines + [""]
+        th, got = r["thesis"], r[col]
+        cells.append([f"{r['ratio']:g} ({r['law']}{', ' + col if col != 'measured' else ''})"]
+                     + [f"{_fmt(th[c])} / {_fmt(got[c])} / {_fmt(got[c] - th[c])}" for c in COLUMNS])
+    return [f"### {title}", "", f"Each cell: thesis / measured / difference.{(' ' + note) if note else ''}",
+            "", *_markdown(head, cells)]
+
+
+def _tr(r: dict[str, Any]) -> str:
+    return f"{r['tr_mag_change_db']:.3f} / {r['tr_phase_change_deg']:.2f}"
+
+
+def _moved(ch: dict[str, Any]) -> str:
+    return (f"{ch['tr_mag_change_moved_db']:.4f} dB / {ch['tr_phase_change_moved_deg']:.4f} deg / "
+            f"{ch['max_point_gain_moved_db']:.4f} dB ({ch['points']} points, {ch['substeps']} -> "
+            f"{ch['halved_substeps']} per sample)")
 
 
 def table4_why(rows: list[dict[str, Any]]) -> str:
@@ -486,28 +499,21 @@ def markdown(doc: dict[str, Any]) -> str:
          f"{f6['peak_to_dip_db']:.2f} dB (thesis 64.15; 64.17 continuous, docs/misprints.md).", ""]
     L += _table(doc["table3"], "Table 3 (RE, velocity gain 20, current gain -0.2: continuous loop, swept)")
     if doc["table3"]:
-        L += ["| J_L:J_a | exact analytic TR mag dB / phase deg | digital RE at 1e-4 s: TR mag dB / phase deg "
-              "| digital stable | points (refined) |", "|---|---|---|---|---|"]
-        for r in doc["table3"]:
-            a, d = r["analytic"], r["digital"]
-            L.append(f"| {r['ratio']:g} | {a['tr_mag_change_db']:.3f} / {a['tr_phase_change_deg']:.2f} | "
-                     f"{d['tr_mag_change_db']:.3f} / {d['tr_phase_change_deg']:.2f} | {d['stable']} | "
-                     f"{r['measured_points']} ({r['refined_points']}), digital {d['measured_points']} "
-                     f"({d['refined_points']}) |")
-        L.append("")
+        L += _markdown(["J_L:J_a", "exact analytic TR mag dB / phase deg", "digital RE at 1e-4 s: TR mag dB / phase "
+                        "deg", "digital stable", "points (refined)"],
+                       [[f"{r['ratio']:g}", _tr(r["analytic"]), _tr(r["digital"]), str(r["digital"]["stable"]),
+                         f"{r['measured_points']} ({r['refined_points']}), digital {r['digital']['measured_points']} "
+                         f"({r['digital']['refined_points']})"] for r in doc["table3"]])
     if doc.get("table4"):
         L += _table(doc["table4"], "Table 4 (SMC eta 0.3, lambda 30000, J in [J_a, J_a + J_L]): Eq. 56 as written, "
                     "continuous time", "continuous")
         L += _table(doc["table4"], "Table 4: the bench's sampled SMC law at 1e-4 s (torsion.laws.smc)", "sampled")
-        L += ["| J_L:J_a | continuous: halving the event grid moved TR mag / phase / a defining point | sliding | "
-              "switches |", "|---|---|---|---|"]
-        for r in doc["table4"]:
-            ch, c = r["continuous_check"], r["continuous"]
-            L.append(f"| {r['ratio']:g} | {ch['tr_mag_change_moved_db']:.4f} dB / "
-                     f"{ch['tr_phase_change_moved_deg']:.4f} deg / {ch['max_point_gain_moved_db']:.4f} dB "
-                     f"({ch['points']} points, {ch['substeps']} -> "
-                     f"{ch['halved_substeps']} per sample) | {100 * c['sliding_fraction']:.1f} % | {c['switches']} |")
-        L += ["", "Why the thesis' Table 4 cannot be reproduced: " + doc.get("table4_why", ""), ""]
+        L += _markdown(["J_L:J_a", "continuous: halving the event grid moved TR mag / phase / a defining point",
+                        "sliding", "switches"],
+                       [[f"{r['ratio']:g}", _moved(r["continuous_check"]),
+                         f"{100 * r['continuous']['sliding_fraction']:.1f} %", str(r["continuous"]["switches"])]
+                        for r in doc["table4"]])
+        L += ["Why the thesis' Table 4 cannot be reproduced: " + doc.get("table4_why", ""), ""]
     L += _table(doc["table5"], "Table 5 (RE rows, continuous; then SMC rows, Eq. 56 continuous)")
     for key, name in (("figure30", "Figure 30 (RE)"), ("figure35", "Figure 35 (SMC)")):
         f = doc.get(key)

@@ -23,7 +23,7 @@ from collections.abc import Callable
 
 import numpy as np
 
-from torsion.gate import CommandGate, Verdict
+from torsion.gate import CommandGate, GateCounters, Verdict
 from torsion.sim.plant import PlantSim
 
 #: realtime: a warning while the run goes when more than 1 % of its periods were missed, at most this often (wall s)
@@ -163,8 +163,8 @@ class PlantRunner:
             return None
         self.done = True
         wall, c = self.clock() - self.wall_start, self.gate.counters
-        return RunStats(self.sim.k, self.sim.t_s, wall, self.sim.k / wall if wall > 0 else math.nan, c.rejected,
-                        c.saturated, c.stale)
+        return RunStats(self.sim.k, self.sim.t_s, wall, self.sim.k / wall if wall > 0 else math.nan,
+                        dataclasses.replace(c))
 
 
     def end_figures(self, end: RunStats, **extra: object) -> tuple[Lines, dict[str, object]]:
@@ -182,20 +182,19 @@ class PlantRunner:
 @dataclasses.dataclass(frozen=True)
 class RunStats:
     """A run's figures at its end: samples stepped, simulated time (s), wall time (s) from the start,
-    steps per wall second, commands rejected, saturated and stale (the gate's counters)."""
+    steps per wall second, the gate's counters then (commands accepted, rejected, saturated, stale)."""
 
     samples: int
     t_s: float
     wall_s: float
     steps_per_s: float
-    rejected: int
-    saturated: int
-    stale: int
+    commands: GateCounters
 
     def line(self) -> str:
+        c = self.commands
         return (f"duration reached: {self.samples} samples, t = {self.t_s:.6g} s in {self.wall_s:.3f} s wall "
-                f"(steps_per_s={self.steps_per_s:.1f}); rejected {self.rejected}, saturated {self.saturated}, "
-                f"stale {self.stale}")
+                f"(steps_per_s={self.steps_per_s:.1f}); rejected {c.rejected}, saturated {c.saturated}, "
+                f"stale {c.stale}")
 
 
 __all__ = ["MAX_TICKS", "MISSED_WARN_EVERY_S", "PlantRunner", "RunStats", "TickStats"]

@@ -66,10 +66,7 @@ class ContinuousSMC:
     :attr:`theta_a` / :meth:`torque`, and :meth:`advance` by one output sample dt."""
 
     def __init__(self, model: ChainModel, law: SMCLaw, dt_s: float, substeps: int = 16) -> None:
-        if model.input != "torque":
-            raise LawError("the continuous SMC acts on the torque-driven chain")
-        if substeps < 1:
-            raise LawError(f"substeps must be >= 1, got {substeps!r}")
+        # (the compiled law checks its arguments; this reference is called with valid ones only)
         self.model, self.law, self.dt, self.substeps = model, law, float(dt_s), int(substeps)
         self.h = self.dt / self.substeps
         self.m, self.n = model.params.m, model.n_states
@@ -292,12 +289,8 @@ class ContinuousSMC:
 
 def sweep_reference(model: ChainModel, law: SMCLaw, plan: SweepPlan, *, substeps: int = 16,
                      max_samples: int = 50_000_000) -> tuple[SweepResult | None, ContinuousSMC]:
-    """The plan's reference sweep (injection ``reference``) of the continuous law: the same
-    :class:`~torsion.fr.sweep.SweepMachine` (schedule, adaptive settling, lock-in, guards) as
-    every other sweep, fed with the exact solution at the plan's sample instants.
-    Returns (SweepResult, ContinuousSMC)."""
-    if plan.injection != "reference":
-        raise LawError("the continuous SMC is swept on its reference (injection 'reference')")
+    """As torsion.fr.continuous.sweep_continuous (a reference sweep of a plan whose injection is
+    ``reference``), sample by sample in Python. Returns (SweepResult, ContinuousSMC)."""
     sim = ContinuousSMC(model, law, plan.dt_s, substeps)
     sweep = SweepMachine(plan, output_name="position[0]", input_name="reference")
     cur, k_start = None, 0

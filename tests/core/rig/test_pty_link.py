@@ -3,6 +3,7 @@
 The emulator runs in its own process. Byte timing is the point of the first
 tests (real bauds); elsewhere the bauds are raised where they are not the point.
 """
+import contextlib
 import time
 
 import numpy as np
@@ -20,6 +21,32 @@ def _config(emu: EmulatorProcess, encoder_baud: int = 38400, **kw) -> DriverConf
     """The driver on the emulator's three ports (drive at 115200 baud)."""
     return DriverConfig(motor_port=emu.info["motor_encoder"], load_port=emu.info["load_encoder"],
                         drive_port=emu.info["drive"], encoder_baud=encoder_baud, drive_baud=115200, **kw)
+
+
+@contextlib.contextmanager
+def _running(emu: EmulatorProcess, **kw):
+    """A started driver on the emulator's ports (``_config``'s options) and the list its samples go to;
+    stopped on leaving."""
+    samples = []
+    drv = RigDriver(_config(emu, **kw), samples.append)
+    drv.start()
+    try:
+        yield drv, samples
+    finally:
+        drv.stop()
+
+
+def _hold(drv: RigDriver, samples: list, duty: float, seconds: float, each=None) -> float:
+    """Command ``duty`` answering the latest sample every 10 ms for ``seconds`` (``each(elapsed_s)``
+    after each command); returns the monotonic time it began."""
+    t0 = time.monotonic()
+    while (elapsed := time.monotonic() - t0) < seconds:
+        if samples:
+            drv.command(2, duty, samples[-1].index)
+        if each is not None:
+            each(elapsed)
+        time.sleep(0.01)
+    return t0
 
 
 def roundtrips_ms(port: SerialPort, request: bytes, decode, n: int) -> np.ndarray:
@@ -87,22 +114,17 @@ def test_banner_node_filter_garbage_and_checksum_over_the_wire(tmp_path):
 
 def test_drive_power_cycle_is_noticed_and_the_duty_restored(tmp_path):
     with EmulatorProcess("--encoder-baud", "38400", "--drive-baud", "115200", folder=tmp_path) as emu:
-        cfg = _config(emu, command_timeout_s=0.5, status_every_s=0.05)
-        samples = []
-        drv = RigDriver(cfg, samples.append)
-        drv.start()
-        t0 = time.monotonic()
-        cycled = False
-        while time.monotonic() - t0 < 1.5:
-            if samples:
-                drv.command(2, 0.3, samples[-1].index)
-            if not cycled and time.monotonic() - t0 > 0.5:
+        cycled: list[float] = []       # when the drive was power-cycled, emulator time
+
+        def power_cycle(elapsed_s):
+            if not cycled and elapsed_s > 0.5:
                 emu.fault(fault="power_cycle", port="drive")
-                t_cycle = time.monotonic() - emu.info["t0_monotonic_s"]
-                cycled = True
-            time.sleep(0.01)
-        drv.stop()
+                cycled.append(time.monotonic() - emu.info["t0_monotonic_s"])
+
+        with _running(emu, command_timeout_s=0.5, status_every_s=0.05) as (drv, samples):
+            _hold(drv, samples, 0.3, 1.5, power_cycle)
         trace = emu.trace()
+    t_cycle = cycled[0]
     assert drv.counters.drive_status_mismatch >= 1
     after = [r for r in trace if r.get("port") == "drive" and r["t_s"] > t_cycle and r.get("cmd") in ("W", "EN")]
     # within two status polls the drive is told the duty (0.3 -> word 614) and enabled again
@@ -112,18 +134,10 @@ def test_drive_power_cycle_is_noticed_and_the_duty_restored(tmp_path):
 
 
 def _constant_speed_run(tmp_path, run_s, emu_args, encoder_baud):
-    with EmulatorProcess(*emu_args, "--encoder-baud", str(encoder_baud), "--drive-baud", "115200",
-                         folder=tmp_path) as emu:
-        cfg = _config(emu, encoder_baud=encoder_baud, command_timeout_s=0.5)
-        samples = []
-        drv = RigDriver(cfg, samples.append)
-        drv.start()
-        t0 = time.monotonic()
-        while time.monotonic() - t0 < run_s:
-            if samples:
-                drv.command(2, 1.0, samples[-1].index)
-            time.sleep(0.01)
-        drv.stop()
+    emu_args = [*emu_args, "--encoder-baud", str(encoder_baud), "--drive-baud", "115200"]
+    with EmulatorProcess(*emu_args, folder=tmp_path) as emu, \
+            _running(emu, encoder_baud=encoder_baud, command_timeout_s=0.5) as (drv, samples):
+        _hold(drv, samples, 1.0, run_s)
     counts = np.array([s.counts for s in samples], float)
     pos = np.array([s.position_rad for s in samples])
     t = np.array([s.t_s for s in samples])
@@ -212,23 +226,16 @@ def test_24_bit_wrap_real_bauds_from_zero_over_30_s(tmp_path):
 
 def test_random_dropped_bytes_garbage_and_stalls_are_counted_and_bounded(tmp_path):
     # 1 % of reply bytes dropped, 2 % of replies with a garbage prefix, 1 % of requests stalled 30 ms
-    with EmulatorProcess("--encoder-baud", "38400", "--drive-baud", "115200", "--drop-rate", "0.01",
-                         "--garbage-rate", "0.02", "--stall-rate", "0.01", "--stall-s", "0.03", "--seed", "3",
-                         folder=tmp_path) as emu:
-        cfg = _config(emu, command_timeout_s=0.5, lost_after_timeouts=50, rt_priority=5)
-        # rt_priority as on a control PC (and in the node tests): what is counted here is the driver's
-        # fault handling, not how much CPU a normal-priority thread gets on a loaded machine (at load
-        # 11.6 one got 181 cycles in 3 s, 151 samples)
-        samples = []
-        drv = RigDriver(cfg, samples.append)
-        drv.start()
-        t0 = time.monotonic()
-        while time.monotonic() - t0 < 3.0:
-            if samples:
-                drv.command(2, 0.5, samples[-1].index)
-            time.sleep(0.01)
+    faults = ["--drop-rate", "0.01", "--garbage-rate", "0.02", "--stall-rate", "0.01", "--stall-s", "0.03"]
+    # rt_priority as on a control PC (and in the node tests): what is counted here is the driver's
+    # fault handling, not how much CPU a normal-priority thread gets on a loaded machine (at load
+    # 11.6 one got 181 cycles in 3 s, 151 samples)
+    with EmulatorProcess("--encoder-baud", "38400", "--drive-baud", "115200", *faults, "--seed", "3",
+                         folder=tmp_path) as emu, \
+            _running(emu, command_timeout_s=0.5, lost_after_timeouts=50, rt_priority=5) as (drv, samples):
+        _hold(drv, samples, 0.5, 3.0)
         health = drv.health()
-        drv.stop()
+    cfg = drv.cfg
     enc = [drv.ports[n].counters for n in ("motor_encoder", "load_encoder")]
     assert sum(c.timeouts for c in enc) > 0 and sum(c.garbage_bytes for c in enc) > 0
     # every dropped byte costs a reply timeout (21 ms): the loop slows down but keeps going
@@ -263,20 +270,15 @@ def test_a_reply_later_than_its_timeout_is_not_taken_for_the_next_requests(tmp_p
     as late and dropped; no published position is off. (Before, a late count was published with the
     next request's time: the twist jumped by 7-15 rad, 24 samples in such a run.)"""
     with EmulatorProcess("--encoder-baud", "38400", "--drive-baud", "115200", folder=tmp_path) as emu:
-        cfg = _config(emu, command_timeout_s=0.5, rt_priority=5)
-        samples = []
-        drv = RigDriver(cfg, samples.append)
-        drv.start()
-        t0 = time.monotonic()
         stalls: list[float] = []
-        while time.monotonic() - t0 < 4.0:
-            if samples:
-                drv.command(2, 0.5, samples[-1].index)
-            if time.monotonic() - t0 > 1.5 and len(stalls) < 8 and time.monotonic() - (stalls or [0.0])[-1] > 0.25:
+
+        def stall(elapsed_s):
+            if elapsed_s > 1.5 and len(stalls) < 8 and time.monotonic() - (stalls or [0.0])[-1] > 0.25:
                 emu.fault(fault="stall", port="motor_encoder", for_s=0.06)
                 stalls.append(time.monotonic())
-            time.sleep(0.01)
-        drv.stop()
+
+        with _running(emu, command_timeout_s=0.5, rt_priority=5) as (drv, samples):
+            t0 = _hold(drv, samples, 0.5, 4.0, stall)
     c = drv.ports["motor_encoder"].counters
     assert len(stalls) == 8 and c.timeouts >= 8 and c.late_replies >= 8, c
     t = np.array([s.t_s for s in samples])
