@@ -7,7 +7,9 @@
 #   ./scripts/test.sh --serial   one pytest process (default: TORSION_TEST_WORKERS=3 workers, pytest-xdist;
 #                                every worker claims a ROS_DOMAIN_ID of its own, tests/conftest.py)
 # Before pytest: ruff (lint + import order, ruff.toml) over the repository and mypy (strict,
-# mypy.ini) on the core; a lint or type error fails the run.
+# mypy.ini) on the core and the four node packages, with the ROS interface stubs that
+# scripts/msg_stubs.py writes to typings/ from the installed message classes just before
+# (under a second); a lint or type error fails the run.
 set -euo pipefail
 ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 bash "$ROOT/scripts/setup.sh"
@@ -32,8 +34,8 @@ if [ $lint = 1 ]; then
     echo "scripts/test.sh: ruff found the lint errors above: that is a failure (ruff check --fix . sorts imports)" >&2
     exit 1
   fi
-  echo "scripts/test.sh: mypy (strict on src/torsion, mypy.ini)" >&2
-  if ! python -m mypy; then
+  echo "scripts/test.sh: mypy (strict on src/torsion and the node packages, mypy.ini)" >&2
+  if ! python scripts/msg_stubs.py || ! python -m mypy; then
     echo "scripts/test.sh: mypy found the type errors above: that is a failure" >&2
     exit 1
   fi

@@ -8,9 +8,12 @@ injection, the weak loop; docs/analyzer.md) wired to topics: ``state``, ``comman
 from __future__ import annotations
 
 import time
+from collections.abc import Callable
+from typing import TYPE_CHECKING, Any
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from rclpy.node import Node
+from rclpy.publisher import Publisher
 from std_msgs.msg import Header
 
 import torsion_ros as ros
@@ -21,24 +24,28 @@ from torsion.sim import CONTROLLER_OUTPUT, PLANT_INPUT, REFERENCE
 from torsion_msgs import msg
 from torsion_ros.params import ParamError, explain
 
+if TYPE_CHECKING:
+    from builtin_interfaces.msg import Time
+
 SCHEMA = ros.ParamSchema(ANALYZER_KEYS, live=ANALYZER_LIVE, check=lambda p: check_params(p, ParamError))
 
 
 class Analyzer(Node):
     exit_code = property(lambda self: self.ses.exit_code)   # 3 after an aborted sweep (torsion_ros.run exits with it)
-    def __init__(self, **node_kw) -> None:
+    def __init__(self, **node_kw: Any) -> None:
         super().__init__("analyzer", automatically_declare_parameters_from_overrides=False, **node_kw)
         p = self.p = SCHEMA.declare(self, apply=lambda changed: self.ses.apply(self.p, changed, ParamError))
         try:
             self.ses = ses = AnalyzerSession.from_params(p, ParamError)
         except ValueError as err:
             raise ValueError(explain(self, err, SCHEMA.entries)) from err
-        self.sweep, self.inj, self.done, self.stamp = ses.machine, ses.inj, False, None
+        self.stamp: Time | None = None       # the last State's stamp
+        self.sweep, self.inj, self.done = ses.machine, ses.inj, False
         self.cmd, self.ref = msg.Command(mode=MODE_OF_INPUT[p["input"]]), msg.Reference()
         self.exc = msg.Excitation(injection=self.inj.code, header=Header(frame_id=ses.frame_id))   # offline: the same estimator
         self.cmd_pub = self.create_publisher(msg.Command, ros.COMMAND_TOPIC, ros.RECORDED_QOS)
         self.exc_pub = self.create_publisher(msg.Excitation, "excitation", ros.RECORDED_QOS)
-        self.event_pubs = {      # a machine event: its topic and message
+        self.event_pubs: dict[str, tuple[Publisher, Callable[[Any, Header], Any]]] = {   # a machine event: its topic and message
             "progress": (self.create_publisher(msg.SweepProgress, "sweep_progress", ros.LATCHED_QOS), ros.progress_msg),
             "point": (self.create_publisher(msg.FrequencyPoint, "frequency_point", ros.CONTROL_QOS),
                       lambda ev, h: ros.point_msg(ev, h, self.sweep.input_name, self.sweep.output_name)),
@@ -73,6 +80,7 @@ class Analyzer(Node):
             self.exc_pub.publish(self.exc)
         if a.reference is not None:
             ros.fill_reference(self.ref, s.header.stamp, a.k, a.reference)
+            assert self.ref_pub is not None      # a reference answer: the reference injection, which has one
             self.ref_pub.publish(self.ref)
         elif a.command is not None and (not a.repeat or self.inj is PLANT_INPUT):
             self.publish_command(s.header.stamp, a.k, a.command)
@@ -84,7 +92,7 @@ class Analyzer(Node):
             self.publish_command(c.header.stamp, c.state_index, u)
             self.drain()
 
-    def publish_command(self, stamp, k: int, u: float) -> None:
+    def publish_command(self, stamp: Time | None, k: int, u: float) -> None:
         ros.fill_command(self.cmd, stamp, k, u)
         self.cmd_pub.publish(self.cmd)
 
@@ -95,9 +103,11 @@ class Analyzer(Node):
 
     def on_diagnostics(self, d: DiagnosticArray) -> None:
         for st in d.status:
-            bad = st.level in (DiagnosticStatus.ERROR, DiagnosticStatus.STALE)
-            if line := (self.ses.plant_fault(st.name, st.message) if bad else self.ses.plant_ok(st.name)):
-                self.get_logger().warning(line)
+            if st.level in (DiagnosticStatus.ERROR, DiagnosticStatus.STALE):
+                if line := self.ses.plant_fault(st.name, st.message):
+                    self.get_logger().warning(line)
+            else:
+                self.ses.plant_ok(st.name)
 
     # --- events ----------------------------------------------------------------
     def drain(self) -> None:
@@ -109,7 +119,7 @@ class Analyzer(Node):
             if result is not None:
                 self.write_result(result)
 
-    def write_result(self, result: dict) -> None:
+    def write_result(self, result: dict[str, Any]) -> None:
         err = self.ses.write(self.p["result_file"], result)
         if err:
             self.get_logger().error(err)
@@ -138,12 +148,12 @@ class Analyzer(Node):
         ros.wait_acked((self.exc_pub, self.cmd_pub, self.ref_pub, *(p for p, _ in self.event_pubs.values())), 5.0,
                        self.get_logger())
 
-    def on_fatal(self, err) -> None:
+    def on_fatal(self, err: Exception) -> None:
         if self.inj.uses_command:
             self.publish_command(None, self.cmd.state_index, 0.0)
 
 
-def main(args=None) -> int:
+def main(args: list[str] | None = None) -> int:
     return ros.run(Analyzer, args)
 
 

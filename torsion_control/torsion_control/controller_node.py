@@ -13,6 +13,8 @@ the law and clears a fault); the others are read-only (torsion_ros.params). All 
 """
 from __future__ import annotations
 
+from typing import TYPE_CHECKING, Any
+
 from rclpy.exceptions import ParameterException
 from rclpy.node import Node
 
@@ -33,12 +35,15 @@ from torsion_ros import (
     wait_acked,
 )
 
+if TYPE_CHECKING:
+    from builtin_interfaces.msg import Time
+
 STATUS_TOPIC = "controller_status"
 MODE = {"torque": Command.MODE_TORQUE, "voltage": Command.MODE_VOLTAGE, "duty": Command.MODE_DUTY}
 
 
 class ControllerNode(Node):
-    def __init__(self, law: str, **node_kw) -> None:
+    def __init__(self, law: str, **node_kw: Any) -> None:
         super().__init__(f"{law}_controller", **node_kw)
         self.law_name = law
         try:
@@ -53,8 +58,8 @@ class ControllerNode(Node):
         self.every = max(1, int(self.p["status_every"]))
         self.cmd_pub = self.create_publisher(Command, COMMAND_TOPIC, RECORDED_QOS)
         self.status_pub = self.create_publisher(ControllerStatus, STATUS_TOPIC, LATCHED_QOS)
-        self.pending_stamp = None
-        self.last_stamp = None
+        self.pending_stamp: Time | None = None
+        self.last_stamp: Time | None = None
         # Reference first: in one process the hot loop drains the subscriptions in this order, and the
         # analyzer (before this node) has just published Reference k for State k; taken after State k,
         # State k would be answered with Reference k-1, one sample late (on the rig, without
@@ -77,7 +82,7 @@ class ControllerNode(Node):
         if d is not None:
             self.answer(d, self.pending_stamp)
 
-    def answer(self, d: Decision, stamp) -> None:
+    def answer(self, d: Decision, stamp: Time | None) -> None:
         c = self.cmd
         if stamp is not None:
             c.header.stamp = stamp
@@ -116,5 +121,5 @@ class ControllerNode(Node):
         self.publish_status()
 
 
-def main_for(law: str, args=None) -> int:
+def main_for(law: str, args: list[str] | None = None) -> int:
     return run(lambda: ControllerNode(law), args)

@@ -79,7 +79,8 @@ class FoxgloveNode(Node):
     def __init__(self, **node_kw: Any) -> None:
         super().__init__("foxglove", automatically_declare_parameters_from_overrides=False, **node_kw)
         p = SCHEMA.declare(self)
-        self.done, self.counts, self.stats_file = False, {}, p["stats_file"]
+        self.counts: dict[str, int] = {}
+        self.done, self.stats_file = False, p["stats_file"]
         types = MessageTypes()
         wanted = []
         for item in (t.strip() for t in p["topics"].split(",")):
@@ -145,7 +146,7 @@ class FoxgloveNode(Node):
                     break
                 forward(r[0])
 
-    def _bode_view(self, p: dict) -> BodeView:
+    def _bode_view(self, p: dict[str, Any]) -> BodeView:
         from torsion.fr.compare import prediction
         try:
             pr = prediction(p["params"], injection=p["injection"], dt_s=float(p["control_period_s"]),
@@ -156,7 +157,7 @@ class FoxgloveNode(Node):
             self.get_logger().warn(pr.note)
         return BodeView(pr.response, p["w_min_rad_s"], p["w_max_rad_s"], model=pr.name, how=pr.how or "")
 
-    def _forward(self, topic: str, msgtype: str):
+    def _forward(self, topic: str, msgtype: str) -> Callable[[bytes], None]:
         log = self.live.topic(topic, msgtype)
         counts = self.counts
         counts[topic] = 0
@@ -173,7 +174,7 @@ class FoxgloveNode(Node):
         from dataclasses import asdict, is_dataclass
         ts = self.live.types.typestore
         msg = ts.deserialize_cdr(cdr, FREQUENCY_POINT)
-        fields = asdict(msg) if is_dataclass(msg) else vars(msg)
+        fields = asdict(msg) if is_dataclass(msg) and not isinstance(msg, type) else vars(msg)   # an instance
         assert self.bode is not None and self.bode_channel is not None
         self.bode_channel.log(self.bode.point(fields))
 
@@ -193,7 +194,7 @@ class FoxgloveNode(Node):
                 print(f"foxglove: cannot write stats_file {self.stats_file}: {err.strerror or err}", flush=True)
 
 
-def main(args=None) -> int:
+def main(args: list[str] | None = None) -> int:
     return run(FoxgloveNode, args)
 
 

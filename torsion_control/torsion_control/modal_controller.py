@@ -1,8 +1,10 @@
 """Whalley & Ebrahimi modal output feedback (torsion.laws.modal): the shared controller node (controller_node.py); parameters in config/modal.yaml."""
+from __future__ import annotations
+
 from torsion_control.controller_node import main_for
 
 
-def main(args=None) -> int:
+def main(args: list[str] | None = None) -> int:
     return main_for("modal", args)
 
 

@@ -13,6 +13,7 @@ topic (and /clock) has a subscriber before starting. Exits 0 when done (prints
 from __future__ import annotations
 
 import time
+from typing import Any
 
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
@@ -40,7 +41,7 @@ SCHEMA = ParamSchema({
 
 
 class PlayerNode(Node):
-    def __init__(self, **node_kw) -> None:
+    def __init__(self, **node_kw: Any) -> None:
         super().__init__("player", automatically_declare_parameters_from_overrides=False, **node_kw)
         p = SCHEMA.declare(self)
         if not p["bag"]:
@@ -97,6 +98,7 @@ class PlayerNode(Node):
                 time.sleep(min(delay, 0.1))
             if ev.kind == "clock":
                 clock.clock = time_msg(ev.bag_time_ns)
+                assert self.clock_pub is not None      # clock events: only with publish_clock, which made it
                 self.clock_pub.publish(clock)
             else:
                 self.pubs[ev.topic].publish(ev.cdr)
@@ -111,7 +113,7 @@ class PlayerNode(Node):
         self.done = True
 
 
-def main(args=None) -> int:
+def main(args: list[str] | None = None) -> int:
     return run(PlayerNode, args)
 
 

@@ -17,8 +17,11 @@ from __future__ import annotations
 
 import resource
 import time
+from collections.abc import Callable
+from typing import Any
 
 from rclpy.node import Node
+from rclpy.subscription import Subscription
 
 from torsion.bag import BagError, BagWriteError, Recorder
 from torsion.jsonio import write_json_atomic
@@ -59,11 +62,11 @@ def renice_all_threads(niceness: int) -> None:
 
 
 class RecorderNode(Node):
-    def __init__(self, **node_kw) -> None:
+    def __init__(self, **node_kw: Any) -> None:
         super().__init__("recorder", automatically_declare_parameters_from_overrides=False, **node_kw)
         p = SCHEMA.declare(self)
         path = p["bag"] or time.strftime("bags/run_%Y%m%dT%H%M%SZ", time.gmtime())
-        stored: dict = {}
+        stored: dict[str, Any] = {}
         if p["recipe_file"]:
             try:
                 text = recipe.read_file(p["recipe_file"])
@@ -87,7 +90,7 @@ class RecorderNode(Node):
             except OSError as err:
                 raise ValueError(f"parameter 'niceness' {p['niceness']}: {err.strerror}") from err
         self.hot_subscriptions: list[Hot] = []            # raw, taken with their message info by the hot loop
-        self.matched: dict[str, tuple[object, int]] = {}  # topic -> (subscription, publishers matched)
+        self.matched: dict[str, tuple[Subscription, int]] = {}  # topic -> (subscription, publishers matched)
         self.hot_periodic = [Every(p["discovery_period_s"], self.discover, first_s=0.0)]
         if p["stats_period_s"] > 0:
             self.hot_periodic.append(Every(p["stats_period_s"], self.log_stats))
@@ -136,10 +139,10 @@ class RecorderNode(Node):
                 self.matched[name] = (sub, now)
                 self.get_logger().info(f"matched {name}: {now} publisher(s)")
 
-    def _writer_for(self, name: str):
+    def _writer_for(self, name: str) -> Callable[[bytes, dict[str, Any]], None]:
         record = self.rec.record
 
-        def write(cdr: bytes, info: dict) -> None:
+        def write(cdr: bytes, info: dict[str, Any]) -> None:
             if self.done:
                 return
             try:
@@ -197,7 +200,7 @@ class RecorderNode(Node):
                 print(f"recorder: cannot write stats_file {self.p['stats_file']}: {err.strerror or err}", flush=True)
 
 
-def main(args=None) -> int:
+def main(args: list[str] | None = None) -> int:
     return run(RecorderNode, args)
 
 

@@ -9,6 +9,7 @@
 from __future__ import annotations
 
 import time
+from typing import TYPE_CHECKING, Any
 
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
@@ -20,19 +21,22 @@ from torsion_ros import CONTROL_QOS, RECORDED_QOS, REFERENCE_TOPIC, STATE_TOPIC,
 from torsion_ros.params import ParamError
 
 
-def trajectory(p: dict) -> Trajectory:
+def trajectory(p: dict[str, Any]) -> Trajectory:
     try:
         return Trajectory(p["kind"], p["amplitude"], p["w_rad_s"], p["offset"], p["start_s"])
     except TorsionError as err:
         raise ValueError(f"reference: {err}") from err
 
 
-def check(p: dict) -> None:
+def check(p: dict[str, Any]) -> None:
     """The reference's checks, at start-up and before a change at run time."""
     trajectory(p)
     if not p["lockstep"] and not p["rate_hz"] > 0:
         raise ParamError("rate_hz", f"must be > 0, got {p['rate_hz']!r}")
 
+
+if TYPE_CHECKING:
+    from builtin_interfaces.msg import Time
 
 TRAJECTORY = "from the next sample (the new trajectory at the same time t: a sine keeps its time origin)"
 SCHEMA = ParamSchema({
@@ -48,7 +52,7 @@ SCHEMA = ParamSchema({
 
 
 class ReferenceNode(Node):
-    def __init__(self, **node_kw) -> None:
+    def __init__(self, **node_kw: Any) -> None:
         super().__init__("reference", **node_kw)
         p = self.p = SCHEMA.declare(self, apply=self.apply_params)
         self.traj = trajectory(p)
@@ -56,10 +60,10 @@ class ReferenceNode(Node):
         self.pub = self.create_publisher(Reference, REFERENCE_TOPIC, RECORDED_QOS)
         if p["lockstep"]:
             self.hot_subscriptions = [self.create_subscription(State, STATE_TOPIC, self.on_state, CONTROL_QOS)]
-            self.last_wall = None
+            self.last_wall: float | None = None
             self.create_timer(p["resend_s"], self.resend, clock=Clock(clock_type=ClockType.STEADY_TIME))
         else:
-            self.t0 = None
+            self.t0: int | None = None
             self.create_timer(1.0 / p["rate_hz"], self.on_timer)
         self.get_logger().info(f"{self.traj} ({'lockstep' if p['lockstep'] else 'free-running'})")
 
@@ -68,7 +72,7 @@ class ReferenceNode(Node):
         self.traj = trajectory(self.p)
         self.get_logger().info(f"{self.traj}")
 
-    def publish(self, k: int, t_s: float, stamp) -> None:
+    def publish(self, k: int, t_s: float, stamp: Time) -> None:
         r = self.traj.at(t_s)
         m = self.msg
         m.header.stamp = stamp
@@ -91,7 +95,7 @@ class ReferenceNode(Node):
         self.publish(0, (now.nanoseconds - self.t0) * 1e-9, now.to_msg())
 
 
-def main(args=None) -> int:
+def main(args: list[str] | None = None) -> int:
     return run(ReferenceNode, args)
 
 

@@ -57,7 +57,7 @@ class PingPong(Node):
         self.pub.publish(Float64(data=float(self.n)))
 
 
-def main(args=None) -> int:
+def main(args: list[str] | None = None) -> int:
     # hot false: no hot subscription, so the loop is plain executor.spin_once (what rclpy.spin does)
     return run(PingPong, args)
 

@@ -7,6 +7,8 @@ source per domain: another plant or rig driver on its ROS_DOMAIN_ID is refused i
 """
 from __future__ import annotations
 
+from typing import Any
+
 from rclpy.node import Node
 
 import torsion_ros as ros
@@ -28,7 +30,7 @@ SCHEMA = ros.ParamSchema(PLANT_KEYS, live=PLANT_LIVE, check=lambda p: check_plan
 
 
 class PlantNode(Node):
-    def __init__(self, **node_kw) -> None:
+    def __init__(self, **node_kw: Any) -> None:
         super().__init__("plant", automatically_declare_parameters_from_overrides=False, **node_kw)
         p = self.p = SCHEMA.declare(self, apply=self.apply_params)
         try:
@@ -44,6 +46,8 @@ class PlantNode(Node):
         self.start_gate = ros.StartGate(self, self.out.state_pub, "plant", CLASH_WAIT_S)   # one State source per domain
         self.create_timer(0.05, self.out.look)     # /clock and JointState: written while read
         self.hot_subscriptions = [self.create_subscription(Command, ros.COMMAND_TOPIC, self.on_command, ros.CONTROL_QOS)]
+        self.ticker: ros.TickThread | None
+        self.tick_settings: dict[str, Any]
         self.ticker, self.tick_settings, self.scheduling = None, {}, "(asked in the tick thread)"
         if self.run.lockstep:
             self.create_timer(0.05, self.watch_lockstep)
@@ -143,7 +147,7 @@ class PlantNode(Node):
         ros.wait_acked(self.out.publishers(), 5.0, self.get_logger())
 
 
-def main(args=None) -> int:
+def main(args: list[str] | None = None) -> int:
     return ros.run(PlantNode, args)
 
 

@@ -34,7 +34,7 @@ def _figures(every_s: float, trace: bool) -> None:
                 print(f"soak_container_alloc period={period} {st}", flush=True)
 
 
-def main(args=None) -> int:
+def main(args: list[str] | None = None) -> int:
     from torsion_ros.container import main as container_main
     every_s = float(os.environ.get("TORSION_SOAK_EVERY_S", "60"))
     trace = os.environ.get("TORSION_SOAK_TRACEMALLOC", "") not in ("", "0")

@@ -13,6 +13,7 @@ from __future__ import annotations
 import time
 
 import numpy as np
+import numpy.typing as npt
 from rclpy.node import Node
 
 from torsion_msgs.msg import Command, State
@@ -63,7 +64,9 @@ class SoakProbe(Node):
             self.report()
 
     def report(self) -> None:
-        d = np.abs(np.diff(np.asarray(self.rx, dtype=np.int64)) / 1e3 - self.period_s * 1e6)
+        # the ns intervals are exact in float64 (numpy's int64 / float division converts the same way)
+        intervals_us: npt.NDArray[np.float64] = np.diff(np.asarray(self.rx, dtype=np.int64)).astype(np.float64) / 1e3
+        d = np.abs(intervals_us - self.period_s * 1e6)
         p99 = float(np.percentile(d, 99)) if d.size else float("nan")
         mx = float(d.max()) if d.size else float("nan")
         self.period += 1
@@ -79,5 +82,5 @@ class SoakProbe(Node):
             self.report()
 
 
-def main(args=None) -> int:
+def main(args: list[str] | None = None) -> int:
     return run(SoakProbe, args)

@@ -5,6 +5,8 @@ without the controller suite.
 """
 from __future__ import annotations
 
+from typing import Any
+
 from rclpy.node import Node
 
 from torsion_msgs.msg import Command, State
@@ -20,7 +22,7 @@ SCHEMA = ParamSchema({
 
 
 class TrivialController(Node):
-    def __init__(self, **node_kw) -> None:
+    def __init__(self, **node_kw: Any) -> None:
         super().__init__("trivial_controller", **node_kw)
         self.p = SCHEMA.declare(self)
         self.pub = self.create_publisher(Command, COMMAND_TOPIC, CONTROL_QOS)
@@ -41,7 +43,7 @@ class TrivialController(Node):
             self.pub.publish(self.cmd)
 
 
-def main(args=None) -> int:
+def main(args: list[str] | None = None) -> int:
     return run(TrivialController, args)
 
 

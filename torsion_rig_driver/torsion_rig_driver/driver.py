@@ -24,6 +24,7 @@ from __future__ import annotations
 import dataclasses
 import math
 import sys
+from typing import Any
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rclpy.node import Node
@@ -76,12 +77,17 @@ SCHEMA = ParamSchema({
 })
 
 
+def _like(default: Any, value: Any) -> Any:
+    """``value`` as the type of a DriverConfig field's default (every field has one: bool, int, float, str)."""
+    return type(default)(value)
+
+
 class RigDriverNode(Node):
-    def __init__(self, **node_kw) -> None:
+    def __init__(self, **node_kw: Any) -> None:
         super().__init__("rig_driver", **node_kw)
         self.done, self.exit_code = False, 0
         p = SCHEMA.declare(self)
-        cfg = DriverConfig(**{f.name: type(f.default)(p[f.name]) for f in dataclasses.fields(DriverConfig)})
+        cfg = DriverConfig(**{f.name: _like(f.default, p[f.name]) for f in dataclasses.fields(DriverConfig)})
         try:
             cfg.validate()
         except RigConfigError as err:
@@ -161,7 +167,7 @@ class RigDriverNode(Node):
         wait_acked((self.state_pub,), 2.0)      # a recorder that lags gets the last States
 
 
-def main(args=None) -> int:
+def main(args: list[str] | None = None) -> int:
     return run(RigDriverNode, args)
 
 

@@ -16,7 +16,51 @@ The names below are loaded when first used (``from torsion_ros import CONTROL_QO
 from __future__ import annotations
 
 import importlib
-from typing import Any
+from typing import TYPE_CHECKING, Any
+
+if TYPE_CHECKING:   # what the lazy names are, for mypy (at run time __getattr__ imports each when first used)
+    from torsion_ros.graph import ClashWatch as ClashWatch
+    from torsion_ros.graph import StartGate as StartGate
+    from torsion_ros.graph import StartHold as StartHold
+    from torsion_ros.graph import state_source_clash as state_source_clash
+    from torsion_ros.graph import wait_state_source_clash as wait_state_source_clash
+    from torsion_ros.loop import Every as Every
+    from torsion_ros.loop import Hot as Hot
+    from torsion_ros.loop import HotLoop as HotLoop
+    from torsion_ros.loop import TickThread as TickThread
+    from torsion_ros.loop import every_period as every_period
+    from torsion_ros.loop import spin_hot as spin_hot
+    from torsion_ros.msgs import fill_command as fill_command
+    from torsion_ros.msgs import fill_excitation as fill_excitation
+    from torsion_ros.msgs import fill_reference as fill_reference
+    from torsion_ros.msgs import fill_state as fill_state
+    from torsion_ros.msgs import finite as finite
+    from torsion_ros.msgs import joint_names as joint_names
+    from torsion_ros.msgs import log_lines as log_lines
+    from torsion_ros.msgs import measurement as measurement
+    from torsion_ros.msgs import message_class as message_class
+    from torsion_ros.msgs import point_msg as point_msg
+    from torsion_ros.msgs import progress_msg as progress_msg
+    from torsion_ros.msgs import response_msg as response_msg
+    from torsion_ros.msgs import set_stamp as set_stamp
+    from torsion_ros.msgs import stamp_ns as stamp_ns
+    from torsion_ros.msgs import time_msg as time_msg
+    from torsion_ros.outputs import PlantOutputs as PlantOutputs
+    from torsion_ros.params import ParamSchema as ParamSchema
+    from torsion_ros.qos import CLOCK_QOS as CLOCK_QOS
+    from torsion_ros.qos import COMMAND_TOPIC as COMMAND_TOPIC
+    from torsion_ros.qos import CONTROL_QOS as CONTROL_QOS
+    from torsion_ros.qos import JOINT_STATES_TOPIC as JOINT_STATES_TOPIC
+    from torsion_ros.qos import LATCHED_QOS as LATCHED_QOS
+    from torsion_ros.qos import RECORDED_QOS as RECORDED_QOS
+    from torsion_ros.qos import REFERENCE_TOPIC as REFERENCE_TOPIC
+    from torsion_ros.qos import STATE_TOPIC as STATE_TOPIC
+    from torsion_ros.qos import rclpy_qos as rclpy_qos
+    from torsion_ros.qos import wait_acked as wait_acked
+    from torsion_ros.qos import wait_for_subscribers as wait_for_subscribers
+    from torsion_ros.runner import run as run
+    from torsion_ros.runner import run_nodes as run_nodes
+    from torsion_ros.stop import stop_requested as stop_requested
 
 _WHERE = {
     "Every": "loop", "every_period": "loop", "Hot": "loop", "HotLoop": "loop", "TickThread": "loop", "spin_hot": "loop",

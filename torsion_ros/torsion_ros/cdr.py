@@ -26,7 +26,8 @@ from rclpy.serialization import serialize_message
 
 _SIZES = {"boolean": 1, "octet": 1, "char": 1, "uint8": 1, "int8": 1, "int16": 2, "uint16": 2, "int32": 4,
           "uint32": 4, "float": 4, "int64": 8, "uint64": 8, "double": 8, "long double": 8}
-_WALKERS: dict[type, Callable[[Any, int, list], int] | None] = {}
+Walker = Callable[[Any, int, list[tuple[int, int]]], int]   # walk(msg, pos, pads) -> end
+_WALKERS: dict[type, Walker | None] = {}
 
 
 class _Unsupported(Exception):
@@ -74,7 +75,7 @@ def _walk_value(lines: list[str], ind: str, expr: str, t: Any, env: dict[str, An
         raise _Unsupported(str(t))
 
 
-def walker(cls: type) -> Callable[[Any, int, list], int] | None:
+def walker(cls: type) -> Walker | None:
     """``walk(msg, pos, pads) -> end``: appends (offset, length) of each padding gap; None when the
     type has a field it cannot lay out."""
     if cls in _WALKERS:
@@ -92,12 +93,13 @@ def walker(cls: type) -> Callable[[Any, int, list], int] | None:
         return None
     lines.append("    return pos")
     exec("\n".join(lines), env)                        # noqa: S102 - generated from the message's own slot types
-    _WALKERS[cls] = env["walk"]
-    return env["walk"]
+    walk: Walker = env["walk"]
+    _WALKERS[cls] = walk
+    return walk
 
 
-_KEYS: dict[type, Callable[[Any], tuple] | None] = {}
-_MASKS: dict[tuple, int | None] = {}
+_KEYS: dict[type, Callable[[Any], tuple[int, ...]] | None] = {}
+_MASKS: dict[tuple[Any, ...], int | None] = {}
 
 
 def _key_parts(expr: str, t: Any, env: dict[str, Any]) -> list[str] | None:
@@ -120,7 +122,7 @@ def _key_parts(expr: str, t: Any, env: dict[str, Any]) -> list[str] | None:
     return None
 
 
-def key_function(cls: type) -> Callable[[Any], tuple] | None:
+def key_function(cls: type) -> Callable[[Any], tuple[int, ...]] | None:
     """``key(msg)``: the lengths a ``cls`` message's layout depends on (equal keys: equal padding)."""
     if cls in _KEYS:
         return _KEYS[cls]
@@ -133,8 +135,9 @@ def key_function(cls: type) -> Callable[[Any], tuple] | None:
             return None
         parts += got
     exec(f"def key(m):\n    return ({', '.join(parts)}{',' if parts else ''})", env)   # noqa: S102
-    _KEYS[cls] = env["key"]
-    return env["key"]
+    key: Callable[[Any], tuple[int, ...]] = env["key"]
+    _KEYS[cls] = key
+    return key
 
 
 def _mask(msg: Any, size: int) -> int | None:

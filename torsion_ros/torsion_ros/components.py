@@ -22,6 +22,7 @@ from __future__ import annotations
 import importlib
 from collections.abc import Callable
 from dataclasses import dataclass
+from typing import Any
 
 RESOURCE_TYPE = "torsion_components"
 
@@ -33,11 +34,11 @@ class Component:
     target: str        # module:class
     args: tuple[str, ...] = ()
 
-    def factory(self) -> Callable:
+    def factory(self) -> Callable[..., Any]:
         """The node class (or a callable building it with its argument); keyword arguments go to
         rclpy's Node (``cli_args``, ``parameter_overrides``, ``use_global_arguments``: a load request)."""
         module, _, attr = self.target.partition(":")
-        cls = getattr(importlib.import_module(module), attr)
+        cls: Callable[..., Any] = getattr(importlib.import_module(module), attr)
         return (lambda **node_kw: cls(*self.args, **node_kw)) if self.args else cls
 
 

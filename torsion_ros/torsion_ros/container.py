@@ -49,6 +49,10 @@ import argparse
 import gc
 import resource
 import sys
+from typing import TYPE_CHECKING, Any
+
+if TYPE_CHECKING:
+    from rclpy.node import Node
 
 from torsion_ros import params as params_mod
 from torsion_ros.components import components, find
@@ -98,7 +102,7 @@ def main(argv: list[str] | None = None) -> int:
         print(f"[FATAL] container: {err}", file=sys.stderr, flush=True)
         return 2
     from torsion_ros.manager import ComponentManager
-    holder: list = []
+    holder: list[ComponentManager] = []
 
     def manager() -> ComponentManager:
         holder.append(ComponentManager(opts.name, known))
@@ -108,19 +112,19 @@ def main(argv: list[str] | None = None) -> int:
     params_mod.COMPOSITION = comp
     until = opts.until
     if until == "any":
-        def ended(nodes) -> bool:
+        def ended(nodes: list[Node]) -> bool:
             return any(getattr(n, "done", False) for n in nodes)
     elif until == "all":
-        def ended(nodes) -> bool:
+        def ended(nodes: list[Node]) -> bool:
             return all(getattr(n, "done", False) for n in nodes[1:]) and len(nodes) > 1
     else:
         names = {x.strip() for x in until.split(",") if x.strip()}
 
-        def ended(nodes) -> bool:
+        def ended(nodes: list[Node]) -> bool:
             return all(getattr(n, "done", False) for n in nodes if n.get_name() in names)
-    start: dict = {}
+    start: dict[str, Any] = {}
 
-    def built(nodes) -> None:
+    def built(nodes: list[Node]) -> None:
         if until not in ("any", "all"):
             missing = names - {n.get_name() for n in nodes}
             if missing:
@@ -132,7 +136,7 @@ def main(argv: list[str] | None = None) -> int:
             gc.collect()
             start.update(rss=_rss_mib(), objects=len(gc.get_objects()))
 
-    def finished(nodes, stats: dict) -> None:
+    def finished(nodes: list[Node], stats: dict[str, Any]) -> None:
         if opts.stats:
             gc.collect()
             figures = {"container_rss_start_mib": start["rss"], "container_rss_end_mib": _rss_mib(),

@@ -13,8 +13,10 @@ from __future__ import annotations
 import os
 import time
 from collections.abc import Callable
+from typing import Any
 
 from rclpy.node import Node
+from rclpy.publisher import Publisher
 
 
 def _clash(node: Node, topic: str, own: int = 1) -> tuple[str, bool] | None:
@@ -120,7 +122,9 @@ class StartHold:
 
     def __init__(self, node: Node, topic: str, delay_s: float, subscribers: int) -> None:
         self.node, self.topic, self.delay_s, self.subscribers = node, topic, delay_s, subscribers
-        self.held, self.since, self.passed = None, None, False
+        self.held: Any = None                 # the held message (the plant's first State)
+        self.since: float | None = None
+        self.passed = False
         self.t0, self.kicks = time.monotonic(), 0
 
     def ready(self) -> bool:
@@ -128,7 +132,7 @@ class StartHold:
         return (self.delay_s <= 0 and self.subscribers <= 0) or (
             waited >= self.delay_s and self.node.count_subscribers(self.topic) >= 1 + self.subscribers)
 
-    def hold(self, msg) -> bool:
+    def hold(self, msg: Any) -> bool:
         if self.passed or (self.held is None and self.ready()):
             self.passed = True
             return False
@@ -136,7 +140,7 @@ class StartHold:
             self.held, self.since = msg, time.monotonic()
         return True
 
-    def release(self):
+    def release(self) -> Any:
         if self.held is None or not self.ready():
             return None
         msg, self.held, self.passed = self.held, None, True
@@ -158,7 +162,7 @@ class StartGate:
     has had ``clash_wait_s`` with no other source and ``pub`` has ``readers`` subscribers; a source
     found meanwhile: one fatal line, ``clashed`` (the node exits 2)."""
 
-    def __init__(self, node: Node, pub, who: str, clash_wait_s: float) -> None:
+    def __init__(self, node: Node, pub: Publisher, who: str, clash_wait_s: float) -> None:
         clash = state_source_clash(node, pub.topic_name)
         if clash:
             raise ValueError(f"{who}: {clash}")

@@ -69,7 +69,8 @@ def _slot_copy(expr: str, slot_type: Any, env: dict[str, Any]) -> str:
 
 def _message_class(t: Any) -> type:
     import importlib
-    return getattr(importlib.import_module(".".join(t.namespaces)), t.name)
+    cls: type = getattr(importlib.import_module(".".join(t.namespaces)), t.name)
+    return cls
 
 
 def copier(cls: type) -> Callable[[Any], Any]:
@@ -88,14 +89,14 @@ def copier(cls: type) -> Callable[[Any], Any]:
         lines.append("    o._check_fields = m._check_fields")
     lines.append("    return o")
     exec("\n".join(lines), env)                        # noqa: S102 - generated from the message's own slot types
-    f = env["copy_msg"]
-    _COPIERS[cls] = f
-    return f
+    made: Callable[[Any], Any] = env["copy_msg"]
+    _COPIERS[cls] = made
+    return made
 
 
 # --- QoS --------------------------------------------------------------------------------------
 def _eligible(qos: Any) -> bool:
-    return qos.durability != DurabilityPolicy.TRANSIENT_LOCAL and qos.history != HistoryPolicy.KEEP_ALL
+    return bool(qos.durability != DurabilityPolicy.TRANSIENT_LOCAL and qos.history != HistoryPolicy.KEEP_ALL)
 
 
 def _compatible(pub_qos: Any, sub_qos: Any) -> bool:

@@ -45,28 +45,42 @@ from __future__ import annotations
 
 import gc
 import os
+import threading
 import time
+from collections import deque
 from collections.abc import Callable, Iterable
+from typing import TYPE_CHECKING, Any
 
 from rclpy.callback_groups import CallbackGroup
+from rclpy.node import Node
+from rclpy.subscription import Subscription
 
 from torsion.sched import ask_fifo
+
+if TYPE_CHECKING:
+    from rclpy.executors import Executor
+
+    from torsion_ros.intra import IntraProcess, LocalSub
+
+#: what the loop takes from one subscription: (handle, message type, raw, callback, with_info, its LocalSub)
+_Sub = tuple[Any, Any, bool, Callable[..., None], bool, "LocalSub | None"]
 
 
 class Every:
     """``fn()`` every ``period_s`` on absolute deadlines t0 + first_s + n period (t0: when the loop
     starts; ``first_s`` the first call's delay, default one period)."""
 
-    __slots__ = ("period_s", "fn", "next", "first_s")
+    __slots__ = ("period_s", "fn", "next", "armed", "first_s")
 
     def __init__(self, period_s: float, fn: Callable[[], None], first_s: float | None = None) -> None:
         if not period_s > 0:
             raise ValueError(f"period must be > 0 s, got {period_s!r}")
-        self.period_s, self.fn, self.next = float(period_s), fn, None
+        self.period_s, self.fn = float(period_s), fn
+        self.next, self.armed = 0.0, False        # the first deadline: set by the loop that first serves it
         self.first_s = self.period_s if first_s is None else float(first_s)
 
 
-def _deliver(queue, cb, with_info: bool, to_cdr: bool) -> None:
+def _deliver(queue: deque[tuple[Any, int]], cb: Callable[..., None], with_info: bool, to_cdr: bool) -> None:
     """Hand a subscription the messages queued for it in memory (``torsion_ros.intra``), in order;
     a raw subscription (``to_cdr``) gets each one serialized (``torsion_ros.cdr``), with the publish
     time as its receive and source timestamps."""
@@ -83,7 +97,7 @@ def _deliver(queue, cb, with_info: bool, to_cdr: bool) -> None:
             cb(m)
 
 
-def _take(h, mtype, raw: bool):
+def _take(h: Any, mtype: Any, raw: bool) -> Any:
     with h:
         return h.take_message(mtype, raw)
 
@@ -116,17 +130,16 @@ class TickThread:
         self.gc_due = False
         self.gc_s = 1e-3                                     # what a collection takes, s: learnt
         self._stop = False
-        self._thread = None
+        self._thread: threading.Thread | None = None
 
     def start(self) -> None:
         import sys
-        import threading
         self._switch = sys.getswitchinterval()
         sys.setswitchinterval(self.switch_interval_s)
         if self.priority > 1:
             ask_fifo(self.priority - 1)                # the loop thread: below the ticks
-        self._thread = threading.Thread(target=self._run, name="tick", daemon=True)
-        self._thread.start()
+        self._thread = thread = threading.Thread(target=self._run, name="tick", daemon=True)
+        thread.start()
 
     def stop(self) -> None:
         import sys
@@ -155,7 +168,7 @@ class TickThread:
                 self.gc_s = max(0.9 * self.gc_s, monotonic() - t)
 
 
-def every_period(node, period_s: float, fn: Callable[[], None], priority: int = 0) -> tuple[TickThread | None, str]:
+def every_period(node: Node, period_s: float, fn: Callable[[], None], priority: int = 0) -> tuple[TickThread | None, str]:
     """Call ``fn`` every ``period_s`` for ``node``: from a TickThread (absolute deadlines, SCHED_FIFO at
     ``priority``; the default when priority > 0) or from the hot loop (``Every``; the default
     otherwise); ``TORSION_TICK=thread|loop`` chooses, ``TORSION_HOT_LOOP=0`` makes it an rclpy timer.
@@ -165,10 +178,11 @@ def every_period(node, period_s: float, fn: Callable[[], None], priority: int = 
     if how == "rclpy timer":
         node.create_timer(period_s, fn)
     elif how == "loop":
-        node.hot_periodic = [*(getattr(node, "hot_periodic", None) or ()), Every(period_s, fn)]
+        # the node's hot-loop attributes (HotLoop's docstring) are its own, not Node's: set on it here
+        node.hot_periodic = [*(getattr(node, "hot_periodic", None) or ()), Every(period_s, fn)]  # type: ignore[attr-defined]
     else:
-        node.hot_ticker = TickThread(period_s, fn, priority=priority)
-        return node.hot_ticker, how
+        ticker = node.hot_ticker = TickThread(period_s, fn, priority=priority)  # type: ignore[attr-defined]
+        return ticker, how
     return None, how
 
 
@@ -179,7 +193,8 @@ class Hot:
 
     __slots__ = ("subscription", "callback", "with_info")
 
-    def __init__(self, subscription, callback: Callable | None = None, *, with_info: bool = False) -> None:
+    def __init__(self, subscription: Subscription, callback: Callable[..., None] | None = None, *,
+                 with_info: bool = False) -> None:
         self.subscription = subscription
         self.callback = callback or subscription.callback
         self.with_info = with_info
@@ -188,18 +203,18 @@ class Hot:
 class _LoopGroup(CallbackGroup):
     """Callback group of the subscriptions the hot loop serves: never executable by an executor."""
 
-    def can_execute(self, entity) -> bool:
+    def can_execute(self, entity: Any) -> bool:
         return False
 
 
-def _entries(node) -> list[Hot]:
+def _entries(node: Node) -> list[Hot]:
     """The node's hot subscriptions first (in order), then every other subscription it has."""
     hot = [h if isinstance(h, Hot) else Hot(h) for h in getattr(node, "hot_subscriptions", None) or ()]
     listed = {id(h.subscription) for h in hot}
     return hot + [Hot(s) for s in node.subscriptions if id(s) not in listed]
 
 
-def _periodic(node) -> list[Every]:
+def _periodic(node: Node) -> list[Every]:
     p = getattr(node, "hot_periodic", None) or ()
     return [p] if isinstance(p, Every) else list(p)
 
@@ -213,22 +228,25 @@ class HotLoop:
     with the pass's start time, system clock ns). Everything else of the node is the executor's.
     """
 
-    def __init__(self, executor, context, slow_period_s: float = 0.02, gc_period_s: float = 1.0,
-                 intra=None) -> None:
+    def __init__(self, executor: Executor, context: Any, slow_period_s: float = 0.02, gc_period_s: float = 1.0,
+                 intra: IntraProcess | None = None) -> None:
         self.executor, self.context = executor, context
         self.intra = intra                 # torsion_ros.intra.IntraProcess, or None: DDS only
         self.slow_period_s = float(slow_period_s)
         self.gc_period_s = float(gc_period_s)
         self.manage_gc = os.environ.get("TORSION_GC", "loop") != "auto"
-        self.nodes: list = []
+        self.nodes: list[Node] = []
         self._group = _LoopGroup()
-        self._guard = None
+        self._guard: Any = None            # an rcl guard condition (rclpy's C extension: untyped)
         self._tickers: list[TickThread] = []
-        self._shape: tuple = ()
+        self._shape: tuple[Any, ...] = ()
+        self._subs: list[_Sub] = []
+        self._late: list[tuple[LocalSub, Callable[..., None], bool]] = []
+        self._drained: list[Callable[[int], None]] = []
         self.gc_runs, self.gc_max_pause_s, self.gc_total_s, self.gc_found = 0, 0.0, 0.0, 0
         self.passes, self.waits, self.cpu_s, self.wall_s = 0, 0, 0.0, 0.0
 
-    def add(self, node) -> None:
+    def add(self, node: Node) -> None:
         """Serve ``node`` too (also while the loop runs: it is taken in at the next executor turn).
         A node with a ``hot_loop`` attribute is told the loop (the container's manager loads nodes)."""
         self.nodes.append(node)
@@ -236,12 +254,12 @@ class HotLoop:
             node.hot_loop = self
         self._shape = ()
 
-    def remove(self, node) -> None:
+    def remove(self, node: Node) -> None:
         """Stop serving ``node`` (from an executor turn: its subscriptions are let go before the next take)."""
         self.nodes.remove(node)
         self._shape = ()
 
-    def _current_shape(self) -> tuple:
+    def _current_shape(self) -> tuple[Any, ...]:
         return tuple((len(getattr(n, "hot_subscriptions", None) or ()), sum(1 for _ in n.subscriptions),
                       sum(1 for _ in n.publishers), id(getattr(n, "hot_periodic", None))) for n in self.nodes)
 
@@ -257,14 +275,14 @@ class HotLoop:
                     due = left
         return due
 
-    def _rebuild(self):
+    def _rebuild(self) -> tuple[list[_Sub], list[Every], Any]:
         hot = [h for n in self.nodes for h in _entries(n)]
         for h in hot:
             h.subscription.callback_group = self._group
         intra = self.intra
         fresh = intra.register(self.nodes) if intra is not None else []
         local = [intra.local(h.subscription) if intra is not None else None for h in hot]
-        subs = [(h.subscription.handle, h.subscription.msg_type, h.subscription.raw, h.callback, h.with_info, ls)
+        subs: list[_Sub] = [(h.subscription.handle, h.subscription.msg_type, h.subscription.raw, h.callback, h.with_info, ls)
                 for h, ls in zip(hot, local)]
         for h, mtype, raw, cb, with_info, ls in subs:   # a new subscription: what DDS brought it so far is its own
             if ls is not None and any(ls is f for f in fresh) and self.context.ok():
@@ -277,20 +295,19 @@ class HotLoop:
         self._late = [(ls, h.callback, h.with_info) for h, ls in zip(hot, local) if ls is not None and ls.raw]
         self._subs = subs
         periodic = [e for n in self.nodes for e in _periodic(n)]
-        self._drained = [n.hot_drained for n in self.nodes if getattr(n, "hot_drained", None)]
+        self._drained = [d for n in self.nodes if (d := getattr(n, "hot_drained", None))]
         now = time.monotonic()
         for e in periodic:
-            if e.next is None:
-                e.next = now + e.first_s
+            if not e.armed:
+                e.next, e.armed = now + e.first_s, True
         ws = None
         if subs:
             from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
             ws = _rclpy.WaitSet(len(subs), 1, 0, 0, 0, 0, self.context.handle)
             if self._guard is None:       # a publish from another thread (a TickThread) wakes the wait
-                self._guard = _rclpy.GuardCondition(self.context.handle)
+                self._guard = guard = _rclpy.GuardCondition(self.context.handle)
                 if intra is not None:
-                    import threading
-                    me, guard = threading.get_ident(), self._guard
+                    me = threading.get_ident()
 
                     def wake() -> None:
                         if threading.get_ident() != me:
@@ -299,7 +316,7 @@ class HotLoop:
         self._shape = self._current_shape()
         return subs, periodic, ws
 
-    def stats(self) -> dict:
+    def stats(self) -> dict[str, Any]:
         """The run's figures: garbage collections, passes, waits, the loop thread's CPU and wall time."""
         return {"gc_collections": self.gc_runs, "gc_max_pause_ms": self.gc_max_pause_s * 1e3,
                 "gc_total_ms": self.gc_total_s * 1e3, "gc_collected": self.gc_found, "passes": self.passes,
@@ -311,10 +328,10 @@ class HotLoop:
         DDS histories hold at a stop is the nodes' own to take, e.g. the recorder's last messages)."""
         if self.intra is None or not self.context.ok():
             return
-        for _, _, raw, cb, with_info, ls in getattr(self, "_subs", ()):
+        for _, _, raw, cb, with_info, ls in self._subs:
             if ls is not None and ls.queue and not raw:
                 _deliver(ls.queue, cb, with_info, False)
-        for ls, cb, with_info in getattr(self, "_late", ()):
+        for ls, cb, with_info in self._late:
             if ls.queue:
                 _deliver(ls.queue, cb, with_info, True)
 
@@ -459,11 +476,11 @@ class HotLoop:
             self.passes, self.waits = passes, waits
 
 
-def spin_hot(node, executor, subscriptions: Iterable | None = None, *, until: Callable[[], bool] | None = None,
+def spin_hot(node: Node, executor: Executor, subscriptions: Iterable[Subscription | Hot] | None = None, *, until: Callable[[], bool] | None = None,
              slow_period_s: float = 0.02) -> HotLoop:
     """One node on a HotLoop (``subscriptions`` replaces its ``hot_subscriptions`` when given)."""
     if subscriptions is not None:
-        node.hot_subscriptions = list(subscriptions)
+        node.hot_subscriptions = list(subscriptions)  # type: ignore[attr-defined]  # the loop's attribute, set on the node
     loop = HotLoop(executor, node.context, slow_period_s)
     loop.add(node)
     loop.spin(until or (lambda: getattr(node, "done", False) or not node.context.ok()))

@@ -21,10 +21,16 @@ added or removed while a callback runs.
 """
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 from rclpy.node import Node
 
 from torsion_ros import params as params_mod
 from torsion_ros.components import Component, find
+
+if TYPE_CHECKING:
+    from composition_interfaces.srv import ListNodes, LoadNode, UnloadNode
+    from torsion_ros.loop import HotLoop
 
 EXTRA_ARGUMENTS = {"use_intra_process_comms"}     # rclcpp's; every node of this process is intra-process anyway
 
@@ -34,7 +40,7 @@ class ComponentManager(Node):
         super().__init__(name, use_global_arguments=False)
         from composition_interfaces.srv import ListNodes, LoadNode, UnloadNode
         self.known = known
-        self.hot_loop = None                 # told by the loop (torsion_ros.loop.HotLoop.add)
+        self.hot_loop: HotLoop | None = None   # told by the loop (torsion_ros.loop.HotLoop.add)
         self.ids: dict[int, Node] = {}       # unique id -> node
         self.loaded: set[int] = set()
         self.next_id = 1
@@ -50,12 +56,12 @@ class ComponentManager(Node):
             self.next_id += 1
 
     # --- services ---------------------------------------------------------------
-    def on_list(self, request, response):
+    def on_list(self, request: ListNodes.Request, response: ListNodes.Response) -> ListNodes.Response:
         response.unique_ids = list(self.ids)
         response.full_node_names = [n.get_fully_qualified_name() for n in self.ids.values()]
         return response
 
-    def on_load(self, request, response):
+    def on_load(self, request: LoadNode.Request, response: LoadNode.Response) -> LoadNode.Response:
         try:
             node = self.build(request)
         except Exception as err:  # noqa: BLE001 - a component that cannot be built is refused, the container goes on
@@ -76,7 +82,7 @@ class ComponentManager(Node):
                                f"(unique_id {uid})")
         return response
 
-    def on_unload(self, request, response):
+    def on_unload(self, request: UnloadNode.Request, response: UnloadNode.Response) -> UnloadNode.Response:
         uid = int(request.unique_id)
         if uid not in self.ids:
             response.success, response.error_message = False, f"No node found with unique_id: {uid}"
@@ -90,7 +96,7 @@ class ComponentManager(Node):
         return response
 
     # --- the work ---------------------------------------------------------------
-    def build(self, request) -> Node:
+    def build(self, request: LoadNode.Request) -> Node:
         from rclpy.logging import LoggingSeverity
         from rclpy.parameter import Parameter
         c = find(f"{request.package_name}/{request.plugin_name}" if request.package_name else request.plugin_name,
@@ -109,7 +115,7 @@ class ComponentManager(Node):
         names = {n.get_fully_qualified_name() for n in self.ids.values()}
         params_mod.LOADING = "load_node request"
         try:
-            node = c.factory()(cli_args=args, use_global_arguments=False, parameter_overrides=params)
+            node: Node = c.factory()(cli_args=args, use_global_arguments=False, parameter_overrides=params)
         finally:
             params_mod.LOADING = None
         fqn = node.get_fully_qualified_name()

@@ -3,16 +3,28 @@ from __future__ import annotations
 
 import importlib
 import math
+from collections.abc import Iterable
+from typing import TYPE_CHECKING
 
 from torsion.laws.base import Measurement
+
+if TYPE_CHECKING:
+    from builtin_interfaces.msg import Time
+    from rclpy.impl.rcutils_logger import RcutilsLogger
+    from std_msgs.msg import Header
+
+    from torsion.fr.results import PointResult, Progress, SweepResult
+    from torsion.fr.session import Answer
+    from torsion_msgs.msg import Command, Excitation, FrequencyPoint, FrequencyResponse, Reference, State, SweepProgress
 
 JOINT_NAMES_2 = ("actuator", "load")
 
 
-def message_class(msgtype: str):
+def message_class(msgtype: str) -> type:
     """The Python class of ``pkg/msg/Name`` (raises ImportError/AttributeError when not installed)."""
     pkg, _, name = msgtype.split("/")
-    return getattr(importlib.import_module(f"{pkg}.msg"), name)
+    cls: type = getattr(importlib.import_module(f"{pkg}.msg"), name)
+    return cls
 
 
 def joint_names(m: int) -> list[str]:
@@ -22,16 +34,16 @@ def joint_names(m: int) -> list[str]:
     return ["actuator"] + [f"inertia_{i}" for i in range(1, m - 1)] + ["load"]
 
 
-def time_msg(t_ns: int):
+def time_msg(t_ns: int) -> Time:
     from builtin_interfaces.msg import Time
     return Time(sec=int(t_ns // 1_000_000_000), nanosec=int(t_ns % 1_000_000_000))
 
 
-def stamp_ns(stamp) -> int:
+def stamp_ns(stamp: Time) -> int:
     return int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec)
 
 
-def set_stamp(stamp, t_ns: int) -> None:
+def set_stamp(stamp: Time, t_ns: int) -> None:
     """Write t_ns into an existing builtin_interfaces/Time (no new object on the hot path)."""
     stamp.sec, stamp.nanosec = t_ns // 1_000_000_000, t_ns % 1_000_000_000
 
@@ -40,7 +52,7 @@ def finite(*values: float) -> bool:
     return all(math.isfinite(v) for v in values)
 
 
-def measurement(s) -> Measurement:
+def measurement(s: State) -> Measurement:
     """A torsion_msgs/State as the core's Measurement (rad, rad/s, rad/s^2, A, V, torque units).
 
     ``current`` is NaN where ``current_measured`` is false (no sensor, e.g. the rig, or a
@@ -49,7 +61,7 @@ def measurement(s) -> Measurement:
                        s.motor_current if s.current_measured else math.nan, s.motor_voltage, s.torque)
 
 
-def fill_state(msg, meas: Measurement, *, electrics: bool = True) -> None:
+def fill_state(msg: State, meas: Measurement, *, electrics: bool = True) -> None:
     """Write a Measurement into a (reused) torsion_msgs/State: position, velocity, acceleration
     (numpy arrays or sequences), the drive torque and, with ``electrics``, motor current and
     voltage (else the State keeps its NaN). Header, sample index and counters are the caller's."""
@@ -64,27 +76,27 @@ def fill_state(msg, meas: Measurement, *, electrics: bool = True) -> None:
 
 
 # --- a sweep's messages, from the core's results (torsion.fr) ------------------------------
-def fill_excitation(e, stamp, answer) -> None:
+def fill_excitation(e: Excitation, stamp: Time, answer: Answer) -> None:
     """Excitation ``e`` for a session's Answer (torsion.fr.session): sample, value, point."""
     p = answer.point
     e.header.stamp, e.sample_index, e.value, e.measuring = stamp, answer.k, float(answer.excitation), answer.measuring
     e.point_index, e.w_rad_s, e.amplitude = (p.index, p.w_rad_s, p.amplitude) if p else (0, 0.0, 0.0)
 
 
-def fill_reference(ref, stamp, k: int, answer_reference) -> None:
+def fill_reference(ref: Reference, stamp: Time, k: int, answer_reference: tuple[float, float, float]) -> None:
     """Reference ``ref`` for sample k: position, velocity, acceleration of a session's Answer."""
     ref.header.stamp, ref.sample_index = stamp, k
     ref.position, ref.velocity, ref.acceleration = answer_reference
 
 
-def fill_command(c, stamp, k: int, value: float) -> None:
+def fill_command(c: Command, stamp: Time | None, k: int, value: float) -> None:
     """Command ``c`` answering sample k (``stamp`` None: the last stamp kept)."""
     if stamp is not None:
         c.header.stamp = stamp
     c.state_index, c.value = k, float(value)
 
 
-def progress_msg(pr, header):
+def progress_msg(pr: Progress, header: Header) -> SweepProgress:
     """torsion_msgs/SweepProgress of a torsion.fr.Progress."""
     from torsion_msgs.msg import SweepProgress
     return SweepProgress(header=header, point_index=pr.point_index, point_count=pr.point_count,
@@ -93,7 +105,7 @@ def progress_msg(pr, header):
                          elapsed_wall_s=float(pr.elapsed_wall_s))
 
 
-def point_msg(pt, header, input_signal: str, output_signal: str):
+def point_msg(pt: PointResult, header: Header, input_signal: str, output_signal: str) -> FrequencyPoint:
     """torsion_msgs/FrequencyPoint of a torsion.fr.PointResult."""
     from torsion_msgs.msg import FrequencyPoint
     e, sp = pt.estimate, pt.spec
@@ -103,7 +115,7 @@ def point_msg(pt, header, input_signal: str, output_signal: str):
                           output_signal=output_signal)
 
 
-def response_msg(res, header):
+def response_msg(res: SweepResult, header: Header) -> FrequencyResponse:
     """torsion_msgs/FrequencyResponse of a torsion.fr.SweepResult."""
     from torsion_msgs.msg import FrequencyResponse
     a = res.arrays()
@@ -115,7 +127,7 @@ def response_msg(res, header):
         peak_to_dip_db=res.peak_to_dip_db)
 
 
-def log_lines(logger, lines) -> None:
+def log_lines(logger: RcutilsLogger, lines: Iterable[tuple[str, str]]) -> None:
     """(level, text) pairs to an rclpy logger (one call site per severity: rclpy refuses a severity
     that changes between calls from one line)."""
     for level, text in lines:

@@ -10,8 +10,10 @@ its start). Message objects are reused; only their fields change.
 from __future__ import annotations
 
 import math
+from typing import TYPE_CHECKING
 
 from rclpy.node import Node
+from rclpy.publisher import Publisher
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 
@@ -19,14 +21,19 @@ from torsion_msgs.msg import State
 from torsion_ros.msgs import fill_state, joint_names, set_stamp
 from torsion_ros.qos import CLOCK_QOS, JOINT_STATES_TOPIC, RECORDED_QOS, STATE_TOPIC
 
+if TYPE_CHECKING:
+    from torsion.gate import GateCounters
+    from torsion.model import ChainModel
+    from torsion.sim import PlantSim
+
 
 class PlantOutputs:
-    def __init__(self, node: Node, model, dt_s: float, *, publish_clock: bool, joint_states_every: int) -> None:
+    def __init__(self, node: Node, model: ChainModel, dt_s: float, *, publish_clock: bool, joint_states_every: int) -> None:
         self.node, self.m = node, model.params.m
         self.names = joint_names(self.m)
         self.state_pub = node.create_publisher(State, STATE_TOPIC, RECORDED_QOS)
         self.clock_pub = node.create_publisher(Clock, "/clock", CLOCK_QOS) if publish_clock else None
-        self.js_pub = None
+        self.js_pub: Publisher | None = None
         self.msg = State(units=model.params.units, dt_s=dt_s, current_measured=model.has_current,
                          motor_current=math.nan, motor_voltage=math.nan)
         self.clock, self.js = Clock(), JointState(name=self.names, effort=[0.0] * self.m)
@@ -45,7 +52,7 @@ class PlantOutputs:
         self.clock_read = self.clock_pub is not None and self.clock_pub.get_subscription_count() > 0
         self.js_read = self.js_pub is not None and self.every > 0 and self.js_pub.get_subscription_count() > 0
 
-    def publish(self, sim, counters, electrics: bool) -> None:
+    def publish(self, sim: PlantSim, counters: GateCounters, electrics: bool) -> None:
         """Sample ``sim.k`` (its measurement, stamp t_k) with the command gate's ``counters``."""
         msg = self.msg
         st = msg.header.stamp
@@ -56,12 +63,14 @@ class PlantOutputs:
         self.state_pub.publish(msg)
         if self.clock_read:
             self.clock.clock = st
+            assert self.clock_pub is not None      # clock_read: look() found its readers
             self.clock_pub.publish(self.clock)
         if self.js_read and sim.k % self.every == 0:
             js = self.js
             js.header.stamp, js.position, js.velocity = st, msg.position, msg.velocity
             js.effort[0] = msg.torque
+            assert self.js_pub is not None         # js_read: look() found its readers
             self.js_pub.publish(js)
 
-    def publishers(self) -> tuple:
+    def publishers(self) -> tuple[Publisher, Publisher | None, Publisher | None]:
         return self.state_pub, self.js_pub, self.clock_pub

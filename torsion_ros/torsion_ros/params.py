@@ -48,7 +48,7 @@ def _coerce(name: str, default: Any, override: Parameter) -> Parameter | None:
     return None
 
 
-def _section_regex(key: str) -> re.Pattern:
+def _section_regex(key: str) -> re.Pattern[str]:
     """rcl's node-name pattern of a params-file section (``plant``, ``/ns/plant``, ``/**``, ``/**/plant``,
     ``/*/plant``) as a regex on the node's fully qualified name."""
     key = key if key.startswith("/") else "/" + key
@@ -58,7 +58,7 @@ def _section_regex(key: str) -> re.Pattern:
     return re.compile("".join(parts) + "$")
 
 
-def _sections(tree: Any, prefix: str = "") -> Iterable[tuple[str, dict]]:
+def _sections(tree: Any, prefix: str = "") -> Iterable[tuple[str, dict[str, Any]]]:
     """(node pattern, its ros__parameters) of a params-file YAML tree (flat or nested namespaces)."""
     if not isinstance(tree, dict):
         return
@@ -85,7 +85,7 @@ class Sources:
 
     def __init__(self, args: Iterable[str]) -> None:
         #: (label, node-name regex or None for -p, parameter names); label: "run.yaml, section /**" or "-p"
-        self.entries: list[tuple[str, re.Pattern | None, set[str], bool]] = []
+        self.entries: list[tuple[str, re.Pattern[str] | None, set[str], bool]] = []
         a = list(args)
         if "--ros-args" in a:
             a = a[a.index("--ros-args"):]

@@ -30,8 +30,10 @@ import contextlib
 import os
 import sys
 from collections.abc import Callable, Sequence
+from typing import Any
 
 import rclpy
+from rclpy.executors import Executor
 from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
 
@@ -42,7 +44,7 @@ from torsion_ros.stop import _STOP, install_signal_handlers, stop_requested
 __all__ = ["run", "run_nodes", "stop_requested"]
 
 
-def _executor(nodes, kind: str):
+def _executor(nodes: Sequence[Node], kind: str) -> Executor:
     kind = next((getattr(n, "executor_kind", None) for n in nodes if getattr(n, "executor_kind", None)), None) \
         or os.environ.get("TORSION_EXECUTOR") or kind
     if kind == "events":
@@ -58,8 +60,9 @@ def run(node_factory: Callable[[], Node], args: list[str] | None = None, *, exec
 
 
 def run_nodes(factories: Sequence[Callable[[], Node]], args: list[str] | None = None, *,
-              executor: str = "single", until: Callable[[list], bool] | None = None,
-              built: Callable[[list], None] | None = None, finished: Callable[[list, dict], None] | None = None) -> int:
+              executor: str = "single", until: Callable[[list[Node]], bool] | None = None,
+              built: Callable[[list[Node]], None] | None = None,
+              finished: Callable[[list[Node], dict[str, Any]], None] | None = None) -> int:
     """Build the nodes in order and serve them all from one hot loop in this process.
 
     ``until(nodes)`` ends the run (default: every node is ``done``); a stop signal always does.
@@ -143,7 +146,7 @@ def run_nodes(factories: Sequence[Callable[[], Node]], args: list[str] | None = 
 EXIT_CALLBACK_RAISED = 1
 
 
-def _culprit(err: BaseException, nodes) -> Node | None:
+def _culprit(err: BaseException, nodes: Sequence[Node]) -> Node | None:
     """The node whose code raised: the innermost traceback frame whose ``self`` (or a closure's) is one of them."""
     found = None
     tb = err.__traceback__
@@ -155,7 +158,7 @@ def _culprit(err: BaseException, nodes) -> Node | None:
     return found
 
 
-def _close(nodes) -> None:
+def _close(nodes: Sequence[Node]) -> None:
     for n in reversed(nodes):
         try:
             closer = getattr(n, "close", None)

@@ -105,7 +105,7 @@ class Supervisor:
         current NaN, so a law that needs it faults instead of running on a fake value."""
         cur = float(current) if current_measured else math.nan
         # the message's sequences as they are (laws index them; no copy on the hot path)
-        meas = Measurement(position, velocity, acceleration, cur, float(voltage))  # type: ignore[arg-type]
+        meas = Measurement(position, velocity, acceleration, cur, float(voltage))
         return self.on_measurement(sample_index, dt_s, meas, current_measured)
 
     def on_measurement(self, sample_index: int, dt_s: float, meas: Measurement,

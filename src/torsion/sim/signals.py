@@ -19,11 +19,12 @@ class Measurement:
     """One sample of the drive: arrays index 0 = actuator; rad, rad/s, rad/s^2, A, V, torque units.
 
     ``PlantSim.measurement()`` gives the simulated plant's; ``torque`` (the drive torque, what
-    State.torque reports) is NaN where nothing reports it."""
+    State.torque reports) is NaN where nothing reports it. The per-inertia values are read by
+    index (a numpy array from the simulation, a State's array.array from a topic)."""
 
-    position: np.ndarray
-    velocity: np.ndarray
-    acceleration: np.ndarray
+    position: np.ndarray | Sequence[float]
+    velocity: np.ndarray | Sequence[float]
+    acceleration: np.ndarray | Sequence[float]
     current: float = math.nan
     voltage: float = math.nan
     torque: float = math.nan
