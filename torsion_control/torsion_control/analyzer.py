@@ -9,8 +9,9 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
+from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from rclpy.node import Node
 from rclpy.publisher import Publisher
@@ -23,9 +24,6 @@ from torsion.model import MODE_OF_INPUT
 from torsion.sim import CONTROLLER_OUTPUT, PLANT_INPUT, REFERENCE
 from torsion_msgs import msg
 from torsion_ros.params import ParamError, explain
-
-if TYPE_CHECKING:
-    from builtin_interfaces.msg import Time
 
 SCHEMA = ros.ParamSchema(ANALYZER_KEYS, live=ANALYZER_LIVE, check=lambda p: check_params(p, ParamError))
 
@@ -51,8 +49,7 @@ class Analyzer(Node):
                       lambda ev, h: ros.point_msg(ev, h, self.sweep.input_name, self.sweep.output_name)),
             "done": (self.create_publisher(msg.FrequencyResponse, "frequency_response", ros.LATCHED_QOS),
                      ros.response_msg)}
-        self.ref_pub = (self.create_publisher(msg.Reference, ros.REFERENCE_TOPIC, ros.RECORDED_QOS)
-                        if self.inj is REFERENCE else None)
+        self.ref_pub = self.create_publisher(msg.Reference, ros.REFERENCE_TOPIC, ros.RECORDED_QOS) if self.inj is REFERENCE else None
         ros.wait_for_subscribers([self.exc_pub, self.ref_pub or self.cmd_pub], p["wait_subscribers"])
         hot = [(msg.State, ros.STATE_TOPIC, self.on_state)] + (
             [(msg.Command, "command_raw", self.on_command_raw)] if self.inj is CONTROLLER_OUTPUT else [])
@@ -103,11 +100,8 @@ class Analyzer(Node):
 
     def on_diagnostics(self, d: DiagnosticArray) -> None:
         for st in d.status:
-            if st.level in (DiagnosticStatus.ERROR, DiagnosticStatus.STALE):
-                if line := self.ses.plant_fault(st.name, st.message):
-                    self.get_logger().warning(line)
-            else:
-                self.ses.plant_ok(st.name)
+            if line := self.ses.plant_status(st.name, st.level in (DiagnosticStatus.ERROR, DiagnosticStatus.STALE), st.message):
+                self.get_logger().warning(line)
 
     # --- events ----------------------------------------------------------------
     def drain(self) -> None:
@@ -145,8 +139,7 @@ class Analyzer(Node):
         stopped before its end leaves its points so far in ``result_file`` as ``interrupted``."""
         if self.ses.finished_wall is None and self.ses.started:
             self.write_result(self.ses.partial("interrupted", "stopped before the sweep's end"))
-        ros.wait_acked((self.exc_pub, self.cmd_pub, self.ref_pub, *(p for p, _ in self.event_pubs.values())), 5.0,
-                       self.get_logger())
+        ros.wait_acked((self.exc_pub, self.cmd_pub, self.ref_pub, *(p for p, _ in self.event_pubs.values())), 5.0, self.get_logger())
 
     def on_fatal(self, err: Exception) -> None:
         if self.inj.uses_command:
@@ -155,7 +148,3 @@ class Analyzer(Node):
 
 def main(args: list[str] | None = None) -> int:
     return ros.run(Analyzer, args)
-
-
-if __name__ == "__main__":
-    raise SystemExit(main())

@@ -196,7 +196,3 @@ class FoxgloveNode(Node):
 
 def main(args: list[str] | None = None) -> int:
     return run(FoxgloveNode, args)
-
-
-if __name__ == "__main__":
-    raise SystemExit(main())

@@ -115,7 +115,3 @@ class PlayerNode(Node):
 
 def main(args: list[str] | None = None) -> int:
     return run(PlayerNode, args)
-
-
-if __name__ == "__main__":
-    raise SystemExit(main())

@@ -8,7 +8,3 @@ from torsion_control.controller_node import main_for
 
 def main(args: list[str] | None = None) -> int:
     return main_for("re_digital", args)
-
-
-if __name__ == "__main__":
-    raise SystemExit(main())

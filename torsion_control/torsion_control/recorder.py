@@ -202,7 +202,3 @@ class RecorderNode(Node):
 
 def main(args: list[str] | None = None) -> int:
     return run(RecorderNode, args)
-
-
-if __name__ == "__main__":
-    raise SystemExit(main())

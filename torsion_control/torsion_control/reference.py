@@ -97,7 +97,3 @@ class ReferenceNode(Node):
 
 def main(args: list[str] | None = None) -> int:
     return run(ReferenceNode, args)
-
-
-if __name__ == "__main__":
-    raise SystemExit(main())

@@ -6,7 +6,3 @@ from torsion_control.controller_node import main_for
 
 def main(args: list[str] | None = None) -> int:
     return main_for("smc", args)
-
-
-if __name__ == "__main__":
-    raise SystemExit(main())

@@ -60,7 +60,3 @@ class PingPong(Node):
 def main(args: list[str] | None = None) -> int:
     # hot false: no hot subscription, so the loop is plain executor.spin_once (what rclpy.spin does)
     return run(PingPong, args)
-
-
-if __name__ == "__main__":
-    raise SystemExit(main())

@@ -52,8 +52,7 @@ class PlantNode(Node):
         if self.run.lockstep:
             self.create_timer(0.05, self.watch_lockstep)
         else:     # the tick (torsion_ros.every_period): a SCHED_FIFO thread with rt_priority, else the hot loop
-            self.ticker, how = ros.every_period(self, sim.T, self.tick_realtime, p["rt_priority"])
-            self.tick_settings = {"tick": how}
+            self.ticker, self.tick_settings["tick"] = ros.every_period(self, sim.T, self.tick_realtime, p["rt_priority"])
             if self.ticker is None:
                 self.say_scheduling(*ask_fifo(p["rt_priority"], "rt_priority 0"))
         self.get_logger().info(self.run.describe(self.out.names))
@@ -149,7 +148,3 @@ class PlantNode(Node):
 
 def main(args: list[str] | None = None) -> int:
     return ros.run(PlantNode, args)
-
-
-if __name__ == "__main__":
-    raise SystemExit(main())

@@ -45,7 +45,3 @@ class TrivialController(Node):
 
 def main(args: list[str] | None = None) -> int:
     return run(TrivialController, args)
-
-
-if __name__ == "__main__":
-    raise SystemExit(main())

@@ -23,7 +23,6 @@ from __future__ import annotations
 
 import dataclasses
 import math
-import sys
 from typing import Any
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
@@ -169,7 +168,3 @@ class RigDriverNode(Node):
 
 def main(args: list[str] | None = None) -> int:
     return run(RigDriverNode, args)
-
-
-if __name__ == "__main__":
-    sys.exit(main())

@@ -14,7 +14,3 @@ from torsion.rig.emulator.cli import main as _main
 
 def main(argv: list[str] | None = None) -> int:
     return _main(sys.argv[1:] if argv is None else argv)
-
-
-if __name__ == "__main__":
-    sys.exit(main())

@@ -152,7 +152,3 @@ def main(argv: list[str] | None = None) -> int:
         return run_nodes(factories, [sys.argv[0], *ros], until=ended, built=built, finished=finished)
     finally:
         params_mod.COMPOSITION = None
-
-
-if __name__ == "__main__":
-    raise SystemExit(main())

@@ -268,6 +268,14 @@ class AnalyzerSession:
         """The plant says status ``name`` is OK (or a warning) again: it holds the sweep no more."""
         self.faulted.pop(name, None)
 
+    def plant_status(self, name: str, faulted: bool, message: str = "") -> str | None:
+        """One status of the plant's diagnostics: :meth:`plant_fault` when it is a fault (ERROR or
+        STALE), else :meth:`plant_ok`. The line to log, if any."""
+        if faulted:
+            return self.plant_fault(name, message)
+        self.plant_ok(name)
+        return None
+
     # --- results ------------------------------------------------------------------
     def partial(self, status: str, reason: str = "") -> dict[str, Any]:
         """The points measured so far, as the final result's keys (extrema not located: nan)."""
