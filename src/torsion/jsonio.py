@@ -39,19 +39,36 @@ def dump_json(obj: Any) -> str:
     return json.dumps(jsonable(obj), indent=2)
 
 
-def write_json_atomic(path: str | Path, obj: Any) -> None:
+def write_json_atomic(path: str | Path, obj: Any, *, sync: bool = True) -> None:
     """``obj`` as JSON (:func:`dump_json`) to ``path``, replaced atomically (a temporary file in the same
-    folder, fsync, rename): a reader never sees half a file. Raises OSError."""
+    folder, fsync unless ``sync`` is false (a progress file rewritten often), rename): a reader never
+    sees half a file. Raises OSError."""
     tmp = f"{path}.tmp{os.getpid()}"
     try:
         with open(tmp, "w") as fh:
             fh.write(dump_json(obj))
             fh.flush()
-            os.fsync(fh.fileno())
+            if sync:
+                os.fsync(fh.fileno())
         os.replace(tmp, path)
     finally:
         if os.path.exists(tmp):
             os.unlink(tmp)
+
+
+def append_json_line(path: str | Path, obj: Any) -> None:
+    """``obj`` as one line of JSON appended to ``path`` (JSON Lines: a figure a period). Raises OSError."""
+    with open(path, "a") as fh:
+        fh.write(json.dumps(jsonable(obj)) + "\n")
+
+
+def read_json_lines(path: str | Path) -> list[Any]:
+    """Every complete line of a JSON Lines file (a line still being written is left out); [] when absent."""
+    try:
+        text = Path(path).read_text()
+    except FileNotFoundError:
+        return []
+    return [json.loads(line) for line in text.splitlines(keepends=True) if line.endswith("\n") and line.strip()]
 
 
 __all__ = ["dump_json", "jsonable", "write_json_atomic"]

@@ -7,8 +7,21 @@ ROOT = Path(__file__).resolve().parents[2]
 NODE_PACKAGES = ("torsion_plant", "torsion_control", "torsion_rig_driver", "torsion_ros")
 
 
-def _imports(path: Path):
-    for node in ast.walk(ast.parse(path.read_text())):
+def _type_only(tree: ast.AST) -> set[int]:
+    """ids of the import nodes under ``if TYPE_CHECKING:`` (annotations only: never executed)."""
+    out: set[int] = set()
+    for node in ast.walk(tree):
+        if isinstance(node, ast.If) and isinstance(node.test, ast.Name) and node.test.id == "TYPE_CHECKING":
+            out.update(id(n) for stmt in node.body for n in ast.walk(stmt))
+    return out
+
+
+def _imports(path: Path, *, run_time_only: bool = False):
+    tree = ast.parse(path.read_text())
+    skip = _type_only(tree) if run_time_only else set()
+    for node in ast.walk(tree):
+        if id(node) in skip:
+            continue
         if isinstance(node, ast.Import):
             yield from (a.name for a in node.names)
         elif isinstance(node, ast.ImportFrom) and node.module and node.level == 0:
@@ -38,11 +51,12 @@ def test_node_packages_declare_torsion_ros():
 
 
 def test_torsion_ros_holds_no_physics():
-    """The shared wiring imports nothing from the core but the Measurement type and two pieces of
-    plumbing with no physics in them: the JSON writer of figures (torsion.jsonio) and the real-time
-    scheduling request (torsion.sched), each with one home in the core."""
+    """The shared wiring imports nothing from the core at run time but the Measurement type and two
+    pieces of plumbing with no physics in them: the JSON writer of figures (torsion.jsonio) and the
+    real-time scheduling request (torsion.sched), each with one home in the core. (Names imported
+    under ``if TYPE_CHECKING:`` only annotate: they are never imported.)"""
     allowed = {"torsion.laws.base", "torsion.jsonio", "torsion.sched"}
     for f in (ROOT / "torsion_ros" / "torsion_ros").glob("*.py"):
-        for name in _imports(f):
+        for name in _imports(f, run_time_only=True):
             if name.split(".")[0] == "torsion":
                 assert name in allowed, f"torsion_ros/{f.name} imports {name}"

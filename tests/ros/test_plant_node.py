@@ -162,7 +162,7 @@ def test_bad_commands_are_rejected_saturated_and_counted(spawn, ros_context):
 
 def test_a_lockstep_run_writes_its_figures_as_data(spawn, ros_context, tmp_path):
     """At duration_s the plant writes its run's figures to stats_file (what the benchmarks read, never
-    its log text): 500 samples of 1 ms, t = 0.5 s, the one NaN command counted as rejected, the
+    its log text): 500 samples of 1 ms, t = 0.5 s, the one NaN command counted as rejected (the other 499 accepted), the
     steps per second its own samples over its wall time; and exits 0."""
     import json
     stats = tmp_path / "plant.json"
@@ -172,7 +172,8 @@ def test_a_lockstep_run_writes_its_figures_as_data(spawn, ros_context, tmp_path)
     d.close()
     assert proc.returncode == 0, spawn.log(proc)
     f = json.loads(stats.read_text())
-    assert (f["samples"], f["rejected"], f["saturated"]) == (500, 1, 0), f
+    c = f["commands"]      # the gate's counters
+    assert (f["samples"], c["rejected"], c["saturated"], c["accepted"]) == (500, 1, 0, 499), f
     assert abs(f["t_s"] - 0.5) < 1e-12 and abs(f["steps_per_s"] * f["wall_s"] - 500) < 1e-6, f
     assert "ticks" not in f         # lockstep: no tick figures
 

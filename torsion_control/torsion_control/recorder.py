@@ -43,9 +43,11 @@ SCHEMA = ParamSchema({
     "max_file_duration_s": (600.0, "split into a new .mcap after this much log time, s (0 = never); an open file's "
                                    "MCAP chunk index is held in memory until it closes (~3 MiB an hour at 1 kHz), so a "
                                    "split bounds the recorder's memory on long runs"),
-    "stats_period_s": (0.0, "log counts every this many s (0 = only at exit)"),
+    "stats_period_s": (0.0, "log counts every this many s, and rewrite stats_file with them (0 = only at exit)"),
     "stats_file": ("", "at exit, write the counts to this JSON file (recorded_messages, recorded_bytes, cpu_s, "
-                       "max_rss_kib, per_topic, out_of_order; what the benchmarks read); '' = only the log line"),
+                       "max_rss_kib, per_topic, out_of_order, final: true; what the benchmarks read; every "
+                       "stats_period_s before, recorded_messages and recorded_bytes with final: false); '' = only "
+                       "the log line"),
     "recipe_file": ("", "the run's recipe, a JSON file (torsion.runs.recipe; torsion sweep writes it), stored in the "
                         "bag: metadata.yaml custom_data 'torsion.recipe' and an MCAP metadata record of that name; "
                         "'' = none"),
@@ -171,6 +173,14 @@ class RecorderNode(Node):
         now, n = time.monotonic(), self.rec.stats.messages
         self.get_logger().info(f"recorded {n} messages ({(n - self.stats_n0) / max(now - self.stats_t0, 1e-9):.0f}/s)")
         self.stats_t0, self.stats_n0 = now, n
+        self.write_stats({"recorded_messages": n, "recorded_bytes": self.rec.stats.bytes, "final": False}, sync=False)
+
+    def write_stats(self, figs: dict[str, Any], sync: bool = True) -> None:
+        if self.p["stats_file"]:
+            try:
+                write_json_atomic(self.p["stats_file"], figs, sync=sync)
+            except OSError as err:
+                print(f"recorder: cannot write stats_file {self.p['stats_file']}: {err.strerror or err}", flush=True)
 
     def drain(self) -> None:
         """Take what the subscriptions still hold (a stop arrived while messages were queued)."""
@@ -190,14 +200,10 @@ class RecorderNode(Node):
         ru = resource.getrusage(resource.RUSAGE_SELF)
         s = self.rec.stats
         figs = {"recorded_messages": s.messages, "recorded_bytes": s.bytes, "cpu_s": ru.ru_utime + ru.ru_stime,
-                "max_rss_kib": ru.ru_maxrss, "per_topic": dict(s.per_topic), "out_of_order": s.late}
+                "max_rss_kib": ru.ru_maxrss, "per_topic": dict(s.per_topic), "out_of_order": s.late, "final": True}
         print(f"recorded_messages={s.messages} recorded_bytes={s.bytes} cpu_s={figs['cpu_s']:.3f} "
               f"max_rss_kib={ru.ru_maxrss} per_topic={dict(s.per_topic)} out_of_order={s.late}", flush=True)
-        if self.p["stats_file"]:
-            try:
-                write_json_atomic(self.p["stats_file"], figs)
-            except OSError as err:
-                print(f"recorder: cannot write stats_file {self.p['stats_file']}: {err.strerror or err}", flush=True)
+        self.write_stats(figs)
 
 
 def main(args: list[str] | None = None) -> int:

@@ -7,6 +7,8 @@ Subscribes ``state`` and ``command`` (CONTROL_QOS, as the plant and the recorder
 
 ``state_gaps``/``command_gaps``: sample indices missing between consecutive messages (lost to this reader);
 ``p99_us``/``max_us``: |receive interval - control_period_s| of State in this process, microseconds.
+With ``figures_file``, the same figures are appended to it as one JSON line a period (what the
+benchmark reads).
 """
 from __future__ import annotations
 
@@ -16,6 +18,7 @@ import numpy as np
 import numpy.typing as npt
 from rclpy.node import Node
 
+from torsion.jsonio import append_json_line
 from torsion_msgs.msg import Command, State
 from torsion_ros import run
 from torsion_ros.qos import COMMAND_TOPIC, CONTROL_QOS, STATE_TOPIC
@@ -26,6 +29,7 @@ class SoakProbe(Node):
         super().__init__("soak_probe")
         self.every_s = float(self.declare_parameter("every_s", 60.0).value)
         self.period_s = float(self.declare_parameter("control_period_s", 1e-3).value)
+        self.figures_file = str(self.declare_parameter("figures_file", "").value)
         self.done = False
         self.hot_subscriptions = [self.create_subscription(State, STATE_TOPIC, self.on_state, CONTROL_QOS),
                                   self.create_subscription(Command, COMMAND_TOPIC, self.on_command, CONTROL_QOS)]
@@ -70,9 +74,12 @@ class SoakProbe(Node):
         p99 = float(np.percentile(d, 99)) if d.size else float("nan")
         mx = float(d.max()) if d.size else float("nan")
         self.period += 1
-        print(f"soak_probe period={self.period} state={self.n_state} command={self.n_cmd} "
-              f"state_gaps={self.gaps_state} command_gaps={self.gaps_cmd} p99_us={p99:.1f} max_us={mx:.1f}",
+        figs = {"period": self.period, "state": self.n_state, "command": self.n_cmd, "state_gaps": self.gaps_state,
+                "command_gaps": self.gaps_cmd, "p99_us": p99, "max_us": mx}
+        print(" ".join(["soak_probe", *(f"{k}={v:.1f}" if isinstance(v, float) else f"{k}={v}" for k, v in figs.items())]),
               flush=True)
+        if self.figures_file:
+            append_json_line(self.figures_file, figs)
         last = self.rx[-1:] if self.rx else []
         self._reset()
         self.rx = last

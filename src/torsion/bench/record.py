@@ -24,6 +24,7 @@ burst: those are lost to every reader, however fast (see the report).
 from __future__ import annotations
 
 import argparse
+import json
 import re
 import shutil
 import tempfile
@@ -84,9 +85,12 @@ def _wait_in_log(proc: Proc, pattern: str, timeout: float) -> None:
     raise TorsionError(f"{proc.name}: no {pattern!r} in its log within {timeout:g} s:\n{proc.log()[-2000:]}")
 
 
-def _recorded(proc: Proc) -> int:
-    found = re.findall(r"recorded (\d+) messages", proc.log())
-    return int(found[-1]) if found else 0
+def _recorded(counts: Path) -> int:
+    """The recorder's count so far (its stats_file, rewritten every stats_period_s); 0 before the first."""
+    try:
+        return int(json.loads(counts.read_text())["recorded_messages"])
+    except (OSError, ValueError, KeyError):
+        return 0
 
 
 def _run_with_recorder(bag: Path, out_dir: Path, count: int, niceness: int, pub_env: dict[str, Any]) -> dict[str, Any]:
@@ -115,7 +119,7 @@ def _run_with_recorder(bag: Path, out_dir: Path, count: int, niceness: int, pub_
         last, still = -1, 0
         while still < 3:
             time.sleep(0.2)
-            n = _recorded(rec)
+            n = _recorded(counts)
             still = still + 1 if n == last else 0
             last = n
         cpu1 = ps.cpu_times()

@@ -20,8 +20,8 @@ p99 <= 2x the first minute's. On a shared machine the jitter figures carry its l
 from __future__ import annotations
 
 import argparse
+import math
 import os
-import re
 import tempfile
 import time
 from pathlib import Path
@@ -30,6 +30,7 @@ from typing import Any
 import numpy as np
 
 from torsion.bench._proc import Proc
+from torsion.jsonio import read_json_lines
 
 RSS_GROWTH_FLOOR_MIB = 5.0
 P99_RATIO_FLOOR = 2.0
@@ -44,12 +45,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--keep", help="keep the bag and the logs in this folder (default: a temporary one)")
 
 
-def _lines(log: str, tag: str) -> list[dict[str, float]]:
-    out = []
-    for line in log.splitlines():
-        if line.startswith(tag + " "):
-            out.append({k: float(v) for k, v in re.findall(r"(\w+)=([-+0-9.eE]+|nan)", line)})
-    return out
+def _periods(path: Path) -> list[dict[str, float]]:
+    """A figures file (JSON Lines, a period a line) as numbers (a missing figure, JSON null, is nan)."""
+    return [{k: math.nan if v is None else float(v) for k, v in row.items()} for row in read_json_lines(path)]
 
 
 def _per_period(bag: Path, period_s: float, dt_s: float) -> tuple[list[dict[str, Any]], dict[str, Any]]:
@@ -98,11 +96,15 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
         "plant": {"ros__parameters": {"mode": "realtime", "control_period_s": dt, "duration_s": seconds,
                                       "rt_priority": args.rt_priority, "wait_for_subscribers": 3,
                                       "joint_states_every": 0}}}))
-    env = {"TORSION_SOAK_EVERY_S": str(args.period_s)}
+    cont_file, probe_file = folder / "container_figures.jsonl", folder / "probe_figures.jsonl"
+    for f in (cont_file, probe_file):
+        f.unlink(missing_ok=True)
+    env = {"TORSION_SOAK_EVERY_S": str(args.period_s), "TORSION_SOAK_FIGURES": str(cont_file)}
     load0 = os.getloadavg()
     t_wall = time.monotonic()
     try:
-        with Proc("torsion_plant", "soak_probe", params={"every_s": args.period_s, "control_period_s": dt},
+        with Proc("torsion_plant", "soak_probe", params={"every_s": args.period_s, "control_period_s": dt,
+                                                         "figures_file": str(probe_file)},
                   log_dir=folder if args.keep else None) as probe:
             with Proc("torsion_plant", "soak_container", args=["recorder", "trivial_controller", "plant",
                                                                 "--ros-args", "--params-file", str(pf)],
@@ -110,15 +112,13 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
                 code = c.wait(seconds * 20 + 600)  # a loaded machine runs the realtime plant slower
                 clog = c.log()
             probe.stop()
-            plog = probe.log()
         if code != 0:
             raise RuntimeError(f"soak container exited {code}:\n{clog[-3000:]}")
         rows, totals = _per_period(bag, args.period_s, dt)
+        cont, prb = _periods(cont_file), _periods(probe_file)
     finally:
         if tmp_ctx is not None:
             tmp_ctx.cleanup()
-    cont = _lines(clog, "soak_container")
-    prb = _lines(plog, "soak_probe")
     for i, r in enumerate(rows):
         r["period"] = i + 1
         if i < len(cont):
