@@ -202,7 +202,7 @@ def test_open_loop_duty_sweep_recovers_the_emulator_model(spawn, ros_context, tm
 
 
 def test_watchdog_commands_stop_duty_zero_within_the_timeout(spawn, ros_context, tmp_path):
-    emu, proc = start_rig(spawn, tmp_path, **{"command_timeout_s": 0.1})
+    emu, proc = start_rig(spawn, tmp_path, command_timeout_s=0.1)
     state = {"on": True}
     client = Client(ros_context, lambda m: (0.30 + 0.01 * (m.sample_index % 2)) if state["on"] else None)
     try:
@@ -229,7 +229,7 @@ def test_watchdog_commands_stop_duty_zero_within_the_timeout(spawn, ros_context,
 
 
 def test_port_vanishes_fault_published_reconnect_no_stale_command(spawn, ros_context, tmp_path):
-    emu, proc = start_rig(spawn, tmp_path, **{"command_timeout_s": 0.2})
+    emu, proc = start_rig(spawn, tmp_path, command_timeout_s=0.2)
     client = Client(ros_context, lambda m: 0.20 + 0.01 * (m.sample_index % 2))
     try:
         assert wait_for(lambda: len(client.states) > 100, 30, spin=lambda: client.spin(0.05)), spawn.log(proc)

@@ -48,7 +48,7 @@ SCHEMA = ParamSchema({
     "lockstep": (True, "answer each State with the reference for its sample (else free-running at rate_hz)"),
     "rate_hz": (100.0, "free-running publish rate, Hz"),
     "resend_s": (0.25, "lockstep: re-send the latest reference after this much wall time without a new state, s"),
-}, live={k: TRAJECTORY for k in ("kind", "amplitude", "w_rad_s", "offset", "start_s")}, check=check)
+}, live=dict.fromkeys(("kind", "amplitude", "w_rad_s", "offset", "start_s"), TRAJECTORY), check=check)
 
 
 class ReferenceNode(Node):

@@ -18,7 +18,7 @@ SCHEMA = ParamSchema({
     "offset": (0.0, "constant added to the command (a torque step when kp = kd = 0), command units"),
     "mode": (0, "Command.mode: 0 torque, 1 voltage, 2 duty"),
     "executor": ("single", "single | events"),
-}, live={k: "from the next State" for k in ("kp", "kd", "offset")})
+}, live=dict.fromkeys(("kp", "kd", "offset"), "from the next State"))
 
 
 class TrivialController(Node):

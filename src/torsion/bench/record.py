@@ -175,7 +175,7 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
                "recorder_rss_mib": best["recorder_rss_mib"] if best else None,
                "niceness": args.niceness, "publication_mode": args.publication_mode,
                "publisher_depth": args.publisher_depth,
-               "runs": [{k: v for k, v in r.items()} for r in runs]}
+               "runs": [dict(r) for r in runs]}
         if args.keep:
             out["bag_dir"] = str(out_dir)
         return out

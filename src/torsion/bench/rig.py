@@ -75,7 +75,7 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
     med = float(np.median(per))
     loop_hz = float((t.size - 1) / (t[-1] - t[0]))
     limit = cfg.link_limit_hz()
-    enc = {k: v for k, v in vars(drv.ports["motor_encoder"].counters).items()}
+    enc = dict(vars(drv.ports["motor_encoder"].counters))
     w_sent = sum(1 for r in trace if r.get("port") == "drive" and r.get("cmd") == "W")
     return {
         "loop_hz": loop_hz,

@@ -139,6 +139,6 @@ def failed_row(m: Member, run: int, reason: str) -> dict[str, Any]:
     from torsion.laws.config import LAW_KEYS
     row = {"member": m.index, "law": m.law, "law_kind": m.law_kind, "dt_s": m.dt_s, **m.plant,
            **{k: d for k, (d, _) in LAW_KEYS[m.law_kind].items()}, **m.gains}
-    row.update({k: None for k in FIGURES})
+    row.update(dict.fromkeys(FIGURES))
     row.update(stable=None, reason=reason, method=None, command_unit=None, compute_s=None, worker=None, run=run)
     return row

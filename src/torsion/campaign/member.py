@@ -108,7 +108,7 @@ def run_member(m: Member, run: int = 1) -> dict[str, Any]:
     cfg = {k: d for k, (d, _) in LAW_KEYS[m.law_kind].items()}
     cfg.update(m.gains)
     row.update(cfg)
-    row.update({k: None for k in FIGURES})
+    row.update(dict.fromkeys(FIGURES))
     row.update(stable=None, reason="", method=None, command_unit=None)
     try:
         law = build_law({"law": m.law_kind, "params": m.nominal_ref, **m.gains})

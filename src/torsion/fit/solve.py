@@ -226,7 +226,7 @@ def _fit(data: FrequencyData, space: Space, *, units: str, fixed: Mapping[str, f
     s2 = float(res.fun @ res.fun) / dof
     cov = np.linalg.pinv(jac.T @ jac) * s2
     std_x = np.sqrt(np.clip(np.diag(cov), 0.0, None))
-    std: dict[str, float | None] = {k: None for k in space.names}
+    std: dict[str, float | None] = dict.fromkeys(space.names)
     std.update({k: float(sx * s) for k, sx, s in zip(free, std_x, prob.scale)})
     e = np.log(predict_data(space, values, units, data) / data.response)
     poor = tuple(k for k in free if (sk := std[k]) is not None and sk > POOR_REL_STD * abs(values[k]))
@@ -335,7 +335,7 @@ def start_values(prob: Problem, given: Mapping[str, float] | None = None) -> dic
                 mech, _, _ = initial.mechanics(d.w_rad_s, gm, space.m, band)
                 v.update({k: x for k, x in mech.items() if k not in user})
                 cands = [initial.coupler_damping(v, space.m, z) for z in initial._ZETA_GRID]
-                cands = [{**c, **{k: x for k, x in user.items()}} for c in cands]
+                cands = [{**c, **user} for c in cands]
                 costs = [prob.cost(c) for c in cands]
                 v = cands[int(np.argmin(costs))]
                 if space.delay and DELAY not in user:

@@ -57,10 +57,10 @@ ANALYZER_KEYS: dict[str, tuple[Any, str]] = {
 #: and guarded (from the next point on; the guards at once), not which points there are
 NEXT_POINT = "stepped sweep: from the next point on (the point being measured keeps its own)"
 ANALYZER_LIVE: dict[str, str] = {
-    **{k: NEXT_POINT for k in ("amplitude", "amplitude_schedule", "output_target", "amplitude_max", "settle_periods",
-                               "settle_s", "settle_tol", "max_settle_s")},
-    **{k: "stepped sweep: at once (the guard of the point being measured too)"
-       for k in ("output_limit", "command_limit", "divergence_growth")},
+    **dict.fromkeys(("amplitude", "amplitude_schedule", "output_target", "amplitude_max", "settle_periods",
+                     "settle_s", "settle_tol", "max_settle_s"), NEXT_POINT),
+    **dict.fromkeys(("output_limit", "command_limit", "divergence_growth"),
+                    "stepped sweep: at once (the guard of the point being measured too)"),
     "progress_every_s": "at once", "linger_s": "at once (while the sweep runs)"}
 
 __all__ = ["ANALYZER_KEYS", "ANALYZER_LIVE"]

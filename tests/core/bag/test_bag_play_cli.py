@@ -40,7 +40,7 @@ def test_original_timing_and_rate(bag):
     assert len(ev) == 2 * N + N // 2  # /clock recorded and played when the player makes none
     st = [e for e in ev if e.topic == "/state"]
     np.testing.assert_allclose([e.wall_s for e in st], np.arange(N) * DT_NS / 1e9, atol=1e-12)
-    fast = [e for e in _msgs(Player(bag, rate=2.5, topics=["/state"]).events())]
+    fast = list(_msgs(Player(bag, rate=2.5, topics=["/state"]).events()))
     np.testing.assert_allclose([e.wall_s for e in fast], np.arange(N) * DT_NS / 1e9 / 2.5, atol=1e-12)
     assert all(e.wall_s == 0.0 for e in Player(bag, rate=0).events())  # as fast as possible
     assert [e.cdr for e in fast] == [e.cdr for e in st]

@@ -57,8 +57,8 @@ class RigDriver:
         self.running = False
         self.fatal = ""
         self._threads: list[threading.Thread] = []
-        self.timeouts_in_row = {n: 0 for n in self.ports}
-        self._port_up = {n: False for n in self.ports}    # open and the device answered
+        self.timeouts_in_row = dict.fromkeys(self.ports, 0)
+        self._port_up = dict.fromkeys(self.ports, False)    # open and the device answered
         self._reported: dict[str, str] = {}                # port -> the open/answer failure last logged
         self.drive_state = {"enabled_sent": None, "word_sent": None, "status_word": None, "configured": False}
         self.wall_offset_ns = time.time_ns() - int(time.monotonic() * 1e9)

@@ -128,7 +128,7 @@ class EncoderCycle:
         where what came cannot be told to be the reply to this request."""
         d, cfg = self.d, self.d.cfg
         pending = dict(pending)
-        out: dict[str, tuple[int, float] | None] = {n: None for n in ENCODERS}
+        out: dict[str, tuple[int, float] | None] = dict.fromkeys(ENCODERS)
         bufs: dict[str, bytes] = {name: b"" for name, _, _ in pending.values()}
         quiet_until: dict[int, float] = {}   # out-of-step ports with a whole reply in
         timed_out: list[tuple[str, SerialPort]] = []
