@@ -13,7 +13,16 @@ shows the points before them measured). Floors:
   (rig/motor_encoder, rig/drive) or the gap in the samples, and no other point; those points are
   measured again once the fault is over (remeasured >= 1);
 - the corrupted replies are resynchronised: every point, the re-measured ones too, is measured
-  (coherence >= 0.95; 0.998-0.9999 on a quiet machine, 0.98 at load 3, where the clean points go as low);
+  (coherence >= 0.95; 0.998-0.9999 on a quiet machine, 0.98 at load 3, where the clean points go as low),
+  but for a point whose measuring window holds a corrupted count the speed bound cannot see. The AD4-B
+  reply has no redundancy: a garbage-prefixed reply decodes as a random count, which passes the bound
+  (max_speed_rad_s over 2 x 4 ms + 2 ms: +-44,000 of 2**24 motor counts, +-16,000 load) with
+  probability ~0.5 % (motor) and ~0.2 % (load) each, more where the garbage and the count's own bytes
+  mix: 0-3 such counts in a run of this test, one-sample spikes of up to 10 rad that the P loop answers
+  (a known gap of the rig's protocol, README). They are counted from the bag (a sample more than 0.5 rad
+  off the line through its neighbours at their times; the sweep's motion bends it by at most 0.06 rad,
+  the drive's re-enable after a fault by about 0.1 rad): at most MAX_SPIKES, and a point whose
+  measuring window holds one (or had one LEAD_S before it) is excused from the coherence floor;
 - the bag closes: it reads without repair, and the offline recompute (torsion bode's path) gives the
   analyzer's own points (a re-measured point from its last window).
 
@@ -61,6 +70,45 @@ def measured(result_file: Path) -> int:
         return len(json.loads(result_file.read_text())["points"])
     except (OSError, ValueError, KeyError):
         return 0
+
+
+SPIKE_RAD = 0.5     # a sample this far off the line through its neighbours is a corrupted count, not motion
+MAX_SPIKES = 8      # 0-3 seen in a run (3, 2, 0, 1, 0 in five; Poisson of mean 1.2: P(> 8) < 1e-5)
+LEAD_S = 0.25       # a spike this long before a measuring window still disturbs it (the P loop's answer)
+
+
+def spikes_in_windows(bag: Path) -> dict[int, list[tuple[int, int, float]]]:
+    """The one-sample spikes of the recorded State positions (see the module docstring), by the point
+    whose measuring window (any of its windows: a re-measured point has several; from LEAD_S before it)
+    holds them, -1 for none: point index -> [(sample index, inertia, rad off)]. A spike moves its
+    neighbours' lines too: a run of flagged samples is one spike, at its largest."""
+    import numpy as np
+
+    from torsion.bag import field_arrays
+    st = field_arrays(bag, "/state", ["sample_index", "header.stamp", "position[0]", "position[1]"])
+    ex = field_arrays(bag, "/excitation", ["sample_index", "point_index", "measuring"])
+    k = st["sample_index"].astype(np.int64)
+    t = st["header.stamp"].astype(np.int64) * 1e-9      # the samples' times: the rig's periods vary
+    w = np.divide(t[1:-1] - t[:-2], t[2:] - t[:-2], out=np.full(t.size - 2, 0.5), where=t[2:] > t[:-2])
+    lead = int(LEAD_S / 0.004)
+    windows: list[tuple[int, int, int]] = []            # (first sample - lead, last sample, point)
+    mk, mp = ex["sample_index"][ex["measuring"]].astype(np.int64), ex["point_index"][ex["measuring"]].astype(int)
+    starts = np.flatnonzero(np.r_[True, (np.diff(mk) != 1) | (np.diff(mp) != 0)])
+    for a, b in zip(starts, np.r_[starts[1:], mk.size]):
+        windows.append((int(mk[a]) - lead, int(mk[b - 1]), int(mp[a])))
+    out: dict[int, list[tuple[int, int, float]]] = {}
+    for j in range(2):
+        x = st[f"position[{j}]"]
+        contiguous = (k[2:] - k[:-2]) == 2
+        off = np.abs(x[1:-1] - (x[:-2] + w * (x[2:] - x[:-2])))     # off the line through its neighbours
+        flagged = np.flatnonzero(contiguous & (off > SPIKE_RAD))
+        for run in np.split(flagged, np.flatnonzero(np.diff(flagged) > 1) + 1) if flagged.size else []:
+            n = int(run[np.argmax(off[run])])
+            kk = int(k[n + 1])
+            points = [p for lo, hi, p in windows if lo <= kk <= hi] or [-1]
+            for p in points:
+                out.setdefault(p, []).append((kk, j, round(float(off[n]), 3)))
+    return out
 
 
 def test_rig_faults_in_a_closed_loop_sweep_leave_the_drive_safe_and_mark_the_points(tmp_path):
@@ -111,8 +159,13 @@ def test_rig_faults_in_a_closed_loop_sweep_leave_the_drive_safe_and_mark_the_poi
     # measured again after the fault, the disturbed points are measured as the clean ones
     assert all(pts[i]["remeasured"] >= 1 for i in res["affected_points"])
     # 1 % of the replies corrupted: resynchronised, every point measured (the emulator's own count of
-    # the junk it sent: its last log line)
-    assert all(p["coherence"] >= 0.95 for p in pts.values()), [(i, p["coherence"]) for i, p in pts.items()]
+    # the junk it sent: its last log line), but for a point whose window holds an undetectable corrupt count
+    spiked = spikes_in_windows(cl)
+    print("corrupted counts the speed bound let through, by point (sample, inertia, rad):", spiked)
+    assert len({s[:2] for v in spiked.values() for s in v}) <= MAX_SPIKES, spiked
+    low = [(i, p["coherence"], spiked.get(i, [])) for i, p in pts.items() if p["coherence"] < 0.95]
+    assert all(s for _, _, s in low), ("points below coherence 0.95 with no corrupted count in their window "
+                                       "(point, coherence, spikes)", low)
     stats = json.loads((cl / "emulator.log").read_text().strip().splitlines()[-1].split(": ", 1)[1])
     assert all(stats[n]["garbage_sent"] > 0 for n in ("motor_encoder", "load_encoder")), stats
 
