@@ -113,7 +113,7 @@ class ControllerNode(Node):
 
     def on_fatal(self, err: Exception) -> None:
         """Escaped exception: zero command for the last sample, FAULT status with the reason."""
-        self.sup._fault(f"{type(err).__name__}: {err}")
+        self.sup.fault(f"{type(err).__name__}: {err}")
         if not self.context.ok():   # shutting down (SIGINT): nothing left to publish on
             return
         self.cmd.value = 0.0

@@ -75,7 +75,9 @@ class Supervisor:
         self.state = new
         return True
 
-    def _fault(self, reason: str) -> bool:
+    def fault(self, reason: str) -> bool:
+        """Go to FAULT (zero command from now on) for ``reason``; False when already faulted (the first
+        reason stands)."""
         if self.state == FAULT:
             return False
         self.state, self.reason = FAULT, reason
@@ -141,24 +143,24 @@ class Supervisor:
         ref = self._refs.get(k, self.ref) if self.reference_lockstep else self.ref
         if not (math.isfinite(ref.position) and math.isfinite(ref.velocity) and math.isfinite(ref.acceleration)):
             bad_ref = [n for n in ("position", "velocity", "acceleration") if not math.isfinite(getattr(ref, n))]
-            return self._out(k, 0.0, False, self._fault(f"non-finite reference {bad_ref} at sample {k}"), True)
+            return self._out(k, 0.0, False, self.fault(f"non-finite reference {bad_ref} at sample {k}"), True)
         if self.pos_bound > 0:
             big = [i for i, x in enumerate(position) if math.isfinite(x) and abs(x) > self.pos_bound]
             if big:
                 i = big[0]
-                return self._out(k, 0.0, False, self._fault(
+                return self._out(k, 0.0, False, self.fault(
                     f"divergence: |position[{i}]| = {abs(position[i]):.6g} rad > {self.pos_bound:g} rad at sample {k}"),
                     True)
         try:
             u = self.law.step(meas, ref, dt_s)
         except TorsionError as err:
-            return self._out(k, 0.0, False, self._fault(f"law error at sample {k}: {err}"), True)
+            return self._out(k, 0.0, False, self.fault(f"law error at sample {k}: {err}"), True)
         if not math.isfinite(u):
             bad = [n for n in self.law.needs if not n.startswith("reference.") and not _finite(meas, n)]
-            return self._out(k, 0.0, False, self._fault(f"non-finite measurement {bad} at sample {k}"), True)
+            return self._out(k, 0.0, False, self.fault(f"non-finite measurement {bad} at sample {k}"), True)
         self.error = self.law.error(meas, ref)
         if self.cmd_bound > 0 and abs(u) > self.cmd_bound:
-            return self._out(k, 0.0, False, self._fault(
+            return self._out(k, 0.0, False, self.fault(
                 f"divergence: |command| = {abs(u):.6g} > {self.cmd_bound:g} at sample {k}"), True)
         sat = self.limit > 0 and abs(u) > self.limit
         if sat:
