@@ -14,7 +14,8 @@ loop does not wake for: one pass per period, not one wake-up per message. A topi
 costs nothing (a run's /clock, /joint_states). Each FrequencyPoint also makes a ``/bode``
 JSON message: the points so far and the predicted response (torsion.fr.compare.prediction:
 ``params``, ``law``, ``injection``, ``control_period_s`` as the analyzer's and ``torsion bode
---law``). ``port: 0`` takes a free port; the node logs ``serving ws://HOST:PORT``. Prints
+--law``). ``port: 0`` takes a free port; the node logs ``serving ws://HOST:PORT`` and writes it to
+``stats_file``. Prints
 ``live_messages=N`` (what it handed to the server), ``per_topic=`` and ``cpu_s=`` at exit (and to ``stats_file``).
 """
 from __future__ import annotations
@@ -58,8 +59,9 @@ SCHEMA = ParamSchema({
     "control_period_s": (1e-3, "the run's loop period (the prediction's ZOH), s"),
     "w_min_rad_s": (20.0, "predicted curve from, rad/s"),
     "w_max_rad_s": (1000.0, "predicted curve to, rad/s"),
-    "stats_file": ("", "at exit, write live_messages, per_topic and cpu_s to this JSON file (what the benchmarks "
-                       "read); '' = only the log line"),
+    "stats_file": ("", "once serving, write port and url to this JSON file (final: false); at exit, with "
+                       "live_messages, per_topic and cpu_s (final: true): what the benchmarks read; '' = only the "
+                       "log lines"),
 })
 
 
@@ -116,8 +118,10 @@ class FoxgloveNode(Node):
         self.subs: dict[str, tuple[Any, Callable[[bytes], None]]] = {}
         self.hot_periodic = [Every(float(p["sync_period_s"]), self.sync, first_s=0.0),
                              Every(float(p["drain_period_s"]), self.drain)]
-        self.get_logger().info(f"serving ws://{p['host']}:{self.live.port} "
+        self.serving = {"url": f"ws://{p['host']}:{self.live.port}", "port": self.live.port}
+        self.get_logger().info(f"serving {self.serving['url']} "
                                f"({', '.join(self.wanted)}{', ' + BODE_TOPIC if self.bode else ''})")
+        self.write_stats({**self.serving, "final": False})
 
     def sync(self) -> None:
         """Take from DDS what some client watches (and /frequency_point for /bode); drop the rest."""
@@ -186,10 +190,13 @@ class FoxgloveNode(Node):
         ru = resource.getrusage(resource.RUSAGE_SELF)
         cpu_s = ru.ru_utime + ru.ru_stime
         print(f"live_messages={sum(self.counts.values())} per_topic={self.counts} cpu_s={cpu_s:.3f}", flush=True)
+        self.write_stats({**self.serving, "live_messages": sum(self.counts.values()), "per_topic": dict(self.counts),
+                          "cpu_s": cpu_s, "final": True})
+
+    def write_stats(self, figs: dict[str, Any]) -> None:
         if self.stats_file:
             try:
-                write_json_atomic(self.stats_file, {"live_messages": sum(self.counts.values()),
-                                                    "per_topic": dict(self.counts), "cpu_s": cpu_s})
+                write_json_atomic(self.stats_file, figs)
             except OSError as err:
                 print(f"foxglove: cannot write stats_file {self.stats_file}: {err.strerror or err}", flush=True)
 

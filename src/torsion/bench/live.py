@@ -15,7 +15,7 @@ plant's clock started to 1 s before its end; start-up imports excluded), as % of
 ``with_live_run_cpu_percent`` (the same two processes with it), ``live_cpu_percent`` (the foxglove
 node), ``extra_cpu_ratio`` = (plant + controller + foxglove with) / (plant + controller without) - 1
 (floor: <= 0.10); and per repetition the States the plant published (``published_states``: its
-"duration reached: N samples"), the live view took from DDS (``live_took_states``, its exit line)
+"duration reached: N samples"), the live view took from DDS (``live_took_states``, its stats_file)
 and the client received (distinct sample indices): ``state_dropped`` = taken - received, what the
 server dropped at this client (floor: 0), ``state_not_taken`` = published - taken (DDS matching at
 the start, the last sample at the plant's exit), ``state_gaps`` (missing sample indices between the
@@ -24,6 +24,7 @@ first and the last received).
 from __future__ import annotations
 
 import argparse
+import json
 import re
 import tempfile
 import time
@@ -43,6 +44,20 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--rate-hz", type=float, default=1000.0, help="plant rate, Hz (default 1000)")
     p.add_argument("--repeat", type=int, default=3, help="interleaved repetitions of each (default 3)")
     p.add_argument("--rt-priority", type=int, default=10, help="SCHED_FIFO priority the plant asks for (default 10)")
+
+
+def _serving_port(proc: Proc, stats_file: Path, timeout: float) -> int:
+    """The port the foxglove node serves on, from its stats_file (written once it serves)."""
+    end = time.monotonic() + timeout
+    while time.monotonic() < end:
+        try:
+            return int(json.loads(stats_file.read_text())["port"])
+        except (OSError, ValueError, KeyError):
+            pass
+        if proc.popen.poll() is not None:
+            break
+        time.sleep(0.02)
+    raise TorsionError(f"{proc.name}: no port in {stats_file} within {timeout:g} s:\n{proc.log()[-2000:]}")
 
 
 def _wait_in_log(proc: Proc, pattern: str, timeout: float) -> re.Match[str]:
@@ -73,10 +88,11 @@ def _one(seconds: float, rate_hz: float, rt_priority: int, live: bool) -> dict[s
     tmp = tempfile.TemporaryDirectory(prefix="torsion-bench-live-")
     try:
         if live:
+            live_file = Path(tmp.name) / "live.json"
             fox = Proc("torsion_control", "foxglove", params={"port": 0, "control_period_s": 1.0 / rate_hz,
-                                                               "stats_file": str(Path(tmp.name) / "live.json")})
+                                                               "stats_file": str(live_file)})
             procs.append(fox)
-            port = int(_wait_in_log(fox, r"serving ws://127\.0\.0\.1:(\d+)", 120).group(1))
+            port = _serving_port(fox, live_file, 120)
             client = FoxgloveClient(port)
             client.read_advertise(set(LAYOUT_TOPICS))
             client.subscribe(LAYOUT_TOPICS)
@@ -105,7 +121,7 @@ def _one(seconds: float, rate_hz: float, rt_priority: int, live: bool) -> dict[s
             k = sorted({int(ts.deserialize_cdr(p, "torsion_msgs/msg/State").sample_index)
                         for _, p in client.messages["/state"]})
             published = int(read_figures(Path(tmp.name) / "ticks.json", plant)["samples"])   # its stats_file
-            taken = read_figures(Path(tmp.name) / "live.json", fox)["per_topic"].get("/state")   # its stats_file
+            taken = read_figures(live_file, fox).get("per_topic", {}).get("/state")   # its stats_file
             out.update(live_cpu_percent=pct[0], received_states=len(k),
                        state_gaps=(k[-1] - k[0] + 1 - len(k)) if k else None,
                        first_state=k[0] if k else None, last_state=k[-1] if k else None,
