@@ -110,7 +110,7 @@ def _compatible(pub_qos: Any, sub_qos: Any) -> bool:
 class LocalSub:
     """A registered subscription: its in-memory queue and whether it is served from it."""
 
-    __slots__ = ("sub", "topic", "type", "raw", "eligible", "queue", "intra", "local_pubs", "qos")
+    __slots__ = ("sub", "topic", "type", "raw", "eligible", "queue", "intra", "local_pubs", "qos", "dds_idle")
 
     def __init__(self, sub: Any) -> None:
         self.sub, self.topic, self.type, self.raw = sub, sub.topic_name, sub.msg_type, bool(sub.raw)
@@ -119,6 +119,13 @@ class LocalSub:
         self.queue: deque[tuple[Any, int]] = deque(maxlen=max(1, int(self.qos.depth)))
         self.intra = False               # served in memory (drops DDS samples)
         self.local_pubs = 0              # local publishers DDS matches with it
+        self.dds_idle = False            # served in memory, no publisher outside: the loop does not poll DDS
+
+    def check_idle(self) -> None:
+        """Whether the loop may leave its DDS reader unpolled (every executor turn): served in memory
+        and every matched writer local, so DDS holds nothing for it but those writers' copies (which
+        are dropped when it is polled again, as ``dds_sample_is_local`` says)."""
+        self.dds_idle = self.intra and self.sub.get_publisher_count() <= self.local_pubs
 
     def dds_sample_is_local(self) -> bool:
         """A DDS sample was taken while served in memory: True if it can only be a local publisher's
@@ -250,6 +257,7 @@ class IntraProcess:
                         blocked.add(id(s))
         for s in self.subs.values():
             s.intra = s.eligible and id(s) not in blocked and s.sub.get_publisher_count() <= s.local_pubs
+            s.dds_idle = False               # polled until the loop's next check
         for p in pubs:
             local = [s for s in subs_by_topic.get(p.topic, ())
                      if s.type is p.type and _compatible(p.pub.qos_profile, s.qos)]

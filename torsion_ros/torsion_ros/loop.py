@@ -389,7 +389,7 @@ class HotLoop:
                 drained = self._drained
                 wake_ns = time_ns() if drained else 0
                 for h, mtype, raw, cb, with_info, ls in subs:  # 1. take what is ready
-                    while True:
+                    while ls is None or not ls.dds_idle:      # (idle: nothing but local copies on DDS)
                         with h:
                             r = h.take_message(mtype, raw)
                         if r is None:
@@ -445,6 +445,9 @@ class HotLoop:
                         late = self._late
                         half_period = 0.5 * min((e.period_s for e in periodic), default=1.0)
                         took = True
+                    for *_, ls in subs:       # (after the rebuild: a node the turn removed is gone from subs)
+                        if ls is not None:
+                            ls.check_idle()   # a writer outside the process appeared: poll DDS again
                     if manage_gc and now >= next_gc and self._tickers:
                         for t in self._tickers:      # collected in the tick thread, between ticks
                             t.gc_due = True
@@ -463,8 +466,9 @@ class HotLoop:
                         return
                     continue
                 ws.clear_entities()
-                for h, _, _, _, _, _ in subs:
-                    ws.add_subscription(h)
+                for h, _, _, _, _, ls in subs:
+                    if ls is None or not ls.dds_idle:    # (one served in memory is woken by the guard)
+                        ws.add_subscription(h)
                 ws.add_guard_condition(self._guard)
                 try:
                     ws.wait(wait_ns)
