@@ -71,4 +71,4 @@ def read_json_lines(path: str | Path) -> list[Any]:
     return [json.loads(line) for line in text.splitlines(keepends=True) if line.endswith("\n") and line.strip()]
 
 
-__all__ = ["dump_json", "jsonable", "write_json_atomic"]
+__all__ = ["dump_json", "jsonable", "write_json_atomic", "append_json_line", "read_json_lines"]

@@ -2,16 +2,20 @@
 (tests/torsion_testing.py and tests/conftest.py use ``executable``, ``stop_group`` and ``claim_domain``)."""
 from __future__ import annotations
 
+import json
 import os
+import re
 import signal
 import subprocess
 import tempfile
 import time
-from collections.abc import Iterable
+from collections.abc import Callable, Iterable
 from pathlib import Path
-from typing import IO, Any
+from typing import IO, Any, TypeVar
 
 from torsion.errors import TorsionError
+
+T = TypeVar("T")
 
 
 def executable(package: str, name: str) -> Path:
@@ -171,10 +175,37 @@ def median_min_max(values: Iterable[float]) -> tuple[float, float, float]:
     return statistics.median(v), min(v), max(v)
 
 
+def peek_figures(path: Path | str) -> dict[str, Any] | None:
+    """What a node's figures file holds now (one it rewrites while it runs), None before it is there."""
+    try:
+        figs: dict[str, Any] = json.loads(Path(path).read_text())
+    except (OSError, ValueError):
+        return None
+    return figs
+
+
+def wait_until(proc: Proc, probe: Callable[[], T | None], what: str, timeout: float, poll_s: float = 0.02) -> T:
+    """``probe()``'s first value that is not None (or false), polled while ``proc`` runs; TorsionError
+    naming ``what`` with the log's tail when ``proc`` ends or ``timeout`` s pass first."""
+    end = time.monotonic() + timeout
+    while time.monotonic() < end:
+        got = probe()
+        if got:
+            return got
+        if proc.popen.poll() is not None:
+            break
+        time.sleep(poll_s)
+    raise TorsionError(f"{proc.name}: no {what} within {timeout:g} s:\n{proc.log()[-2000:]}")
+
+
+def wait_in_log(proc: Proc, pattern: str, timeout: float) -> re.Match[str]:
+    """The first match of ``pattern`` in ``proc``'s log (a start-up line, never a figure)."""
+    return wait_until(proc, lambda: re.search(pattern, proc.log()), f"{pattern!r} in its log", timeout)
+
+
 def read_figures(path: Path | str, proc: Proc) -> dict[str, Any]:
     """The figures ``proc`` wrote as JSON at its end (its ``stats_file``: what a benchmark reads, never
     its log text); TorsionError with the log's tail when it wrote none."""
-    import json
     try:
         figs: dict[str, Any] = json.loads(Path(path).read_text())
     except (OSError, ValueError) as err:

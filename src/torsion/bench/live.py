@@ -24,16 +24,13 @@ first and the last received).
 from __future__ import annotations
 
 import argparse
-import json
-import re
 import tempfile
 import time
 from pathlib import Path
 from typing import Any
 
-from torsion.bench._proc import Proc, median_min_max, read_figures
+from torsion.bench._proc import Proc, median_min_max, peek_figures, read_figures, wait_in_log, wait_until
 from torsion.bench.realtime import _plant_params
-from torsion.errors import TorsionError
 
 EXTRA_CPU_FLOOR = 0.10
 LAYOUT_TOPICS = ["/state", "/command", "/reference", "/sweep_progress", "/bode"]
@@ -44,32 +41,6 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--rate-hz", type=float, default=1000.0, help="plant rate, Hz (default 1000)")
     p.add_argument("--repeat", type=int, default=3, help="interleaved repetitions of each (default 3)")
     p.add_argument("--rt-priority", type=int, default=10, help="SCHED_FIFO priority the plant asks for (default 10)")
-
-
-def _serving_port(proc: Proc, stats_file: Path, timeout: float) -> int:
-    """The port the foxglove node serves on, from its stats_file (written once it serves)."""
-    end = time.monotonic() + timeout
-    while time.monotonic() < end:
-        try:
-            return int(json.loads(stats_file.read_text())["port"])
-        except (OSError, ValueError, KeyError):
-            pass
-        if proc.popen.poll() is not None:
-            break
-        time.sleep(0.02)
-    raise TorsionError(f"{proc.name}: no port in {stats_file} within {timeout:g} s:\n{proc.log()[-2000:]}")
-
-
-def _wait_in_log(proc: Proc, pattern: str, timeout: float) -> re.Match[str]:
-    end = time.monotonic() + timeout
-    while time.monotonic() < end:
-        m = re.search(pattern, proc.log())
-        if m:
-            return m
-        if proc.popen.poll() is not None:
-            break
-        time.sleep(0.02)
-    raise TorsionError(f"{proc.name}: no {pattern!r} in its log within {timeout:g} s:\n{proc.log()[-2000:]}")
 
 
 def _cpu_s(procs: list[Proc]) -> list[float]:
@@ -92,7 +63,8 @@ def _one(seconds: float, rate_hz: float, rt_priority: int, live: bool) -> dict[s
             fox = Proc("torsion_control", "foxglove", params={"port": 0, "control_period_s": 1.0 / rate_hz,
                                                                "stats_file": str(live_file)})
             procs.append(fox)
-            port = _serving_port(fox, live_file, 120)
+            port = int(wait_until(fox, lambda: (peek_figures(live_file) or {}).get("port"),   # once it serves
+                                  f"port in {live_file}", 120))
             client = FoxgloveClient(port)
             client.read_advertise(set(LAYOUT_TOPICS))
             client.subscribe(LAYOUT_TOPICS)
@@ -100,7 +72,7 @@ def _one(seconds: float, rate_hz: float, rt_priority: int, live: bool) -> dict[s
         params = _plant_params(seconds, rate_hz, rt_priority, Path(tmp.name) / "ticks.json", readers=2 if live else 1)
         plant = Proc("torsion_plant", "plant", params=params)
         procs += [ctl, plant]
-        _wait_in_log(plant, r"realtime clock started", 120)
+        wait_in_log(plant, r"realtime clock started", 120)
         t0 = time.monotonic()
         window = max(0.5, seconds - 2.0)
         time.sleep(1.0)

@@ -24,16 +24,13 @@ burst: those are lost to every reader, however fast (see the report).
 from __future__ import annotations
 
 import argparse
-import json
-import re
 import shutil
 import tempfile
 import time
 from pathlib import Path
 from typing import Any
 
-from torsion.bench._proc import Proc, read_figures
-from torsion.errors import TorsionError
+from torsion.bench._proc import Proc, peek_figures, read_figures, wait_in_log
 
 FLOOR_MSGS_PER_S = 20000.0
 
@@ -74,23 +71,9 @@ def _state_bag(path: Path, count: int, spacing_ns: int, depth: int = 100) -> Non
             bag.write("/state", 1_000_000_000 + k * spacing_ns, bytes(mt.typestore.serialize_cdr(msg, name)))
 
 
-def _wait_in_log(proc: Proc, pattern: str, timeout: float) -> None:
-    end = time.monotonic() + timeout
-    while time.monotonic() < end:
-        if re.search(pattern, proc.log()):
-            return
-        if proc.popen.poll() is not None:
-            break
-        time.sleep(0.05)
-    raise TorsionError(f"{proc.name}: no {pattern!r} in its log within {timeout:g} s:\n{proc.log()[-2000:]}")
-
-
 def _recorded(counts: Path) -> int:
     """The recorder's count so far (its stats_file, rewritten every stats_period_s); 0 before the first."""
-    try:
-        return int(json.loads(counts.read_text())["recorded_messages"])
-    except (OSError, ValueError, KeyError):
-        return 0
+    return int((peek_figures(counts) or {}).get("recorded_messages", 0))
 
 
 def _run_with_recorder(bag: Path, out_dir: Path, count: int, niceness: int, pub_env: dict[str, Any]) -> dict[str, Any]:
@@ -104,12 +87,12 @@ def _run_with_recorder(bag: Path, out_dir: Path, count: int, niceness: int, pub_
     if niceness:
         params["niceness"] = niceness
     with Proc("torsion_control", "recorder", params=params) as rec:
-        _wait_in_log(rec, r"recording /state", 30)
+        wait_in_log(rec, r"recording /state", 30)
         played = out_dir / f"played_{bag.name}.json"
         with Proc("torsion_control", "player", params={
                 "bag": str(bag), "rate": 1.0, "publish_clock": False, "wait_for_subscribers_s": 30.0,
                 "start_delay_s": 1.0, "stats_file": str(played)}, env=pub_env) as player:
-            _wait_in_log(rec, r"matched /state: 1 publisher", 30)
+            wait_in_log(rec, r"matched /state: 1 publisher", 30)
             ps = psutil.Process(rec.pid)
             cpu0 = ps.cpu_times()
             player.wait(300)
