@@ -60,3 +60,15 @@ def test_torsion_ros_holds_no_physics():
         for name in _imports(f, run_time_only=True):
             if name.split(".")[0] == "torsion":
                 assert name in allowed, f"torsion_ros/{f.name} imports {name}"
+
+
+def test_torsion_ros_lazy_names_are_typed_as_they_load():
+    """torsion_ros loads its names lazily (``_WHERE``: name -> module) and imports the same names under
+    ``if TYPE_CHECKING:`` for mypy: the two lists say the same, name for name and module for module."""
+    tree = ast.parse((ROOT / "torsion_ros" / "torsion_ros" / "__init__.py").read_text())
+    where = next(ast.literal_eval(n.value) for n in tree.body
+                 if isinstance(n, ast.Assign) and any(getattr(t, "id", "") == "_WHERE" for t in n.targets))
+    typed = {a.asname or a.name: node.module.removeprefix("torsion_ros.")
+             for node in ast.walk(tree) if id(node) in _type_only(tree) and isinstance(node, ast.ImportFrom)
+             for a in node.names}
+    assert typed == where

@@ -31,9 +31,8 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 
 from torsion.bag import MessageTypes
 from torsion.errors import TorsionError
-from torsion.jsonio import write_json_atomic
 from torsion.live import BODE_SCHEMA, BODE_TOPIC, DEFAULT_BACKLOG, DEFAULT_PORT, BodeView, LiveServer
-from torsion_ros import Every, ParamSchema, message_class, run
+from torsion_ros import Every, ParamSchema, message_class, run, write_figures
 
 TOPICS = ("state:torsion_msgs/msg/State,command:torsion_msgs/msg/Command,reference:torsion_msgs/msg/Reference,"
           "sweep_progress:torsion_msgs/msg/SweepProgress,frequency_point:torsion_msgs/msg/FrequencyPoint,"
@@ -121,7 +120,7 @@ class FoxgloveNode(Node):
         self.serving = {"url": f"ws://{p['host']}:{self.live.port}", "port": self.live.port}
         self.get_logger().info(f"serving {self.serving['url']} "
                                f"({', '.join(self.wanted)}{', ' + BODE_TOPIC if self.bode else ''})")
-        self.write_stats({**self.serving, "final": False})
+        write_figures("foxglove", self.stats_file, {**self.serving, "final": False})
 
     def sync(self) -> None:
         """Take from DDS what some client watches (and /frequency_point for /bode); drop the rest."""
@@ -190,15 +189,8 @@ class FoxgloveNode(Node):
         ru = resource.getrusage(resource.RUSAGE_SELF)
         cpu_s = ru.ru_utime + ru.ru_stime
         print(f"live_messages={sum(self.counts.values())} per_topic={self.counts} cpu_s={cpu_s:.3f}", flush=True)
-        self.write_stats({**self.serving, "live_messages": sum(self.counts.values()), "per_topic": dict(self.counts),
-                          "cpu_s": cpu_s, "final": True})
-
-    def write_stats(self, figs: dict[str, Any]) -> None:
-        if self.stats_file:
-            try:
-                write_json_atomic(self.stats_file, figs)
-            except OSError as err:
-                print(f"foxglove: cannot write stats_file {self.stats_file}: {err.strerror or err}", flush=True)
+        write_figures("foxglove", self.stats_file, {**self.serving, "live_messages": sum(self.counts.values()),
+                                                    "per_topic": dict(self.counts), "cpu_s": cpu_s, "final": True})
 
 
 def main(args: list[str] | None = None) -> int:

@@ -24,9 +24,8 @@ from rclpy.node import Node
 from rclpy.subscription import Subscription
 
 from torsion.bag import BagError, BagWriteError, Recorder
-from torsion.jsonio import write_json_atomic
 from torsion.runs import recipe
-from torsion_ros import Every, Hot, ParamSchema, message_class, rclpy_qos, run
+from torsion_ros import Every, Hot, ParamSchema, message_class, rclpy_qos, run, write_figures
 from torsion_ros.params import explain, origin_of
 
 SCHEMA = ParamSchema({
@@ -173,14 +172,8 @@ class RecorderNode(Node):
         now, n = time.monotonic(), self.rec.stats.messages
         self.get_logger().info(f"recorded {n} messages ({(n - self.stats_n0) / max(now - self.stats_t0, 1e-9):.0f}/s)")
         self.stats_t0, self.stats_n0 = now, n
-        self.write_stats({"recorded_messages": n, "recorded_bytes": self.rec.stats.bytes, "final": False}, sync=False)
-
-    def write_stats(self, figs: dict[str, Any], sync: bool = True) -> None:
-        if self.p["stats_file"]:
-            try:
-                write_json_atomic(self.p["stats_file"], figs, sync=sync)
-            except OSError as err:
-                print(f"recorder: cannot write stats_file {self.p['stats_file']}: {err.strerror or err}", flush=True)
+        write_figures("recorder", self.p["stats_file"],
+                      {"recorded_messages": n, "recorded_bytes": self.rec.stats.bytes, "final": False}, sync=False)
 
     def drain(self) -> None:
         """Take what the subscriptions still hold (a stop arrived while messages were queued)."""
@@ -203,7 +196,7 @@ class RecorderNode(Node):
                 "max_rss_kib": ru.ru_maxrss, "per_topic": dict(s.per_topic), "out_of_order": s.late, "final": True}
         print(f"recorded_messages={s.messages} recorded_bytes={s.bytes} cpu_s={figs['cpu_s']:.3f} "
               f"max_rss_kib={ru.ru_maxrss} per_topic={dict(s.per_topic)} out_of_order={s.late}", flush=True)
-        self.write_stats(figs)
+        write_figures("recorder", self.p["stats_file"], figs)
 
 
 def main(args: list[str] | None = None) -> int:

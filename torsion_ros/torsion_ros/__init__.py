@@ -19,6 +19,7 @@ import importlib
 from typing import TYPE_CHECKING, Any
 
 if TYPE_CHECKING:   # what the lazy names are, for mypy (at run time __getattr__ imports each when first used)
+    from torsion_ros.figures import write_figures as write_figures
     from torsion_ros.graph import ClashWatch as ClashWatch
     from torsion_ros.graph import StartGate as StartGate
     from torsion_ros.graph import StartHold as StartHold
@@ -67,7 +68,7 @@ _WHERE = {
     "fill_state": "msgs", "finite": "msgs", "joint_names": "msgs", "measurement": "msgs", "message_class": "msgs",
     "set_stamp": "msgs", "stamp_ns": "msgs", "time_msg": "msgs", "fill_excitation": "msgs", "fill_reference": "msgs", "fill_command": "msgs", "progress_msg": "msgs",
     "point_msg": "msgs", "response_msg": "msgs", "log_lines": "msgs",
-    "ParamSchema": "params", "PlantOutputs": "outputs",
+    "ParamSchema": "params", "PlantOutputs": "outputs", "write_figures": "figures",
     "state_source_clash": "graph",
     "wait_state_source_clash": "graph",
     "ClashWatch": "graph", "StartHold": "graph", "StartGate": "graph",
