@@ -27,7 +27,6 @@ figures: ``calib_scale`` (``torsion.bench.calib``) and the 1-minute load before 
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import subprocess
 import sys
@@ -36,7 +35,7 @@ import time
 from pathlib import Path
 from typing import Any
 
-from torsion.bench._proc import Proc, median_min_max
+from torsion.bench._proc import Proc, median_min_max, read_figures
 
 P99_FLOOR_US = 100.0
 P99_HOG_FLOOR_US = 150.0
@@ -56,15 +55,6 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="--composed: a recorder in another process also records the run's State")
     p.add_argument("--hog", action="store_true",
                    help="--composed: a CPU-bound process on the other CPU during the composed runs")
-
-
-def _stats(path: Path, log: str) -> dict[str, Any]:
-    from torsion.errors import TorsionError
-    try:
-        figs: dict[str, Any] = json.loads(path.read_text())
-    except (OSError, ValueError) as err:
-        raise TorsionError(f"the plant wrote no tick figures ({err}); log:\n{log[-2000:]}") from err
-    return figs
 
 
 def _watch_rss(proc: Proc, seconds: float) -> float:
@@ -94,8 +84,7 @@ def measure(seconds: float, rate_hz: float, env: dict[str, Any] | None = None, r
                      env=env) as plant:
             rss = _watch_rss(plant, seconds)
             plant.wait(30)
-            log = plant.log()
-        return {**_stats(stats, log), "rss_mb": rss}
+        return {**read_figures(stats, plant), "rss_mb": rss}
 
 
 def _bag_states(bag: Path) -> tuple[int, bool]:
@@ -125,11 +114,10 @@ def measure_composed(seconds: float, rate_hz: float, rt_priority: int = 10, *, r
                       cpu=cpu) as c:
                 rss = _watch_rss(c, seconds)
                 c.wait(60)
-                log = c.log()
         finally:
             if out_rec is not None:
                 out_rec.stop()
-        out = {**_stats(stats, log), "rss_mb": rss}
+        out = {**read_figures(stats, c), "rss_mb": rss}
         if recorder:
             out["recorded_states"], out["recorded_contiguous"] = _bag_states(bag)
         if outside:
